@@ -1,0 +1,117 @@
+"""Shape and value checks with messages that name the offending argument."""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sysid.errors import ConfigError, DimensionError
+
+__all__ = ['as_matrix', 'as_vector', 'check_finite', 'check_pd', 'check_psd', 'check_shape']
+
+Array = NDArray[np.float64]
+
+
+def check_finite(name: str, value: Array) -> Array:
+    """Raise ConfigError unless every entry of value is finite."""
+    if not np.all(np.isfinite(value)):
+        raise ConfigError(f'{name} has non-finite entries (NaN or inf): {value.tolist()!r}')
+    return value
+
+
+def as_matrix(name: str, value: Any, rows: int | None = None, cols: int | None = None) -> Array:
+    """
+    Convert value to a finite 2-D float array, reshaping a flat list if rows or cols is known.
+
+    Parameters
+    ----------
+    name : str
+        Name used in error messages (a parameter name such as 'model.A').
+    value : array_like
+        Nested list, flat row-major list or array.
+    rows, cols : int, optional
+        Expected shape; a flat list of rows*cols entries is reshaped row-major.
+
+    """
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f'{name} must be a list of numbers; got {value!r}') from err
+    if arr.ndim <= 1:
+        arr = _reshape_flat(name, arr.reshape(-1), rows, cols)
+    if arr.ndim != 2:
+        raise DimensionError(f'{name} must be a matrix; got an array with {arr.ndim} dimensions')
+    check_shape(name, arr, rows, cols)
+    return check_finite(name, arr)
+
+
+def _reshape_flat(name: str, flat: Array, rows: int | None, cols: int | None) -> Array:
+    size = flat.size
+    if rows is None and cols is None:
+        side = int(round(np.sqrt(size)))
+        if side * side != size or size == 0:
+            raise DimensionError(
+                f'{name} must be square, given as a flat row-major list of n*n numbers; '
+                f'got {size} numbers')
+        return flat.reshape(side, side)
+    if rows is not None and cols is not None:
+        if size != rows * cols:
+            raise DimensionError(
+                f'{name} must have shape ({rows}, {cols}), i.e. {rows * cols} numbers in '
+                f'row-major order; got {size}')
+        return flat.reshape(rows, cols)
+    known = rows if rows is not None else cols
+    assert known is not None
+    if known == 0 or size % known:
+        raise DimensionError(
+            f'{name} must have {"rows" if rows is not None else "columns"} = {known}; '
+            f'got {size} numbers, which is not a multiple of {known}')
+    return flat.reshape(known, size // known) if rows is not None else \
+        flat.reshape(size // known, known)
+
+
+def check_shape(name: str, arr: Array, rows: int | None = None, cols: int | None = None) -> Array:
+    """Raise DimensionError unless arr has the given number of rows and columns."""
+    want = (rows if rows is not None else arr.shape[0], cols if cols is not None else arr.shape[1])
+    if arr.shape != want:
+        raise DimensionError(f'{name} must have shape {want}; got {arr.shape}')
+    return arr
+
+
+def as_vector(name: str, value: Any, size: int | None = None) -> Array:
+    """Convert value to a finite 1-D float array of the given size."""
+    try:
+        arr = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f'{name} must be a list of numbers; got {value!r}') from err
+    if size is not None and arr.size != size:
+        raise DimensionError(f'{name} must have {size} entries; got {arr.size}')
+    return check_finite(name, arr)
+
+
+def check_psd(name: str, mat: Array, tol: float = 1e-10) -> Array:
+    """Raise ConfigError unless mat is symmetric positive semi-definite."""
+    _check_symmetric(name, mat)
+    low = float(np.min(np.linalg.eigvalsh(mat))) if mat.size else 0.0
+    if low < -tol * max(1.0, float(np.max(np.abs(mat)))):
+        raise ConfigError(
+            f'{name} must be positive semi-definite; its smallest eigenvalue is {low:.6g}')
+    return mat
+
+
+def check_pd(name: str, mat: Array) -> Array:
+    """Raise ConfigError unless mat is symmetric positive definite."""
+    _check_symmetric(name, mat)
+    low = float(np.min(np.linalg.eigvalsh(mat)))
+    if low <= 0.0:
+        raise ConfigError(
+            f'{name} must be positive definite; its smallest eigenvalue is {low:.6g}')
+    return mat
+
+
+def _check_symmetric(name: str, mat: Array) -> None:
+    if mat.shape[0] != mat.shape[1]:
+        raise DimensionError(f'{name} must be square; got shape {mat.shape}')
+    if not np.allclose(mat, mat.T, rtol=1e-9, atol=1e-12):
+        raise ConfigError(f'{name} must be symmetric; got {mat.tolist()!r}')

@@ -1,0 +1,284 @@
+"""
+Linear models: one state-space class used by simulation, estimation and identification.
+
+Conventions: time-major arrays (N samples by n signals); ``dt`` in seconds, ``None`` for a
+continuous-time model. Discrete models follow
+
+    x[k+1] = A x[k] + B u[k] + G w[k],    y[k] = C x[k] + D u[k] + v[k]
+
+with w ~ N(0, Q) and v ~ N(0, R). G is always the discrete-time noise input matrix (as in
+``control.dlqe``), default identity on the plant states.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any, Sequence
+
+import control
+import numpy as np
+from numpy.typing import NDArray
+
+from sysid.checks import as_matrix
+from sysid.errors import ConfigError
+
+__all__ = ['LinearModel', 'first_order_plus_dead_time', 'fopdt_coefficients',
+           'transfer_function_model']
+
+Array = NDArray[np.float64]
+
+
+def _names(given: Sequence[str] | None, prefix: str, count: int, what: str) -> tuple[str, ...]:
+    if given is None or len(given) == 0:
+        return tuple(f'{prefix}{i}' for i in range(count)) if count > 1 else (prefix.rstrip('_'),)
+    names = tuple(str(n) for n in given)
+    if len(names) != count:
+        raise ConfigError(f'{what} must list {count} names (one per {prefix.rstrip("_")}); '
+                          f'got {len(names)}: {list(names)!r}')
+    if len(set(names)) != len(names):
+        raise ConfigError(f'{what} must not repeat a name; got {list(names)!r}')
+    return names
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """
+    Continuous or discrete linear state-space model with named signals.
+
+    Build it with :meth:`from_matrices`, which checks shapes and values; the fields are
+    then read-only arrays. ``delay_states`` counts the trailing states that hold past
+    inputs (an input delay turned into shift states by :meth:`with_input_delay`).
+
+    """
+
+    A: Array
+    B: Array
+    C: Array
+    D: Array
+    G: Array
+    dt: float | None = None
+    state_names: tuple[str, ...] = field(default=())
+    input_names: tuple[str, ...] = field(default=())
+    output_names: tuple[str, ...] = field(default=())
+    delay_states: int = 0
+
+    @classmethod
+    def from_matrices(cls, A: Any, B: Any, C: Any, D: Any = None, G: Any = None,
+                      dt: float | None = None, state_names: Sequence[str] | None = None,
+                      input_names: Sequence[str] | None = None,
+                      output_names: Sequence[str] | None = None,
+                      prefix: str = '') -> LinearModel:
+        """
+        Check and assemble a model; flat row-major lists are reshaped.
+
+        Parameters
+        ----------
+        A : (n, n) array_like
+            State matrix (a flat list of n*n numbers is accepted).
+        B : (n, m) array_like
+            Input matrix.
+        C : (p, n) array_like
+            Output matrix.
+        D : (p, m) array_like, optional
+            Feed-through matrix, default zeros.
+        G : (n, g) array_like, optional
+            Discrete-time process-noise input matrix, default identity.
+        dt : float, optional
+            Sample period [s]; None for a continuous-time model.
+        state_names, input_names, output_names : sequence of str, optional
+            Signal names; defaults x0.., u0.., y0.. (or x, u, y when there is one).
+        prefix : str
+            Prefix for parameter names in error messages, e.g. 'model.'.
+
+        """
+        a = as_matrix(prefix + 'A', A)
+        n = a.shape[0]
+        b = as_matrix(prefix + 'B', B, rows=n)
+        c = as_matrix(prefix + 'C', C, cols=n)
+        m, p = b.shape[1], c.shape[0]
+        d = np.zeros((p, m)) if D is None or np.size(D) == 0 else \
+            as_matrix(prefix + 'D', D, rows=p, cols=m)
+        g = np.eye(n) if G is None or np.size(G) == 0 else as_matrix(prefix + 'G', G, rows=n)
+        if dt is not None and not (np.isfinite(dt) and dt > 0):
+            raise ConfigError(f'{prefix}Ts must be a positive number of seconds; got {dt!r}')
+        return cls(a, b, c, d, g, None if dt is None else float(dt),
+                   _names(state_names, 'x', n, prefix + 'state_names'),
+                   _names(input_names, 'u', m, prefix + 'input_names'),
+                   _names(output_names, 'y', p, prefix + 'output_names'))
+
+    def __post_init__(self) -> None:
+        for name in 'ABCDG':
+            getattr(self, name).setflags(write=False)
+
+    @property
+    def n(self) -> int:
+        """Number of states, delay states included."""
+        return int(self.A.shape[0])
+
+    @property
+    def m(self) -> int:
+        """Number of inputs."""
+        return int(self.B.shape[1])
+
+    @property
+    def p(self) -> int:
+        """Number of outputs."""
+        return int(self.C.shape[0])
+
+    @property
+    def plant_order(self) -> int:
+        """Number of states that are not input-delay states."""
+        return self.n - self.delay_states
+
+    @property
+    def is_discrete(self) -> bool:
+        """True for a sampled model (dt set)."""
+        return self.dt is not None
+
+    def to_control(self) -> control.StateSpace:
+        """Return the python-control StateSpace (dt=0 for continuous time)."""
+        return control.ss(self.A, self.B, self.C, self.D, 0 if self.dt is None else self.dt,
+                          states=list(self.state_names), inputs=list(self.input_names),
+                          outputs=list(self.output_names))
+
+    def discretize(self, dt: float) -> LinearModel:
+        """
+        Zero-order-hold discretization at sample period dt [s] (python-control ``c2d``).
+
+        G is left as it is: it is the discrete-time noise input matrix by convention.
+
+        """
+        if self.dt is not None:
+            raise ConfigError('the model is already discrete; discretize a continuous model')
+        if not (np.isfinite(dt) and dt > 0):
+            raise ConfigError(f'Ts must be a positive number of seconds; got {dt!r}')
+        sysd = control.c2d(control.ss(self.A, self.B, self.C, self.D), dt, method='zoh')
+        return replace(self, A=np.array(sysd.A, dtype=float), B=np.array(sysd.B, dtype=float),
+                       C=np.array(sysd.C, dtype=float), D=np.array(sysd.D, dtype=float),
+                       G=self.G.copy(), dt=float(dt))
+
+    def with_input_delay(self, samples: int) -> LinearModel:
+        """
+        Delay every input by ``samples`` sample periods using shift states.
+
+        The new states hold u[k-1] ... u[k-d] (d = samples, m values each) after the plant
+        states, so that x[k+1] = A x[k] + B u[k-d] and y[k] = C x[k] + D u[k-d]. They start at
+        zero, i.e. the input is taken as zero before the first sample.
+
+        """
+        if self.dt is None:
+            raise ConfigError('an input delay in samples needs a discrete model')
+        if samples < 0:
+            raise ConfigError(f'the input delay must not be negative; got {samples} samples')
+        if samples == 0:
+            return self
+        n, m, p, d = self.n, self.m, self.p, samples
+        nz = m * d
+        a = np.zeros((n + nz, n + nz))
+        a[:n, :n] = self.A
+        a[:n, n + nz - m:] = self.B
+        a[n + m:, n:n + nz - m] = np.eye(nz - m)
+        b = np.zeros((n + nz, m))
+        b[n:n + m, :] = np.eye(m)
+        c = np.zeros((p, n + nz))
+        c[:, :n] = self.C
+        c[:, n + nz - m:] = self.D
+        g = np.vstack([self.G, np.zeros((nz, self.G.shape[1]))])
+        names = self.state_names + tuple(f'{u}_delay_{i}' for i in range(1, d + 1)
+                                         for u in self.input_names)
+        return replace(self, A=a, B=b, C=c, D=np.zeros((p, m)), G=g, state_names=names,
+                       delay_states=self.delay_states + nz)
+
+    def observability_matrix(self) -> Array:
+        """Return [C; C A; ...; C A^(n-1)] (python-control ``obsv``)."""
+        return np.array(control.obsv(self.A, self.C), dtype=float)
+
+    def is_observable(self) -> bool:
+        """True if the observability matrix has full rank n."""
+        return bool(np.linalg.matrix_rank(self.observability_matrix()) == self.n)
+
+
+def fopdt_coefficients(T: float, K: float, tau: float, dt: float) -> tuple[float, float, float, int]:
+    """
+    Exact ZOH sampling of dx/dt = -x/T + K u(t - tau), fractional delays included.
+
+    Returns (a, b1, b2, d) of x[k+1] = a x[k] + b1 u[k-d] + b2 u[k-d-1], where
+    d = floor(tau/dt) and b2 is the share of the input held over the fractional part
+    tau - d*dt of the delay (b2 = 0 when tau is a whole number of samples).
+
+    """
+    _check_fopdt(T, K, tau, dt)
+    d = int(np.floor(tau / dt + 1e-9))
+    frac = max(tau - d * dt, 0.0)
+    if frac < 1e-9 * dt:
+        frac = 0.0
+    a = float(np.exp(-dt / T))
+    b1 = K * T * (1.0 - np.exp(-(dt - frac) / T))
+    b2 = K * T * np.exp(-(dt - frac) / T) * (1.0 - np.exp(-frac / T))
+    return a, float(b1), float(b2), d
+
+
+def _check_fopdt(T: float, K: float, tau: float, dt: float) -> None:
+    for name, value in (('T', T), ('K', K), ('tau', tau), ('Ts', dt)):
+        if not np.isfinite(value):
+            raise ConfigError(f'{name} must be a finite number; got {value!r}')
+    if T <= 0:
+        raise ConfigError(f'T must be a positive time constant in seconds; got {T!r}')
+    if dt <= 0:
+        raise ConfigError(f'Ts must be a positive number of seconds; got {dt!r}')
+    if tau < 0:
+        raise ConfigError(f'tau must be a non-negative delay in seconds; got {tau!r}')
+
+
+def first_order_plus_dead_time(T: float, K: float, tau: float, dt: float,
+                               input_name: str = 'u', output_name: str = 'y') -> LinearModel:
+    """
+    Discrete model of dx/dt = -x/T + K u(t - tau), y = x, sampled exactly with ZOH at dt.
+
+    The DC gain is K*T and the transfer function K*T/(T s + 1) e^(-tau s). The delay becomes
+    shift states holding past inputs: tau = 3 s at dt = 0.1 s gives 30 delay states. A delay
+    that is not a whole number of samples takes one more delay state, and the input held
+    over the fractional part enters through it (see :func:`fopdt_coefficients`).
+
+    Parameters
+    ----------
+    T : float
+        Time constant [s], > 0.
+    K : float
+        Input gain [output units per input unit per s]; the DC gain is K*T.
+    tau : float
+        Input delay [s], >= 0.
+    dt : float
+        Sample period [s], > 0.
+    input_name, output_name : str
+        Signal names.
+
+    """
+    a, b1, b2, d = fopdt_coefficients(T, K, tau, dt)
+    base = LinearModel.from_matrices([[a]], [[1.0]], [[1.0]], dt=dt, state_names=[output_name],
+                                     input_names=[input_name], output_names=[output_name])
+    taps = d + (1 if b2 else 0)
+    if taps == 0:
+        return replace(base, B=np.array([[b1]]))
+    model = base.with_input_delay(taps)
+    a_aug = np.array(model.A)
+    b_aug = np.array(model.B)
+    a_aug[0, 1:] = 0.0
+    if d == 0:
+        b_aug[0, 0] = b1
+    else:
+        a_aug[0, d] = b1
+    if b2:
+        a_aug[0, d + 1] = b2
+    return replace(model, A=a_aug, B=b_aug)
+
+
+def transfer_function_model(num: Sequence[float], den: Sequence[float],
+                            dt: float | None = None) -> LinearModel:
+    """Single-input single-output model from transfer-function coefficients (descending)."""
+    if len(den) == 0 or den[0] == 0:
+        raise ConfigError(f'den must start with a non-zero coefficient; got {list(den)!r}')
+    if len(num) > len(den):
+        raise ConfigError('num must not have a higher degree than den (improper transfer '
+                          'function)')
+    sys = control.tf2ss(control.tf(list(num), list(den), 0 if dt is None else dt))
+    return LinearModel.from_matrices(sys.A, sys.B, sys.C, sys.D, dt=dt)
