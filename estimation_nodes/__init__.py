@@ -1,0 +1,1 @@
+"""ROS 2 layer of estimation_nodes: thin rclpy nodes over the sysid library."""

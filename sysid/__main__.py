@@ -1,0 +1,6 @@
+"""Allow ``python -m sysid``."""
+import sys
+
+from sysid.cli import main
+
+sys.exit(main())
