@@ -1,0 +1,92 @@
+"""Messages <-> numpy: JointState vectors of named values, stamps, covariance, diagnostics."""
+from __future__ import annotations
+
+from typing import Sequence
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
+from numpy.typing import NDArray
+from sensor_msgs.msg import JointState
+
+__all__ = ['RejectedMessage', 'covariance_names', 'covariance_message', 'diagnostic_array',
+           'joint_state', 'sample_stamp_ns', 'stamp_ns', 'vector_from_joint_state']
+
+Array = NDArray[np.float64]
+
+
+class RejectedMessage(ValueError):
+    """A message that an estimator must not use; the text says why."""
+
+
+def stamp_ns(stamp: Time) -> int:
+    """Return a builtin_interfaces/Time as integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def sample_stamp_ns(index: int, dt: float) -> int:
+    """Return the stamp of sample ``index`` (index * Ts from the start) in nanoseconds."""
+    return int(round(index * dt * 1e9))
+
+
+def _time(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def joint_state(names: Sequence[str], values: Array, ns: int, frame_id: str = '') -> JointState:
+    """Build a JointState carrying ``values`` under ``names`` at the stamp ``ns``."""
+    msg = JointState()
+    msg.header.stamp = _time(ns)
+    msg.header.frame_id = frame_id
+    msg.name = list(names)
+    msg.position = [float(v) for v in np.asarray(values).reshape(-1)]
+    return msg
+
+
+def vector_from_joint_state(msg: JointState, names: Sequence[str]) -> Array:
+    """
+    Return the values of ``msg`` in the order of ``names``.
+
+    A message may list the names in any order; without names, its positions are taken in
+    the configured order. Raises RejectedMessage for a wrong count, unknown or missing
+    names, and NaN or inf.
+
+    """
+    values = np.asarray(msg.position, dtype=float)
+    if values.size != len(names):
+        raise RejectedMessage(f'{values.size} values where {len(names)} are expected '
+                              f'({", ".join(names)})')
+    if len(msg.name):
+        if len(msg.name) != values.size:
+            raise RejectedMessage(f'{len(msg.name)} names for {values.size} values')
+        unknown = sorted(set(msg.name) - set(names))
+        if unknown or len(set(msg.name)) != len(names):
+            raise RejectedMessage(f'names {list(msg.name)!r} do not match the configured '
+                                  f'{list(names)!r}')
+        order = [list(msg.name).index(n) for n in names]
+        values = values[order]
+    if not np.all(np.isfinite(values)):
+        raise RejectedMessage(f'non-finite values {values.tolist()!r}')
+    return values
+
+
+def covariance_names(state_names: Sequence[str]) -> list[str]:
+    """Names of the n*n entries of a covariance, row-major: 'P[a,b]'."""
+    return [f'P[{a},{b}]' for a in state_names for b in state_names]
+
+
+def covariance_message(state_names: Sequence[str], cov: Array, ns: int) -> JointState:
+    """A covariance as a JointState: names 'P[a,b]', positions row-major."""
+    return joint_state(covariance_names(state_names), np.asarray(cov).reshape(-1), ns)
+
+
+def diagnostic_array(node_name: str, level: bytes, message: str,
+                     values: dict[str, object], ns: int) -> DiagnosticArray:
+    """One DiagnosticStatus named after the node, with key/value pairs."""
+    status = DiagnosticStatus(level=level, name=node_name, message=message,
+                              hardware_id=node_name)
+    status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    array = DiagnosticArray()
+    array.header.stamp = _time(ns)
+    array.status = [status]
+    return array

@@ -1,0 +1,161 @@
+"""
+What the kalman and observer nodes share: inputs, pairing, rejection, diagnostics, updates.
+
+A subclass says which parameters it has, builds its sysid estimator from them, and turns
+one estimator step into messages. Runtime parameter changes are checked by building a
+candidate from the current plus the new values; a failure refuses the change with the
+reason and leaves the running estimator as it was.
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import numpy as np
+from numpy.typing import NDArray
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from estimation_nodes.conversions import (diagnostic_array, joint_state, RejectedMessage,
+                                          stamp_ns, vector_from_joint_state)
+from estimation_nodes.params import declare_all, Spec
+from sysid.config import model_from_params
+from sysid.errors import SysidError
+from sysid.pairing import PairedSample, SamplePairer
+
+__all__ = ['DATA_QOS', 'EstimatorNode']
+
+Array = NDArray[np.float64]
+
+# Reliable with a deep queue: an estimator must see every sample, and a burst faster than
+# real time must not overwrite samples that are still queued.
+DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE)
+
+WARN_EVERY_S = 5.0
+
+
+class EstimatorNode(Node):
+    """Base of the estimator nodes; subclasses implement build, apply and publish_step."""
+
+    specs: Sequence[Spec] = ()
+    runtime_names: Sequence[str] = ()
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.params = declare_all(self, self.specs)
+        self.model = model_from_params(self.params)
+        self.estimator = self.build(self.params)
+        self.pairer = SamplePairer(self.model.dt or 0.0)
+        self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
+                       'missing_input': 0, 'missing_measurement': 0}
+        self.last_u = np.zeros(self.model.m)
+        self._candidate: Any = None
+        self.add_on_set_parameters_callback(self._check_update)
+        self.add_post_set_parameters_callback(self._apply_update)
+        self.create_subscription(JointState, 'plant/input', self._on_input, DATA_QOS)
+        self.create_subscription(JointState, 'plant/measurement', self._on_measurement,
+                                 DATA_QOS)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    # -- to implement --------------------------------------------------------------------
+    def build(self, params: dict[str, Any]) -> Any:
+        """Return a new sysid estimator for these parameters (raises SysidError)."""
+        raise NotImplementedError
+
+    def apply(self, candidate: Any) -> None:
+        """Swap a checked runtime change into the running estimator."""
+        raise NotImplementedError
+
+    def candidate_for(self, params: dict[str, Any]) -> Any:
+        """Check a runtime change; return what apply needs (raises SysidError)."""
+        raise NotImplementedError
+
+    def step(self, index: int, stamp: int, u: Array, y: Array | None) -> None:
+        """Run one estimator step and publish it."""
+        raise NotImplementedError
+
+    def diagnostic_values(self) -> dict[str, object]:
+        """Extra key/values for /diagnostics."""
+        return {}
+
+    # -- inputs --------------------------------------------------------------------------
+    def _on_input(self, msg: JointState) -> None:
+        self._on_part('u', msg, self.model.input_names, 'rejected_input', 'plant/input')
+
+    def _on_measurement(self, msg: JointState) -> None:
+        self._on_part('y', msg, self.model.output_names, 'rejected_measurement',
+                      'plant/measurement')
+
+    def _on_part(self, part: str, msg: JointState, names: Sequence[str], counter: str,
+                 topic: str) -> None:
+        try:
+            values = vector_from_joint_state(msg, names)
+        except RejectedMessage as err:
+            self.counts[counter] += 1
+            self.get_logger().warn(f'dropped a message on {topic}: {err}',
+                                   throttle_duration_sec=WARN_EVERY_S)
+            return
+        for sample in self.pairer.add(part, stamp_ns(msg.header.stamp), values):  # type: ignore
+            self._process(sample)
+
+    def _process(self, sample: PairedSample) -> None:
+        if sample.restart:
+            self.get_logger().warn('sample stamps jumped: restarting the estimator from the '
+                                   'initial state')
+            self.estimator = self.build(self.params)
+        if sample.u is None:
+            self.counts['missing_input'] += 1
+        else:
+            self.last_u = sample.u
+        if sample.y is None:
+            self.counts['missing_measurement'] += 1
+        self.counts['samples'] += 1
+        self.step(sample.index, sample.stamp_ns, self.last_u, sample.y)
+
+    def publish_vector(self, publisher: Any, names: Sequence[str], values: Array,
+                       stamp: int) -> None:
+        """Publish one JointState."""
+        publisher.publish(joint_state(names, values, stamp))
+
+    # -- runtime changes -----------------------------------------------------------------
+    def _check_update(self, parameters: list[Parameter]) -> SetParametersResult:
+        merged = dict(self.params)
+        for param in parameters:
+            if param.name not in self.params:
+                continue
+            merged[param.name] = None if param.type_ == Parameter.Type.NOT_SET else param.value
+        try:
+            self._candidate = (merged, self.candidate_for(merged))
+        except SysidError as err:
+            self._candidate = None
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _apply_update(self, parameters: list[Parameter]) -> None:
+        if self._candidate is None:
+            return
+        merged, candidate = self._candidate
+        self._candidate = None
+        self.params = merged
+        self.apply(candidate)
+        changed = ', '.join(p.name for p in parameters)
+        self.get_logger().info(f'{changed} changed; in effect from the next sample')
+
+    # -- diagnostics ---------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        values: dict[str, object] = dict(self.counts)
+        values['late'] = self.pairer.late
+        values['restarts'] = self.pairer.restarts
+        values.update(self.diagnostic_values())
+        rejected = self.counts['rejected_input'] + self.counts['rejected_measurement']
+        level = DiagnosticStatus.WARN if rejected or self.pairer.late else DiagnosticStatus.OK
+        text = 'running' if level == DiagnosticStatus.OK else \
+            f'{rejected} messages rejected, {self.pairer.late} late'
+        self.diagnostics_pub.publish(diagnostic_array(
+            self.get_fully_qualified_name(), level, text, values,
+            self.get_clock().now().nanoseconds))

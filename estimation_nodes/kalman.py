@@ -1,0 +1,91 @@
+"""
+kalman node: discrete Kalman filter over plant/input and plant/measurement.
+
+Publishes kalman/estimate x(k|k) and kalman/covariance P(k|k) stamped with sample k,
+kalman/prediction x(k+1|k) stamped with sample k+1, kalman/innovation e_k, and NIS with the
+message counts on /diagnostics at 1 Hz. Numbers come from sysid.kalman.KalmanFilter.
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+from sensor_msgs.msg import JointState
+
+from estimation_nodes.conversions import covariance_message, sample_stamp_ns
+from estimation_nodes.estimator_node import DATA_QOS, EstimatorNode
+from estimation_nodes.params import KALMAN
+from estimation_nodes.runner import run
+from sysid.checks import as_matrix
+from sysid.config import initial_state, model_from_params, noise_from_params
+from sysid.kalman import KalmanFilter
+from sysid.monitor import NisMonitor
+
+__all__ = ['KalmanNode', 'main']
+
+Array = NDArray[np.float64]
+
+
+def kalman_from_params(params: dict[str, Any]) -> KalmanFilter:
+    """Build the filter the node runs from its parameters (also used by the tests)."""
+    model = model_from_params(params)
+    noise = noise_from_params(params, model, require_r_definite=True)
+    p0 = params.get('P0')
+    p0_matrix = None if p0 is None or len(p0) == 0 else \
+        as_matrix('P0', p0, rows=model.n, cols=model.n)
+    return KalmanFilter(model, noise.Q, noise.R, x0=initial_state(params, model),
+                        P0=p0_matrix, mode=str(params.get('mode') or 'time_varying'))
+
+
+class KalmanNode(EstimatorNode):
+    """The kalman node."""
+
+    specs = KALMAN
+
+    def __init__(self) -> None:
+        super().__init__('kalman')
+        self.nis = NisMonitor(self.model.p)
+        self.estimate_pub = self.create_publisher(JointState, 'kalman/estimate', DATA_QOS)
+        self.prediction_pub = self.create_publisher(JointState, 'kalman/prediction', DATA_QOS)
+        self.innovation_pub = self.create_publisher(JointState, 'kalman/innovation', DATA_QOS)
+        self.covariance_pub = self.create_publisher(JointState, 'kalman/covariance', DATA_QOS)
+        self.get_logger().info(
+            f'{self.params["mode"]} Kalman filter on {self.model.n} states '
+            f'({", ".join(self.model.state_names[:4])}{", ..." if self.model.n > 4 else ""}), '
+            f'Ts = {self.model.dt} s')
+
+    def build(self, params: dict[str, Any]) -> KalmanFilter:
+        return kalman_from_params(params)
+
+    def candidate_for(self, params: dict[str, Any]) -> Any:
+        noise = noise_from_params(params, self.model, require_r_definite=True)
+        kalman_from_params(params)  # the whole filter must build with the new values
+        return noise
+
+    def apply(self, candidate: Any) -> None:
+        self.estimator.set_noise(candidate.Q, candidate.R)
+
+    def step(self, index: int, stamp: int, u: Array, y: Array | None) -> None:
+        result = self.estimator.step(u, y)
+        names = self.model.state_names
+        self.publish_vector(self.estimate_pub, names, result.x_post, stamp)
+        self.publish_vector(self.prediction_pub, names, result.x_pred,
+                            sample_stamp_ns(index + 1, self.model.dt or 0.0))
+        self.covariance_pub.publish(covariance_message(names, result.P_post, stamp))
+        if y is not None:
+            self.publish_vector(self.innovation_pub, self.model.output_names,
+                                result.innovation, stamp)
+            self.nis.add(result.nis)
+
+    def diagnostic_values(self) -> dict[str, object]:
+        return self.nis.summary()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run estimation_nodes kalman``."""
+    return run('kalman', KalmanNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,88 @@
+"""
+observer node: Luenberger observer over plant/input and plant/measurement.
+
+Poles from a Butterworth polynomial of the plant order with response time Tr (T = Tr/n), or
+given explicitly as continuous-time poles; both are mapped to z = exp(s Ts). Publishes
+observer/estimate x(k|k) stamped with sample k, observer/prediction x(k+1|k) stamped with
+sample k+1 and observer/innovation. Numbers come from sysid.observers.LuenbergerObserver.
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+from sensor_msgs.msg import JointState
+
+from estimation_nodes.conversions import sample_stamp_ns
+from estimation_nodes.estimator_node import DATA_QOS, EstimatorNode
+from estimation_nodes.params import OBSERVER
+from estimation_nodes.runner import run
+from sysid.config import initial_state, model_from_params
+from sysid.observers import LuenbergerObserver, observer_poles
+
+__all__ = ['ObserverNode', 'main', 'observer_from_params', 'poles_from_params']
+
+Array = NDArray[np.float64]
+
+
+def poles_from_params(params: dict[str, Any], order: int, dt: float) -> NDArray[Any]:
+    """Discrete observer poles from the design parameters."""
+    return observer_poles(design=str(params.get('design') or 'butterworth'), dt=dt,
+                          order=order, Tr=params.get('Tr'),
+                          poles_real=tuple(params.get('poles_real') or ()),
+                          poles_imag=tuple(params.get('poles_imag') or ()))
+
+
+def observer_from_params(params: dict[str, Any]) -> LuenbergerObserver:
+    """Build the observer the node runs from its parameters (also used by the tests)."""
+    model = model_from_params(params)
+    poles = poles_from_params(params, model.plant_order, model.dt or 0.0)
+    return LuenbergerObserver(model, poles, x0=initial_state(params, model))
+
+
+class ObserverNode(EstimatorNode):
+    """The observer node."""
+
+    specs = OBSERVER
+
+    def __init__(self) -> None:
+        super().__init__('observer')
+        self.estimate_pub = self.create_publisher(JointState, 'observer/estimate', DATA_QOS)
+        self.prediction_pub = self.create_publisher(JointState, 'observer/prediction',
+                                                    DATA_QOS)
+        self.innovation_pub = self.create_publisher(JointState, 'observer/innovation',
+                                                    DATA_QOS)
+        poles = ', '.join(f'{z:.4g}' for z in poles_from_params(
+            self.params, self.model.plant_order, self.model.dt or 0.0))
+        self.get_logger().info(f'Luenberger observer on {self.model.n} states, '
+                               f'discrete poles {poles}')
+
+    def build(self, params: dict[str, Any]) -> LuenbergerObserver:
+        return observer_from_params(params)
+
+    def candidate_for(self, params: dict[str, Any]) -> Any:
+        observer_from_params(params)  # the whole design must succeed with the new values
+        return poles_from_params(params, self.model.plant_order, self.model.dt or 0.0)
+
+    def apply(self, candidate: Any) -> None:
+        self.estimator.set_poles(candidate)
+
+    def step(self, index: int, stamp: int, u: Array, y: Array | None) -> None:
+        result = self.estimator.step(u, y)
+        names = self.model.state_names
+        self.publish_vector(self.estimate_pub, names, result.x_post, stamp)
+        self.publish_vector(self.prediction_pub, names, result.x_pred,
+                            sample_stamp_ns(index + 1, self.model.dt or 0.0))
+        if y is not None:
+            self.publish_vector(self.innovation_pub, self.model.output_names,
+                                result.innovation, stamp)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run estimation_nodes observer``."""
+    return run('observer', ObserverNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,125 @@
+"""
+Parameter tables of the nodes: each parameter declared once, with its description.
+
+Numbers are declared with dynamic typing, so that ``Ts: 1`` and ``Ts: 1.0`` both work; the
+checks live in ``sysid.config`` and the sysid constructors, which name the parameter in
+their one-line errors. Parameters that cannot change at run time are read-only.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Iterable
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from sysid.errors import ConfigError
+
+__all__ = ['EXCITATION', 'KALMAN', 'MODEL', 'NOISE', 'OBSERVER', 'PLANT', 'Spec',
+           'declare_all', 'parameter_values']
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One parameter: name, default (None: unset), description with units, read-only."""
+
+    name: str
+    default: Any
+    description: str
+    read_only: bool = True
+
+
+MODEL = (
+    Spec('Ts', 0.1, 'sample period [s], > 0'),
+    Spec('model.type', 'state_space', 'state_space | fopdt'),
+    Spec('model.continuous', True, 'true: A, B, C, D are continuous-time and are '
+         'ZOH-discretized at Ts; false: they are already discrete at Ts'),
+    Spec('model.A', None, 'state matrix, n*n numbers row-major'),
+    Spec('model.B', None, 'input matrix, n*m numbers row-major'),
+    Spec('model.C', None, 'output matrix, p*n numbers row-major'),
+    Spec('model.D', None, 'feed-through matrix, p*m numbers row-major (default zeros)'),
+    Spec('model.G', None, 'discrete process-noise input matrix, n*g row-major '
+         '(default identity)'),
+    Spec('model.input_delay', 0.0, 'input delay [s], a multiple of Ts; becomes delay states'),
+    Spec('model.T', None, 'fopdt: time constant T [s] of dx/dt = -x/T + K u(t - tau)'),
+    Spec('model.K', None, 'fopdt: input gain K (DC gain is K*T)'),
+    Spec('model.tau', None, 'fopdt: input delay tau [s]'),
+    Spec('model.state_names', None, 'names of the n states (JointState names)'),
+    Spec('model.input_names', None, 'names of the m inputs'),
+    Spec('model.output_names', None, 'names of the p outputs'),
+)
+
+NOISE = (
+    Spec('noise.Q', None, 'process-noise covariance (through G), g*g row-major, PSD', False),
+    Spec('noise.R', None, 'measurement-noise covariance, p*p row-major', False),
+)
+
+EXCITATION = (
+    Spec('excitation.type', 'updown', 'constant | step | prbs | chirp | updown | topic '
+         '(topic: follow plant/command)'),
+    Spec('excitation.level', 0.0, 'base input level [input units]'),
+    Spec('excitation.amplitude', 1.0, 'step height, PRBS/up-down swing or chirp amplitude'),
+    Spec('excitation.step_time', 0.0, 'step: time of the step [s]'),
+    Spec('excitation.period', 1.0, 'prbs: bit hold time [s]; updown: time at each level [s]'),
+    Spec('excitation.f0', 0.01, 'chirp: start frequency [Hz]'),
+    Spec('excitation.f1', 1.0, 'chirp: end frequency [Hz]'),
+    Spec('excitation.sweep_time', 100.0, 'chirp: sweep duration [s]'),
+    Spec('excitation.seed', 0, 'prbs: seed of the bit sequence'),
+)
+
+PLANT = MODEL + NOISE + EXCITATION + (
+    Spec('x0', None, 'initial state (n numbers, or the plant states only)'),
+    Spec('seed', 0, 'seed of the process and measurement noise'),
+    Spec('real_time_factor', 1.0, 'simulated seconds per wall-clock second, > 0'),
+    Spec('samples', 0, 'stop after this many samples (0: run until stopped)'),
+    Spec('wait_for_subscribers', 0, 'start only when plant/input and plant/measurement '
+         'have at least this many subscribers each'),
+)
+
+KALMAN = MODEL + NOISE + (
+    Spec('mode', 'time_varying', 'time_varying (propagates P) | steady_state (fixed gain)'),
+    Spec('x0', None, 'initial estimate x(0|-1) (default zeros)'),
+    Spec('P0', None, 'initial covariance P(0|-1), n*n row-major (default identity)'),
+)
+
+OBSERVER = MODEL + (
+    Spec('design', 'butterworth', 'butterworth (order = plant order, response time Tr) | '
+         'poles (poles_real, poles_imag)'),
+    Spec('Tr', 2.0, 'butterworth: response time [s]; T = Tr/n', False),
+    Spec('poles_real', None, 'poles design: real parts of the continuous-time poles [1/s]',
+         False),
+    Spec('poles_imag', None, 'poles design: imaginary parts (empty: all real) [rad/s]', False),
+    Spec('x0', None, 'initial estimate (default zeros)'),
+)
+
+
+def declare_all(node: Node, specs: Iterable[Spec]) -> dict[str, Any]:
+    """
+    Declare every parameter of the table and return the values by name.
+
+    Raises ConfigError for a parameter the params file sets that the node does not have
+    (a typo would otherwise be ignored silently).
+
+    """
+    specs = tuple(specs)
+    for spec in specs:
+        descriptor = ParameterDescriptor(description=spec.description,
+                                         read_only=spec.read_only, dynamic_typing=True)
+        node.declare_parameter(spec.name, spec.default, descriptor)
+    known = {spec.name for spec in specs} | {'use_sim_time'}
+    # rclpy keeps overrides for undeclared names without a word; only this private map has them.
+    unknown = sorted(set(node._parameter_overrides) - known)  # noqa: SLF001
+    if unknown:
+        raise ConfigError(f'unknown parameter {unknown[0]!r} for node {node.get_name()!r} '
+                          f'(misspelled?); its parameters are: {", ".join(sorted(known))}')
+    return parameter_values(node, (spec.name for spec in specs))
+
+
+def parameter_values(node: Node, names: Iterable[str]) -> dict[str, Any]:
+    """Return the current values of the named parameters (None for unset ones)."""
+    values = {}
+    for name in names:
+        param = node.get_parameter(name)
+        values[name] = None if param.type_ == Parameter.Type.NOT_SET else param.value
+    return values

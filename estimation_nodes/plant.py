@@ -1,0 +1,152 @@
+"""
+plant node: simulates the configured discrete model and publishes its signals.
+
+Each sample k (stamp k*Ts from the start) publishes plant/input u_k, plant/measurement
+y_k = C x_k + D u_k + v_k and plant/state x_k, then advances the state. The input comes from
+the built-in excitation or, with excitation.type = topic, from the last plant/command.
+Numbers come from sysid.simulate.PlantSimulator and sysid.excitation.
+"""
+from __future__ import annotations
+
+import time
+from typing import Any, Sequence
+
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from estimation_nodes.conversions import (joint_state, RejectedMessage, sample_stamp_ns,
+                                          vector_from_joint_state)
+from estimation_nodes.estimator_node import DATA_QOS, WARN_EVERY_S
+from estimation_nodes.params import declare_all, PLANT
+from estimation_nodes.runner import run
+from sysid.config import initial_state, model_from_params, noise_from_params
+from sysid.errors import ConfigError, SysidError
+from sysid.excitation import make_excitation
+from sysid.simulate import PlantSimulator
+
+__all__ = ['PlantNode', 'main']
+
+MAX_SAMPLES_PER_TICK = 50
+
+
+def excitation_from_params(params: dict[str, Any], dt: float, inputs: int) -> Any:
+    """The built-in excitation, or None when the input follows plant/command."""
+    kind = str(params.get('excitation.type') or 'constant')
+    if kind == 'topic':
+        return None
+    options = {key: params[f'excitation.{key}'] for key in
+               ('level', 'amplitude', 'step_time', 'period', 'f0', 'f1', 'sweep_time', 'seed')
+               if params.get(f'excitation.{key}') is not None}
+    return make_excitation(kind, dt=dt, inputs=inputs, **options)
+
+
+def _positive_number(params: dict[str, Any], name: str) -> float:
+    value = params.get(name)
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or \
+            not np.isfinite(value) or value <= 0:
+        raise ConfigError(f'{name} must be a positive number; got {value!r}')
+    return float(value)
+
+
+def _count(params: dict[str, Any], name: str) -> int:
+    value = params.get(name)
+    if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+        raise ConfigError(f'{name} must be a whole number >= 0; got {value!r}')
+    return value
+
+
+class PlantNode(Node):
+    """The plant node."""
+
+    def __init__(self) -> None:
+        super().__init__('plant')
+        self.params = declare_all(self, PLANT)
+        self.model = model_from_params(self.params)
+        noise = noise_from_params(self.params, self.model, require_r_definite=False)
+        self.simulator = PlantSimulator(self.model, noise.Q, noise.R,
+                                        x0=initial_state(self.params, self.model),
+                                        seed=_count(self.params, 'seed'))
+        self.excitation = excitation_from_params(self.params, self.model.dt or 0.0,
+                                                 self.model.m)
+        self.rate = _positive_number(self.params, 'real_time_factor')
+        self.samples = _count(self.params, 'samples')
+        self.wait_for = _count(self.params, 'wait_for_subscribers')
+        self.command = np.full(self.model.m, float(self.params.get('excitation.level') or 0.0))
+        self.index = 0
+        self.finished = False
+        self.started_at: float | None = None
+        self.input_pub = self.create_publisher(JointState, 'plant/input', DATA_QOS)
+        self.measurement_pub = self.create_publisher(JointState, 'plant/measurement', DATA_QOS)
+        self.state_pub = self.create_publisher(JointState, 'plant/state', DATA_QOS)
+        if self.excitation is None:
+            self.create_subscription(JointState, 'plant/command', self._on_command, DATA_QOS)
+        self.add_on_set_parameters_callback(self._check_noise)
+        period = (self.model.dt or 0.0) / self.rate
+        self.timer = self.create_timer(min(period, 0.1), self._tick)
+        self.get_logger().info(
+            f'simulating {self.model.n} states at Ts = {self.model.dt} s, '
+            f'{self.rate:g}x real time, '
+            f'{self.samples or "unlimited"} samples, input: {self.params["excitation.type"]}')
+
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            self.command = vector_from_joint_state(msg, self.model.input_names)
+        except RejectedMessage as err:
+            self.get_logger().warn(f'dropped a message on plant/command: {err}',
+                                   throttle_duration_sec=WARN_EVERY_S)
+
+    def _check_noise(self, parameters: list[Parameter]) -> SetParametersResult:
+        merged = dict(self.params)
+        merged.update({p.name: p.value for p in parameters if p.name in self.params})
+        try:
+            noise = noise_from_params(merged, self.model, require_r_definite=False)
+        except SysidError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        self.params = merged
+        self.simulator.set_noise(noise.Q, noise.R)
+        return SetParametersResult(successful=True)
+
+    def _subscribers_ready(self) -> bool:
+        return all(pub.get_subscription_count() >= self.wait_for
+                   for pub in (self.input_pub, self.measurement_pub))
+
+    def _tick(self) -> None:
+        if self.started_at is None:
+            if not self._subscribers_ready():
+                return
+            self.started_at = time.monotonic()
+        due = int((time.monotonic() - self.started_at) * self.rate / (self.model.dt or 1.0)) + 1
+        for _ in range(min(due - self.index, MAX_SAMPLES_PER_TICK)):
+            if self.samples and self.index >= self.samples:
+                self._finish()
+                return
+            self._publish_sample()
+
+    def _publish_sample(self) -> None:
+        u = self.command if self.excitation is None else self.excitation.value(self.index)
+        x, y = self.simulator.step(u)
+        stamp = sample_stamp_ns(self.index, self.model.dt or 0.0)
+        self.input_pub.publish(joint_state(self.model.input_names, u, stamp))
+        self.measurement_pub.publish(joint_state(self.model.output_names, y, stamp))
+        self.state_pub.publish(joint_state(self.model.state_names, x, stamp))
+        self.index += 1
+
+    def _finish(self) -> None:
+        self.timer.cancel()
+        for pub in (self.input_pub, self.measurement_pub, self.state_pub):
+            pub.wait_for_all_acked(Duration(seconds=5.0))
+        self.get_logger().info(f'published {self.index} samples; done')
+        self.finished = True
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run estimation_nodes plant``."""
+    return run('plant', PlantNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,180 @@
+"""
+Read the parameter sets of the nodes' YAML files into sysid objects, with the checks.
+
+Parameters arrive as one flat mapping with dotted names, exactly as ROS 2 holds them
+(``model.A``, ``noise.Q``); :func:`flatten` turns the nested ``ros__parameters`` section of
+a YAML file into that form. Missing or ``None`` entries take their defaults. Every error
+names the parameter as it is written in the YAML file.
+
+Matrices are flat row-major lists: ``model.A`` has n*n numbers, ``model.B`` n*m,
+``model.C`` p*n, ``model.D`` p*m, ``model.G`` n*g, ``noise.Q`` g*g, ``noise.R`` p*p.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+import yaml
+
+from sysid.checks import as_matrix, as_vector, check_pd, check_psd
+from sysid.errors import ConfigError
+from sysid.models import first_order_plus_dead_time, LinearModel
+
+__all__ = ['MODEL_TYPES', 'NoiseCovariances', 'flatten', 'initial_state', 'load_params',
+           'model_from_params', 'noise_from_params']
+
+Array = NDArray[np.float64]
+Params = Mapping[str, Any]
+MODEL_TYPES = ('state_space', 'fopdt')
+
+
+@dataclass(frozen=True)
+class NoiseCovariances:
+    """Process-noise covariance Q (g x g, through G) and measurement-noise covariance R (p x p)."""
+
+    Q: Array
+    R: Array
+
+
+def flatten(section: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Turn nested parameter dictionaries into dotted names, as ROS 2 does."""
+    flat: dict[str, Any] = {}
+    for key, value in section.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, name + '.'))
+        else:
+            flat[name] = value
+    return flat
+
+
+def load_params(path: str | Path, node: str) -> dict[str, Any]:
+    """Read the flat parameters of ``node`` from a ROS 2 params file (``node: ros__parameters:``)."""
+    try:
+        document = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise ConfigError(f'cannot read params file {path}: {err}') from err
+    for key in (node, f'/{node}', '/**'):
+        section = (document or {}).get(key, {})
+        if isinstance(section, Mapping) and 'ros__parameters' in section:
+            return flatten(section['ros__parameters'])
+    raise ConfigError(f'params file {path} has no section "{node}: ros__parameters:"')
+
+
+def _get(params: Params, name: str, default: Any = None) -> Any:
+    value = params.get(name)
+    if value is None or (isinstance(value, (list, tuple)) and len(value) == 0):
+        return default
+    return value
+
+
+def _positive(params: Params, name: str, default: float | None = None) -> float:
+    value = _get(params, name, default)
+    if value is None:
+        raise ConfigError(f'{name} is required (a positive number)')
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f'{name} must be a number; got {value!r}') from err
+    if not (np.isfinite(number) and number > 0):
+        raise ConfigError(f'{name} must be a positive finite number; got {value!r}')
+    return number
+
+
+def model_from_params(params: Params) -> LinearModel:
+    """
+    Build the discrete model at sample period ``Ts`` from the ``model.*`` parameters.
+
+    ``model.type`` is ``state_space`` (``model.A/B/C/D/G``; ``model.continuous`` true means
+    A, B, C, D are continuous-time and are ZOH-discretized at Ts; ``model.input_delay`` [s]
+    becomes delay states) or ``fopdt`` (``model.T``, ``model.K``, ``model.tau`` of
+    dx/dt = -x/T + K u(t - tau), DC gain K*T).
+
+    """
+    dt = _positive(params, 'Ts')
+    kind = _get(params, 'model.type', 'state_space')
+    if kind == 'fopdt':
+        return _fopdt_from_params(params, dt)
+    if kind != 'state_space':
+        raise ConfigError(f'model.type must be one of {", ".join(MODEL_TYPES)}; got {kind!r}')
+    if _get(params, 'model.A') is None:
+        raise ConfigError('model.A is required for model.type state_space '
+                          '(a flat row-major list of n*n numbers)')
+    model = LinearModel.from_matrices(
+        _get(params, 'model.A'), _get(params, 'model.B'), _get(params, 'model.C'),
+        _get(params, 'model.D'), _get(params, 'model.G'),
+        dt=None if bool(_get(params, 'model.continuous', True)) else dt,
+        state_names=_get(params, 'model.state_names'),
+        input_names=_get(params, 'model.input_names'),
+        output_names=_get(params, 'model.output_names'), prefix='model.')
+    if model.dt is None:
+        model = model.discretize(dt)
+    delay = float(_get(params, 'model.input_delay', 0.0))
+    samples = int(round(delay / dt))
+    if not np.isfinite(delay) or delay < 0 or abs(samples * dt - delay) > 1e-9 * max(1.0, delay):
+        raise ConfigError(f'model.input_delay must be a non-negative multiple of Ts = {dt} s; '
+                          f'got {delay!r}')
+    return model.with_input_delay(samples)
+
+
+def _fopdt_from_params(params: Params, dt: float) -> LinearModel:
+    names = {}
+    for key in ('input_names', 'output_names'):
+        given = _get(params, f'model.{key}', [key[0]])
+        if len(given) != 1:
+            raise ConfigError(f'model.{key} must list exactly one name for model.type fopdt; '
+                              f'got {list(given)!r}')
+        names[key] = str(given[0])
+    values = {}
+    for key in ('T', 'K', 'tau'):
+        value = _get(params, f'model.{key}')
+        if value is None:
+            raise ConfigError(f'model.{key} is required for model.type fopdt '
+                              '(dx/dt = -x/T + K u(t - tau))')
+        values[key] = float(value)
+    try:
+        return first_order_plus_dead_time(values['T'], values['K'], values['tau'], dt,
+                                          input_name=names['input_names'],
+                                          output_name=names['output_names'][0])
+    except ConfigError as err:
+        raise ConfigError(f'model.{err}' if not str(err).startswith('Ts') else str(err)) from err
+
+
+def noise_from_params(params: Params, model: LinearModel, *,
+                      require_r_definite: bool) -> NoiseCovariances:
+    """
+    Read ``noise.Q`` (g x g, PSD) and ``noise.R`` (p x p), both flat row-major.
+
+    Estimators need R positive definite (``require_r_definite``); a simulator accepts a
+    positive semi-definite R, zero included (no measurement noise). Both default to zero.
+
+    """
+    g, p = model.G.shape[1], model.p
+    q = as_matrix('noise.Q', _get(params, 'noise.Q', np.zeros(g * g)), rows=g, cols=g)
+    r = as_matrix('noise.R', _get(params, 'noise.R', np.zeros(p * p)), rows=p, cols=p)
+    check_psd('noise.Q', q)
+    (check_pd if require_r_definite else check_psd)('noise.R', r)
+    return NoiseCovariances(q, r)
+
+
+def initial_state(params: Params, model: LinearModel, name: str = 'x0') -> Array:
+    """
+    Read an initial state: n numbers, or plant_order numbers with the delay states at zero.
+
+    Defaults to zeros.
+
+    """
+    value = _get(params, name)
+    if value is None:
+        return np.zeros(model.n)
+    vector = as_vector(name, value)
+    if vector.size == model.plant_order and model.delay_states:
+        return np.concatenate([vector, np.zeros(model.delay_states)])
+    if vector.size != model.n:
+        extra = f' (or {model.plant_order} without the delay states)' if model.delay_states else ''
+        raise ConfigError(f'{name} must have {model.n} entries{extra}, one per state '
+                          f'{list(model.state_names[:model.plant_order])!r}; got {vector.size}')
+    return vector

@@ -1,0 +1,49 @@
+"""Run-time consistency monitor: the normalized innovation squared (NIS) over a window."""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+
+__all__ = ['NisMonitor']
+
+
+@dataclass
+class NisMonitor:
+    """
+    Mean NIS of the last ``window`` samples against its 95% chi-square interval.
+
+    For a consistent filter, NIS_k = e_k^T S_k^-1 e_k is chi-square with p degrees of
+    freedom, so the mean of N values lies in chi2.ppf([0.025, 0.975], N p) / N with 95%
+    probability (taking the values as independent, which innovations of a consistent filter
+    are).
+
+    """
+
+    p: int
+    window: int = 100
+    _values: deque[float] = field(default_factory=deque)
+
+    def add(self, nis: float) -> None:
+        """Add the NIS of one corrected sample."""
+        self._values.append(float(nis))
+        while len(self._values) > self.window:
+            self._values.popleft()
+
+    def interval(self) -> tuple[float, float]:
+        """The 95% interval of the window mean for the current number of values."""
+        count = max(len(self._values), 1)
+        low, high = stats.chi2.ppf([0.025, 0.975], count * self.p) / count
+        return float(low), float(high)
+
+    def summary(self) -> dict[str, object]:
+        """Key/values for diagnostics: last NIS, window mean, interval, whether inside."""
+        if not self._values:
+            return {'nis_last': 'none', 'nis_mean': 'none'}
+        mean = float(np.mean(self._values))
+        low, high = self.interval()
+        return {'nis_last': f'{self._values[-1]:.4g}', 'nis_mean': f'{mean:.4g}',
+                'nis_window': len(self._values), 'nis_mean_95_interval': f'[{low:.4g}, {high:.4g}]',
+                'nis_consistent': low <= mean <= high}
