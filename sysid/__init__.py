@@ -7,17 +7,51 @@ bag timestamps (integer nanoseconds) are converted once, in :mod:`sysid.bagio`.
 Nothing here imports rclpy: every number a node publishes comes from these functions.
 """
 from sysid.errors import BagError, ConfigError, DimensionError, IdentificationError, SysidError
+from sysid.excitation import Excitation, make_excitation
+from sysid.kalman import (KalmanFilter, KalmanRun, KalmanStep, continuous_kalman_gain, filter_gain,
+                          predictor_gain, run_kalman)
+from sysid.lsq import EulerFit, LeastSquaresResult, euler_fopdt_ls, least_squares
 from sysid.models import (LinearModel, first_order_plus_dead_time, fopdt_coefficients,
                           transfer_function_model)
+from sysid.observers import (LuenbergerObserver, ObserverRun, ObserverStep, butterworth_poles,
+                             butterworth_polynomial, discrete_poles, gain_from_polynomial,
+                             luenberger_gain, observer_poles, run_observer)
+from sysid.simulate import PlantSimulator, SimulationResult, simulate
 
 __all__ = [
     'BagError',
     'ConfigError',
     'DimensionError',
+    'EulerFit',
+    'Excitation',
     'IdentificationError',
+    'KalmanFilter',
+    'KalmanRun',
+    'KalmanStep',
+    'LeastSquaresResult',
     'LinearModel',
+    'LuenbergerObserver',
+    'ObserverRun',
+    'ObserverStep',
+    'PlantSimulator',
+    'SimulationResult',
     'SysidError',
+    'butterworth_poles',
+    'butterworth_polynomial',
+    'continuous_kalman_gain',
+    'discrete_poles',
+    'euler_fopdt_ls',
+    'filter_gain',
     'first_order_plus_dead_time',
     'fopdt_coefficients',
+    'gain_from_polynomial',
+    'least_squares',
+    'luenberger_gain',
+    'make_excitation',
+    'observer_poles',
+    'predictor_gain',
+    'run_kalman',
+    'run_observer',
+    'simulate',
     'transfer_function_model',
 ]

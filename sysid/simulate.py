@@ -1,0 +1,232 @@
+"""
+Simulation of a discrete linear plant with Gaussian process and measurement noise.
+
+The same :class:`PlantSimulator` drives the ``plant`` node (one :meth:`~PlantSimulator.step`
+per timer tick) and the offline :func:`simulate`, so both give identical numbers for the
+same model, input, noise and seed.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sysid.checks import as_matrix, as_vector, check_psd
+from sysid.errors import ConfigError, DimensionError
+from sysid.models import LinearModel
+
+__all__ = ['PlantSimulator', 'SimulationResult', 'input_array', 'noise_matrices', 'psd_sqrt',
+           'simulate']
+
+Array = NDArray[np.float64]
+
+
+def psd_sqrt(mat: Array) -> Array:
+    """
+    Return the symmetric square root S of a PSD matrix (S @ S = mat) via ``numpy.linalg.eigh``.
+
+    Eigenvalues that round-off made slightly negative are clipped to zero, which is why
+    eigh is used instead of a Cholesky factor (that fails on singular matrices such as a
+    zero R for a noise-free run).
+
+    Parameters
+    ----------
+    mat : (k, k) ndarray
+        Symmetric positive semi-definite matrix.
+
+    Returns
+    -------
+    (k, k) ndarray
+        Symmetric square root.
+
+    """
+    if mat.size == 0:
+        return mat.copy()
+    vals, vecs = np.linalg.eigh(mat)
+    return np.asarray((vecs * np.sqrt(np.clip(vals, 0.0, None))) @ vecs.T, dtype=float)
+
+
+def noise_matrices(model: LinearModel, Q: Any, R: Any) -> tuple[Array, Array]:
+    """
+    Check and return the noise covariances (Q, R) of a model; both may be singular.
+
+    Parameters
+    ----------
+    model : LinearModel
+        Model whose G (n, g) and C (p, n) fix the sizes.
+    Q : (g, g) array_like
+        Process-noise covariance of w in x[k+1] = A x + B u + G w (flat row-major list
+        accepted) [state units^2 per G column].
+    R : (p, p) array_like
+        Measurement-noise covariance of v in y = C x + D u + v [output units^2].
+
+    Returns
+    -------
+    Q, R : ndarray
+        Float matrices, checked symmetric positive semi-definite.
+
+    """
+    g, p = model.G.shape[1], model.p
+    q = check_psd('noise.Q', as_matrix('noise.Q', Q, rows=g, cols=g))
+    r = check_psd('noise.R', as_matrix('noise.R', R, rows=p, cols=p))
+    return q, r
+
+
+class PlantSimulator:
+    """
+    Step-by-step simulation of x[k+1] = A x + B u + G w, y = C x + D u + v.
+
+    w ~ N(0, Q) and v ~ N(0, R) come from one ``numpy.random.default_rng(seed)``. Each step
+    draws first v = R^(1/2) z with z of size p, then w = Q^(1/2) z' with z' of size g, both
+    even when the covariance is zero, so a run is reproducible whatever the noise levels.
+
+    Parameters
+    ----------
+    model : LinearModel
+        Discrete model (dt set).
+    Q : (g, g) array_like
+        Process-noise covariance, positive semi-definite (g = model.G.shape[1]).
+    R : (p, p) array_like
+        Measurement-noise covariance, positive semi-definite; zero gives noise-free outputs.
+    x0 : (n,) array_like, optional
+        Initial state, default zeros.
+    seed : int or None
+        Seed of the random generator; None draws fresh entropy (not reproducible).
+
+    """
+
+    def __init__(self, model: LinearModel, Q: Any, R: Any, x0: Any = None,
+                 seed: int | None = 0) -> None:
+        if not model.is_discrete:
+            raise ConfigError('the plant model must be discrete (set its sample period Ts); '
+                              'discretize a continuous model first')
+        self._model = model
+        self._rng = np.random.default_rng(seed)
+        self._x = np.zeros(model.n) if x0 is None else as_vector('x0', x0, model.n)
+        self._k = 0
+        self.set_noise(Q, R)
+
+    @property
+    def model(self) -> LinearModel:
+        """The simulated model."""
+        return self._model
+
+    @property
+    def state(self) -> Array:
+        """Copy of the state x_k of the next sample to be produced, (n,)."""
+        return self._x.copy()
+
+    @property
+    def k(self) -> int:
+        """Index of the next sample that :meth:`step` returns (0 at the start)."""
+        return self._k
+
+    def set_noise(self, Q: Any, R: Any) -> None:
+        """
+        Replace the noise covariances; takes effect from the next step.
+
+        Parameters
+        ----------
+        Q : (g, g) array_like
+            Process-noise covariance, positive semi-definite.
+        R : (p, p) array_like
+            Measurement-noise covariance, positive semi-definite.
+
+        """
+        q, r = noise_matrices(self._model, Q, R)
+        self._q_sqrt, self._r_sqrt = psd_sqrt(q), psd_sqrt(r)
+
+    def step(self, u: Any) -> tuple[Array, Array]:
+        """
+        Produce sample k and advance the state to k+1.
+
+        Parameters
+        ----------
+        u : (m,) array_like
+            Input u_k held over the sample period.
+
+        Returns
+        -------
+        x : (n,) ndarray
+            True state x_k.
+        y : (p,) ndarray
+            Measurement y_k = C x_k + D u_k + v_k.
+
+        """
+        mdl = self._model
+        u_k = as_vector('u', u, mdl.m)
+        v = self._r_sqrt @ self._rng.standard_normal(mdl.p)
+        w = self._q_sqrt @ self._rng.standard_normal(mdl.G.shape[1])
+        x_k = self._x
+        y_k = mdl.C @ x_k + mdl.D @ u_k + v
+        self._x = mdl.A @ x_k + mdl.B @ u_k + mdl.G @ w
+        self._k += 1
+        return x_k.copy(), y_k
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """
+    Time-major result of :func:`simulate`.
+
+    Attributes
+    ----------
+    x : (N, n) ndarray
+        True states x_0 .. x_{N-1}.
+    y : (N, p) ndarray
+        Noisy measurements y_0 .. y_{N-1}.
+
+    """
+
+    x: Array
+    y: Array
+
+
+def input_array(u: Any, m: int, name: str = 'u') -> Array:
+    """Return u as a finite (N, m) float array; a 1-D array is accepted when m == 1."""
+    arr = np.asarray(u, dtype=float)
+    if arr.ndim == 1 and m == 1:
+        arr = arr.reshape(-1, 1)
+    if arr.ndim != 2 or arr.shape[1] != m:
+        raise DimensionError(f'{name} must have shape (N, {m}) (time-major, one column per '
+                             f'input); got {arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f'{name} has non-finite entries (NaN or inf)')
+    return arr
+
+
+def simulate(model: LinearModel, u: Any, Q: Any, R: Any, x0: Any = None,
+             seed: int | None = 0) -> SimulationResult:
+    """
+    Simulate N samples with :class:`PlantSimulator` (identical numbers to a node run).
+
+    Parameters
+    ----------
+    model : LinearModel
+        Discrete model.
+    u : (N, m) array_like
+        Inputs, time-major; (N,) is accepted for one input.
+    Q : (g, g) array_like
+        Process-noise covariance, positive semi-definite.
+    R : (p, p) array_like
+        Measurement-noise covariance, positive semi-definite.
+    x0 : (n,) array_like, optional
+        Initial state, default zeros.
+    seed : int or None
+        Random seed.
+
+    Returns
+    -------
+    SimulationResult
+        States (N, n) and measurements (N, p).
+
+    """
+    sim = PlantSimulator(model, Q, R, x0=x0, seed=seed)
+    inputs = input_array(u, model.m)
+    x = np.empty((len(inputs), model.n))
+    y = np.empty((len(inputs), model.p))
+    for k, u_k in enumerate(inputs):
+        x[k], y[k] = sim.step(u_k)
+    return SimulationResult(x=x, y=y)
