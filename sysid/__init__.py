@@ -6,6 +6,9 @@ python-control (``A`` is n x n, ``B`` n x m, ``C`` p x n). Times are float secon
 bag timestamps (integer nanoseconds) are converted once, in :mod:`sysid.bagio`.
 Nothing here imports rclpy: every number a node publishes comes from these functions.
 """
+from sysid.bagio import (BagInfo, BagWriter, RawMessage, Signal, TopicInfo, bag_info,
+                          parse_topic_spec, read_raw_messages, read_signal,
+                          write_joint_state_bag)
 from sysid.errors import BagError, ConfigError, DimensionError, IdentificationError, SysidError
 from sysid.excitation import Excitation, make_excitation
 from sysid.kalman import (KalmanFilter, KalmanRun, KalmanStep, continuous_kalman_gain, filter_gain,
@@ -20,6 +23,8 @@ from sysid.simulate import PlantSimulator, SimulationResult, simulate
 
 __all__ = [
     'BagError',
+    'BagInfo',
+    'BagWriter',
     'ConfigError',
     'DimensionError',
     'EulerFit',
@@ -34,8 +39,12 @@ __all__ = [
     'ObserverRun',
     'ObserverStep',
     'PlantSimulator',
+    'RawMessage',
+    'Signal',
     'SimulationResult',
     'SysidError',
+    'TopicInfo',
+    'bag_info',
     'butterworth_poles',
     'butterworth_polynomial',
     'continuous_kalman_gain',
@@ -49,9 +58,13 @@ __all__ = [
     'luenberger_gain',
     'make_excitation',
     'observer_poles',
+    'parse_topic_spec',
     'predictor_gain',
+    'read_raw_messages',
+    'read_signal',
     'run_kalman',
     'run_observer',
     'simulate',
     'transfer_function_model',
+    'write_joint_state_bag',
 ]
