@@ -1,0 +1,74 @@
+"""
+Show what a bag holds: storage, clean close, times, and a table of topics with rates.
+
+BAG is a rosbag2 folder (MCAP or sqlite3 storage), a single .mcap file, or the folder of
+a recorder that was killed (its complete chunks are recovered and a warning says so).
+Times are log times: ISO 8601 UTC and seconds since the epoch.
+"""
+from __future__ import annotations
+
+import argparse
+from datetime import datetime, timezone
+
+from sysid.bagio import bag_info, BagInfo
+
+__all__ = ['add_arguments', 'format_info', 'run']
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the BAG argument."""
+    parser.add_argument('bag', metavar='BAG', help='rosbag2 folder or .mcap/.db3 file')
+
+
+def run(args: argparse.Namespace) -> int:
+    """Print the summary of args.bag; return 0 (a bag that was not closed cleanly included)."""
+    print(format_info(bag_info(args.bag)))
+    return 0
+
+
+def _time(t: float | None) -> str:
+    """Format a log time [s since the epoch] as ISO UTC plus seconds."""
+    if t is None:
+        return '-'
+    iso = datetime.fromtimestamp(t, tz=timezone.utc).isoformat(timespec='milliseconds')
+    return f'{iso.replace("+00:00", "Z")} ({t:.3f} s)'
+
+
+def _num(x: float | None, fmt: str) -> str:
+    """Format an optional number, '-' for None."""
+    return '-' if x is None else format(x, fmt)
+
+
+def format_info(info: BagInfo) -> str:
+    """
+    Format a BagInfo as the text ``sysid info`` prints.
+
+    Parameters
+    ----------
+    info : BagInfo
+        The summary from :func:`sysid.bagio.bag_info`.
+
+    Returns
+    -------
+    str
+        Header lines, then one table row per topic.
+
+    """
+    closed = 'yes' if info.complete else 'NO (recovered what was complete)'
+    fields = [('path', str(info.path)), ('storage', info.storage), ('closed cleanly', closed),
+              *[('warning', problem) for problem in info.problems],
+              ('start', _time(info.start)), ('end', _time(info.end)),
+              ('duration', f'{_num(info.duration, ".3f")} s'),
+              ('messages', str(info.message_count))]
+    lines = [f'{label + ":":<16}{value}' for label, value in fields] + ['']
+    header = ('topic', 'type', 'count', 'start [s]', 'end [s]', 'duration [s]', 'rate [Hz]')
+    rows = [header] + [
+        (t.name, t.msgtype, str(t.count), _num(t.start, '.3f'), _num(t.end, '.3f'),
+         _num(t.duration, '.3f'), _num(t.rate_hz, '.2f'))
+        for t in info.topics]
+    widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
+    for row in rows:
+        cells = [cell.ljust(w) if i < 2 else cell.rjust(w)
+                 for i, (cell, w) in enumerate(zip(row, widths))]
+        lines.append('  '.join(cells).rstrip())
+    return '\n'.join(lines)
