@@ -30,9 +30,10 @@ __all__ = ['DATA_QOS', 'EstimatorNode']
 
 Array = NDArray[np.float64]
 
-# Reliable with a deep queue: an estimator must see every sample, and a burst faster than
-# real time must not overwrite samples that are still queued.
-DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+# Reliable and keep-all: an estimator must see every sample. With keep-last, a plant
+# running faster than real time overwrites samples a slow subscriber has not taken yet;
+# keep-all makes the publisher hold them until they are acknowledged instead.
+DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE)
 
 WARN_EVERY_S = 5.0

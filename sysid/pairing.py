@@ -59,7 +59,7 @@ class SamplePairer:
     """
 
     dt: float
-    max_pending: int = 20
+    max_pending: int = 500
     max_gap: int = 100
     last_index: int | None = None
     late: int = 0

@@ -1,0 +1,204 @@
+"""
+Run the package's nodes as processes, as a launch file would, and collect what they publish.
+
+The demo and the node tests use this: start estimators (and a recorder), then a plant that
+waits until every subscriber is there, collect the topics in-process, and stop everything.
+Ordering makes the run complete: the collector subscribes to the plant's topics only after
+it has matched every estimator output, so once the plant sees all its subscribers, nothing
+published afterwards can be missed.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+from typing import Iterable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from estimation_nodes.conversions import stamp_ns
+from estimation_nodes.estimator_node import DATA_QOS
+
+__all__ = ['Collector', 'NodeSpec', 'Series', 'executable', 'run_pipeline']
+
+Array = NDArray[np.float64]
+PLANT_TOPICS = ('plant/input', 'plant/measurement', 'plant/state')
+
+
+def executable(name: str) -> Path:
+    """Path of an installed executable of this package: <prefix>/lib/estimation_nodes/NAME."""
+    return Path(sys.prefix) / 'lib' / 'estimation_nodes' / name
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node process: executable, params files, single parameters and remappings."""
+
+    executable: str
+    params_files: Sequence[Path] = ()
+    params: dict[str, str] = field(default_factory=dict)
+    remaps: dict[str, str] = field(default_factory=dict)
+    outputs: Sequence[str] = ()
+
+    def command(self) -> list[str]:
+        """The command line, as ``ros2 run estimation_nodes EXE --ros-args ...`` would get it."""
+        cmd = [str(executable(self.executable)), '--ros-args']
+        for path in self.params_files:
+            cmd += ['--params-file', str(path)]
+        for name, value in self.params.items():
+            cmd += ['-p', f'{name}:={value}']
+        for old, new in self.remaps.items():
+            cmd += ['-r', f'{old}:={new}']
+        return cmd
+
+
+@dataclass
+class Series:
+    """Messages of one topic: stamps [ns], names and values (one row per message)."""
+
+    stamps: list[int] = field(default_factory=list)
+    names: tuple[str, ...] = ()
+    rows: list[list[float]] = field(default_factory=list)
+
+    def add(self, msg: JointState) -> None:
+        """Append one message."""
+        self.stamps.append(stamp_ns(msg.header.stamp))
+        self.names = tuple(msg.name)
+        self.rows.append(list(msg.position))
+
+    def values(self) -> Array:
+        """Values as an (N, k) array."""
+        return np.array(self.rows, dtype=float).reshape(len(self.rows), -1)
+
+    def times(self) -> Array:
+        """Stamps in seconds."""
+        return np.array(self.stamps, dtype=float) * 1e-9
+
+
+class Collector:
+    """An in-process node on its own context that records JointState topics."""
+
+    def __init__(self, domain_id: int, name: str = 'collector') -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.series: dict[str, Series] = {}
+        self._subscriptions: dict[str, object] = {}
+
+    def subscribe(self, topics: Iterable[str]) -> None:
+        """Start recording these topics."""
+        for topic in topics:
+            series = self.series.setdefault(topic, Series())
+            self._subscriptions[topic] = self.node.create_subscription(
+                JointState, topic, series.add, DATA_QOS)
+
+    def wait_matched(self, topics: Iterable[str], timeout: float) -> None:
+        """Spin until each topic has a publisher; RuntimeError after timeout seconds."""
+        deadline = time.monotonic() + timeout
+        pending = list(topics)
+        while pending:
+            pending = [t for t in pending
+                       if self._subscriptions[t].get_publisher_count() < 1]  # type: ignore
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'no publisher appeared on {", ".join(pending)} within '
+                                   f'{timeout:g} s')
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def spin_until(self, done: callable, timeout: float) -> bool:  # type: ignore[valid-type]
+        """Spin until done() is true or timeout seconds pass; return done()."""
+        deadline = time.monotonic() + timeout
+        while not done() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+        return bool(done())
+
+    def close(self) -> None:
+        """Destroy the node and shut the context down."""
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def _stop(processes: Sequence[subprocess.Popen[bytes]], timeout: float = 10.0) -> None:
+    for proc in processes:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout
+    for proc in processes:
+        try:
+            proc.wait(max(deadline - time.monotonic(), 0.1))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def run_pipeline(domain_id: int, plant: NodeSpec, nodes: Sequence[NodeSpec], samples: int,
+                 log_dir: Path, timeout: float = 120.0, plant_subscribers: int | None = None,
+                 progress: callable | None = None) -> dict[str, Series]:  # type: ignore
+    """
+    Start ``nodes``, then ``plant`` for ``samples`` samples; return every collected topic.
+
+    Each node's ``outputs`` are collected, and so are the plant's three topics. The plant
+    starts when plant/input and plant/measurement have ``plant_subscribers`` subscribers
+    (default: every node and the collector). Logs of each process go to log_dir.
+    Raises RuntimeError, naming the log, when a process fails or the run times out.
+
+    """
+    log_dir.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    collector = Collector(domain_id)
+    processes: list[subprocess.Popen[bytes]] = []
+    logs: list[Path] = []
+
+    def start(spec: NodeSpec, tag: str) -> subprocess.Popen[bytes]:
+        log = log_dir / f'{tag}.log'
+        logs.append(log)
+        with open(log, 'wb') as out:
+            proc = subprocess.Popen(spec.command(), stdout=out, stderr=subprocess.STDOUT,
+                                    env=env)
+        processes.append(proc)
+        return proc
+
+    try:
+        outputs = [t for spec in nodes for t in spec.outputs]
+        collector.subscribe(outputs)
+        for i, spec in enumerate(nodes):
+            start(spec, f'{i}_{spec.executable}')
+        collector.wait_matched(outputs, timeout=30.0)
+        collector.subscribe(PLANT_TOPICS)
+        count = plant_subscribers if plant_subscribers is not None else len(nodes) + 1
+        plant_spec = NodeSpec(plant.executable, plant.params_files,
+                              {**plant.params, 'samples': str(samples),
+                               'wait_for_subscribers': str(count)}, plant.remaps)
+        plant_proc = start(plant_spec, 'plant')
+        outputs_done = (lambda: all(len(collector.series[t].stamps) >= samples
+                                    for t in (*PLANT_TOPICS, *outputs)))
+        deadline = time.monotonic() + timeout
+        while not outputs_done():
+            collector.spin_until(outputs_done, timeout=0.5)
+            if progress is not None:
+                progress(len(collector.series['plant/state'].stamps), samples)
+            failed = [(p, log) for p, log in zip(processes, logs)
+                      if p.poll() not in (None, 0)]
+            if failed:
+                raise RuntimeError(f'{failed[0][1].stem} exited with code '
+                                   f'{failed[0][0].returncode}; see {failed[0][1]}')
+            if time.monotonic() > deadline:
+                have = {t: len(s.stamps) for t, s in collector.series.items()}
+                raise RuntimeError(f'run not complete after {timeout:g} s: {have}')
+        plant_proc.wait(timeout=30)
+        return collector.series
+    finally:
+        _stop(processes)
+        collector.close()

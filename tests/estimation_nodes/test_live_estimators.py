@@ -1,0 +1,98 @@
+"""
+Over Fast DDS on loopback: the estimates the nodes publish equal the offline sysid
+estimators run on the (u, y) the plant published, to 1e-9 (they run the same code on the
+same float64 numbers, so any difference is a pairing or ordering bug, not round-off).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from estimation_nodes.kalman import kalman_from_params
+from estimation_nodes.observer import observer_from_params
+from estimation_nodes.pipeline import NodeSpec, run_pipeline, Series
+from support import config_file, params_file_for
+from sysid.config import load_params
+
+SAMPLES = 2000
+FAST = {'real_time_factor': '100.0'}
+
+
+def _kalman(name: str, params_file: Path) -> NodeSpec:
+    topics = ('estimate', 'prediction', 'covariance', 'innovation')
+    remaps = {} if name == 'kalman' else {'__node': name, **{f'kalman/{t}': f'{name}/{t}'
+                                                             for t in topics}}
+    return NodeSpec('kalman', [params_file], remaps=remaps,
+                    outputs=[f'{name}/{t}' for t in topics])
+
+
+def _observer(params_file: Path) -> NodeSpec:
+    return NodeSpec('observer', [params_file], outputs=['observer/estimate',
+                                                         'observer/prediction'])
+
+
+def _offline(estimator: object, series: dict[str, Series]) -> list[object]:
+    u = series['plant/input'].values()
+    y = series['plant/measurement'].values()
+    return [estimator.step(u[k], y[k]) for k in range(len(u))]  # type: ignore[attr-defined]
+
+
+def _check_same_stamps(series: dict[str, Series], topics: list[str]) -> None:
+    reference = series['plant/input'].stamps
+    assert series['plant/measurement'].stamps == reference
+    for topic in topics:
+        assert series[topic].stamps == reference, topic
+
+
+def _assert_close(live: np.ndarray, offline: np.ndarray, what: str) -> None:
+    assert live.shape == offline.shape, what
+    err = np.max(np.abs(live - offline))
+    assert err <= 1e-9, f'{what}: max |live - offline| = {err:.3g}'
+
+
+def test_tank_kalman_both_modes_and_observer_equal_offline(ros_domain: int,
+                                                           tmp_path: Path) -> None:
+    kalman_yaml = config_file('kalman.yaml')
+    steady_yaml = params_file_for(tmp_path, kalman_yaml, 'kalman', 'kalman_ss',
+                                  mode='steady_state')
+    series = run_pipeline(ros_domain, NodeSpec('plant', [config_file('plant.yaml')], FAST),
+                          [_kalman('kalman', kalman_yaml), _kalman('kalman_ss', steady_yaml),
+                           _observer(config_file('observer.yaml'))], SAMPLES, tmp_path)
+    assert len(series['plant/input'].stamps) == SAMPLES
+    _check_same_stamps(series, ['kalman/estimate', 'kalman_ss/estimate', 'observer/estimate'])
+    for name, path in (('kalman', kalman_yaml), ('kalman_ss', steady_yaml)):
+        steps = _offline(kalman_from_params(load_params(path, name)), series)
+        _assert_close(series[f'{name}/estimate'].values(),
+                      np.array([s.x_post for s in steps]), f'{name} x(k|k)')
+        _assert_close(series[f'{name}/prediction'].values(),
+                      np.array([s.x_pred for s in steps]), f'{name} x(k+1|k)')
+        _assert_close(series[f'{name}/covariance'].values(),
+                      np.array([s.P_post.reshape(-1) for s in steps]), f'{name} P(k|k)')
+        _assert_close(series[f'{name}/innovation'].values(),
+                      np.array([s.innovation for s in steps]), f'{name} innovation')
+    steps = _offline(observer_from_params(load_params(config_file('observer.yaml'),
+                                                      'observer')), series)
+    _assert_close(series['observer/estimate'].values(), np.array([s.x_post for s in steps]),
+                  'observer x(k|k)')
+    assert series['kalman/estimate'].names == ('level', 'disturbance')
+
+
+def test_fopdt_preset_with_30_delay_states_equals_offline(ros_domain: int,
+                                                          tmp_path: Path) -> None:
+    kalman_yaml = config_file('kalman_fopdt.yaml')
+    series = run_pipeline(ros_domain,
+                          NodeSpec('plant', [config_file('plant_fopdt.yaml')], FAST),
+                          [_kalman('kalman', kalman_yaml),
+                           _observer(config_file('observer_fopdt.yaml'))],
+                          SAMPLES, tmp_path)
+    _check_same_stamps(series, ['kalman/estimate', 'observer/estimate'])
+    estimate = series['kalman/estimate']
+    assert len(estimate.names) == 31 and estimate.names[-1] == 'u_delay_30'
+    steps = _offline(kalman_from_params(load_params(kalman_yaml, 'kalman')), series)
+    _assert_close(estimate.values(), np.array([s.x_post for s in steps]), 'fopdt x(k|k)')
+    steps = _offline(observer_from_params(load_params(config_file('observer_fopdt.yaml'),
+                                                      'observer')), series)
+    _assert_close(series['observer/estimate'].values(), np.array([s.x_post for s in steps]),
+                  'fopdt observer x(k|k)')
