@@ -93,7 +93,8 @@ def _as_poles(name: str, poles: Any, count: int | None = None, why: str = '') ->
     if not np.all(np.isfinite(arr)):
         raise ConfigError(f'{name} must be finite numbers; got {arr.tolist()!r}')
     if count is not None and arr.size != count:
-        raise ConfigError(f'{name} must list exactly {count} poles{why}; got {arr.size}')
+        raise ConfigError(f'{name} must list exactly {count} pole{"s" if count != 1 else ""}'
+                          f'{why}; got {arr.size}')
     tol = 1e-9 * max(1.0, float(np.max(np.abs(arr)))) if arr.size else 0.0
     unmatched = list(arr[np.abs(arr.imag) > tol])
     for pole in list(unmatched):

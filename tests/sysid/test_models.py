@@ -1,0 +1,94 @@
+"""Tests of sysid.models: ZOH, input delays, exact FOPDT sampling, shape errors; import hygiene."""
+from __future__ import annotations
+
+from pathlib import Path
+import subprocess
+import sys
+
+import control
+import numpy as np
+import pytest
+
+from sysid.errors import DimensionError
+from sysid.models import first_order_plus_dead_time, LinearModel
+from sysid.simulate import simulate
+from support import REPO
+
+MSD = dict(A=[[0.0, 1.0], [-1.0, -1.0]], B=[[0.0], [1.0]], C=[[1.0, 0.0]])
+
+
+def test_zoh_matches_python_control() -> None:
+    model = LinearModel.from_matrices(**MSD).discretize(0.1)
+    ref = control.c2d(control.ss(MSD['A'], MSD['B'], MSD['C'], 0), 0.1, method='zoh')
+    # Same library call underneath: equal to round-off.
+    np.testing.assert_allclose(model.A, ref.A, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(model.B, ref.B, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(model.C, ref.C, rtol=0, atol=0)
+    assert model.dt == 0.1 and model.is_discrete
+    # Closed form of e^(A dt) for a check independent of python-control: A^2 = -A - I.
+    assert model.A[0, 0] == pytest.approx(np.exp(-0.05) * (np.cos(0.0866025) + np.sin(
+        0.0866025) / np.sqrt(3)), rel=1e-6)
+
+
+def test_with_input_delay_shapes_and_step_through_delay() -> None:
+    base = LinearModel.from_matrices(**MSD).discretize(0.1)
+    delayed = base.with_input_delay(3)
+    assert delayed.A.shape == (5, 5) and delayed.B.shape == (5, 1)
+    assert delayed.C.shape == (1, 5) and delayed.G.shape == (5, 2)
+    assert delayed.delay_states == 3 and delayed.plant_order == 2
+    np.testing.assert_array_equal(delayed.G[2:], 0.0)
+    u = np.ones((40, 1))
+    y_base = simulate(base, u, np.zeros((2, 2)), [[0.0]]).y
+    y_delayed = simulate(delayed, u, np.zeros((2, 2)), [[0.0]]).y
+    np.testing.assert_array_equal(y_delayed[:3], 0.0)
+    # The same arithmetic happens three samples later, so the outputs agree to round-off.
+    np.testing.assert_allclose(y_delayed[3:], y_base[:-3], rtol=0, atol=1e-14)
+    assert y_base[10, 0] > 0.0
+
+
+@pytest.mark.parametrize('tau, taps', [(3.0, 30), (0.25, 3), (0.0, 0), (0.05, 1)])
+def test_fopdt_step_equals_continuous_response(tau: float, taps: int) -> None:
+    T, K, dt = 5.0, 2.0, 0.1
+    model = first_order_plus_dead_time(T, K, tau, dt)
+    assert model.n == 1 + taps and model.delay_states == taps
+    N = 200
+    y = simulate(model, np.ones((N, 1)), [[0.0]], [[0.0]]).y[:, 0]
+    t = np.arange(N) * dt
+    exact = np.where(t >= tau - 1e-12, K * T * (1.0 - np.exp(-(t - tau) / T)), 0.0)
+    # Exact ZOH sampling: only round-off of ~200 multiply-adds separates the two.
+    np.testing.assert_allclose(y, exact, rtol=0, atol=1e-11)
+
+
+def test_fopdt_dc_gain_is_k_times_t() -> None:
+    model = first_order_plus_dead_time(5.0, 2.0, 3.0, 0.1)
+    dc = model.C @ np.linalg.solve(np.eye(model.n) - model.A, model.B)
+    assert dc[0, 0] == pytest.approx(10.0, rel=1e-12)
+
+
+@pytest.mark.parametrize('kwargs, match', [
+    (dict(A=[1.0, 2.0, 3.0], B=[[1.0]], C=[[1.0]]), r'model\.A must be square'),
+    (dict(A=np.eye(2), B=[[1.0], [0.0], [0.0]], C=[[1.0, 0.0]]),
+     r'model\.B must have shape \(2, 1\)'),
+    (dict(A=np.eye(2), B=[[1.0], [0.0]], C=[[1.0, 0.0, 0.0]]), r'model\.C must have'),
+    (dict(A=np.eye(2), B=[[1.0], [0.0]], C=[[1.0, 0.0]], D=[[1.0, 2.0]]),
+     r'model\.D must have shape \(1, 1\)'),
+    (dict(A=np.eye(2), B=[[1.0], [0.0]], C=[[1.0, 0.0]], G=[[1.0]]), r'model\.G must have'),
+])
+def test_from_matrices_dimension_errors_name_the_matrix(kwargs: dict, match: str) -> None:
+    with pytest.raises(DimensionError, match=match):
+        LinearModel.from_matrices(prefix='model.', **kwargs)
+
+
+def test_import_sysid_does_not_import_rclpy() -> None:
+    code = ('import sys, sysid, sysid.simulate, sysid.excitation, sysid.kalman, '
+            'sysid.observers, sysid.lsq\n'
+            'bad = sorted(m for m in sys.modules if m.startswith("rclpy"))\n'
+            'print(sysid.__file__)\nprint(bad)\n')
+    # A fresh interpreter started in the repo root, so `-c` puts the working tree (not an
+    # installed copy) first on sys.path; -E -s keep PYTHONPATH and user site-packages out.
+    done = subprocess.run([sys.executable, '-E', '-s', '-c', code], cwd=REPO,
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    where, bad = done.stdout.splitlines()
+    assert Path(where).resolve().is_relative_to(REPO / 'sysid')
+    assert bad == '[]'
