@@ -1,0 +1,140 @@
+"""
+ROS 2 parameter files for the ``plant`` and ``kalman`` nodes, written from identified models.
+
+One YAML file holds a ``plant`` and a ``kalman`` section with the same ``Ts``, ``model.*``
+and ``noise.*`` keys; each node reads its own section (``--params-file``), so one file
+serves both. Numbers are written with repr precision (they read back bit for bit); the
+text is written by hand rather than by a YAML dumper to keep the comments and the flow
+lists of the shipped config files.
+"""
+from __future__ import annotations
+
+from datetime import datetime, timezone
+from pathlib import Path
+import re
+from typing import TYPE_CHECKING, Iterable
+
+from sysid.errors import SysidError
+
+if TYPE_CHECKING:
+    from sysid.ident import FopdtFit
+
+__all__ = ['NODE_SECTIONS', 'format_float', 'write_fopdt_params']
+
+#: The node sections written, in this order.
+NODE_SECTIONS = ('plant', 'kalman')
+
+_PLAIN = re.compile(r'[A-Za-z_][A-Za-z0-9_./-]*')
+_YAML_WORDS = {'y', 'n', 'yes', 'no', 'on', 'off', 'true', 'false', 'null', '~'}
+
+
+def format_float(value: float) -> str:
+    """
+    Return repr(value) in a form every YAML 1.1 and 1.2 reader takes as a float.
+
+    PyYAML reads ``1e-05`` as a string (YAML 1.1 floats need a dot), so the mantissa
+    gets one: ``1.0e-05``.
+    """
+    text = repr(float(value))
+    if text in ('inf', '-inf', 'nan'):
+        return {'inf': '.inf', '-inf': '-.inf', 'nan': '.nan'}[text]
+    mantissa, sep, exponent = text.partition('e')
+    if sep and '.' not in mantissa:
+        mantissa += '.0'
+    return mantissa + sep + exponent
+
+
+def _name(value: str) -> str:
+    if _PLAIN.fullmatch(value) and value.lower() not in _YAML_WORDS:
+        return value
+    return '"' + value.replace('\\', '\\\\').replace('"', '\\"') + '"'
+
+
+def _section(node: str, fit: FopdtFit, dt: float, input_name: str, output_name: str) -> list[str]:
+    return [
+        f'{node}:',
+        '  ros__parameters:',
+        f'    Ts: {format_float(dt)}',
+        '    model:',
+        '      type: fopdt',
+        f'      T: {format_float(fit.T)}',
+        f'      K: {format_float(fit.K)}',
+        f'      tau: {format_float(fit.tau)}',
+        f'      input_names: [{_name(input_name)}]',
+        f'      output_names: [{_name(output_name)}]',
+        '    noise:',
+        f'      Q: [{format_float(fit.Q)}]    # process-noise covariance (1x1, on x), '
+        'flat row-major',
+        f'      R: [{format_float(fit.R)}]    # measurement-noise covariance (1x1), '
+        'flat row-major',
+    ]
+
+
+def _header(fit: FopdtFit, source: str) -> list[str]:
+    def interval(key: str) -> str:
+        lo, hi = fit.ci[key]
+        return f'[{lo:.6g}, {hi:.6g}]'
+
+    val = 'none' if fit.nrmse_validation is None else f'{fit.nrmse_validation:.2f} %'
+    lines = [
+        'FOPDT model dx/dt = -x/T + K u(t - tau), y = x + v, identified by sysid fit.',
+        f'Source: {source}' if source else 'Source: (not given)',
+        f'Written: {datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")}',
+        f'Method: {fit.method}; {fit.data.N} samples at dt = {fit.dt:g} s '
+        f'({fit.n_estimation - fit.fit_start} fitted, {fit.n_validation} held out)',
+        f'T = {fit.T:.6g} s {interval("T")}, K = {fit.K:.6g} {interval("K")}, '
+        f'tau = {fit.tau:.6g} s {interval("tau")}, K*T = {fit.dc_gain:.6g} '
+        f'{interval("dc_gain")} (95 % intervals)',
+        f'Validation fit (NRMSE): {val}; residuals '
+        f'{"white" if fit.whiteness.white else "not white"} '
+        f'(Ljung-Box p = {fit.whiteness.p_value:.3g})',
+        'noise.Q and noise.R are estimated from the output-error residuals.',
+        'Load with: --ros-args --params-file THIS_FILE (sections plant and kalman).',
+    ]
+    return ['# ' + line.replace('\n', ' ') for line in lines]
+
+
+def write_fopdt_params(path: str | Path, fit: FopdtFit, dt: float | None = None,
+                       input_name: str | None = None, output_name: str | None = None,
+                       source: str = '', nodes: Iterable[str] = NODE_SECTIONS) -> Path:
+    """
+    Write a ROS 2 parameter file with the identified FOPDT model for plant and kalman.
+
+    Keys per node section: ``Ts``; ``model.type`` (fopdt), ``model.T`` [s], ``model.K``,
+    ``model.tau`` [s], ``model.input_names``, ``model.output_names``; ``noise.Q`` (1x1
+    process-noise variance on x, per sample) and ``noise.R`` (1x1 measurement-noise
+    variance), both flat lists. A comment header records the source, the date and the
+    fit figures.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        YAML file to write (overwritten if it exists).
+    fit : FopdtFit
+        Result of :func:`sysid.ident.fit_fopdt`.
+    dt : float, optional
+        Sample period Ts [s]; default the fit's.
+    input_name, output_name : str, optional
+        Signal names; default the fitted data's names.
+    source : str
+        Where the data came from (bag path and topics), for the header.
+    nodes : iterable of str
+        Node sections to write; default plant and kalman.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+
+    """
+    lines = _header(fit, source)
+    for node in nodes:
+        lines += _section(node, fit, fit.dt if dt is None else float(dt),
+                          input_name or fit.data.input_name, output_name or fit.data.output_name)
+    out = Path(path)
+    try:
+        out.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    except OSError as err:
+        raise SysidError(f'cannot write the parameter file {out}: {err.strerror or err}') \
+            from err
+    return out
