@@ -15,7 +15,7 @@ from sysid.errors import SysidError
 
 __all__ = ['build_parser', 'main']
 
-SUBCOMMANDS = ('info',)
+SUBCOMMANDS = ('info', 'fit')
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,140 @@
+"""
+Identify a first-order-plus-dead-time model from a bag.
+
+Model: dx/dt = -x/T + K u(t - tau), y = x + v, with time constant T [s], input gain K,
+delay tau [s] and DC gain K*T (transfer function K*T/(T s + 1) e^(-tau s)).
+
+Input and output are JointState (or std_msgs numeric) topics, paired by header stamp on
+the output's sample grid (the input held between its samples). The first part of the
+record is fitted, the last --validation-fraction is held out and the model is simulated
+through it (NRMSE fit, MATLAB compare's definition).
+
+Methods: 'oe' (default) searches the delay with ARX least squares, then refines T, K, tau
+and the initial state by output-error minimization on the exactly (ZOH) sampled model,
+so measurement noise does not bias T and K. 'euler-ls' is the course's least squares on
+the Euler discretization with a given --tau (biased by output noise and by the Euler
+approximation; shown for comparison).
+
+Prints the data used, T, K, tau and K*T with 95 % intervals, the validation fit and a
+residual whiteness test; --out writes a params file for the plant and kalman nodes
+(noise.Q, noise.R estimated from the residuals), --plot a PNG.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from sysid.bagio import parse_topic_spec, read_signal
+from sysid.errors import ConfigError
+from sysid.ident import align_io, fit_fopdt, FOPDT_METHODS, FopdtFit, IOData
+
+__all__ = ['add_arguments', 'run']
+
+DEFAULT_INPUT = 'plant/input'
+DEFAULT_OUTPUT = 'plant/measurement'
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of ``sysid fit``."""
+    parser.add_argument('bag', metavar='BAG', help='rosbag2 folder, .mcap or .db3 file')
+    parser.add_argument('--model', choices=('fopdt',), default='fopdt',
+                        help='model structure: fopdt, dx/dt = -x/T + K u(t - tau) '
+                             '(default: %(default)s)')
+    parser.add_argument('--input', default=DEFAULT_INPUT, metavar='TOPIC[:NAME]',
+                        help='input topic and signal name (default: %(default)s)')
+    parser.add_argument('--output', default=DEFAULT_OUTPUT, metavar='TOPIC[:NAME]',
+                        help='measured output topic and signal name (default: %(default)s)')
+    parser.add_argument('--method', choices=FOPDT_METHODS, default='oe',
+                        help='oe: delay search + output-error fit (default); euler-ls: Euler '
+                             'least squares with a given --tau')
+    parser.add_argument('--tau', type=float, metavar='S',
+                        help='known delay tau [s]: required for euler-ls; with oe it fixes '
+                             'the delay instead of estimating it')
+    parser.add_argument('--max-delay', type=float, metavar='S',
+                        help='longest delay searched [s] (default: a third of the estimation '
+                             'part, at most 200 samples)')
+    parser.add_argument('--validation-fraction', type=float, default=1.0 / 3.0, metavar='F',
+                        help='share of the record held out for validation, 0 <= F < 1 '
+                             '(default: 1/3)')
+    parser.add_argument('--dt', type=float, metavar='S',
+                        help='sample period [s] (default: the median step of the output '
+                             'stamps)')
+    parser.add_argument('--out', metavar='YAML',
+                        help='write a params file (plant and kalman sections) with the model')
+    parser.add_argument('--plot', metavar='PNG', help='write a four-panel PNG of the fit')
+
+
+def _progress(fraction: float, text: str) -> None:
+    print(f'  [{100 * fraction:3.0f} %] {text}', file=sys.stderr, flush=True)
+
+
+def _topic(spec: str, what: str) -> tuple[str, tuple[str, ...] | None]:
+    topic, names = parse_topic_spec(spec)
+    if names is not None and len(names) != 1:
+        raise ConfigError(f'--{what} must name one signal (TOPIC:NAME); got {spec!r}')
+    return topic, names
+
+
+def run(args: argparse.Namespace) -> int:
+    """Read the bag, fit, print the results; write --out and --plot if asked."""
+    u_topic, u_names = _topic(args.input, 'input')
+    y_topic, y_names = _topic(args.output, 'output')
+    u_sig = read_signal(args.bag, u_topic, u_names)
+    y_sig = read_signal(args.bag, y_topic, y_names)
+    data = align_io(u_sig, y_sig, args.dt)
+    _print_data(args.bag, u_sig.topic, y_sig.topic, data)
+    fit = fit_fopdt(data, method=args.method, max_delay=args.max_delay, tau=args.tau,
+                    validation_fraction=args.validation_fraction, progress=_progress)
+    _print_fit(fit)
+    source = f'bag {args.bag}, input {u_sig.topic}:{data.input_name}, output ' \
+             f'{y_sig.topic}:{data.output_name}'
+    if args.out:
+        from sysid.paramfile import write_fopdt_params
+        print(f'wrote {write_fopdt_params(args.out, fit, source=source)} '
+              '(sections plant, kalman)')
+    if args.plot:
+        from sysid.plots import plot_fopdt_fit
+        print(f'wrote {plot_fopdt_fit(fit, data, args.plot)}')
+    return 0
+
+
+def _print_data(bag: str, u_topic: str, y_topic: str, data: IOData) -> None:
+    span = data.t[-1] - data.t[0]
+    print(f'data: {bag}')
+    print(f'  input  {u_topic}:{data.input_name}   output {y_topic}:{data.output_name}')
+    print(f'  {data.N} samples, dt = {data.dt:g} s, {span:g} s, {len(data.gaps)} gap(s)')
+    for start, end in data.gaps[:10]:
+        print(f'    gap {start:.6g} .. {end:.6g} s')
+    if len(data.gaps) > 10:
+        print(f'    ... and {len(data.gaps) - 10} more')
+    for problem in data.problems:
+        print(f'  problem: {problem}')
+
+
+def _print_fit(fit: FopdtFit) -> None:
+    method = {'oe': 'output error (delay search + exact ZOH)',
+              'euler-ls': 'Euler least squares (given tau)'}[fit.method]
+    print(f'FOPDT fit, method {fit.method}: {method}')
+    print(f'  estimation samples {fit.fit_start}..{fit.n_estimation - 1} '
+          f'({fit.n_estimation - fit.fit_start}), validation {fit.n_validation}'
+          + (f', ARX delay start {fit.delay_start} samples' if fit.delay_start is not None
+             else ''))
+    print(f'  {"parameter":<12}{"estimate":>12}{"95 % interval":>28}{"std":>12}')
+    for label, key, unit in (('T [s]', 'T', ''), ('K', 'K', ''), ('tau [s]', 'tau', ''),
+                             ('K*T', 'dc_gain', '')):
+        lo, hi = fit.ci[key]
+        print(f'  {label:<12}{getattr(fit, key):>12.5g}    [{lo:>10.5g}, {hi:>10.5g}]'
+              f'{fit.std[key]:>12.3g}{unit}')
+    if fit.nrmse_validation is None:
+        print(f'  NRMSE fit: estimation {fit.nrmse_estimation:.2f} %, no validation part')
+    else:
+        print(f'  NRMSE fit: validation {fit.nrmse_validation:.2f} % '
+              f'(estimation {fit.nrmse_estimation:.2f} %)')
+    white = fit.whiteness
+    print(f'  residuals: {"white" if white.white else "not white"} (Ljung-Box Q = '
+          f'{white.ljung_box_q:.3g}, {white.lags} lags, p = {white.p_value:.3g}, '
+          f'alpha = {white.alpha:g}; {white.outside} lag(s) outside ±{white.bound:.3g})')
+    print(f'  noise estimates: Q = {fit.Q:.4g} (process, on x), R = {fit.R:.4g} '
+          f'(measurement); residual variance {fit.sigma2:.4g}')
+    for note in fit.notes:
+        print(f'  note: {note}')
