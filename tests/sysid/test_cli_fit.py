@@ -128,3 +128,21 @@ def test_refusals_exit_1_with_one_line(prbs_bag: Path, tmp_path: Path,
 def test_shared_rosbag2_bags_have_no_usable_numbers(shared_bags: Path, name: str,
                                                     capsys: pytest.CaptureFixture[str]) -> None:
     expect_error(['fit', str(shared_bags / name)], capsys, 'usable numbers')
+
+
+def test_params_file_builds_the_nodes_model_and_noise(prbs_bag: Path, tmp_path: Path) -> None:
+    from sysid.bagio import read_signal
+    from sysid.config import load_params, model_from_params, noise_from_params
+    from sysid.ident import align_io, fit_fopdt
+    from sysid.paramfile import write_fopdt_params
+
+    fit = fit_fopdt(align_io(read_signal(prbs_bag, 'plant/input'),
+                             read_signal(prbs_bag, 'plant/measurement')))
+    path = write_fopdt_params(tmp_path / 'p.yaml', fit, source='test')
+    for node in ('plant', 'kalman'):
+        params = load_params(path, node)
+        model = model_from_params(params)
+        np.testing.assert_array_equal(model.A, fit.model().A)
+        assert model.output_names == ('y',)
+        noise = noise_from_params(params, model, require_r_definite=True)
+        assert noise.Q.shape == (1, 1) and noise.R[0, 0] == fit.R
