@@ -1,13 +1,15 @@
 """Start, spin and stop a node the same way for every executable of the package."""
 from __future__ import annotations
 
+from pathlib import Path
 import sys
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+import yaml
 
 from sysid.errors import SysidError
 
@@ -20,6 +22,36 @@ def _one_line(err: BaseException) -> str:
     return ' '.join(str(err).split('\n')[0].split()) or type(err).__name__
 
 
+def _unreadable_params_file(args: Sequence[str]) -> str | None:
+    """Check --params-file arguments before rcl does, to say what is wrong in one line."""
+    for flag, path in zip(args, args[1:]):
+        if flag != '--params-file':
+            continue
+        try:
+            document = yaml.safe_load(Path(path).read_text())
+        except (OSError, yaml.YAMLError) as err:
+            return f'cannot read params file {path}: {_one_line(err)}'
+        mixed = _mixed_list(document)
+        if mixed:
+            return (f'params file {path}: {mixed[0]} mixes integers and decimals {mixed[1]!r}; '
+                    'write every number of a list with a decimal point (ROS 2 needs one type '
+                    'per list)')
+    return None
+
+
+def _mixed_list(node: Any, name: str = '') -> tuple[str, list[Any]] | None:
+    if isinstance(node, dict):
+        for key, value in node.items():
+            found = _mixed_list(value, f'{name}.{key}' if name else str(key))
+            if found:
+                return found
+    elif isinstance(node, list):
+        kinds = {type(v) for v in node}
+        if int in kinds and float in kinds:
+            return name.split('ros__parameters.')[-1], node
+    return None
+
+
 def run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """
     Init rclpy, build the node, spin until it is finished or stopped, and clean up.
@@ -29,8 +61,13 @@ def run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None = N
     ``finished = True`` to stop by itself and ``exit_code`` to report a result.
 
     """
+    argv = list(args) if args is not None else sys.argv
+    problem = _unreadable_params_file(argv)
+    if problem:
+        print(f'{name}: error: {problem}', file=sys.stderr)
+        return EXIT_BAD_PARAMETERS
     try:
-        rclpy.init(args=list(args) if args is not None else sys.argv)
+        rclpy.init(args=argv)
     except Exception as err:  # rclpy raises RCLError for unreadable --params-file YAML
         print(f'{name}: error: cannot start: {_one_line(err)}', file=sys.stderr)
         return EXIT_BAD_PARAMETERS

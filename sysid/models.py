@@ -27,12 +27,15 @@ __all__ = ['LinearModel', 'first_order_plus_dead_time', 'fopdt_coefficients',
 Array = NDArray[np.float64]
 
 
+_SIGNAL_KINDS = {'x': 'state', 'u': 'input', 'y': 'output'}
+
+
 def _names(given: Sequence[str] | None, prefix: str, count: int, what: str) -> tuple[str, ...]:
     if given is None or len(given) == 0:
-        return tuple(f'{prefix}{i}' for i in range(count)) if count > 1 else (prefix.rstrip('_'),)
+        return tuple(f'{prefix}{i}' for i in range(count)) if count > 1 else (prefix,)
     names = tuple(str(n) for n in given)
     if len(names) != count:
-        raise ConfigError(f'{what} must list {count} names (one per {prefix.rstrip("_")}); '
+        raise ConfigError(f'{what} must list {count} names (one per {_SIGNAL_KINDS[prefix]}); '
                           f'got {len(names)}: {list(names)!r}')
     if len(set(names)) != len(names):
         raise ConfigError(f'{what} must not repeat a name; got {list(names)!r}')
