@@ -328,8 +328,9 @@ class KalmanFilter:
         ----------
         u : (m,) array_like
             Input u_k of the same sample as y_k.
-        y : (p,) array_like
-            Measurement y_k.
+        y : (p,) array_like or None
+            Measurement y_k; None when it is missing: no correction, x(k|k) = x(k|k-1),
+            P(k|k) = P(k|k-1), innovation and NIS are NaN.
 
         Returns
         -------
@@ -338,24 +339,31 @@ class KalmanFilter:
 
         """
         mdl = self._model
-        u_k, y_k = as_vector('u', u, mdl.m), as_vector('y', y, mdl.p)
+        u_k = as_vector('u', u, mdl.m)
         P = self._P
-        e = y_k - mdl.C @ self._x - mdl.D @ u_k
         S = mdl.C @ P @ mdl.C.T + self._R
         S = 0.5 * (S + S.T)
+        if y is None:
+            return self._predict(u_k, self._x, P, np.full(mdl.p, np.nan), S, np.nan, P)
+        y_k = as_vector('y', y, mdl.p)
+        e = y_k - mdl.C @ self._x - mdl.D @ u_k
         if self._mode == 'steady_state':
             M, P_post = self._M, self._P_post_ss
         else:
             M = _measurement_gain(P, mdl.C, self._R)
             P_post = _joseph(P, M, mdl.C, self._R)
-        x_post = self._x + M @ e
+        nis = float(e @ scipy.linalg.solve(S, e, assume_a='pos'))
+        return self._predict(u_k, self._x + M @ e, P_post, e, S, nis, P)
+
+    def _predict(self, u_k: Array, x_post: Array, P_post: Array, e: Array, S: Array,
+                 nis: float, P_prior: Array) -> KalmanStep:
+        mdl = self._model
         x_pred = mdl.A @ x_post + mdl.B @ u_k
         if self._mode == 'steady_state':
-            P_pred = P
+            P_pred = P_prior
         else:
             P_pred = mdl.A @ P_post @ mdl.A.T + mdl.G @ self._Q @ mdl.G.T
             P_pred = 0.5 * (P_pred + P_pred.T)
-        nis = float(e @ scipy.linalg.solve(S, e, assume_a='pos'))
         self._x, self._P = x_pred, P_pred
         return KalmanStep(x_post=x_post, P_post=P_post.copy(), x_pred=x_pred.copy(),
                           P_pred=P_pred.copy(), innovation=e, S=S, nis=nis)
@@ -407,7 +415,8 @@ def run_kalman(model: LinearModel, Q: Any, R: Any, u: Any, y: Any, x0: Any = Non
     u : (N, m) array_like
         Inputs; (N,) accepted for one input.
     y : (N, p) array_like
-        Measurements; (N,) accepted for one output.
+        Measurements; (N,) accepted for one output. A row of NaN is a missing
+        measurement (predicted through, as the nodes do).
     x0, P0, mode
         As for :class:`KalmanFilter`.
 
@@ -418,11 +427,11 @@ def run_kalman(model: LinearModel, Q: Any, R: Any, u: Any, y: Any, x0: Any = Non
 
     """
     kf = KalmanFilter(model, Q, R, x0=x0, P0=P0, mode=mode)
-    us, ys = input_array(u, model.m, 'u'), input_array(y, model.p, 'y')
+    us, ys = input_array(u, model.m, 'u'), input_array(y, model.p, 'y', missing_rows=True)
     if len(us) != len(ys):
         raise ConfigError(f'u and y must have the same number of samples; got {len(us)} '
                           f'and {len(ys)}')
-    steps = [kf.step(u_k, y_k) for u_k, y_k in zip(us, ys)]
+    steps = [kf.step(u_k, None if np.isnan(y_k).all() else y_k) for u_k, y_k in zip(us, ys)]
     n, p = model.n, model.p
     return KalmanRun(
         x_post=np.array([s.x_post for s in steps]).reshape(-1, n),

@@ -374,8 +374,9 @@ class LuenbergerObserver:
         ----------
         u : (m,) array_like
             Input u_k.
-        y : (p,) array_like
-            Measurement y_k.
+        y : (p,) array_like or None
+            Measurement y_k; None when it is missing: no correction, x(k|k) = x(k|k-1),
+            NaN innovation.
 
         Returns
         -------
@@ -384,9 +385,13 @@ class LuenbergerObserver:
 
         """
         mdl = self._model
-        u_k, y_k = as_vector('u', u, mdl.m), as_vector('y', y, mdl.p)
-        e = y_k - mdl.C @ self._x - mdl.D @ u_k
-        x_post = self._x + self._M @ e
+        u_k = as_vector('u', u, mdl.m)
+        if y is None:
+            e = np.full(mdl.p, np.nan)
+            x_post = self._x.copy()
+        else:
+            e = as_vector('y', y, mdl.p) - mdl.C @ self._x - mdl.D @ u_k
+            x_post = self._x + self._M @ e
         x_pred = mdl.A @ x_post + mdl.B @ u_k
         self._x = x_pred
         return ObserverStep(x_post=x_post, x_pred=x_pred.copy(), innovation=e)
@@ -426,7 +431,8 @@ def run_observer(model: LinearModel, poles: Any, u: Any, y: Any, x0: Any = None)
     u : (N, m) array_like
         Inputs; (N,) accepted for one input.
     y : (N, p) array_like
-        Measurements; (N,) accepted for one output.
+        Measurements; (N,) accepted for one output. A row of NaN is a missing
+        measurement (predicted through, as the nodes do).
     x0 : (n,) array_like, optional
         Prior estimate x(0|-1).
 
@@ -437,11 +443,11 @@ def run_observer(model: LinearModel, poles: Any, u: Any, y: Any, x0: Any = None)
 
     """
     obs = LuenbergerObserver(model, poles, x0=x0)
-    us, ys = input_array(u, model.m, 'u'), input_array(y, model.p, 'y')
+    us, ys = input_array(u, model.m, 'u'), input_array(y, model.p, 'y', missing_rows=True)
     if len(us) != len(ys):
         raise ConfigError(f'u and y must have the same number of samples; got {len(us)} '
                           f'and {len(ys)}')
-    steps = [obs.step(u_k, y_k) for u_k, y_k in zip(us, ys)]
+    steps = [obs.step(u_k, None if np.isnan(y_k).all() else y_k) for u_k, y_k in zip(us, ys)]
     n, p = model.n, model.p
     return ObserverRun(x_post=np.array([s.x_post for s in steps]).reshape(-1, n),
                        x_pred=np.array([s.x_pred for s in steps]).reshape(-1, n),

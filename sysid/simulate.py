@@ -184,15 +184,23 @@ class SimulationResult:
     y: Array
 
 
-def input_array(u: Any, m: int, name: str = 'u') -> Array:
-    """Return u as a finite (N, m) float array; a 1-D array is accepted when m == 1."""
+def input_array(u: Any, m: int, name: str = 'u', missing_rows: bool = False) -> Array:
+    """
+    Return u as a finite (N, m) float array; a 1-D array is accepted when m == 1.
+
+    With ``missing_rows``, rows that are all NaN (a sample that never arrived) are kept.
+
+    """
     arr = np.asarray(u, dtype=float)
     if arr.ndim == 1 and m == 1:
         arr = arr.reshape(-1, 1)
     if arr.ndim != 2 or arr.shape[1] != m:
         raise DimensionError(f'{name} must have shape (N, {m}) (time-major, one column per '
                              f'input); got {arr.shape}')
-    if not np.all(np.isfinite(arr)):
+    bad = ~np.isfinite(arr)
+    if missing_rows:
+        bad &= ~np.isnan(arr).all(axis=1, keepdims=True)
+    if bad.any():
         raise ConfigError(f'{name} has non-finite entries (NaN or inf)')
     return arr
 

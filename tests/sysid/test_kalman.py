@@ -241,3 +241,23 @@ def test_dlqe_reference_is_python_control() -> None:
     np.testing.assert_allclose(L_ref, model.A @ P_ref @ model.C.T / S, rtol=1e-9)
     P_scipy = scipy.linalg.solve_discrete_are(model.A.T, model.C.T, 0.01 * np.eye(2), [[0.01]])
     np.testing.assert_allclose(P_scipy, P_ref, rtol=1e-9)
+
+
+def test_missing_measurement_predicts_without_correction() -> None:
+    """y = None (a NaN row offline) skips the correction; the prediction still uses u."""
+    model = LinearModel.from_matrices([[0.0, -10.0], [0.0, 0.0]], [[0.02], [0.0]],
+                                      [[1.0, 0.0]]).discretize(0.1)
+    Q, R = np.diag([1e-4, 1e-6]), np.array([[1e-2]])
+    for mode in ('time_varying', 'steady_state'):
+        kf = KalmanFilter(model, Q, R, x0=[1.0, 0.0], mode=mode)
+        prior, P_prior = kf.x_prior, kf.P_prior
+        step = kf.step([3.0], None)
+        np.testing.assert_array_equal(step.x_post, prior)
+        np.testing.assert_array_equal(step.P_post, P_prior)
+        np.testing.assert_allclose(step.x_pred, model.A @ prior + model.B @ [3.0])
+        assert np.isnan(step.innovation).all() and np.isnan(step.nis)
+    y = np.array([[1.0], [np.nan], [1.1]])
+    run = run_kalman(model, Q, R, np.ones((3, 1)), y)
+    kf = KalmanFilter(model, Q, R)
+    by_hand = [kf.step([1.0], row if not np.isnan(row).any() else None) for row in y]
+    np.testing.assert_array_equal(run.x_post, [s.x_post for s in by_hand])

@@ -201,3 +201,15 @@ def test_unobservable_and_singular_models_are_rejected() -> None:
                                          [[1.0, 0.0]], dt=0.1)
     with pytest.raises(ConfigError, match='singular'):
         LuenbergerObserver(singular, [0.5, 0.6])
+
+
+def test_observer_missing_measurement_keeps_the_prior() -> None:
+    model = LinearModel.from_matrices([[0.0, -10.0], [0.0, 0.0]], [[0.02], [0.0]],
+                                      [[1.0, 0.0]]).discretize(0.1)
+    poles = observer_poles(design='butterworth', dt=0.1, order=2, Tr=2.0)
+    obs = LuenbergerObserver(model, poles, x0=[1.0, 0.5])
+    step = obs.step([2.0], None)
+    np.testing.assert_array_equal(step.x_post, [1.0, 0.5])
+    np.testing.assert_allclose(step.x_pred, model.A @ [1.0, 0.5] + model.B @ [2.0])
+    run = run_observer(model, poles, np.ones((2, 1)), np.array([[np.nan], [1.0]]))
+    assert np.isnan(run.innovation[0]).all() and not np.isnan(run.innovation[1]).any()
