@@ -7,8 +7,8 @@ kalman:
       T: 5.0
       K: 2.0
       tau: 3.0
-      input_names: [u]
-      output_names: [y]
+      input_names: ["u"]
+      output_names: ["y"]
     noise:
       Q: [1.0e-4]
       R: [0.09]

@@ -8,7 +8,7 @@ observer:
       T: 5.0
       K: 2.0
       tau: 3.0
-      input_names: [u]
-      output_names: [y]
+      input_names: ["u"]
+      output_names: ["y"]
     design: butterworth
     Tr: 2.0

@@ -8,8 +8,8 @@ plant:
       T: 5.0
       K: 2.0
       tau: 3.0
-      input_names: [u]
-      output_names: [y]
+      input_names: ["u"]
+      output_names: ["y"]
     noise:
       Q: [1.0e-4]    # process noise on x
       R: [0.09]      # measurement noise variance (std 0.3)

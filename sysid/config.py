@@ -84,6 +84,16 @@ def _positive(params: Params, name: str, default: float | None = None) -> float:
     return number
 
 
+def _names_param(params: Params, name: str) -> list[str] | None:
+    names = _get(params, name)
+    if names is None:
+        return None
+    if any(isinstance(n, bool) for n in names):
+        raise ConfigError(f'{name} has a true/false entry {list(names)!r}: YAML reads unquoted '
+                          'y, n, yes, no, on, off as booleans; quote the names, e.g. ["y"]')
+    return [str(n) for n in names]
+
+
 def model_from_params(params: Params) -> LinearModel:
     """
     Build the discrete model at sample period ``Ts`` from the ``model.*`` parameters.
@@ -107,9 +117,9 @@ def model_from_params(params: Params) -> LinearModel:
         _get(params, 'model.A'), _get(params, 'model.B'), _get(params, 'model.C'),
         _get(params, 'model.D'), _get(params, 'model.G'),
         dt=None if bool(_get(params, 'model.continuous', True)) else dt,
-        state_names=_get(params, 'model.state_names'),
-        input_names=_get(params, 'model.input_names'),
-        output_names=_get(params, 'model.output_names'), prefix='model.')
+        state_names=_names_param(params, 'model.state_names'),
+        input_names=_names_param(params, 'model.input_names'),
+        output_names=_names_param(params, 'model.output_names'), prefix='model.')
     if model.dt is None:
         model = model.discretize(dt)
     delay = float(_get(params, 'model.input_delay', 0.0))
@@ -123,7 +133,7 @@ def model_from_params(params: Params) -> LinearModel:
 def _fopdt_from_params(params: Params, dt: float) -> LinearModel:
     names = {}
     for key in ('input_names', 'output_names'):
-        given = _get(params, f'model.{key}', [key[0]])
+        given = _names_param(params, f'model.{key}') or [key[0]]
         if len(given) != 1:
             raise ConfigError(f'model.{key} must list exactly one name for model.type fopdt; '
                               f'got {list(given)!r}')

@@ -46,6 +46,7 @@ BAD_MODEL = [
     ('model.state_names:=[level]', 'model.state_names must list 2 names'),
     ('model.type:=spline', 'model.type must be one of state_space, fopdt'),
     ('typo_param:=1.0', "unknown parameter 'typo_param'"),
+    ('model.output_names:=[y]', 'quote the names'),
 ]
 
 BAD_KALMAN = [
