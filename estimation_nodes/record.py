@@ -1,0 +1,210 @@
+"""
+record node: write topics to a rosbag2 MCAP bag, CDR bytes as they arrive.
+
+Types come from the ROS graph (the node waits for each topic to appear); messages are
+taken raw (no deserialization) and written with their receive time as log time and with
+the message definition from rosbags' ROS 2 Jazzy typestore, so ``ros2 bag``, Foxglove and
+PlotJuggler open the bag. The writing is :class:`sysid.bagio.BagWriter`; this node only
+subscribes, times and stops. SIGINT/SIGTERM, max_duration and max_messages all close the
+bag completely (MCAP summary and metadata.yaml); a SIGKILL loses at most the last
+flush_period seconds.
+"""
+from __future__ import annotations
+
+from datetime import datetime
+import importlib
+from pathlib import Path
+import sys
+from typing import Any, Sequence
+
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType)
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from estimation_nodes.runner import run
+from sysid.bagio import BagWriter
+from sysid.errors import BagError, ConfigError
+
+__all__ = ['RECORD_QOS', 'RecordNode', 'declare', 'main', 'message_class']
+
+# Reliable with a deep queue, like the estimators' DATA_QOS: a recorder must not drop a
+# sample, and a burst (a plant running faster than real time, a replay) must fit in the
+# queue while the writer is busy. A reliable reader also matches best-effort writers.
+RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.RELIABLE)
+WAIT_POLL_S = 0.1
+MAX_INT64 = 2**63 - 1
+
+
+def message_class(msgtype: str) -> Any:
+    """
+    Import the Python class of a ROS message type such as ``sensor_msgs/msg/JointState``.
+
+    Parameters
+    ----------
+    msgtype : str
+        ``pkg/msg/Type``.
+
+    Returns
+    -------
+    type
+        The generated message class.
+
+    Raises
+    ------
+    ImportError
+        The package or type is not installed (AttributeError is turned into ImportError).
+
+    """
+    package, kind, name = msgtype.split('/')
+    module = importlib.import_module(f'{package}.{kind}')
+    try:
+        return getattr(module, name)
+    except AttributeError as err:
+        raise ImportError(f'{msgtype} is not in {package}.{kind}') from err
+
+
+def declare(node: Node, name: str, default: Any, description: str, *,
+            floats: tuple[float, float] | None = None,
+            ints: tuple[int, int] | None = None) -> Any:
+    """Declare a read-only parameter with its range (enforced by rclpy); return its value."""
+    descriptor = ParameterDescriptor(description=description, read_only=True)
+    if floats is not None:
+        descriptor.floating_point_range = [
+            FloatingPointRange(from_value=floats[0], to_value=floats[1])]
+    if ints is not None:
+        descriptor.integer_range = [IntegerRange(from_value=ints[0], to_value=ints[1])]
+    if isinstance(default, list) and not default:
+        descriptor.type = ParameterType.PARAMETER_STRING_ARRAY
+    return node.declare_parameter(name, default, descriptor).value
+
+
+class RecordNode(Node):
+    """Subscribe raw to the configured topics and write them to one MCAP bag."""
+
+    def __init__(self) -> None:
+        super().__init__('record')
+        self.finished = False
+        self.exit_code = 0
+        self.writer: BagWriter | None = None
+        topics = declare(self, 'topics', ['plant/input', 'plant/measurement', 'plant/state'],
+                         'topics to record; relative names resolve in the node namespace')
+        output = declare(self, 'output', '', 'bag folder to create (empty: '
+                         'bag_YYYYmmdd_HHMMSS in the current directory); never overwritten')
+        self.max_duration = declare(self, 'max_duration', 0.0, 'stop after this many seconds '
+                                    'of recording [s], counted from the first subscription; '
+                                    '0: no limit', floats=(0.0, 1e9))
+        self.max_messages = declare(self, 'max_messages', 0, 'stop after this many messages '
+                                    '(all topics together); 0: no limit', ints=(0, MAX_INT64))
+        flush_period = declare(self, 'flush_period', 1.0, 'how often the open MCAP chunk is '
+                               'closed and flushed to disk [s]; a SIGKILL loses at most this '
+                               'much', floats=(0.01, 3600.0))
+        if not topics or not all(topics):
+            raise ConfigError('topics must list at least one topic name, without empty names')
+        self.pending = list(dict.fromkeys(self.resolve_topic_name(t) for t in topics))
+        self.path = Path(output or datetime.now().strftime('bag_%Y%m%d_%H%M%S'))
+        if self.path.exists():
+            self._fail(f'output {self.path} exists already; choose another folder '
+                       '(record never overwrites a bag)')
+            return
+        try:
+            self.writer = BagWriter(self.path)
+        except BagError as err:
+            self._fail(str(err))
+            return
+        self.recording = 0
+        self.first_ns: int | None = None
+        self.get_logger().info(f'waiting for topics: {", ".join(self.pending)}')
+        self.create_timer(WAIT_POLL_S, self._subscribe_new_topics)
+        self.create_timer(flush_period, self._flush)
+
+    def _fail(self, message: str) -> None:
+        """Report a start-up error in one line and stop with exit code 1."""
+        print(f'record: error: {message}', file=sys.stderr)
+        self.finished = True
+        self.exit_code = 1
+
+    def _subscribe_new_topics(self) -> None:
+        """Subscribe to every pending topic that has appeared in the graph; check limits."""
+        if self.pending:
+            graph = dict(self.get_topic_names_and_types())
+            for topic in [t for t in self.pending if t in graph]:
+                self._subscribe(topic, graph[topic][0])
+            if not self.pending:
+                self.get_logger().info(f'recording {self.recording} topics to {self.path}')
+        if self.max_duration and self.first_ns is not None and \
+                self.get_clock().now().nanoseconds - self.first_ns >= self.max_duration * 1e9:
+            self._stop(f'max_duration {self.max_duration} s reached')
+
+    def _subscribe(self, topic: str, msgtype: str) -> None:
+        """Add topic to the bag and subscribe to its raw CDR bytes."""
+        self.pending.remove(topic)
+        assert self.writer is not None
+        try:
+            cls = message_class(msgtype)
+            self.writer.add_topic(topic, msgtype)
+        except (ImportError, ValueError, BagError) as err:
+            self.get_logger().error(f'not recording {topic} ({msgtype}): {err}')
+            return
+        subscription = None
+
+        def on_message(data: bytes) -> None:
+            self._on_message(topic, data)
+            self._drain(topic, subscription)
+
+        subscription = self.create_subscription(cls, topic, on_message, RECORD_QOS, raw=True)
+        self.recording += 1
+        if self.first_ns is None:
+            self.first_ns = self.get_clock().now().nanoseconds
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        """Write one message with its receive time [ns] as log time."""
+        if self.finished or self.writer is None:
+            return
+        self.writer.write(topic, self.get_clock().now().nanoseconds, data)
+        if self.max_messages and self.writer.message_count >= self.max_messages:
+            self._stop(f'max_messages {self.max_messages} reached')
+
+    def _drain(self, topic: str, subscription: Any) -> None:
+        """
+        Take and write every message already queued on the subscription.
+
+        rclpy's executor costs about 0.5 ms per callback, which caps a recorder at a few
+        hundred messages per second on a busy machine; taking the queue empty in one
+        callback (what the executor's own take does, repeated) removes that cap.
+        """
+        while not self.finished:
+            with subscription.handle:
+                taken = subscription.handle.take_message(subscription.msg_type, True)
+            if taken is None:
+                return
+            self._on_message(topic, taken[0])
+
+    def _flush(self) -> None:
+        """Make what was received so far survive a kill."""
+        if self.writer is not None and not self.finished:
+            self.writer.flush()
+
+    def _stop(self, reason: str) -> None:
+        """Stop by itself; the bag is closed in destroy_node."""
+        if not self.finished:
+            self.get_logger().info(f'{reason}; stopping')
+            self.finished = True
+
+    def destroy_node(self) -> None:
+        """Close the bag completely (summary, footer, metadata.yaml), then destroy the node."""
+        writer, self.writer = self.writer, None
+        if writer is not None:
+            writer.close()
+            self.get_logger().info(f'wrote {writer.message_count} messages to {self.path}')
+        super().destroy_node()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the record node until SIGINT/SIGTERM or a limit; 1 if the output exists."""
+    return run('record', RecordNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,152 @@
+"""
+replay node: publish a bag's messages with their recorded timing, then exit.
+
+Each topic is published under its recorded name (so ``--ros-args -r old:=new`` remaps it)
+with its recorded type, as the raw CDR bytes from the bag (nothing is re-serialized). The
+gap between two messages is their log-time gap divided by ``rate``. With ``clock`` the
+recorded log time is also published on /clock. Bag reading is :mod:`sysid.bagio`.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any, Sequence
+
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from estimation_nodes.record import declare, message_class, RECORD_QOS
+from estimation_nodes.runner import run
+from sysid.bagio import RawMessage, read_raw_messages
+from sysid.errors import BagError
+
+__all__ = ['ReplayNode', 'main']
+
+WAIT_POLL_S = 0.05
+ACK_TIMEOUT_S = 5.0
+_NS_PER_S = 1_000_000_000
+
+
+class ReplayNode(Node):
+    """Publish the messages of one bag in log-time order, scaled in time by 1/rate."""
+
+    def __init__(self) -> None:
+        super().__init__('replay')
+        self.finished = False
+        self.exit_code = 0
+        bag = declare(self, 'bag', '', 'bag to play: rosbag2 folder or .mcap file (required)')
+        topics = declare(self, 'topics', [], 'topics to play (recorded names); empty: every '
+                         'topic whose type is importable in this ROS install')
+        self.rate = declare(self, 'rate', 1.0, 'timing factor: 2.0 plays twice as fast',
+                            floats=(1e-3, 1e3))
+        clock = declare(self, 'clock', False, 'also publish rosgraph_msgs/Clock on /clock '
+                        'with the recorded log time')
+        self.wait_for = declare(self, 'wait_for_subscribers', 0, 'before playing, wait until '
+                                'every played topic has at least this many subscriptions',
+                                ints=(0, 1000))
+        self.wait_timeout = declare(self, 'wait_timeout', 30.0, 'how long to wait for the '
+                                    'subscribers [s]', floats=(0.0, 86400.0))
+        self.messages: list[RawMessage] = []
+        if not bag:
+            self._fail('parameter bag is empty; give it a rosbag2 folder or .mcap file, '
+                       'e.g. --ros-args -p bag:=my_bag')
+            return
+        try:
+            self.messages, _ = read_raw_messages(bag, topics or None)
+        except BagError as err:
+            self._fail(str(err))
+            return
+        self.publishers_by_topic = self._make_publishers()
+        self.messages = [m for m in self.messages if m.topic in self.publishers_by_topic]
+        if not self.messages:
+            self._fail(f'bag {bag} has no message to play on a topic with an importable type')
+            return
+        self.clock_pub = self.create_publisher(Clock, '/clock', 100) if clock else None
+        self.index = 0
+        self.start_ns = 0
+        self.wait_until = time.monotonic() + self.wait_timeout
+        self.get_logger().info(f'playing {len(self.messages)} messages on '
+                               f'{len(self.publishers_by_topic)} topics from {bag} at rate '
+                               f'{self.rate}')
+        self.timer = self.create_timer(WAIT_POLL_S, self._wait_then_start)
+
+    def _fail(self, message: str) -> None:
+        """Report a start-up error in one line and stop with exit code 1."""
+        print(f'replay: error: {message}', file=sys.stderr)
+        self.finished = True
+        self.exit_code = 1
+
+    def _make_publishers(self) -> dict[str, Any]:
+        """One publisher per topic of the bag whose message class can be imported."""
+        publishers: dict[str, Any] = {}
+        skipped = []
+        for topic, msgtype in dict((m.topic, m.msgtype) for m in self.messages).items():
+            try:
+                publishers[topic] = self.create_publisher(message_class(msgtype), topic,
+                                                          RECORD_QOS)
+            except (ImportError, ValueError):
+                skipped.append(f'{topic} ({msgtype})')
+        if skipped:
+            self.get_logger().warning(f'skipping topics whose type is not installed: '
+                                      f'{", ".join(skipped)}')
+        return publishers
+
+    def _wait_then_start(self) -> None:
+        """Start playing once every publisher has wait_for_subscribers subscriptions."""
+        short = [t for t, p in self.publishers_by_topic.items()
+                 if p.get_subscription_count() < self.wait_for]
+        if short and time.monotonic() < self.wait_until:
+            return
+        if short:
+            self.get_logger().error(f'timed out after {self.wait_timeout} s waiting for '
+                                    f'{self.wait_for} subscriber(s) on {", ".join(short)}')
+            self.finished, self.exit_code = True, 1
+            return
+        self.timer.cancel()
+        self.destroy_timer(self.timer)
+        self.start_ns = time.monotonic_ns()
+        self.timer = self.create_timer(0.0, self._play)
+
+    def _due_ns(self, message: RawMessage) -> int:
+        """Monotonic time [ns] at which a message is due: log-time offset divided by rate."""
+        offset = message.log_time_ns - self.messages[0].log_time_ns
+        return self.start_ns + round(offset / self.rate)
+
+    def _play(self) -> None:
+        """Publish every message that is due, then sleep (timer period) until the next one."""
+        now = time.monotonic_ns()
+        while self.index < len(self.messages) and self._due_ns(self.messages[self.index]) <= now:
+            self._publish(self.messages[self.index])
+            self.index += 1
+        if self.index == len(self.messages):
+            self.timer.cancel()
+            self._finish()
+            return
+        self.timer.timer_period_ns = max(self._due_ns(self.messages[self.index]) - now, 1)
+        self.timer.reset()
+
+    def _publish(self, message: RawMessage) -> None:
+        """Publish /clock (if asked) and the message's CDR bytes unchanged."""
+        if self.clock_pub is not None:
+            sec, nanosec = divmod(message.log_time_ns, _NS_PER_S)
+            clock = Clock()
+            clock.clock.sec, clock.clock.nanosec = sec, nanosec
+            self.clock_pub.publish(clock)
+        self.publishers_by_topic[message.topic].publish(message.data)
+
+    def _finish(self) -> None:
+        """Wait until reliable subscribers have every message, then stop with exit code 0."""
+        for publisher in self.publishers_by_topic.values():
+            publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        self.get_logger().info(f'played {self.index} messages')
+        self.finished = True
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the replay node to the end of the bag; 1 if the bag cannot be played."""
+    return run('replay', ReplayNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
