@@ -24,7 +24,7 @@ from datetime import datetime, timezone
 import math
 from pathlib import Path
 import struct
-from typing import TYPE_CHECKING, Any, BinaryIO, Callable, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, BinaryIO, Callable, Mapping, Sequence
 
 from mcap.exceptions import McapError
 from mcap.records import Channel, Footer, Message, Schema
@@ -473,7 +473,11 @@ def bag_info(path: str | Path) -> BagInfo:
 
     """
     path = Path(path)
-    scan = _scan(path, lambda _topic: False)
+    return _info_from_scan(path, _scan(path, lambda _topic: False))
+
+
+def _info_from_scan(path: Path, scan: _Scan) -> BagInfo:
+    """Build the public BagInfo from one scan."""
     topics = tuple(_topic_info(name, stats) for name, stats in sorted(scan.topics.items()))
     counted = [stats for stats in scan.topics.values() if stats.count]
     start = _seconds(min(s.first_ns for s in counted)) if counted else None
@@ -687,7 +691,7 @@ def read_raw_messages(path: str | Path,
         raise BagError(f'bag {path} has no topic {", ".join(missing)}; its topics: '
                        f'{_topic_list(scan)}')
     messages = sorted(scan.messages, key=lambda m: m.log_time_ns)
-    return messages, bag_info(path)
+    return messages, _info_from_scan(path, scan)
 
 
 # ---------------------------------------------------------------- writing

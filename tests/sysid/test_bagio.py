@@ -29,7 +29,8 @@ def two_topic_bag(tmp_path: Path) -> Path:
 
 
 def _killed_bag(tmp_path: Path, flushes: int = 4, per_flush: int = 50) -> tuple[Path, int]:
-    """Write like the recorder, flush `flushes` times, add unflushed data, cut the file there.
+    """
+    Write like the recorder, flush `flushes` times, add unflushed data, cut the file there.
 
     Returns the folder (no metadata.yaml, like after SIGKILL) and the number of flushed messages.
     """
@@ -247,7 +248,8 @@ def test_parse_topic_spec() -> None:
         parse_topic_spec('plant/input:')
 
 
-def test_writer_refuses_existing_folder_and_bad_shapes(two_topic_bag: Path, tmp_path: Path) -> None:
+def test_writer_refuses_existing_folder_and_bad_shapes(two_topic_bag: Path,
+                                                        tmp_path: Path) -> None:
     with pytest.raises(BagError, match='exists already'):
         write_joint_state_bag(two_topic_bag, {'u': (np.arange(2.0), ['a'], np.zeros(2))})
     with pytest.raises(ConfigError, match=r'signal u: .*k = len\(names\) = 2'):

@@ -26,7 +26,8 @@ def test_shared_bags(capsys: pytest.CaptureFixture[str], shared_bags: Path) -> N
     assert code == 0
     assert 'closed cleanly: yes' in out and 'messages:       20' in out
     assert '2020-04-02T22:23:55.112Z (1585866235.112 s)' in out
-    for topic, msgtype in [('/topic', 'std_msgs/msg/String'), ('/rosout', 'rcl_interfaces/msg/Log'),
+    for topic, msgtype in [('/topic', 'std_msgs/msg/String'),
+                           ('/rosout', 'rcl_interfaces/msg/Log'),
                            ('/parameter_events', 'rcl_interfaces/msg/ParameterEvent')]:
         assert any(line.split()[:2] == [topic, msgtype] for line in out.splitlines())
     code, out, _ = _info(capsys, shared_bags / 'cdr_test')
