@@ -25,19 +25,55 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+import yaml
 
 from estimation_nodes.conversions import stamp_ns
 from estimation_nodes.estimator_node import DATA_QOS
+from sysid.config import load_params
 
-__all__ = ['Collector', 'NodeSpec', 'Series', 'executable', 'run_pipeline']
+__all__ = ['Collector', 'NodeSpec', 'Series', 'config_path', 'executable', 'package_prefix',
+           'params_file_for', 'run_pipeline']
 
 Array = NDArray[np.float64]
 PLANT_TOPICS = ('plant/input', 'plant/measurement', 'plant/state')
 
 
+def package_prefix() -> Path:
+    """The install prefix of this package: from the ament index, else this interpreter's."""
+    try:
+        from ament_index_python.packages import get_package_prefix
+        return Path(get_package_prefix('estimation_nodes'))
+    except (ImportError, LookupError, ValueError, OSError):  # OSError: no AMENT_PREFIX_PATH
+        return Path(sys.prefix)
+
+
 def executable(name: str) -> Path:
     """Path of an installed executable of this package: <prefix>/lib/estimation_nodes/NAME."""
-    return Path(sys.prefix) / 'lib' / 'estimation_nodes' / name
+    return package_prefix() / 'lib' / 'estimation_nodes' / name
+
+
+def config_path(name: str) -> Path:
+    """A params file installed in <prefix>/share/estimation_nodes/config/."""
+    return package_prefix() / 'share' / 'estimation_nodes' / 'config' / name
+
+
+class _QuotingDumper(yaml.SafeDumper):
+    """Quote every string: rcl reads unquoted y, n, on, off as booleans."""
+
+
+_QuotingDumper.add_representer(
+    str, lambda dumper, text: dumper.represent_scalar('tag:yaml.org,2002:str', text, style='"'))
+
+
+def params_file_for(directory: Path, source: Path, node: str, new_node: str | None = None,
+                    **overrides: object) -> Path:
+    """Copy the ``node`` section of a params file under another node name, with overrides."""
+    params = load_params(source, node)
+    params.update(overrides)
+    target = directory / f'{new_node or node}_{source.stem}.yaml'
+    target.write_text(yaml.dump({new_node or node: {'ros__parameters': params}},
+                               Dumper=_QuotingDumper))
+    return target
 
 
 @dataclass(frozen=True)
@@ -49,6 +85,7 @@ class NodeSpec:
     params: dict[str, str] = field(default_factory=dict)
     remaps: dict[str, str] = field(default_factory=dict)
     outputs: Sequence[str] = ()
+    stops_by_itself: bool = False
 
     def command(self) -> list[str]:
         """The command line, as ``ros2 run estimation_nodes EXE --ros-args ...`` would get it."""
@@ -198,6 +235,9 @@ def run_pipeline(domain_id: int, plant: NodeSpec, nodes: Sequence[NodeSpec], sam
                 have = {t: len(s.stamps) for t, s in collector.series.items()}
                 raise RuntimeError(f'run not complete after {timeout:g} s: {have}')
         plant_proc.wait(timeout=30)
+        for spec, proc, log in zip(nodes, processes, logs):
+            if spec.stops_by_itself and proc.wait(timeout=60) != 0:
+                raise RuntimeError(f'{log.stem} exited with code {proc.returncode}; see {log}')
         return collector.series
     finally:
         _stop(processes)

@@ -35,16 +35,3 @@ def config_file(name: str) -> Path:
     """Return a params file shipped in config/."""
     return REPO / 'config' / name
 
-
-def params_file_for(tmp_dir: Path, source: Path, node: str, new_node: str | None = None,
-                    **overrides: object) -> Path:
-    """Copy the ``node`` section of a params file under another node name, with overrides."""
-    import yaml
-
-    from sysid.config import load_params
-
-    params = load_params(source, node)
-    params.update(overrides)
-    target = tmp_dir / f'{new_node or node}_{source.stem}.yaml'
-    target.write_text(yaml.safe_dump({new_node or node: {'ros__parameters': params}}))
-    return target

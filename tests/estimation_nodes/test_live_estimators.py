@@ -12,8 +12,8 @@ import pytest
 
 from estimation_nodes.kalman import kalman_from_params
 from estimation_nodes.observer import observer_from_params
-from estimation_nodes.pipeline import NodeSpec, run_pipeline, Series
-from support import config_file, params_file_for
+from estimation_nodes.pipeline import NodeSpec, params_file_for, run_pipeline, Series
+from support import config_file
 from sysid.config import load_params
 
 SAMPLES = 2000

@@ -1,0 +1,210 @@
+"""
+demo: the main job, end to end, faster than real time.
+
+1. The water tank: plant, Kalman filter (time-varying and steady-state) and Luenberger
+   observer as separate node processes over DDS; prints the RMSE of each estimate against
+   the true state and plots them.
+2. The FOPDT plant (T = 5 s, K = 2, tau = 3 s) under PRBS, recorded to an MCAP bag;
+   identifies T, K, tau from the bag; prints identified against true.
+3. A fresh FOPDT run with one Kalman filter on the true model and one on the identified
+   model; prints both RMSEs.
+
+DDS stays on this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on a domain id of its
+own (ROS_DOMAIN_ID if set, else one picked from the process id).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+import shutil
+import sys
+import time
+from typing import Sequence
+
+import numpy as np
+
+from estimation_nodes.pipeline import (config_path, NodeSpec, params_file_for, run_pipeline,
+                                       Series)
+from sysid.bagio import read_signal
+from sysid.errors import SysidError
+from sysid.evaluation import align_by_stamp, plot_estimates, rmse
+from sysid.ident import align_io, fit_fopdt
+from sysid.paramfile import write_fopdt_params
+from sysid.plots import plot_fopdt_fit
+
+__all__ = ['main']
+
+TRUE_FOPDT = {'T': 5.0, 'K': 2.0, 'tau': 3.0}
+TRANSIENT_S = 10.0
+
+
+def _say(text: str) -> None:
+    print(text, flush=True)
+
+
+def _progress(label: str) -> object:
+    last = [-1]
+
+    def report(done: int, total: int) -> None:
+        step = int(10 * done / max(total, 1))
+        if step != last[0]:
+            last[0] = step
+            print(f'\r  {label}: {done}/{total} samples', end='', file=sys.stderr, flush=True)
+            if done >= total:
+                print(file=sys.stderr, flush=True)
+    return report
+
+
+def _on_truth(series: dict[str, Series], topic: str) -> np.ndarray:
+    truth = series['plant/state']
+    return align_by_stamp(truth.stamps, series[topic].stamps, series[topic].values())
+
+
+def _estimators(out: Path) -> list[NodeSpec]:
+    kalman = config_path('kalman.yaml')
+    steady = params_file_for(out, kalman, 'kalman', 'kalman_steady', mode='steady_state')
+    return [
+        NodeSpec('kalman', [kalman], outputs=['kalman/estimate']),
+        NodeSpec('kalman', [steady], remaps={'__node': 'kalman_steady',
+                                             'kalman/estimate': 'kalman_steady/estimate'},
+                 outputs=['kalman_steady/estimate']),
+        NodeSpec('observer', [config_path('observer.yaml')], outputs=['observer/estimate']),
+    ]
+
+
+def _rmse_table(truth: np.ndarray, measured: np.ndarray, estimates: dict[str, np.ndarray],
+                skip: int) -> dict[str, np.ndarray]:
+    raw = np.full(truth.shape[1], np.nan)
+    raw[0] = rmse(truth[:, :1], measured[:, None], skip)[0]
+    return {'raw measurement': raw,
+            **{label: rmse(truth, est, skip) for label, est in estimates.items()}}
+
+
+def tank(out: Path, domain: int, duration: float, rate: float) -> dict[str, np.ndarray]:
+    """Stage 1: run the tank with both Kalman modes and the observer; table and plot."""
+    samples = int(round(duration / 0.1))
+    _say(f'[1/3] water tank: plant, kalman (time-varying, steady-state), observer; '
+         f'{duration:g} s simulated at {rate:g}x real time')
+    series = run_pipeline(domain, NodeSpec('plant', [config_path('plant.yaml')],
+                                           {'real_time_factor': str(rate)}),
+                          _estimators(out), samples, out / 'logs' / 'tank',
+                          progress=_progress('tank'))
+    truth = series['plant/state']
+    names = truth.names
+    estimates = {'Kalman time-varying': _on_truth(series, 'kalman/estimate'),
+                 'Kalman steady-state': _on_truth(series, 'kalman_steady/estimate'),
+                 'Luenberger observer': _on_truth(series, 'observer/estimate')}
+    measured = _on_truth(series, 'plant/measurement')[:, 0]
+    skip = min(int(round(TRANSIENT_S / 0.1)), samples // 2)
+    for heading, start in ((f'over all {samples} samples ({duration:g} s)', 0),
+                           (f'after the first {skip * 0.1:g} s (initial transient left out)',
+                            skip)):
+        table = _rmse_table(truth.values(), measured, estimates, start)
+        _say(f'\nRMSE against the true state {heading}:')
+        _say(f'  {"estimate":<22}' + ''.join(f'{n:>14}' for n in names))
+        for label, row in table.items():
+            cells = ''.join(f'{"-":>14}' if np.isnan(v) else f'{v:>14.5f}' for v in row)
+            _say(f'  {label:<22}{cells}')
+    plot = plot_estimates(out / 'tank_estimates.png', truth.times(), truth.values(), names,
+                          estimates, measured=measured,
+                          title='Water tank: true, measured and estimated states')
+    _say(f'  plot: {plot}')
+    return _rmse_table(truth.values(), measured, estimates, 0)
+
+
+def identify(out: Path, domain: int, samples: int, rate: float) -> Path:
+    """Stage 2: record the FOPDT plant under PRBS and fit T, K, tau from the bag."""
+    bag = out / 'fopdt_bag'
+    if bag.exists():
+        shutil.rmtree(bag)  # the previous demo run's bag; record refuses to overwrite
+    _say(f'\n[2/3] FOPDT plant T=5 s, K=2, tau=3 s under PRBS, recorded to {bag} '
+         f'({samples} samples)')
+    record = NodeSpec('record', params={'output': str(bag), 'max_messages': str(3 * samples)},
+                      stops_by_itself=True)
+    run_pipeline(domain, NodeSpec('plant', [config_path('plant_fopdt.yaml')],
+                                  {'real_time_factor': str(rate)}),
+                 [record], samples, out / 'logs' / 'record', progress=_progress('record'))
+    data = align_io(read_signal(bag, 'plant/input'), read_signal(bag, 'plant/measurement'))
+    fit = fit_fopdt(data)
+    _say('  identified from the bag (95 % intervals) against the true values:')
+    for key in ('T', 'K', 'tau', 'dc_gain'):
+        low, high = fit.ci[key]
+        true = TRUE_FOPDT['T'] * TRUE_FOPDT['K'] if key == 'dc_gain' else TRUE_FOPDT[key]
+        label = 'K*T' if key == 'dc_gain' else key
+        _say(f'  {label:<4} {getattr(fit, key):>9.4f}  [{low:.4f}, {high:.4f}]  '
+             f'true {true:g}')
+    _say(f'  validation fit (NRMSE) {fit.nrmse_validation:.2f} %, residuals '
+         f'{"white" if fit.whiteness.white else "not white"} '
+         f'(Ljung-Box p = {fit.whiteness.p_value:.3f})')
+    model_file = write_fopdt_params(out / 'fopdt_identified.yaml', fit, source=str(bag))
+    plot = plot_fopdt_fit(fit, data, out / 'fopdt_fit.png')
+    _say(f'  params file: {model_file}\n  plot: {plot}')
+    return model_file
+
+
+def compare(out: Path, domain: int, model_file: Path, samples: int,
+            rate: float) -> tuple[float, float]:
+    """Stage 3: Kalman filters with the true and the identified model on a fresh run."""
+    _say(f'\n[3/3] new FOPDT run ({samples} samples, other noise and PRBS seeds): Kalman '
+         'filter with the true model beside one with the identified model')
+    identified = params_file_for(out, model_file, 'kalman', 'kalman_identified')
+    nodes = [NodeSpec('kalman', [config_path('kalman_fopdt.yaml')],
+                      outputs=['kalman/estimate']),
+             NodeSpec('kalman', [identified], remaps={
+                 '__node': 'kalman_identified',
+                 'kalman/estimate': 'kalman_identified/estimate'},
+                 outputs=['kalman_identified/estimate'])]
+    plant = NodeSpec('plant', [config_path('plant_fopdt.yaml')],
+                     {'real_time_factor': str(rate), 'seed': '11', 'excitation.seed': '5'})
+    series = run_pipeline(domain, plant, nodes, samples, out / 'logs' / 'compare',
+                          progress=_progress('compare'))
+    truth = series['plant/state'].values()[:, :1]
+    rmse_true = rmse(truth, _on_truth(series, 'kalman/estimate')[:, :1])[0]
+    rmse_identified = rmse(truth, _on_truth(series, 'kalman_identified/estimate')[:, :1])[0]
+    measured = _on_truth(series, 'plant/measurement')[:, :1]
+    _say(f'  RMSE of x: raw measurement {rmse(truth, measured)[0]:.5f}, Kalman with the true '
+         f'model {rmse_true:.5f}, with the identified model {rmse_identified:.5f} '
+         f'(ratio {rmse_identified / rmse_true:.3f})')
+    return float(rmse_true), float(rmse_identified)
+
+
+def _domain() -> int:
+    given = os.environ.get('ROS_DOMAIN_ID', '')
+    return int(given) if given.isdigit() else os.getpid() % 90 + 5
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the demo; return 0 on success, 1 with one line on failure."""
+    parser = argparse.ArgumentParser(prog='demo', description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--out', type=Path, default=Path('out/demo'),
+                        help='folder for plots, bag, params files and logs (default out/demo)')
+    parser.add_argument('--duration', type=float, default=60.0,
+                        help='simulated seconds of the tank run (default 60)')
+    parser.add_argument('--rate', type=float, default=50.0,
+                        help='real-time factor of the simulations (default 50)')
+    parser.add_argument('--fopdt-samples', type=int, default=3000,
+                        help='samples of each FOPDT run at Ts = 0.1 s (default 3000)')
+    parser.add_argument('--tank-only', action='store_true',
+                        help='run stage 1 only (no recording or identification)')
+    args = parser.parse_args(argv)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)  # the venv of a pip install
+    domain = _domain()
+    args.out.mkdir(parents=True, exist_ok=True)
+    started = time.monotonic()
+    try:
+        tank(args.out, domain, args.duration, args.rate)
+        if not args.tank_only:
+            model_file = identify(args.out, domain, args.fopdt_samples, args.rate)
+            compare(args.out, domain, model_file, args.fopdt_samples, args.rate)
+    except (SysidError, RuntimeError) as err:
+        print(f'demo: error: {err}', file=sys.stderr)
+        return 1
+    _say(f'\ndone in {time.monotonic() - started:.1f} s; results in {args.out.resolve()}')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
