@@ -16,25 +16,19 @@ from numpy.typing import NDArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import (diagnostic_array, joint_state, RejectedMessage,
                                           stamp_ns, vector_from_joint_state)
 from estimation_nodes.params import declare_all, Spec
+from estimation_nodes.qos import DATA_QOS
 from sysid.config import model_from_params
 from sysid.errors import SysidError
 from sysid.pairing import PairedSample, SamplePairer
 
-__all__ = ['DATA_QOS', 'EstimatorNode']
+__all__ = ['EstimatorNode', 'WARN_EVERY_S']
 
 Array = NDArray[np.float64]
-
-# Reliable and keep-all: an estimator must see every sample. With keep-last, a plant
-# running faster than real time overwrites samples a slow subscriber has not taken yet;
-# keep-all makes the publisher hold them until they are acknowledged instead.
-DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000,
-                      reliability=ReliabilityPolicy.RELIABLE)
 
 WARN_EVERY_S = 5.0
 

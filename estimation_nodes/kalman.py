@@ -14,8 +14,9 @@ from numpy.typing import NDArray
 from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import covariance_message, sample_stamp_ns
-from estimation_nodes.estimator_node import DATA_QOS, EstimatorNode
+from estimation_nodes.estimator_node import EstimatorNode
 from estimation_nodes.params import KALMAN
+from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
 from sysid.checks import as_matrix
 from sysid.config import initial_state, model_from_params, noise_from_params

@@ -28,7 +28,7 @@ from sensor_msgs.msg import JointState
 import yaml
 
 from estimation_nodes.conversions import stamp_ns
-from estimation_nodes.estimator_node import DATA_QOS
+from estimation_nodes.qos import DATA_QOS
 from sysid.config import load_params
 
 __all__ = ['Collector', 'NodeSpec', 'Series', 'config_path', 'executable', 'package_prefix',

@@ -20,8 +20,9 @@ from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import (joint_state, RejectedMessage, sample_stamp_ns,
                                           vector_from_joint_state)
-from estimation_nodes.estimator_node import DATA_QOS, WARN_EVERY_S
+from estimation_nodes.estimator_node import WARN_EVERY_S
 from estimation_nodes.params import declare_all, PLANT
+from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
 from sysid.config import initial_state, model_from_params, noise_from_params
 from sysid.errors import ConfigError, SysidError

@@ -20,19 +20,14 @@ from typing import Any, Sequence
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
 from sysid.bagio import BagWriter
 from sysid.errors import BagError, ConfigError
 
-__all__ = ['RECORD_QOS', 'RecordNode', 'declare', 'main', 'message_class']
+__all__ = ['RecordNode', 'declare', 'main', 'message_class']
 
-# Reliable with a deep queue, like the estimators' DATA_QOS: a recorder must not drop a
-# sample, and a burst (a plant running faster than real time, a replay) must fit in the
-# queue while the writer is busy. A reliable reader also matches best-effort writers.
-RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                        reliability=ReliabilityPolicy.RELIABLE)
 WAIT_POLL_S = 0.1
 MAX_INT64 = 2**63 - 1
 
@@ -153,7 +148,7 @@ class RecordNode(Node):
             self._on_message(topic, data)
             self._drain(topic, subscription)
 
-        subscription = self.create_subscription(cls, topic, on_message, RECORD_QOS, raw=True)
+        subscription = self.create_subscription(cls, topic, on_message, DATA_QOS, raw=True)
         self.recording += 1
         if self.first_ns is None:
             self.first_ns = self.get_clock().now().nanoseconds

@@ -16,7 +16,8 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from estimation_nodes.record import declare, message_class, RECORD_QOS
+from estimation_nodes.qos import DATA_QOS
+from estimation_nodes.record import declare, message_class
 from estimation_nodes.runner import run
 from sysid.bagio import RawMessage, read_raw_messages
 from sysid.errors import BagError
@@ -84,7 +85,7 @@ class ReplayNode(Node):
         for topic, msgtype in dict((m.topic, m.msgtype) for m in self.messages).items():
             try:
                 publishers[topic] = self.create_publisher(message_class(msgtype), topic,
-                                                          RECORD_QOS)
+                                                          DATA_QOS)
             except (ImportError, ValueError):
                 skipped.append(f'{topic} ({msgtype})')
         if skipped:

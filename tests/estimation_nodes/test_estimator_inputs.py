@@ -21,10 +21,10 @@ from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import joint_state, sample_stamp_ns
-from estimation_nodes.estimator_node import DATA_QOS
 from estimation_nodes.kalman import kalman_from_params
 from estimation_nodes.observer import observer_from_params, poles_from_params
 from estimation_nodes.pipeline import Collector
+from estimation_nodes.qos import DATA_QOS
 from support import config_file, node_executable
 from sysid.config import load_params, model_from_params, noise_from_params
 
@@ -135,9 +135,10 @@ def test_bad_messages_are_dropped_counted_and_leave_the_state_alone(kalman_feed:
     offline = kalman_from_params(load_params(config_file('kalman.yaml'), 'kalman'))
     expected = np.array([offline.step(u[k], y[k]).x_post for k in range(60)])
     np.testing.assert_allclose(feed.estimates.values(), expected, rtol=0, atol=1e-9)
-    assert feed.collector.spin_until(lambda: feed.diagnostic('rejected_input')() == '2', 5.0)
+    # Diagnostics come at 1 Hz: wait for one published after the last sample.
+    assert feed.collector.spin_until(lambda: feed.diagnostic('samples')() == '60', 5.0)
+    assert feed.diagnostic('rejected_input')() == '2'
     assert feed.diagnostic('rejected_measurement')() == '3'
-    assert feed.diagnostic('samples')() == '60'
     log = feed.close()
     assert 'dropped a message on plant/measurement: non-finite values' in log
     assert 'Traceback' not in log

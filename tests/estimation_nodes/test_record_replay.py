@@ -24,7 +24,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from estimation_nodes.record import RECORD_QOS
+from estimation_nodes.qos import DATA_QOS
 from support import node_executable
 from sysid.bagio import bag_info, read_raw_messages, read_signal, write_joint_state_bag
 from sysid.cli import main as sysid_main
@@ -105,8 +105,8 @@ def measurement_values(k: int) -> list[float]:
 
 
 def make_publishers(ros: RosHarness) -> tuple[object, object]:
-    pub_u = ros.node.create_publisher(JointState, 'plant/input', RECORD_QOS)
-    pub_y = ros.node.create_publisher(JointState, 'plant/measurement', RECORD_QOS)
+    pub_u = ros.node.create_publisher(JointState, 'plant/input', DATA_QOS)
+    pub_y = ros.node.create_publisher(JointState, 'plant/measurement', DATA_QOS)
     return pub_u, pub_y
 
 
@@ -190,7 +190,7 @@ def test_sigkill_loses_at_most_the_flush_period(ros: RosHarness, tmp_path: Path,
 
 def test_max_messages_stops_by_itself(ros: RosHarness, tmp_path: Path) -> None:
     bag = tmp_path / 'bag'
-    pub_u = ros.node.create_publisher(JointState, 'plant/input', RECORD_QOS)
+    pub_u = ros.node.create_publisher(JointState, 'plant/input', DATA_QOS)
     with started('record', tmp_path, '-p', "topics:=['plant/input']", '-p', f'output:={bag}',
                  '-p', 'max_messages:=100') as proc:
         wait_matched(ros, pub_u)
@@ -204,7 +204,7 @@ def test_max_messages_stops_by_itself(ros: RosHarness, tmp_path: Path) -> None:
 
 def test_max_duration_stops_by_itself(ros: RosHarness, tmp_path: Path) -> None:
     bag = tmp_path / 'bag'
-    pub_u = ros.node.create_publisher(JointState, 'plant/input', RECORD_QOS)
+    pub_u = ros.node.create_publisher(JointState, 'plant/input', DATA_QOS)
     with started('record', tmp_path, '-p', "topics:=['plant/input']", '-p', f'output:={bag}',
                  '-p', 'max_duration:=1.0') as proc:
         wait_matched(ros, pub_u)
@@ -249,10 +249,10 @@ def test_replay_publishes_everything_in_order_with_timing_and_clock(
     for topic, store in got.items():
         ros.node.create_subscription(
             JointState, topic, lambda data, s=store: s.append((time.monotonic(), data)),
-            RECORD_QOS, raw=True)
+            DATA_QOS, raw=True)
     ros.node.create_subscription(
         Clock, '/clock', lambda msg: clocks.append(msg.clock.sec * 10**9 + msg.clock.nanosec),
-        RECORD_QOS)
+        DATA_QOS)
     with started('replay', tmp_path, '-p', f'bag:={bag}', '-p', 'rate:=4.0', '-p', 'clock:=true',
                  '-p', 'wait_for_subscribers:=1', '-r', 'plant/measurement:=replayed/y') as proc:
         ros.spin_until(lambda: proc.poll() is not None, START_TIMEOUT_S + 10, 'replay to end')
