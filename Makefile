@@ -11,7 +11,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 ROS_DOMAIN_ID ?= $(shell $(PYTHON) -c 'import os; print(os.getpid() % 90 + 5)')
 export ROS_DOMAIN_ID
 
-.PHONY: setup install test demo clean
+.PHONY: setup install test demo bags clean
 
 setup: $(VENV)/.deps-installed
 
@@ -34,3 +34,18 @@ demo: install
 
 clean:
 	rm -rf build $(VENV) *.egg-info out
+
+# The sample bags of bags/, made by the package's own plant and record nodes.
+BAG_RUN = $(VENV)/lib/estimation_nodes
+bags: install
+	rm -rf bags/fopdt_prbs bags/tank_step
+	$(BAG_RUN)/record --ros-args -p output:=bags/fopdt_prbs \
+	    -p 'topics:=[plant/input, plant/measurement]' -p max_messages:=8000 & \
+	$(BAG_RUN)/plant --ros-args --params-file config/plant_fopdt.yaml -p samples:=4000 \
+	    -p real_time_factor:=50.0 -p wait_for_subscribers:=1 && wait
+	$(BAG_RUN)/record --ros-args -p output:=bags/tank_step -p max_messages:=1800 & \
+	$(BAG_RUN)/plant --ros-args --params-file config/plant.yaml -p samples:=600 \
+	    -p real_time_factor:=50.0 -p wait_for_subscribers:=1 -p wait_for_state_subscribers:=1 \
+	    -p excitation.type:=step \
+	    -p excitation.level:=0.0 -p excitation.amplitude:=10.0 -p excitation.step_time:=5.0 \
+	    && wait

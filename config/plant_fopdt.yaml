@@ -1,5 +1,6 @@
 # First-order plus dead time plant dx/dt = -x/T + K u(t - tau), T = 5 s, K = 2 (DC gain 10),
-# tau = 3 s: 30 delay states at Ts = 0.1 s. PRBS input, measurement noise for about 20 dB SNR.
+# tau = 3 s: 30 delay states at Ts = 0.1 s. PRBS input, measurement noise for about 20 dB SNR
+# (output variance 16.2 under this PRBS against R = 0.16).
 plant:
   ros__parameters:
     Ts: 0.1
@@ -11,8 +12,8 @@ plant:
       input_names: ["u"]
       output_names: ["y"]
     noise:
-      Q: [1.0e-4]    # process noise on x
-      R: [0.09]      # measurement noise variance (std 0.3)
+      Q: [1.0e-5]    # process noise on x (small: the bag is for identification)
+      R: [0.16]      # measurement noise variance (std 0.4): SNR about 20 dB under the PRBS
     seed: 7
     excitation:
       type: prbs

@@ -75,6 +75,8 @@ PLANT = MODEL + NOISE + EXCITATION + (
     Spec('samples', 0, 'stop after this many samples (0: run until stopped)'),
     Spec('wait_for_subscribers', 0, 'start only when plant/input and plant/measurement '
          'have at least this many subscribers each'),
+    Spec('wait_for_state_subscribers', 0, 'start only when plant/state has at least this '
+         'many subscribers (a recorder, an evaluation)'),
 )
 
 KALMAN = MODEL + NOISE + (

@@ -166,6 +166,17 @@ class Collector:
         rclpy.try_shutdown(context=self.context)
 
 
+def _source_spec(source: NodeSpec, nodes: Sequence[NodeSpec], samples: int,
+                 subscribers: int) -> NodeSpec:
+    """The plant (or replay) command with its start condition and length."""
+    params = {**source.params, 'wait_for_subscribers': str(subscribers)}
+    if source.executable == 'plant':
+        recorders = sum(spec.executable == 'record' for spec in nodes)
+        params.update({'samples': str(samples),
+                       'wait_for_state_subscribers': str(1 + recorders)})
+    return NodeSpec(source.executable, source.params_files, params, source.remaps)
+
+
 def _stop(processes: Sequence[subprocess.Popen[bytes]], timeout: float = 10.0) -> None:
     for proc in processes:
         if proc.poll() is None:
@@ -181,13 +192,18 @@ def _stop(processes: Sequence[subprocess.Popen[bytes]], timeout: float = 10.0) -
 
 def run_pipeline(domain_id: int, plant: NodeSpec, nodes: Sequence[NodeSpec], samples: int,
                  log_dir: Path, timeout: float = 120.0, plant_subscribers: int | None = None,
-                 progress: callable | None = None) -> dict[str, Series]:  # type: ignore
+                 progress: callable | None = None,  # type: ignore[valid-type]
+                 source_topics: Sequence[str] = PLANT_TOPICS) -> dict[str, Series]:
     """
     Start ``nodes``, then ``plant`` for ``samples`` samples; return every collected topic.
 
+    ``plant`` may also be a ``replay`` node, which publishes ``source_topics`` (the plant's
+    three topics by default) and waits for its subscribers the same way.
+
     Each node's ``outputs`` are collected, and so are the plant's three topics. The plant
     starts when plant/input and plant/measurement have ``plant_subscribers`` subscribers
-    (default: every node and the collector). Logs of each process go to log_dir.
+    (default: every node and the collector) and plant/state has the collector and every
+    recorder (which record it by default). Logs of each process go to log_dir.
     Raises RuntimeError, naming the log, when a process fails or the run times out.
 
     """
@@ -213,19 +229,16 @@ def run_pipeline(domain_id: int, plant: NodeSpec, nodes: Sequence[NodeSpec], sam
         for i, spec in enumerate(nodes):
             start(spec, f'{i}_{spec.executable}')
         collector.wait_matched(outputs, timeout=30.0)
-        collector.subscribe(PLANT_TOPICS)
+        collector.subscribe(source_topics)
         count = plant_subscribers if plant_subscribers is not None else len(nodes) + 1
-        plant_spec = NodeSpec(plant.executable, plant.params_files,
-                              {**plant.params, 'samples': str(samples),
-                               'wait_for_subscribers': str(count)}, plant.remaps)
-        plant_proc = start(plant_spec, 'plant')
+        plant_proc = start(_source_spec(plant, nodes, samples, count), plant.executable)
         outputs_done = (lambda: all(len(collector.series[t].stamps) >= samples
-                                    for t in (*PLANT_TOPICS, *outputs)))
+                                    for t in (*source_topics, *outputs)))
         deadline = time.monotonic() + timeout
         while not outputs_done():
             collector.spin_until(outputs_done, timeout=0.5)
             if progress is not None:
-                progress(len(collector.series['plant/state'].stamps), samples)
+                progress(len(collector.series[source_topics[-1]].stamps), samples)
             failed = [(p, log) for p, log in zip(processes, logs)
                       if p.poll() not in (None, 0)]
             if failed:

@@ -76,6 +76,7 @@ class PlantNode(Node):
         self.rate = _positive_number(self.params, 'real_time_factor')
         self.samples = _count(self.params, 'samples')
         self.wait_for = _count(self.params, 'wait_for_subscribers')
+        self.wait_for_state = _count(self.params, 'wait_for_state_subscribers')
         self.command = np.full(self.model.m, float(self.params.get('excitation.level') or 0.0))
         self.index = 0
         self.finished = False
@@ -112,8 +113,9 @@ class PlantNode(Node):
         return SetParametersResult(successful=True)
 
     def _subscribers_ready(self) -> bool:
-        return all(pub.get_subscription_count() >= self.wait_for
-                   for pub in (self.input_pub, self.measurement_pub))
+        return self.state_pub.get_subscription_count() >= self.wait_for_state and \
+            all(pub.get_subscription_count() >= self.wait_for
+                for pub in (self.input_pub, self.measurement_pub))
 
     def _tick(self) -> None:
         if self.started_at is None:

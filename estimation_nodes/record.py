@@ -17,8 +17,7 @@ from pathlib import Path
 import sys
 from typing import Any, Sequence
 
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
 from estimation_nodes.qos import DATA_QOS
@@ -71,7 +70,8 @@ def declare(node: Node, name: str, default: Any, description: str, *,
     if ints is not None:
         descriptor.integer_range = [IntegerRange(from_value=ints[0], to_value=ints[1])]
     if isinstance(default, list) and not default:
-        descriptor.type = ParameterType.PARAMETER_STRING_ARRAY
+        # rclpy types an empty list as a byte array and would then refuse a list of names.
+        descriptor.dynamic_typing = True
     return node.declare_parameter(name, default, descriptor).value
 
 

@@ -1,0 +1,40 @@
+"""
+Record, then replay: a Kalman filter fed from the replayed bag publishes the same
+estimates, to 1e-9, as the one that ran live beside the recorder.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from estimation_nodes.pipeline import NodeSpec, run_pipeline
+from support import config_file
+from sysid.bagio import bag_info
+
+SAMPLES = 1000
+ESTIMATE = ['kalman/estimate', 'kalman/covariance']
+
+
+def test_estimates_from_replayed_bag_equal_live_estimates(ros_domain: int,
+                                                         tmp_path: Path) -> None:
+    bag = tmp_path / 'run'
+    kalman = NodeSpec('kalman', [config_file('kalman.yaml')], outputs=ESTIMATE)
+    record = NodeSpec('record', params={'output': str(bag), 'max_messages': str(3 * SAMPLES)},
+                      stops_by_itself=True)
+    live = run_pipeline(ros_domain, NodeSpec('plant', [config_file('plant.yaml')],
+                                             {'real_time_factor': '100.0'}),
+                        [kalman, record], SAMPLES, tmp_path / 'live')
+    info = bag_info(bag)
+    assert info.complete
+    assert {t.name: t.count for t in info.topics} == \
+        {'/plant/input': SAMPLES, '/plant/measurement': SAMPLES, '/plant/state': SAMPLES}
+
+    replay = NodeSpec('replay', params={'bag': str(bag), 'rate': '4.0',
+                                        'topics': '[/plant/input, /plant/measurement]'})
+    replayed = run_pipeline(ros_domain + 100, replay, [kalman], SAMPLES, tmp_path / 'replay',
+                            source_topics=('plant/input', 'plant/measurement'))
+    for topic in ESTIMATE:
+        assert replayed[topic].stamps == live[topic].stamps
+        err = np.max(np.abs(replayed[topic].values() - live[topic].values()))
+        assert err <= 1e-9, f'{topic}: max |replayed - live| = {err:.3g}'
