@@ -10,6 +10,6 @@ kalman:
       input_names: ["u"]
       output_names: ["y"]
     noise:
-      Q: [1.0e-5]
+      Q: [1.0e-4]
       R: [0.16]
     mode: time_varying

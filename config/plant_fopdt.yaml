@@ -12,7 +12,7 @@ plant:
       input_names: ["u"]
       output_names: ["y"]
     noise:
-      Q: [1.0e-5]    # process noise on x (small: the bag is for identification)
+      Q: [1.0e-4]    # process noise on x
       R: [0.16]      # measurement noise variance (std 0.4): SNR about 20 dB under the PRBS
     seed: 7
     excitation:

@@ -134,7 +134,7 @@ def identify(out: Path, domain: int, samples: int, rate: float) -> Path:
         label = 'K*T' if key == 'dc_gain' else key
         _say(f'  {label:<4} {getattr(fit, key):>9.4f}  [{low:.4f}, {high:.4f}]  '
              f'true {true:g}')
-    _say(f'  validation fit (NRMSE) {fit.nrmse_validation:.2f} %, residuals '
+    _say(f'  validation fit (NRMSE) {fit.nrmse_validation:.2f} %, prediction errors '
          f'{"white" if fit.whiteness.white else "not white"} '
          f'(Ljung-Box p = {fit.whiteness.p_value:.3f})')
     model_file = write_fopdt_params(out / 'fopdt_identified.yaml', fit, source=str(bag))

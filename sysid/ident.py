@@ -270,16 +270,30 @@ def simulate_fopdt(T: float, K: float, tau: float, x0: float, u: ArrayLike, dt: 
     return np.asarray(free + np.concatenate([[0.0], forced]), dtype=float)
 
 
-def fopdt_noise_from_residuals(residuals: ArrayLike, a: float) -> tuple[float, float,
-                                                                          tuple[str, ...]]:
+def _innovations(r: Array, a: float, ratio: float) -> tuple[Array, float]:
+    """Steady-state Kalman innovations of r = x_w + v for q/R = ratio; and S/R."""
+    # P/R solves the scalar Riccati equation p^2 + p (1 - a^2 - ratio) - ratio = 0.
+    b = 1.0 - a * a - ratio
+    p = 0.5 * (-b + math.sqrt(b * b + 4.0 * ratio))
+    gain = p / (p + 1.0)
+    x_hat = sps.lfilter([0.0, a * gain], [1.0, -a * (1.0 - gain)], r)
+    return r - x_hat, p + 1.0
+
+
+def fopdt_noise_from_residuals(residuals: ArrayLike, a: float
+                               ) -> tuple[float, float, Array, tuple[str, ...]]:
     """
-    Estimate process and measurement noise of the FOPDT model from output-error residuals.
+    Maximum-likelihood process and measurement noise of the FOPDT model from its residuals.
 
     With x[k+1] = a x + b u + w (var w = q) and y = x + v (var v = R), the output error of
-    the true model is r = x_w + v with x_w[k+1] = a x_w + w, so
-    c0 = var(r) = q/(1-a^2) + R and c1 = cov(r[k], r[k+1]) = a q/(1-a^2), which gives
-    q = c1 (1-a^2)/a and R = c0 - c1/a. q is clipped at 0 and R at 1e-6 c0 (a positive
-    floor, so that a Kalman filter built from it stays well posed); each clip is reported.
+    the fitted model is r = x_w + v with x_w[k+1] = a x_w + w. A steady-state Kalman filter
+    for that pair turns r into innovations e with variance S = R (p + 1), where p = P/R
+    depends on q/R only. Maximizing the Gaussian likelihood over R gives
+    R = mean(e^2)/(p + 1), which leaves a one-dimensional search of q/R minimizing mean(e^2)
+    (the one-step prediction error); done with scipy's bounded scalar minimizer over
+    log10(q/R) in [-10, 2]. This uses every lag of the residual autocovariance, so q is
+    found even when it is small against R (a moment estimate from the lag-1 covariance is
+    then mostly noise). A ratio at the lower bound is reported as q = 0.
 
     Parameters
     ----------
@@ -294,26 +308,28 @@ def fopdt_noise_from_residuals(residuals: ArrayLike, a: float) -> tuple[float, f
         Process-noise variance of w (on the state x) [output units^2].
     R : float
         Measurement-noise variance [output units^2].
+    innovations : (N,) ndarray
+        One-step prediction errors of the model with these noise variances; white when
+        the model, its noise part included, describes the data.
     notes : tuple of str
-        Which clip was applied, if any.
+        Whether q was found to be zero.
 
     """
     r = as_vector('residuals', residuals)
     r = r - r.mean()
-    c0 = float(r @ r) / r.size
-    c1 = float(r[1:] @ r[:-1]) / r.size
-    q = c1 * (1.0 - a * a) / a
-    big_r = c0 - c1 / a
-    notes: tuple[str, ...] = ()
-    if q < 0:
-        notes += (f'noise.Q estimate {q:.3g} was negative (residual lag-1 covariance < 0); '
-                  'clipped to 0',)
-        q = 0.0
-    floor = 1e-6 * c0 if c0 > 0 else 1e-12
-    if big_r < floor:
-        notes += (f'noise.R estimate {big_r:.3g} was below the floor; clipped to {floor:.3g}',)
-        big_r = floor
-    return q, big_r, notes
+
+    def cost(log_ratio: float) -> float:
+        e, _ = _innovations(r, a, 10.0 ** log_ratio)
+        return float(np.mean(e * e))
+
+    best = optimize.minimize_scalar(cost, bounds=(-10.0, 2.0), method='bounded',
+                                    options={'xatol': 1e-3})
+    ratio = 10.0 ** float(best.x)
+    e, s_over_r = _innovations(r, a, ratio)
+    big_r = float(np.mean(e * e)) / s_over_r
+    if best.x < -9.9:
+        return 0.0, big_r, e, ('noise.Q: the residuals show no process noise; set to 0',)
+    return ratio * big_r, big_r, e, ()
 
 
 @dataclass(frozen=True)
@@ -351,9 +367,11 @@ class FopdtFit:
         Fit [%] (:func:`sysid.validation.nrmse_fit`) on each part; validation is None
         without a validation part.
     whiteness : WhitenessResult
-        Whiteness test of the residuals.
+        Whiteness test of the one-step prediction errors of the identified model with its
+        noise estimates (for Q = 0 these are the output errors). The output error alone is
+        coloured by any process noise, which the model then describes through Q.
     Q, R : float
-        Process- and measurement-noise variances from the residuals
+        Process- and measurement-noise variances, maximum likelihood from the residuals
         (:func:`fopdt_noise_from_residuals`).
     delay_start : int or None
         Delay [samples] picked by the ARX search ('oe' only).
@@ -726,11 +744,12 @@ def _finish(split: _Split, method: str, params: Array, ci: dict[str, tuple[float
     y_sim[start:] = simulate_fopdt(T, K, tau, x0, data.u, data.dt, start)
     residuals = data.y[start:n_est] - y_sim[start:n_est]
     lags = min(25, residuals.size - 1)
-    q, big_r, noise_notes = fopdt_noise_from_residuals(residuals, math.exp(-data.dt / T))
+    q, big_r, innovations, noise_notes = fopdt_noise_from_residuals(residuals,
+                                                                    math.exp(-data.dt / T))
     nrmse_val = nrmse_fit(data.y[n_est:], y_sim[n_est:]) if data.N - n_est >= 2 else None
     return FopdtFit(T=T, K=K, tau=tau, dc_gain=K * T, ci=ci, std=std, x0=x0, sigma2=sigma2,
                     method=method, dt=data.dt, data=data, fit_start=start, n_estimation=n_est,
                     y_sim=y_sim, residuals=residuals,
                     nrmse_estimation=nrmse_fit(data.y[start:n_est], y_sim[start:n_est]),
-                    nrmse_validation=nrmse_val, whiteness=whiteness_test(residuals, lags),
+                    nrmse_validation=nrmse_val, whiteness=whiteness_test(innovations, lags),
                     Q=q, R=big_r, delay_start=d_best, notes=notes + noise_notes)

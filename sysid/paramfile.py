@@ -88,7 +88,7 @@ def _header(fit: FopdtFit, source: str) -> list[str]:
         f'Validation fit (NRMSE): {val}; residuals '
         f'{"white" if fit.whiteness.white else "not white"} '
         f'(Ljung-Box p = {fit.whiteness.p_value:.3g})',
-        'noise.Q and noise.R are estimated from the output-error residuals.',
+        'noise.Q and noise.R: maximum likelihood from the output-error residuals.',
         'Load with: --ros-args --params-file THIS_FILE (sections plant and kalman).',
     ]
     return ['# ' + line.replace('\n', ' ') for line in lines]

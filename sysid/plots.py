@@ -103,7 +103,8 @@ def _whiteness_panel(ax: Axes, fit: FopdtFit) -> None:
     ax.plot(lags, white.autocorr, 'o', color='tab:blue', markersize=3)
     ax.axhline(0, color='k', linewidth=0.6)
     verdict = 'white' if white.white else 'not white'
-    ax.set_title(f'residual autocorrelation: {verdict} (Ljung-Box p = {white.p_value:.3g})')
+    ax.set_title(f'prediction-error autocorrelation: {verdict} '
+                 f'(Ljung-Box p = {white.p_value:.3g})')
     ax.set_xlabel('lag [samples]')
     ax.set_ylabel('r(lag)')
     ax.legend(loc='upper right', fontsize=8)

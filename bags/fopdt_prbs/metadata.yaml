@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 7999643472
+    nanoseconds: 7998522090
   files:
   - duration:
-      nanoseconds: 7999643472
+      nanoseconds: 7998522090
     message_count: 8000
     path: fopdt_prbs.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797151413451494383
+      nanoseconds_since_epoch: 1797151701860896471
   message_count: 8000
   relative_file_paths:
   - fopdt_prbs.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797151413451494383
+    nanoseconds_since_epoch: 1797151701860896471
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 4000

@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 1198245253
+    nanoseconds: 1199806851
   files:
   - duration:
-      nanoseconds: 1198245253
+      nanoseconds: 1199806851
     message_count: 1800
     path: tank_step.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797151423509740016
+      nanoseconds_since_epoch: 1797151712612968829
   message_count: 1800
   relative_file_paths:
   - tank_step.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797151423509740016
+    nanoseconds_since_epoch: 1797151712612968829
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 600

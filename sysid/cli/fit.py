@@ -131,7 +131,7 @@ def _print_fit(fit: FopdtFit) -> None:
         print(f'  NRMSE fit: validation {fit.nrmse_validation:.2f} % '
               f'(estimation {fit.nrmse_estimation:.2f} %)')
     white = fit.whiteness
-    print(f'  residuals: {"white" if white.white else "not white"} (Ljung-Box Q = '
+    print(f'  prediction errors: {"white" if white.white else "not white"} (Ljung-Box Q = '
           f'{white.ljung_box_q:.3g}, {white.lags} lags, p = {white.p_value:.3g}, '
           f'alpha = {white.alpha:g}; {white.outside} lag(s) outside ±{white.bound:.3g})')
     print(f'  noise estimates: Q = {fit.Q:.4g} (process, on x), R = {fit.R:.4g} '

@@ -58,7 +58,7 @@ def test_fit_prints_writes_params_and_plot(prbs_bag: Path, tmp_path: Path,
         assert abs(value - true) < tol, label
         assert lo < true < hi, label
     assert re.search(r'NRMSE fit: validation (\d+\.\d+) %', cap.out)
-    assert re.search(r'residuals: (white|not white) \(Ljung-Box Q = .*p = ', cap.out)
+    assert re.search(r'prediction errors: (white|not white) \(Ljung-Box Q = .*p = ', cap.out)
     assert 'delay search' in cap.err  # progress goes to stderr
 
     params = yaml.safe_load(out_yaml.read_text())

@@ -6,8 +6,11 @@ seeded PRBS (+/-1, bits held 1.5 s) and simulated by sysid.simulate.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+import scipy.signal as sps
 
 from sysid.bagio import Signal
 from sysid.errors import ConfigError, IdentificationError
@@ -183,13 +186,23 @@ def test_noise_estimates_recover_known_q_and_r() -> None:
     assert fit.R == pytest.approx(r, rel=0.06)
 
 
-def test_noise_formula_and_clipping() -> None:
+def test_noise_estimate_on_white_residuals_and_weak_process_noise() -> None:
     rng = np.random.default_rng(8)
     white = rng.normal(0.0, 0.1, 50000)
-    q, r, notes = fopdt_noise_from_residuals(white, 0.98)
-    assert q < 1e-4 and r == pytest.approx(0.01, rel=0.05)  # white: all of it is R
-    q_neg, _, notes_neg = fopdt_noise_from_residuals(np.tile([1.0, -1.0], 500), 0.9)
-    assert q_neg == 0.0 and any('clipped to 0' in n for n in notes_neg)
+    q, r, _, notes = fopdt_noise_from_residuals(white, 0.98)
+    assert q < 1e-6 and r == pytest.approx(0.01, rel=0.05)  # white: all of it is R
+    # Weak process noise: q = 1e-5 against R = 0.16 (q/R = 6e-5), 2600 residuals,
+    # as in the sample bag. q/R is barely identifiable from 2600 samples (over seeds 0..19
+    # half the estimates are 0 and the rest up to 3.6 q), so only R is held to a tolerance:
+    # its estimate has a relative standard error of sqrt(2/2600) = 2.8 %; 10 % is 3.6 of it.
+    a, ratios = math.exp(-0.1 / 5.0), []
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        x_w = sps.lfilter([0.0, 1.0], [1.0, -a], rng.normal(0.0, math.sqrt(1e-5), 2600))
+        q, r, _, _ = fopdt_noise_from_residuals(x_w + rng.normal(0.0, 0.4, 2600), a)
+        assert r == pytest.approx(0.16, rel=0.1)
+        ratios.append(q / 1e-5)
+    assert max(ratios) < 10.0  # never the 10x overestimate of a lag-1 moment estimate
 
 
 # ---------------------------------------------------------------- refusals

@@ -1,0 +1,83 @@
+"""
+The package installs the way colcon installs an ament_python package, so that on a full
+ROS 2 install `ros2 run estimation_nodes kalman --ros-args --params-file ...` finds it.
+"""
+from __future__ import annotations
+
+import importlib.util
+import os
+from pathlib import Path
+import subprocess
+import sys
+import xml.etree.ElementTree as ElementTree
+
+import pytest
+import yaml
+
+from estimation_nodes import params as tables
+from support import REPO
+
+EXECUTABLES = ('plant', 'kalman', 'observer', 'record', 'replay', 'sysid', 'demo')
+NODE_TABLES = {'plant': tables.PLANT, 'kalman': tables.KALMAN, 'observer': tables.OBSERVER}
+
+
+@pytest.fixture(scope='module')
+def colcon_style_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Run the commands colcon runs for ament_python (setup.py build + install --prefix)."""
+    root = tmp_path_factory.mktemp('colcon')
+    prefix = root / 'install'
+    subprocess.run([sys.executable, 'setup.py', '--quiet', 'build', '--build-base',
+                    str(root / 'build'), 'install', '--prefix', str(prefix),
+                    '--single-version-externally-managed', '--record',
+                    str(root / 'record.txt')], cwd=REPO, check=True, capture_output=True)
+    return prefix
+
+
+def test_install_layout_is_what_ros2_run_expects(colcon_style_install: Path) -> None:
+    prefix = colcon_style_install
+    for name in EXECUTABLES:
+        exe = prefix / 'lib' / 'estimation_nodes' / name
+        assert exe.is_file() and os.access(exe, os.X_OK), exe
+    marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'estimation_nodes'
+    assert marker.is_file()
+    share = prefix / 'share' / 'estimation_nodes'
+    assert (share / 'package.xml').is_file()
+    assert {p.name for p in (share / 'config').glob('*.yaml')} == \
+        {p.name for p in (REPO / 'config').glob('*.yaml')}
+    assert (share / 'launch' / 'estimation.launch.py').is_file()
+
+
+def test_ament_index_finds_the_installed_package() -> None:
+    from ament_index_python.packages import get_package_prefix, get_package_share_directory
+    assert Path(get_package_prefix('estimation_nodes')) == Path(sys.prefix)
+    share = Path(get_package_share_directory('estimation_nodes'))
+    assert (share / 'config' / 'kalman.yaml').is_file()
+
+
+def test_package_xml_is_format_3_ament_python() -> None:
+    root = ElementTree.parse(REPO / 'package.xml').getroot()
+    assert root.get('format') == '3'
+    assert root.findtext('name') == 'estimation_nodes'
+    assert root.find('export').findtext('build_type') == 'ament_python'
+    depends = {e.text for e in root.findall('exec_depend')}
+    assert {'rclpy', 'sensor_msgs', 'diagnostic_msgs'} <= depends
+
+
+@pytest.mark.parametrize('config', sorted(p.name for p in (REPO / 'config').glob('*.yaml')))
+def test_every_key_of_the_shipped_configs_is_declared_by_its_node(config: str) -> None:
+    document = yaml.safe_load((REPO / 'config' / config).read_text())
+    (node, section), = document.items()
+    from sysid.config import flatten
+    declared = {spec.name for spec in NODE_TABLES[node]}
+    assert set(flatten(section['ros__parameters'])) <= declared
+
+
+def test_launch_file_describes_the_three_nodes() -> None:
+    if importlib.util.find_spec('launch_ros') is None:
+        pytest.skip('launch_ros is not installed (it comes with a full ROS 2 install, not '
+                    'from PyPI); the launch file is checked there')
+    spec = importlib.util.spec_from_file_location('estimation_launch',
+                                                  REPO / 'launch' / 'estimation.launch.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.generate_launch_description().entities
