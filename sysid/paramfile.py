@@ -85,7 +85,7 @@ def _header(fit: FopdtFit, source: str) -> list[str]:
         f'T = {fit.T:.6g} s {interval("T")}, K = {fit.K:.6g} {interval("K")}, '
         f'tau = {fit.tau:.6g} s {interval("tau")}, K*T = {fit.dc_gain:.6g} '
         f'{interval("dc_gain")} (95 % intervals)',
-        f'Validation fit (NRMSE): {val}; residuals '
+        f'Validation fit (NRMSE): {val}; prediction errors '
         f'{"white" if fit.whiteness.white else "not white"} '
         f'(Ljung-Box p = {fit.whiteness.p_value:.3g})',
         'noise.Q and noise.R: maximum likelihood from the output-error residuals.',

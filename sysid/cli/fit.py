@@ -15,9 +15,10 @@ so measurement noise does not bias T and K. 'euler-ls' is the course's least squ
 the Euler discretization with a given --tau (biased by output noise and by the Euler
 approximation; shown for comparison).
 
-Prints the data used, T, K, tau and K*T with 95 % intervals, the validation fit and a
-residual whiteness test; --out writes a params file for the plant and kalman nodes
-(noise.Q, noise.R estimated from the residuals), --plot a PNG.
+Prints the data used, T, K, tau and K*T with 95 % intervals, the validation fit, the
+noise variances (maximum likelihood from the residuals) and a whiteness test of the
+model's one-step prediction errors; --out writes a params file for the plant and kalman
+nodes, --plot a PNG.
 """
 from __future__ import annotations
 
