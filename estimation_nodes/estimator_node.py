@@ -19,7 +19,8 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import (diagnostic_array, joint_state, RejectedMessage,
-                                          stamp_ns, vector_from_joint_state)
+                                          sample_stamp_ns, stamp_ns,
+                                          vector_from_joint_state)
 from estimation_nodes.params import declare_all, Spec
 from estimation_nodes.qos import DATA_QOS
 from sysid.config import model_from_params
@@ -34,7 +35,12 @@ WARN_EVERY_S = 5.0
 
 
 class EstimatorNode(Node):
-    """Base of the estimator nodes; subclasses implement build, apply and publish_step."""
+    """
+    Base of the estimator nodes; subclasses implement build, candidate_for and apply.
+
+    The node named NAME publishes NAME/estimate, NAME/prediction and NAME/innovation.
+
+    """
 
     specs: Sequence[Spec] = ()
     runtime_names: Sequence[str] = ()
@@ -51,6 +57,12 @@ class EstimatorNode(Node):
         self._candidate: Any = None
         self.add_on_set_parameters_callback(self._check_update)
         self.add_post_set_parameters_callback(self._apply_update)
+        prefix = name
+        self.estimate_pub = self.create_publisher(JointState, f'{prefix}/estimate', DATA_QOS)
+        self.prediction_pub = self.create_publisher(JointState, f'{prefix}/prediction',
+                                                    DATA_QOS)
+        self.innovation_pub = self.create_publisher(JointState, f'{prefix}/innovation',
+                                                    DATA_QOS)
         self.create_subscription(JointState, 'plant/input', self._on_input, DATA_QOS)
         self.create_subscription(JointState, 'plant/measurement', self._on_measurement,
                                  DATA_QOS)
@@ -71,8 +83,19 @@ class EstimatorNode(Node):
         raise NotImplementedError
 
     def step(self, index: int, stamp: int, u: Array, y: Array | None) -> None:
-        """Run one estimator step and publish it."""
-        raise NotImplementedError
+        """Run one estimator step; publish x(k|k), x(k+1|k) and, with a measurement, e_k."""
+        result = self.estimator.step(u, y)
+        names = self.model.state_names
+        self.estimate_pub.publish(joint_state(names, result.x_post, stamp))
+        self.prediction_pub.publish(joint_state(
+            names, result.x_pred, sample_stamp_ns(index + 1, self.model.dt or 0.0)))
+        if y is not None:
+            self.innovation_pub.publish(joint_state(self.model.output_names,
+                                                    result.innovation, stamp))
+        self.published(result, stamp, y is not None)
+
+    def published(self, result: Any, stamp: int, corrected: bool) -> None:
+        """Hook after each step, for what a subclass publishes besides."""
 
     def diagnostic_values(self) -> dict[str, object]:
         """Extra key/values for /diagnostics."""
@@ -111,11 +134,6 @@ class EstimatorNode(Node):
             self.counts['missing_measurement'] += 1
         self.counts['samples'] += 1
         self.step(sample.index, sample.stamp_ns, self.last_u, sample.y)
-
-    def publish_vector(self, publisher: Any, names: Sequence[str], values: Array,
-                       stamp: int) -> None:
-        """Publish one JointState."""
-        publisher.publish(joint_state(names, values, stamp))
 
     # -- runtime changes -----------------------------------------------------------------
     def _check_update(self, parameters: list[Parameter]) -> SetParametersResult:

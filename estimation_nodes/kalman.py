@@ -9,11 +9,9 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
-import numpy as np
-from numpy.typing import NDArray
 from sensor_msgs.msg import JointState
 
-from estimation_nodes.conversions import covariance_message, sample_stamp_ns
+from estimation_nodes.conversions import covariance_message
 from estimation_nodes.estimator_node import EstimatorNode
 from estimation_nodes.params import KALMAN
 from estimation_nodes.qos import DATA_QOS
@@ -24,8 +22,6 @@ from sysid.kalman import KalmanFilter
 from sysid.monitor import NisMonitor
 
 __all__ = ['KalmanNode', 'main']
-
-Array = NDArray[np.float64]
 
 
 def kalman_from_params(params: dict[str, Any]) -> KalmanFilter:
@@ -47,9 +43,6 @@ class KalmanNode(EstimatorNode):
     def __init__(self) -> None:
         super().__init__('kalman')
         self.nis = NisMonitor(self.model.p)
-        self.estimate_pub = self.create_publisher(JointState, 'kalman/estimate', DATA_QOS)
-        self.prediction_pub = self.create_publisher(JointState, 'kalman/prediction', DATA_QOS)
-        self.innovation_pub = self.create_publisher(JointState, 'kalman/innovation', DATA_QOS)
         self.covariance_pub = self.create_publisher(JointState, 'kalman/covariance', DATA_QOS)
         self.get_logger().info(
             f'{self.params["mode"]} Kalman filter on {self.model.n} states '
@@ -67,16 +60,10 @@ class KalmanNode(EstimatorNode):
     def apply(self, candidate: Any) -> None:
         self.estimator.set_noise(candidate.Q, candidate.R)
 
-    def step(self, index: int, stamp: int, u: Array, y: Array | None) -> None:
-        result = self.estimator.step(u, y)
-        names = self.model.state_names
-        self.publish_vector(self.estimate_pub, names, result.x_post, stamp)
-        self.publish_vector(self.prediction_pub, names, result.x_pred,
-                            sample_stamp_ns(index + 1, self.model.dt or 0.0))
-        self.covariance_pub.publish(covariance_message(names, result.P_post, stamp))
-        if y is not None:
-            self.publish_vector(self.innovation_pub, self.model.output_names,
-                                result.innovation, stamp)
+    def published(self, result: Any, stamp: int, corrected: bool) -> None:
+        self.covariance_pub.publish(covariance_message(self.model.state_names, result.P_post,
+                                                       stamp))
+        if corrected:
             self.nis.add(result.nis)
 
     def diagnostic_values(self) -> dict[str, object]:

@@ -10,21 +10,15 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
-import numpy as np
 from numpy.typing import NDArray
-from sensor_msgs.msg import JointState
 
-from estimation_nodes.conversions import sample_stamp_ns
 from estimation_nodes.estimator_node import EstimatorNode
 from estimation_nodes.params import OBSERVER
-from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
 from sysid.config import initial_state, model_from_params
 from sysid.observers import LuenbergerObserver, observer_poles
 
 __all__ = ['ObserverNode', 'main', 'observer_from_params', 'poles_from_params']
-
-Array = NDArray[np.float64]
 
 
 def poles_from_params(params: dict[str, Any], order: int, dt: float) -> NDArray[Any]:
@@ -49,11 +43,6 @@ class ObserverNode(EstimatorNode):
 
     def __init__(self) -> None:
         super().__init__('observer')
-        self.estimate_pub = self.create_publisher(JointState, 'observer/estimate', DATA_QOS)
-        self.prediction_pub = self.create_publisher(JointState, 'observer/prediction',
-                                                    DATA_QOS)
-        self.innovation_pub = self.create_publisher(JointState, 'observer/innovation',
-                                                    DATA_QOS)
         poles = ', '.join(f'{z:.4g}' for z in poles_from_params(
             self.params, self.model.plant_order, self.model.dt or 0.0))
         self.get_logger().info(f'Luenberger observer on {self.model.n} states, '
@@ -68,16 +57,6 @@ class ObserverNode(EstimatorNode):
 
     def apply(self, candidate: Any) -> None:
         self.estimator.set_poles(candidate)
-
-    def step(self, index: int, stamp: int, u: Array, y: Array | None) -> None:
-        result = self.estimator.step(u, y)
-        names = self.model.state_names
-        self.publish_vector(self.estimate_pub, names, result.x_post, stamp)
-        self.publish_vector(self.prediction_pub, names, result.x_pred,
-                            sample_stamp_ns(index + 1, self.model.dt or 0.0))
-        if y is not None:
-            self.publish_vector(self.innovation_pub, self.model.output_names,
-                                result.innovation, stamp)
 
 
 def main(args: Sequence[str] | None = None) -> int:

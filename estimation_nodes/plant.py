@@ -24,8 +24,9 @@ from estimation_nodes.estimator_node import WARN_EVERY_S
 from estimation_nodes.params import declare_all, PLANT
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
+from sysid.checks import as_count, as_positive
 from sysid.config import initial_state, model_from_params, noise_from_params
-from sysid.errors import ConfigError, SysidError
+from sysid.errors import SysidError
 from sysid.excitation import make_excitation
 from sysid.simulate import PlantSimulator
 
@@ -45,21 +46,6 @@ def excitation_from_params(params: dict[str, Any], dt: float, inputs: int) -> An
     return make_excitation(kind, dt=dt, inputs=inputs, **options)
 
 
-def _positive_number(params: dict[str, Any], name: str) -> float:
-    value = params.get(name)
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or \
-            not np.isfinite(value) or value <= 0:
-        raise ConfigError(f'{name} must be a positive number; got {value!r}')
-    return float(value)
-
-
-def _count(params: dict[str, Any], name: str) -> int:
-    value = params.get(name)
-    if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-        raise ConfigError(f'{name} must be a whole number >= 0; got {value!r}')
-    return value
-
-
 class PlantNode(Node):
     """The plant node."""
 
@@ -70,13 +56,13 @@ class PlantNode(Node):
         noise = noise_from_params(self.params, self.model, require_r_definite=False)
         self.simulator = PlantSimulator(self.model, noise.Q, noise.R,
                                         x0=initial_state(self.params, self.model),
-                                        seed=_count(self.params, 'seed'))
+                                        seed=self._count('seed'))
         self.excitation = excitation_from_params(self.params, self.model.dt or 0.0,
                                                  self.model.m)
-        self.rate = _positive_number(self.params, 'real_time_factor')
-        self.samples = _count(self.params, 'samples')
-        self.wait_for = _count(self.params, 'wait_for_subscribers')
-        self.wait_for_state = _count(self.params, 'wait_for_state_subscribers')
+        self.rate = as_positive('real_time_factor', self.params.get('real_time_factor'))
+        self.samples = self._count('samples')
+        self.wait_for = self._count('wait_for_subscribers')
+        self.wait_for_state = self._count('wait_for_state_subscribers')
         self.command = np.full(self.model.m, float(self.params.get('excitation.level') or 0.0))
         self.index = 0
         self.finished = False
@@ -93,6 +79,9 @@ class PlantNode(Node):
             f'simulating {self.model.n} states at Ts = {self.model.dt} s, '
             f'{self.rate:g}x real time, '
             f'{self.samples or "unlimited"} samples, input: {self.params["excitation.type"]}')
+
+    def _count(self, name: str) -> int:
+        return as_count(name, self.params.get(name))
 
     def _on_command(self, msg: JointState) -> None:
         try:

@@ -8,9 +8,38 @@ from numpy.typing import NDArray
 
 from sysid.errors import ConfigError, DimensionError
 
-__all__ = ['as_matrix', 'as_vector', 'check_finite', 'check_pd', 'check_psd', 'check_shape']
+__all__ = ['as_count', 'as_matrix', 'as_number', 'as_positive', 'as_vector', 'check_finite',
+           'check_pd', 'check_psd', 'check_shape']
 
 Array = NDArray[np.float64]
+
+
+def as_number(name: str, value: Any) -> float:
+    """Return value as a finite float; ConfigError naming ``name`` otherwise."""
+    if isinstance(value, bool):
+        raise ConfigError(f'{name} must be a number; got {value!r}')
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f'{name} must be a number; got {value!r}') from err
+    if not np.isfinite(number):
+        raise ConfigError(f'{name} must be a finite number; got {value!r}')
+    return number
+
+
+def as_positive(name: str, value: Any, unit: str = '') -> float:
+    """Return value as a finite float > 0; ConfigError naming ``name`` otherwise."""
+    number = as_number(name, value)
+    if number <= 0:
+        raise ConfigError(f'{name} must be > 0{" " + unit if unit else ""}; got {value!r}')
+    return number
+
+
+def as_count(name: str, value: Any, low: int = 0) -> int:
+    """Return value as an int >= low (bools refused); ConfigError naming ``name`` otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ConfigError(f'{name} must be an integer >= {low}; got {value!r}')
+    return int(value)
 
 
 def check_finite(name: str, value: Array) -> Array:

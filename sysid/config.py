@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 import yaml
 
-from sysid.checks import as_matrix, as_vector, check_pd, check_psd
+from sysid.checks import as_matrix, as_positive, as_vector, check_pd, check_psd
 from sysid.errors import ConfigError
 from sysid.models import first_order_plus_dead_time, LinearModel
 
@@ -52,7 +52,7 @@ def flatten(section: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
 
 
 def load_params(path: str | Path, node: str) -> dict[str, Any]:
-    """Read the flat parameters of ``node`` from a ROS 2 params file (``node: ros__parameters:``)."""
+    """Read the flat parameters of ``node`` from a params file (``node: ros__parameters``)."""
     try:
         document = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as err:
@@ -69,19 +69,6 @@ def _get(params: Params, name: str, default: Any = None) -> Any:
     if value is None or (isinstance(value, (list, tuple)) and len(value) == 0):
         return default
     return value
-
-
-def _positive(params: Params, name: str, default: float | None = None) -> float:
-    value = _get(params, name, default)
-    if value is None:
-        raise ConfigError(f'{name} is required (a positive number)')
-    try:
-        number = float(value)
-    except (TypeError, ValueError) as err:
-        raise ConfigError(f'{name} must be a number; got {value!r}') from err
-    if not (np.isfinite(number) and number > 0):
-        raise ConfigError(f'{name} must be a positive finite number; got {value!r}')
-    return number
 
 
 def _names_param(params: Params, name: str) -> list[str] | None:
@@ -104,7 +91,9 @@ def model_from_params(params: Params) -> LinearModel:
     dx/dt = -x/T + K u(t - tau), DC gain K*T).
 
     """
-    dt = _positive(params, 'Ts')
+    if _get(params, 'Ts') is None:
+        raise ConfigError('Ts is required (the sample period in seconds)')
+    dt = as_positive('Ts', _get(params, 'Ts'), 's')
     kind = _get(params, 'model.type', 'state_space')
     if kind == 'fopdt':
         return _fopdt_from_params(params, dt)

@@ -8,13 +8,13 @@ so they agree sample by sample.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import math
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy import signal as sps
 
+from sysid.checks import as_count, as_number, as_positive
 from sysid.errors import ConfigError
 
 __all__ = ['EXCITATION_KINDS', 'Excitation', 'make_excitation']
@@ -114,26 +114,15 @@ class Excitation:
 
 
 def _number(name: str, value: Any) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError) as err:
-        raise ConfigError(f'excitation.{name} must be a number; got {value!r}') from err
-    if not math.isfinite(out):
-        raise ConfigError(f'excitation.{name} must be a finite number; got {value!r}')
-    return out
+    return as_number(f'excitation.{name}', value)
 
 
 def _positive(name: str, value: Any, unit: str) -> float:
-    out = _number(name, value)
-    if out <= 0:
-        raise ConfigError(f'excitation.{name} must be > 0 {unit}; got {value!r}')
-    return out
+    return as_positive(f'excitation.{name}', value, unit)
 
 
 def _integer(name: str, value: Any, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise ConfigError(f'excitation.{name} must be an integer >= {low}; got {value!r}')
-    return int(value)
+    return as_count(f'excitation.{name}', value, low)
 
 
 def _prbs_table(bits: int, inputs: int, seed: int) -> Array:

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import optimize, signal as sps, stats
 
-from sysid.checks import as_vector
+from sysid.checks import as_positive, as_vector
 from sysid.errors import ConfigError, IdentificationError
 from sysid.lsq import euler_fopdt_ls
 from sysid.models import first_order_plus_dead_time, fopdt_coefficients, LinearModel
@@ -103,7 +103,7 @@ class IOData:
             Signal names.
 
         """
-        dt = _positive_dt(dt)
+        dt = as_positive('dt', dt, 's')
         uu = np.asarray(u, dtype=float).reshape(-1)
         yy = np.asarray(y, dtype=float).reshape(-1)
         if uu.size != yy.size:
@@ -133,16 +133,6 @@ class IOData:
         part = max(self.stretches(), key=lambda s: s.stop - s.start)
         return IOData(self.t[part], self.u[part], self.y[part], self.dt, (), self.problems,
                       self.input_name, self.output_name)
-
-
-def _positive_dt(dt: Any) -> float:
-    try:
-        value = float(dt)
-    except (TypeError, ValueError) as err:
-        raise ConfigError(f'dt must be a positive number of seconds; got {dt!r}') from err
-    if not (math.isfinite(value) and value > 0):
-        raise ConfigError(f'dt must be a positive number of seconds; got {dt!r}')
-    return value
 
 
 def _dropped(what: str, count: int) -> tuple[str, ...]:
@@ -215,7 +205,7 @@ def align_io(u: SignalLike, y: SignalLike, dt: float | None = None) -> IOData:
     t_u, u_val = t_u[order], u_val[order]
     # Stamps are whole nanoseconds, so the median step is rounded to 1 ns: 0.1, not the
     # 0.09999999999999432 that float subtraction of large times gives.
-    step = _positive_dt(dt) if dt is not None else \
+    step = as_positive('dt', dt, 's') if dt is not None else \
         round(float(np.median(np.diff(np.sort(t_y)))) * 1e9) / 1e9
     if not step > 0:
         raise IdentificationError(f'the stamps of {y.topic} do not advance (median step '
@@ -719,7 +709,6 @@ def fit_fopdt(data: IOData, *, method: str = 'oe', max_delay: float | None = Non
         raise IdentificationError('method euler-ls needs the delay: give --tau (seconds), or '
                                   'use method oe, which estimates it')
     split = _prepare(data, validation_fraction, max_delay, tau)
-    dt = split.data.dt
     if method == 'oe':
         params, jac, start, sigma2, d_best = _fit_oe(split, tau, progress)
         cov = _oe_covariance(jac, sigma2, tau is not None)

@@ -200,7 +200,8 @@ class LinearModel:
         return bool(np.linalg.matrix_rank(self.observability_matrix()) == self.n)
 
 
-def fopdt_coefficients(T: float, K: float, tau: float, dt: float) -> tuple[float, float, float, int]:
+def fopdt_coefficients(T: float, K: float, tau: float,
+                       dt: float) -> tuple[float, float, float, int]:
     """
     Exact ZOH sampling of dx/dt = -x/T + K u(t - tau), fractional delays included.
 

@@ -45,5 +45,6 @@ class NisMonitor:
         mean = float(np.mean(self._values))
         low, high = self.interval()
         return {'nis_last': f'{self._values[-1]:.4g}', 'nis_mean': f'{mean:.4g}',
-                'nis_window': len(self._values), 'nis_mean_95_interval': f'[{low:.4g}, {high:.4g}]',
+                'nis_window': len(self._values),
+                'nis_mean_95_interval': f'[{low:.4g}, {high:.4g}]',
                 'nis_consistent': low <= mean <= high}

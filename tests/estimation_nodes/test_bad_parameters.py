@@ -41,8 +41,8 @@ BAD_MODEL = [
     ('model.D:=[1.0, 2.0]', 'model.D must have shape (1, 1)'),
     ('model.A:=[0.0, .nan, 0.0, 0.0]', 'model.A has non-finite entries'),
     ('model.B:=[.inf, 0.0]', 'model.B has non-finite entries'),
-    ('Ts:=0.0', 'Ts must be a positive'),
-    ('Ts:=-0.1', 'Ts must be a positive'),
+    ('Ts:=0.0', 'Ts must be > 0 s'),
+    ('Ts:=-0.1', 'Ts must be > 0 s'),
     ('model.state_names:=[level]', 'model.state_names must list 2 names'),
     ('model.type:=spline', 'model.type must be one of state_space, fopdt'),
     ('typo_param:=1.0', "unknown parameter 'typo_param'"),
@@ -107,7 +107,7 @@ def test_bad_observer_parameter(ros_domain: int, in_process, overrides: tuple[st
 @pytest.mark.parametrize(('node', 'override', 'expected'), [
     ('kalman', 'noise.R:=[0.0]', 'noise.R must be positive definite'),
     ('observer', 'model.A:=[0.0, 1.0, 2.0]', 'model.A must be square'),
-    ('plant', 'Ts:=-0.1', 'Ts must be a positive'),
+    ('plant', 'Ts:=-0.1', 'Ts must be > 0 s'),
 ])
 def test_installed_executables_refuse_bad_parameters(ros_domain: int, node: str, override: str,
                                                      expected: str) -> None:

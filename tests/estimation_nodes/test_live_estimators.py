@@ -8,7 +8,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from estimation_nodes.kalman import kalman_from_params
 from estimation_nodes.observer import observer_from_params
