@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 from sensor_msgs.msg import JointState
 
 __all__ = ['RejectedMessage', 'covariance_names', 'covariance_message', 'diagnostic_array',
-           'joint_state', 'sample_stamp_ns', 'stamp_ns', 'vector_from_joint_state']
+           'joint_state', 'stamp_ns', 'vector_from_joint_state']
 
 Array = NDArray[np.float64]
 
@@ -22,11 +22,6 @@ class RejectedMessage(ValueError):
 def stamp_ns(stamp: Time) -> int:
     """Return a builtin_interfaces/Time as integer nanoseconds."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
-def sample_stamp_ns(index: int, dt: float) -> int:
-    """Return the stamp of sample ``index`` (index * Ts from the start) in nanoseconds."""
-    return int(round(index * dt * 1e9))
 
 
 def _time(ns: int) -> Time:

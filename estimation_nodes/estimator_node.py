@@ -19,13 +19,12 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import (diagnostic_array, joint_state, RejectedMessage,
-                                          sample_stamp_ns, stamp_ns,
-                                          vector_from_joint_state)
+                                          stamp_ns, vector_from_joint_state)
 from estimation_nodes.params import declare_all, Spec
 from estimation_nodes.qos import DATA_QOS
 from sysid.config import model_from_params
 from sysid.errors import SysidError
-from sysid.pairing import PairedSample, SamplePairer
+from sysid.pairing import PairedSample, sample_stamp_ns, SamplePairer
 
 __all__ = ['EstimatorNode', 'WARN_EVERY_S']
 
@@ -50,10 +49,9 @@ class EstimatorNode(Node):
         self.params = declare_all(self, self.specs)
         self.model = model_from_params(self.params)
         self.estimator = self.build(self.params)
-        self.pairer = SamplePairer(self.model.dt or 0.0)
+        self.pairer = SamplePairer(self.model.dt or 0.0, inputs=self.model.m)
         self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
                        'missing_input': 0, 'missing_measurement': 0}
-        self.last_u = np.zeros(self.model.m)
         self._candidate: Any = None
         self.add_on_set_parameters_callback(self._check_update)
         self.add_post_set_parameters_callback(self._apply_update)
@@ -126,14 +124,10 @@ class EstimatorNode(Node):
             self.get_logger().warn('sample stamps jumped: restarting the estimator from the '
                                    'initial state')
             self.estimator = self.build(self.params)
-        if sample.u is None:
-            self.counts['missing_input'] += 1
-        else:
-            self.last_u = sample.u
-        if sample.y is None:
-            self.counts['missing_measurement'] += 1
+        self.counts['missing_input'] += sample.u_held
+        self.counts['missing_measurement'] += sample.y is None
         self.counts['samples'] += 1
-        self.step(sample.index, sample.stamp_ns, self.last_u, sample.y)
+        self.step(sample.index, sample.stamp_ns, sample.u, sample.y)
 
     # -- runtime changes -----------------------------------------------------------------
     def _check_update(self, parameters: list[Parameter]) -> SetParametersResult:

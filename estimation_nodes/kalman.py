@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
+import numpy as np
 from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import covariance_message
@@ -29,7 +30,7 @@ def kalman_from_params(params: dict[str, Any]) -> KalmanFilter:
     model = model_from_params(params)
     noise = noise_from_params(params, model, require_r_definite=True)
     p0 = params.get('P0')
-    p0_matrix = None if p0 is None or len(p0) == 0 else \
+    p0_matrix = None if p0 is None or np.size(p0) == 0 else \
         as_matrix('P0', p0, rows=model.n, cols=model.n)
     return KalmanFilter(model, noise.Q, noise.R, x0=initial_state(params, model),
                         P0=p0_matrix, mode=str(params.get('mode') or 'time_varying'))

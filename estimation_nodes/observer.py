@@ -25,8 +25,8 @@ def poles_from_params(params: dict[str, Any], order: int, dt: float) -> NDArray[
     """Discrete observer poles from the design parameters."""
     return observer_poles(design=str(params.get('design') or 'butterworth'), dt=dt,
                           order=order, Tr=params.get('Tr'),
-                          poles_real=tuple(params.get('poles_real') or ()),
-                          poles_imag=tuple(params.get('poles_imag') or ()))
+                          poles_real=params.get('poles_real') or (),
+                          poles_imag=params.get('poles_imag') or ())
 
 
 def observer_from_params(params: dict[str, Any]) -> LuenbergerObserver:

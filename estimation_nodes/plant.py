@@ -18,8 +18,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from estimation_nodes.conversions import (joint_state, RejectedMessage, sample_stamp_ns,
-                                          vector_from_joint_state)
+from estimation_nodes.conversions import joint_state, RejectedMessage, vector_from_joint_state
 from estimation_nodes.estimator_node import WARN_EVERY_S
 from estimation_nodes.params import declare_all, PLANT
 from estimation_nodes.qos import DATA_QOS
@@ -28,6 +27,7 @@ from sysid.checks import as_count, as_positive
 from sysid.config import initial_state, model_from_params, noise_from_params
 from sysid.errors import SysidError
 from sysid.excitation import make_excitation
+from sysid.pairing import sample_stamp_ns
 from sysid.simulate import PlantSimulator
 
 __all__ = ['PlantNode', 'main']

@@ -98,6 +98,7 @@ class RecordNode(Node):
         if not topics or not all(topics):
             raise ConfigError('topics must list at least one topic name, without empty names')
         self.pending = list(dict.fromkeys(self.resolve_topic_name(t) for t in topics))
+        self.subscribed: dict[str, Any] = {}
         self.path = Path(output or datetime.now().strftime('bag_%Y%m%d_%H%M%S'))
         if self.path.exists():
             self._fail(f'output {self.path} exists already; choose another folder '
@@ -149,6 +150,7 @@ class RecordNode(Node):
             self._drain(topic, subscription)
 
         subscription = self.create_subscription(cls, topic, on_message, DATA_QOS, raw=True)
+        self.subscribed[topic] = subscription
         self.recording += 1
         if self.first_ns is None:
             self.first_ns = self.get_clock().now().nanoseconds
@@ -188,7 +190,9 @@ class RecordNode(Node):
             self.finished = True
 
     def destroy_node(self) -> None:
-        """Close the bag completely (summary, footer, metadata.yaml), then destroy the node."""
+        """Write what is still queued, close the bag completely, then destroy the node."""
+        for topic, subscription in self.subscribed.items():
+            self._drain(topic, subscription)  # received before SIGINT/SIGTERM, not yet taken
         writer, self.writer = self.writer, None
         if writer is not None:
             writer.close()

@@ -94,9 +94,11 @@ class ReplayNode(Node):
         return publishers
 
     def _wait_then_start(self) -> None:
-        """Start playing once every publisher has wait_for_subscribers subscriptions."""
-        short = [t for t, p in self.publishers_by_topic.items()
-                 if p.get_subscription_count() < self.wait_for]
+        """Start once every publisher (/clock too) has wait_for_subscribers subscriptions."""
+        waited = dict(self.publishers_by_topic)
+        if self.clock_pub is not None:
+            waited['/clock'] = self.clock_pub
+        short = [t for t, p in waited.items() if p.get_subscription_count() < self.wait_for]
         if short and time.monotonic() < self.wait_until:
             return
         if short:

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 import yaml
 
-from sysid.checks import as_matrix, as_positive, as_vector, check_pd, check_psd
+from sysid.checks import as_matrix, as_number, as_positive, as_vector, check_pd, check_psd
 from sysid.errors import ConfigError
 from sysid.models import first_order_plus_dead_time, LinearModel
 
@@ -111,7 +111,7 @@ def model_from_params(params: Params) -> LinearModel:
         output_names=_names_param(params, 'model.output_names'), prefix='model.')
     if model.dt is None:
         model = model.discretize(dt)
-    delay = float(_get(params, 'model.input_delay', 0.0))
+    delay = as_number('model.input_delay', _get(params, 'model.input_delay', 0.0))
     samples = int(round(delay / dt))
     if not np.isfinite(delay) or delay < 0 or abs(samples * dt - delay) > 1e-9 * max(1.0, delay):
         raise ConfigError(f'model.input_delay must be a non-negative multiple of Ts = {dt} s; '
@@ -133,7 +133,7 @@ def _fopdt_from_params(params: Params, dt: float) -> LinearModel:
         if value is None:
             raise ConfigError(f'model.{key} is required for model.type fopdt '
                               '(dx/dt = -x/T + K u(t - tau))')
-        values[key] = float(value)
+        values[key] = as_number(f'model.{key}', value)
     try:
         return first_order_plus_dead_time(values['T'], values['K'], values['tau'], dt,
                                           input_name=names['input_names'],

@@ -23,6 +23,7 @@ import scipy.linalg
 from sysid.checks import as_matrix, as_vector, check_pd, check_psd
 from sysid.errors import ConfigError
 from sysid.models import LinearModel
+from sysid.pairing import hold_missing_inputs
 from sysid.simulate import input_array
 
 __all__ = ['KALMAN_MODES', 'KalmanFilter', 'KalmanRun', 'KalmanStep', 'check_kalman_noise',
@@ -413,7 +414,8 @@ def run_kalman(model: LinearModel, Q: Any, R: Any, u: Any, y: Any, x0: Any = Non
     R : (p, p) array_like
         Measurement-noise covariance, positive definite.
     u : (N, m) array_like
-        Inputs; (N,) accepted for one input.
+        Inputs; (N,) accepted for one input. A row of NaN is a missing input: the previous
+        one is held (:func:`sysid.pairing.hold_missing_inputs`), as the nodes do.
     y : (N, p) array_like
         Measurements; (N,) accepted for one output. A row of NaN is a missing
         measurement (predicted through, as the nodes do).
@@ -427,7 +429,8 @@ def run_kalman(model: LinearModel, Q: Any, R: Any, u: Any, y: Any, x0: Any = Non
 
     """
     kf = KalmanFilter(model, Q, R, x0=x0, P0=P0, mode=mode)
-    us, ys = input_array(u, model.m, 'u'), input_array(y, model.p, 'y', missing_rows=True)
+    us = hold_missing_inputs(input_array(u, model.m, 'u', missing_rows=True))
+    ys = input_array(y, model.p, 'y', missing_rows=True)
     if len(us) != len(ys):
         raise ConfigError(f'u and y must have the same number of samples; got {len(us)} '
                           f'and {len(ys)}')

@@ -16,10 +16,11 @@ import numpy as np
 from numpy.typing import NDArray
 import scipy.signal
 
-from sysid.checks import as_matrix, as_vector
+from sysid.checks import as_matrix, as_number, as_vector
 from sysid.errors import ConfigError
 from sysid.kalman import require_observable
 from sysid.models import LinearModel
+from sysid.pairing import hold_missing_inputs
 from sysid.simulate import input_array
 
 __all__ = ['LuenbergerObserver', 'OBSERVER_DESIGNS', 'ObserverRun', 'ObserverStep',
@@ -35,7 +36,7 @@ OBSERVER_DESIGNS = ('butterworth', 'poles')
 def _check_order_tr(order: int, Tr: float) -> None:
     if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
         raise ConfigError(f'order must be an integer >= 1 (the number of poles); got {order!r}')
-    if not (np.isfinite(Tr) and Tr > 0):
+    if as_number('Tr', Tr) <= 0:
         raise ConfigError(f'Tr must be a positive response time in seconds; got {Tr!r}')
 
 
@@ -233,7 +234,7 @@ def discrete_poles(poles_s: Any, dt: float) -> CArray:
 
 
 def observer_poles(*, design: str, dt: float, order: int | None = None, Tr: float | None = None,
-                   poles_real: Sequence[float] = (), poles_imag: Sequence[float] = ()) -> CArray:
+                   poles_real: Any = (), poles_imag: Any = ()) -> CArray:
     """
     Discrete observer poles from a continuous design, mapped with :func:`discrete_poles`.
 
@@ -248,7 +249,7 @@ def observer_poles(*, design: str, dt: float, order: int | None = None, Tr: floa
         Butterworth order (the model's plant order).
     Tr : float, optional
         Butterworth response time [s].
-    poles_real, poles_imag : sequence of float
+    poles_real, poles_imag : float or sequence of float
         Real and imaginary parts [1/s]; an empty poles_imag means all poles are real.
 
     Returns
@@ -263,7 +264,7 @@ def observer_poles(*, design: str, dt: float, order: int | None = None, Tr: floa
         return discrete_poles(butterworth_poles(order, Tr), dt)
     if design == 'poles':
         real = as_vector('poles_real', poles_real)
-        imag = np.zeros(real.size) if len(poles_imag) == 0 else \
+        imag = np.zeros(real.size) if np.size(poles_imag) == 0 else \
             as_vector('poles_imag', poles_imag, real.size)
         if real.size == 0:
             raise ConfigError("poles_real must list the observer poles for design 'poles'")
@@ -429,7 +430,8 @@ def run_observer(model: LinearModel, poles: Any, u: Any, y: Any, x0: Any = None)
     poles : (plant_order,) array_like
         Discrete poles.
     u : (N, m) array_like
-        Inputs; (N,) accepted for one input.
+        Inputs; (N,) accepted for one input. A row of NaN is a missing input: the previous
+        one is held (:func:`sysid.pairing.hold_missing_inputs`), as the nodes do.
     y : (N, p) array_like
         Measurements; (N,) accepted for one output. A row of NaN is a missing
         measurement (predicted through, as the nodes do).
@@ -443,7 +445,8 @@ def run_observer(model: LinearModel, poles: Any, u: Any, y: Any, x0: Any = None)
 
     """
     obs = LuenbergerObserver(model, poles, x0=x0)
-    us, ys = input_array(u, model.m, 'u'), input_array(y, model.p, 'y', missing_rows=True)
+    us = hold_missing_inputs(input_array(u, model.m, 'u', missing_rows=True))
+    ys = input_array(y, model.p, 'y', missing_rows=True)
     if len(us) != len(ys):
         raise ConfigError(f'u and y must have the same number of samples; got {len(us)} '
                           f'and {len(ys)}')

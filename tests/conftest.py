@@ -22,10 +22,13 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
-# Domain ids 1..100 (valid for every RMW); the start is random per run, so two runs that
-# happen at once are unlikely to share an id, and within a run each test takes the next one.
-_DOMAINS = itertools.cycle(
-    (random.Random(os.getpid()).randrange(100) + i) % 100 + 1 for i in range(100))
+# Domain ids 1..100 (valid for every RMW, and below the ports of Linux's ephemeral range).
+# Each test takes the next one, starting from ROS_DOMAIN_ID when it is set (make test sets
+# one per run) and from a random id otherwise, so runs at the same time rarely share one.
+_START = int(os.environ['ROS_DOMAIN_ID']) - 1 \
+    if os.environ.get('ROS_DOMAIN_ID', '').isdigit() \
+    else random.Random(os.getpid()).randrange(100)
+_DOMAINS = itertools.cycle((_START + i) % 100 + 1 for i in range(100))
 
 
 @pytest.fixture
@@ -35,6 +38,12 @@ def ros_domain(monkeypatch: pytest.MonkeyPatch) -> int:
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     return domain
+
+
+@pytest.fixture
+def extra_ros_domain(ros_domain: int) -> int:
+    """A second domain id for a test that runs two separate graphs one after the other."""
+    return next(_DOMAINS)
 
 
 @pytest.fixture

@@ -47,6 +47,8 @@ BAD_MODEL = [
     ('model.type:=spline', 'model.type must be one of state_space, fopdt'),
     ('typo_param:=1.0', "unknown parameter 'typo_param'"),
     ('model.output_names:=[y]', 'quote the names'),
+    ('model.input_delay:=.nan', 'model.input_delay must be a finite number'),
+    ('model.A:=abc', 'model.A must be a list of numbers'),
 ]
 
 BAD_KALMAN = [
@@ -59,6 +61,7 @@ BAD_KALMAN = [
     ('mode:=adaptive', 'mode must be'),
     ('P0:=[1.0, 0.0, 0.0]', 'P0 must have shape (2, 2)'),
     ('x0:=[1.0, 2.0, 3.0]', 'x0 must have 2 entries'),
+    ('P0:=5.0', 'P0 must have shape (2, 2)'),
 ]
 
 BAD_OBSERVER = [
@@ -67,6 +70,8 @@ BAD_OBSERVER = [
     (('design:=poles', 'poles_real:=[-1.0, -1.0]', 'poles_imag:=[1.0, 0.5]'),
      'conjugate'),
     (('Tr:=0.0',), 'Tr must be'),
+    (('Tr:=abc',), 'Tr must be a number'),
+    (('design:=poles', 'poles_real:=-2.0'), 'poles must list exactly 2 poles'),
     (('model.C:=[0.0, 1.0]',), 'not observable'),
 ]
 
@@ -113,6 +118,17 @@ def test_installed_executables_refuse_bad_parameters(ros_domain: int, node: str,
                                                      expected: str) -> None:
     result = run_node(node, '--params-file', str(config_file(f'{node}.yaml')), '-p', override)
     _assert_refused(result, node, expected)
+
+
+@pytest.mark.parametrize(('override', 'expected'), [
+    ('model.T:=abc', 'model.T must be a number'),
+    ('model.tau:=[3.0]', 'model.tau must be a number'),
+    ('model.K:=true', 'model.K must be a number'),
+])
+def test_bad_fopdt_parameter(ros_domain: int, in_process, override: str, expected: str) -> None:
+    result = in_process('kalman', '--params-file', str(config_file('kalman_fopdt.yaml')),
+                        '-p', override)
+    _assert_refused(result, 'kalman', expected)
 
 
 def test_plant_accepts_zero_measurement_noise_but_not_negative(ros_domain: int) -> None:

@@ -20,13 +20,14 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 
-from estimation_nodes.conversions import joint_state, sample_stamp_ns
+from estimation_nodes.conversions import joint_state
 from estimation_nodes.kalman import kalman_from_params
 from estimation_nodes.observer import observer_from_params, poles_from_params
 from estimation_nodes.pipeline import Collector
 from estimation_nodes.qos import DATA_QOS
 from support import config_file, node_executable
 from sysid.config import load_params, model_from_params, noise_from_params
+from sysid.pairing import sample_stamp_ns
 
 DT = 0.1
 
@@ -55,6 +56,10 @@ class Feed:
             lambda: self.u_pub.get_subscription_count() and self.y_pub.get_subscription_count(),
             timeout=30.0)
         assert ready, 'the estimator did not subscribe'
+        # The estimator's first diagnostics reaching us show it has matched our readers,
+        # the estimate reader included (announced together): no estimate can be lost.
+        assert self.collector.spin_until(lambda: bool(self.diagnostics), timeout=10.0), \
+            'no diagnostics from the estimator'
 
     def publish(self, k: int, u: list[float], y: list[float], u_names: tuple[str, ...],
                 y_names: tuple[str, ...]) -> None:
@@ -180,8 +185,9 @@ def test_observer_runtime_tr_change(ros_domain: int, tmp_path: Path) -> None:
         expected = []
         for k in range(40):
             if k == 20:
-                refused = feed.set(Tr=0.0)
-                assert not refused[0].successful and 'Tr' in refused[0].reason
+                for bad in (0.0, 'abc', [1.0, 2.0]):
+                    refused = feed.set(Tr=bad)
+                    assert not refused[0].successful and 'Tr must be' in refused[0].reason
                 refused = feed.set(design='poles')  # read-only
                 assert not refused[0].successful
                 assert feed.set(Tr=1.0)[0].successful

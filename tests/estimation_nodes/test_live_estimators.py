@@ -28,8 +28,9 @@ def _kalman(name: str, params_file: Path) -> NodeSpec:
 
 
 def _observer(params_file: Path) -> NodeSpec:
-    return NodeSpec('observer', [params_file], outputs=['observer/estimate',
-                                                         'observer/prediction'])
+    return NodeSpec('observer', [params_file], outputs=[f'observer/{t}' for t in
+                                                         ('estimate', 'prediction',
+                                                          'innovation')])
 
 
 def _offline(estimator: object, series: dict[str, Series]) -> list[object]:
@@ -51,6 +52,24 @@ def _assert_close(live: np.ndarray, offline: np.ndarray, what: str) -> None:
     assert err <= 1e-9, f'{what}: max |live - offline| = {err:.3g}'
 
 
+def _assert_kalman_matches(series: dict[str, Series], name: str, params_file: Path) -> None:
+    steps = _offline(kalman_from_params(load_params(params_file, name)), series)
+    for field, topic in (('x_post', 'estimate'), ('x_pred', 'prediction'),
+                         ('innovation', 'innovation')):
+        _assert_close(series[f'{name}/{topic}'].values(),
+                      np.array([getattr(s, field) for s in steps]), f'{name}/{topic}')
+    _assert_close(series[f'{name}/covariance'].values(),
+                  np.array([s.P_post.reshape(-1) for s in steps]), f'{name}/covariance')
+
+
+def _assert_observer_matches(series: dict[str, Series], params_file: Path) -> None:
+    steps = _offline(observer_from_params(load_params(params_file, 'observer')), series)
+    for field, topic in (('x_post', 'estimate'), ('x_pred', 'prediction'),
+                         ('innovation', 'innovation')):
+        _assert_close(series[f'observer/{topic}'].values(),
+                      np.array([getattr(s, field) for s in steps]), f'observer/{topic}')
+
+
 def test_tank_kalman_both_modes_and_observer_equal_offline(ros_domain: int,
                                                            tmp_path: Path) -> None:
     kalman_yaml = config_file('kalman.yaml')
@@ -61,20 +80,9 @@ def test_tank_kalman_both_modes_and_observer_equal_offline(ros_domain: int,
                            _observer(config_file('observer.yaml'))], SAMPLES, tmp_path)
     assert len(series['plant/input'].stamps) == SAMPLES
     _check_same_stamps(series, ['kalman/estimate', 'kalman_ss/estimate', 'observer/estimate'])
-    for name, path in (('kalman', kalman_yaml), ('kalman_ss', steady_yaml)):
-        steps = _offline(kalman_from_params(load_params(path, name)), series)
-        _assert_close(series[f'{name}/estimate'].values(),
-                      np.array([s.x_post for s in steps]), f'{name} x(k|k)')
-        _assert_close(series[f'{name}/prediction'].values(),
-                      np.array([s.x_pred for s in steps]), f'{name} x(k+1|k)')
-        _assert_close(series[f'{name}/covariance'].values(),
-                      np.array([s.P_post.reshape(-1) for s in steps]), f'{name} P(k|k)')
-        _assert_close(series[f'{name}/innovation'].values(),
-                      np.array([s.innovation for s in steps]), f'{name} innovation')
-    steps = _offline(observer_from_params(load_params(config_file('observer.yaml'),
-                                                      'observer')), series)
-    _assert_close(series['observer/estimate'].values(), np.array([s.x_post for s in steps]),
-                  'observer x(k|k)')
+    _assert_kalman_matches(series, 'kalman', kalman_yaml)
+    _assert_kalman_matches(series, 'kalman_ss', steady_yaml)
+    _assert_observer_matches(series, config_file('observer.yaml'))
     assert series['kalman/estimate'].names == ('level', 'disturbance')
 
 
@@ -89,9 +97,5 @@ def test_fopdt_preset_with_30_delay_states_equals_offline(ros_domain: int,
     _check_same_stamps(series, ['kalman/estimate', 'observer/estimate'])
     estimate = series['kalman/estimate']
     assert len(estimate.names) == 31 and estimate.names[-1] == 'u_delay_30'
-    steps = _offline(kalman_from_params(load_params(kalman_yaml, 'kalman')), series)
-    _assert_close(estimate.values(), np.array([s.x_post for s in steps]), 'fopdt x(k|k)')
-    steps = _offline(observer_from_params(load_params(config_file('observer_fopdt.yaml'),
-                                                      'observer')), series)
-    _assert_close(series['observer/estimate'].values(), np.array([s.x_post for s in steps]),
-                  'fopdt observer x(k|k)')
+    _assert_kalman_matches(series, 'kalman', kalman_yaml)
+    _assert_observer_matches(series, config_file('observer_fopdt.yaml'))

@@ -121,7 +121,7 @@ RECORD_TOPICS = "topics:=['plant/input', 'plant/measurement']"
 @pytest.mark.parametrize('stop', [signal.SIGINT, signal.SIGTERM])
 def test_signal_stopped_recorder_loses_nothing(ros: RosHarness, tmp_path: Path,
                                                stop: signal.Signals) -> None:
-    n = 500
+    n = 2000
     bag = tmp_path / 'bag'
     pub_u, pub_y = make_publishers(ros)
     # flush_period long: every message must reach the file through the clean close alone
@@ -133,7 +133,8 @@ def test_signal_stopped_recorder_loses_nothing(ros: RosHarness, tmp_path: Path,
             pub_y.publish(joint_state(k, ['h1', 'h2'], measurement_values(k)))
         assert pub_u.wait_for_all_acked(Duration(seconds=20))
         assert pub_y.wait_for_all_acked(Duration(seconds=20))
-        time.sleep(1.0)  # acked = in the recorder's reader queue; let its callbacks take them
+        # Acked means in the recorder's reader queue, maybe not yet taken: the signal comes
+        # at once, and the recorder must still write them all before it closes the bag.
         proc.send_signal(stop)
         assert proc.wait(timeout=EXIT_TIMEOUT_S) == 0, node_log(tmp_path, 'record')
     assert 'recording 2 topics to' in node_log(tmp_path, 'record')

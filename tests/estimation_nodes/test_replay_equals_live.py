@@ -16,8 +16,8 @@ SAMPLES = 1000
 ESTIMATE = ['kalman/estimate', 'kalman/covariance']
 
 
-def test_estimates_from_replayed_bag_equal_live_estimates(ros_domain: int,
-                                                         tmp_path: Path) -> None:
+def test_estimates_from_replayed_bag_equal_live_estimates(
+        ros_domain: int, extra_ros_domain: int, tmp_path: Path) -> None:
     bag = tmp_path / 'run'
     kalman = NodeSpec('kalman', [config_file('kalman.yaml')], outputs=ESTIMATE)
     record = NodeSpec('record', params={'output': str(bag), 'max_messages': str(3 * SAMPLES)},
@@ -32,7 +32,7 @@ def test_estimates_from_replayed_bag_equal_live_estimates(ros_domain: int,
 
     replay = NodeSpec('replay', params={'bag': str(bag), 'rate': '4.0',
                                         'topics': '[/plant/input, /plant/measurement]'})
-    replayed = run_pipeline(ros_domain + 100, replay, [kalman], SAMPLES, tmp_path / 'replay',
+    replayed = run_pipeline(extra_ros_domain, replay, [kalman], SAMPLES, tmp_path / 'replay',
                             source_topics=('plant/input', 'plant/measurement'))
     for topic in ESTIMATE:
         assert replayed[topic].stamps == live[topic].stamps
