@@ -24,7 +24,7 @@ $(VENV)/.deps-installed: requirements.txt constraints.txt
 # the ament index marker, package.xml, config/ and launch/ in share/.
 install: setup
 	$(PY) setup.py --quiet build --build-base build install --prefix $(PREFIX) \
-	    --single-version-externally-managed --record build/install-record.txt 2>/dev/null
+	    --single-version-externally-managed --record build/install-record.txt
 
 test: install
 	$(PY) -m pytest tests

@@ -23,9 +23,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- Not in rosdep's base keys everywhere; pip installs them (requirements.txt). -->
-  <exec_depend>python3-control-pip</exec_depend>
-  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- python-control, rosbags and mcap have no rosdep keys: install them with pip
+       (versions in requirements.txt; see the README). -->
 
   <test_depend>python3-pytest</test_depend>
 

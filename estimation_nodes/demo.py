@@ -27,6 +27,7 @@ import numpy as np
 from estimation_nodes.pipeline import (config_path, NodeSpec, params_file_for, run_pipeline,
                                        Series)
 from sysid.bagio import read_signal
+from sysid.config import load_params
 from sysid.errors import SysidError
 from sysid.evaluation import align_by_stamp, plot_estimates, rmse
 from sysid.ident import align_io, fit_fopdt
@@ -35,7 +36,6 @@ from sysid.plots import plot_fopdt_fit
 
 __all__ = ['main']
 
-TRUE_FOPDT = {'T': 5.0, 'K': 2.0, 'tau': 3.0}
 TRANSIENT_S = 10.0
 
 
@@ -83,7 +83,8 @@ def _rmse_table(truth: np.ndarray, measured: np.ndarray, estimates: dict[str, np
 
 def tank(out: Path, domain: int, duration: float, rate: float) -> dict[str, np.ndarray]:
     """Stage 1: run the tank with both Kalman modes and the observer; table and plot."""
-    samples = int(round(duration / 0.1))
+    dt = float(load_params(config_path('plant.yaml'), 'plant')['Ts'])
+    samples = int(round(duration / dt))
     _say(f'[1/3] water tank: plant, kalman (time-varying, steady-state), observer; '
          f'{duration:g} s simulated at {rate:g}x real time')
     series = run_pipeline(domain, NodeSpec('plant', [config_path('plant.yaml')],
@@ -96,9 +97,9 @@ def tank(out: Path, domain: int, duration: float, rate: float) -> dict[str, np.n
                  'Kalman steady-state': _on_truth(series, 'kalman_steady/estimate'),
                  'Luenberger observer': _on_truth(series, 'observer/estimate')}
     measured = _on_truth(series, 'plant/measurement')[:, 0]
-    skip = min(int(round(TRANSIENT_S / 0.1)), samples // 2)
+    skip = min(int(round(TRANSIENT_S / dt)), samples // 2)
     for heading, start in ((f'over all {samples} samples ({duration:g} s)', 0),
-                           (f'after the first {skip * 0.1:g} s (initial transient left out)',
+                           (f'after the first {skip * dt:g} s (initial transient left out)',
                             skip)):
         table = _rmse_table(truth.values(), measured, estimates, start)
         _say(f'\nRMSE against the true state {heading}:')
@@ -118,7 +119,10 @@ def identify(out: Path, domain: int, samples: int, rate: float) -> Path:
     bag = out / 'fopdt_bag'
     if bag.exists():
         shutil.rmtree(bag)  # the previous demo run's bag; record refuses to overwrite
-    _say(f'\n[2/3] FOPDT plant T=5 s, K=2, tau=3 s under PRBS, recorded to {bag} '
+    plant = load_params(config_path('plant_fopdt.yaml'), 'plant')
+    truth = {key: float(plant[f'model.{key}']) for key in ('T', 'K', 'tau')}
+    _say(f'\n[2/3] FOPDT plant T={truth["T"]:g} s, K={truth["K"]:g}, tau={truth["tau"]:g} s '
+         f'under PRBS, recorded to {bag} '
          f'({samples} samples)')
     record = NodeSpec('record', params={'output': str(bag), 'max_messages': str(3 * samples)},
                       stops_by_itself=True)
@@ -130,7 +134,7 @@ def identify(out: Path, domain: int, samples: int, rate: float) -> Path:
     _say('  identified from the bag (95 % intervals) against the true values:')
     for key in ('T', 'K', 'tau', 'dc_gain'):
         low, high = fit.ci[key]
-        true = TRUE_FOPDT['T'] * TRUE_FOPDT['K'] if key == 'dc_gain' else TRUE_FOPDT[key]
+        true = truth['T'] * truth['K'] if key == 'dc_gain' else truth[key]
         label = 'K*T' if key == 'dc_gain' else key
         _say(f'  {label:<4} {getattr(fit, key):>9.4f}  [{low:.4f}, {high:.4f}]  '
              f'true {true:g}')
@@ -185,7 +189,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--rate', type=float, default=50.0,
                         help='real-time factor of the simulations (default 50)')
     parser.add_argument('--fopdt-samples', type=int, default=3000,
-                        help='samples of each FOPDT run at Ts = 0.1 s (default 3000)')
+                        help='samples of each FOPDT run (default 3000)')
     parser.add_argument('--tank-only', action='store_true',
                         help='run stage 1 only (no recording or identification)')
     args = parser.parse_args(argv)

@@ -53,6 +53,7 @@ __all__ = [
     'TopicInfo',
     'USABLE_TYPES',
     'bag_info',
+    'iso_utc',
     'parse_topic_spec',
     'read_raw_messages',
     'read_signal',
@@ -76,9 +77,12 @@ def _seconds(ns: int) -> float:
     return ns / _NS_PER_S
 
 
-def _iso(t: float) -> str:
-    """Format a time in seconds since the epoch as ISO 8601 UTC."""
-    return datetime.fromtimestamp(t, tz=timezone.utc).isoformat(timespec='milliseconds')
+def iso_utc(t: float) -> str:
+    """Format a time [s since the epoch] as ISO 8601 UTC to the millisecond, e.g. ...Z."""
+    # Rounded first, so that it agrees with the same time printed as seconds to 3 decimals.
+    iso = datetime.fromtimestamp(round(t, 3), tz=timezone.utc).isoformat(
+        timespec='milliseconds')
+    return iso.replace('+00:00', 'Z')
 
 
 def _absolute(topic: str) -> str:
@@ -427,7 +431,7 @@ def _mark_incomplete(scan: _Scan, path: Path, error: str | None, recovered: int,
         raise BagError(f'{path} was not closed cleanly and holds no complete chunk '
                        f'({error or "no footer"}): nothing can be recovered')
     scan.complete = False
-    upto = (f'up to t={_seconds(last_ns):.3f} s ({_iso(_seconds(last_ns))})'
+    upto = (f'up to t={_seconds(last_ns):.3f} s ({iso_utc(_seconds(last_ns))})'
             if last_ns is not None else 'before the first message')
     scan.problems.append(f'the bag was not closed cleanly: recovered {recovered} messages '
                          f'{upto}; later data is lost')

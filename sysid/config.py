@@ -19,9 +19,9 @@ import numpy as np
 from numpy.typing import NDArray
 import yaml
 
-from sysid.checks import as_matrix, as_number, as_positive, as_vector, check_pd, check_psd
+from sysid.checks import as_number, as_positive, as_vector
 from sysid.errors import ConfigError
-from sysid.models import first_order_plus_dead_time, LinearModel
+from sysid.models import first_order_plus_dead_time, LinearModel, noise_covariances
 
 __all__ = ['MODEL_TYPES', 'NoiseCovariances', 'flatten', 'initial_state', 'load_params',
            'model_from_params', 'noise_from_params']
@@ -152,10 +152,9 @@ def noise_from_params(params: Params, model: LinearModel, *,
 
     """
     g, p = model.G.shape[1], model.p
-    q = as_matrix('noise.Q', _get(params, 'noise.Q', np.zeros(g * g)), rows=g, cols=g)
-    r = as_matrix('noise.R', _get(params, 'noise.R', np.zeros(p * p)), rows=p, cols=p)
-    check_psd('noise.Q', q)
-    (check_pd if require_r_definite else check_psd)('noise.R', r)
+    q, r = noise_covariances(model, _get(params, 'noise.Q', np.zeros(g * g)),
+                             _get(params, 'noise.R', np.zeros(p * p)),
+                             r_definite=require_r_definite)
     return NoiseCovariances(q, r)
 
 

@@ -81,12 +81,14 @@ def plot_estimates(path: str | Path, t: Array, truth: Array, state_names: Sequen
         Figure title.
 
     """
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    # A Figure with its own Agg canvas: no pyplot, no process-wide backend change.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     n = len(state_names)
-    fig, axes = plt.subplots(n, 1, figsize=(10, 2.8 * n + 0.6), sharex=True, squeeze=False)
+    fig = Figure(figsize=(10, 2.8 * n + 0.6))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)
     for i, ax in enumerate(axes[:, 0]):
         if measured is not None and i == measured_state:
             ax.plot(t, measured, '.', color='0.65', markersize=2.5, label='measured')
@@ -102,5 +104,4 @@ def plot_estimates(path: str | Path, t: Array, truth: Array, state_names: Sequen
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path

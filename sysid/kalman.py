@@ -22,71 +22,22 @@ import scipy.linalg
 
 from sysid.checks import as_matrix, as_vector, check_pd, check_psd
 from sysid.errors import ConfigError
-from sysid.models import LinearModel
+from sysid.models import LinearModel, noise_covariances, require_observable
 from sysid.pairing import hold_missing_inputs
 from sysid.simulate import input_array
 
-__all__ = ['KALMAN_MODES', 'KalmanFilter', 'KalmanRun', 'KalmanStep', 'check_kalman_noise',
-           'continuous_kalman_gain', 'filter_gain', 'predictor_gain', 'require_observable',
-           'run_kalman']
+__all__ = ['KALMAN_MODES', 'KalmanFilter', 'KalmanRun', 'KalmanStep',
+           'continuous_kalman_gain', 'filter_gain', 'predictor_gain', 'run_kalman']
 
 Array = NDArray[np.float64]
 
 KALMAN_MODES = ('time_varying', 'steady_state')
 
 
-def check_kalman_noise(model: LinearModel, Q: Any, R: Any) -> tuple[Array, Array]:
-    """
-    Check the noise covariances of a Kalman filter: Q (g, g) PSD, R (p, p) positive definite.
-
-    Parameters
-    ----------
-    model : LinearModel
-        Model whose G (n, g) and C (p, n) fix the sizes.
-    Q : (g, g) array_like
-        Process-noise covariance (flat row-major list accepted).
-    R : (p, p) array_like
-        Measurement-noise covariance; must be invertible for the gain.
-
-    Returns
-    -------
-    Q, R : ndarray
-        Checked float matrices.
-
-    """
-    g, p = model.G.shape[1], model.p
-    q = check_psd('noise.Q', as_matrix('noise.Q', Q, rows=g, cols=g))
-    r = check_pd('noise.R', as_matrix('noise.R', R, rows=p, cols=p))
-    return q, r
-
-
 def _require_discrete(model: LinearModel, what: str) -> None:
     if not model.is_discrete:
         raise ConfigError(f'the {what} needs a discrete model (set its sample period Ts); '
                           'discretize the continuous model first')
-
-
-def require_observable(A: Array, C: Array, what: str = 'estimator') -> None:
-    """
-    Raise ConfigError unless (A, C) is observable (rank of ``control.obsv`` equals n).
-
-    Parameters
-    ----------
-    A : (n, n) ndarray
-        State matrix.
-    C : (p, n) ndarray
-        Output matrix.
-    what : str
-        Name of the estimator for the message.
-
-    """
-    n = A.shape[0]
-    rank = int(np.linalg.matrix_rank(np.asarray(control.obsv(A, C), dtype=float)))
-    if rank < n:
-        raise ConfigError(
-            f'(A, C) is not observable: the observability matrix has rank {rank} < n = {n}, '
-            f'so the {what} cannot reconstruct the state; measure more outputs or remove '
-            'the unobservable states')
 
 
 def _solve_dare(model: LinearModel, Q: Array, R: Array) -> Array:
@@ -126,7 +77,7 @@ def predictor_gain(model: LinearModel, Q: Any, R: Any) -> tuple[Array, Array]:
 
     """
     _require_discrete(model, 'discrete Kalman predictor')
-    q, r = check_kalman_noise(model, Q, R)
+    q, r = noise_covariances(model, Q, R, r_definite=True)
     require_observable(model.A, model.C, 'Kalman filter')
     L, P, _ = control.dlqe(model.A, model.G, model.C, q, r)
     return np.asarray(L, dtype=float), np.asarray(P, dtype=float)
@@ -160,7 +111,7 @@ def filter_gain(model: LinearModel, Q: Any, R: Any) -> tuple[Array, Array, Array
 
     """
     _require_discrete(model, 'discrete Kalman filter')
-    q, r = check_kalman_noise(model, Q, R)
+    q, r = noise_covariances(model, Q, R, r_definite=True)
     require_observable(model.A, model.C, 'Kalman filter')
     P = _solve_dare(model, q, r)
     M = _measurement_gain(P, model.C, r)
@@ -315,7 +266,7 @@ class KalmanFilter:
             Measurement-noise covariance, positive definite.
 
         """
-        q, r = check_kalman_noise(self._model, Q, R)
+        q, r = noise_covariances(self._model, Q, R, r_definite=True)
         if self._mode == 'steady_state':
             M, P_prior, P_post = filter_gain(self._model, q, r)
             self._M, self._P, self._P_post_ss = M, P_prior, P_post

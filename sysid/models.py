@@ -18,10 +18,11 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.checks import as_matrix
+from sysid.checks import as_matrix, check_pd, check_psd
 from sysid.errors import ConfigError
 
 __all__ = ['LinearModel', 'first_order_plus_dead_time', 'fopdt_coefficients',
+           'noise_covariances', 'observability_rank', 'require_observable',
            'transfer_function_model']
 
 Array = NDArray[np.float64]
@@ -197,7 +198,64 @@ class LinearModel:
 
     def is_observable(self) -> bool:
         """True if the observability matrix has full rank n."""
-        return bool(np.linalg.matrix_rank(self.observability_matrix()) == self.n)
+        return observability_rank(self.A, self.C) == self.n
+
+
+def observability_rank(A: Array, C: Array) -> int:
+    """Rank of the observability matrix of (A, C) (python-control ``obsv``)."""
+    return int(np.linalg.matrix_rank(np.asarray(control.obsv(A, C), dtype=float)))
+
+
+def require_observable(A: Array, C: Array, what: str = 'estimator') -> None:
+    """
+    Raise ConfigError unless (A, C) is observable.
+
+    Parameters
+    ----------
+    A : (n, n) ndarray
+        State matrix.
+    C : (p, n) ndarray
+        Output matrix.
+    what : str
+        Name of the estimator for the message.
+
+    """
+    n, rank = A.shape[0], observability_rank(A, C)
+    if rank < n:
+        raise ConfigError(
+            f'(A, C) is not observable: the observability matrix has rank {rank} < n = {n}, '
+            f'so the {what} cannot reconstruct the state; measure more outputs or remove '
+            'the unobservable states')
+
+
+def noise_covariances(model: LinearModel, Q: Any, R: Any, *,
+                      r_definite: bool) -> tuple[Array, Array]:
+    """
+    Check the noise covariances of a model: Q (g, g) PSD, R (p, p) PSD or definite.
+
+    Parameters
+    ----------
+    model : LinearModel
+        Model whose G (n, g) and C (p, n) fix the sizes.
+    Q : (g, g) array_like
+        Process-noise covariance of w in x[k+1] = A x + B u + G w (flat row-major list
+        accepted) [state units^2 per G column].
+    R : (p, p) array_like
+        Measurement-noise covariance of v in y = C x + D u + v [output units^2].
+    r_definite : bool
+        Require R positive definite (an estimator inverts it); else PSD (a simulator
+        accepts R = 0, no measurement noise).
+
+    Returns
+    -------
+    Q, R : ndarray
+        Checked float matrices.
+
+    """
+    g, p = model.G.shape[1], model.p
+    q = check_psd('noise.Q', as_matrix('noise.Q', Q, rows=g, cols=g))
+    r = as_matrix('noise.R', R, rows=p, cols=p)
+    return q, (check_pd if r_definite else check_psd)('noise.R', r)
 
 
 def fopdt_coefficients(T: float, K: float, tau: float,

@@ -9,7 +9,7 @@ x(k|k) = x(k|k-1) + M (y - C x(k|k-1) - D u), x(k+1|k) = A x(k|k) + B u, L = A M
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import control
 import numpy as np
@@ -18,8 +18,7 @@ import scipy.signal
 
 from sysid.checks import as_matrix, as_number, as_vector
 from sysid.errors import ConfigError
-from sysid.kalman import require_observable
-from sysid.models import LinearModel
+from sysid.models import LinearModel, require_observable
 from sysid.pairing import hold_missing_inputs
 from sysid.simulate import input_array
 

@@ -13,11 +13,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.checks import as_matrix, as_vector, check_psd
+from sysid.checks import as_vector
 from sysid.errors import ConfigError, DimensionError
-from sysid.models import LinearModel
+from sysid.models import LinearModel, noise_covariances
 
-__all__ = ['PlantSimulator', 'SimulationResult', 'input_array', 'noise_matrices', 'psd_sqrt',
+__all__ = ['PlantSimulator', 'SimulationResult', 'input_array', 'psd_sqrt',
            'simulate']
 
 Array = NDArray[np.float64]
@@ -46,32 +46,6 @@ def psd_sqrt(mat: Array) -> Array:
         return mat.copy()
     vals, vecs = np.linalg.eigh(mat)
     return np.asarray((vecs * np.sqrt(np.clip(vals, 0.0, None))) @ vecs.T, dtype=float)
-
-
-def noise_matrices(model: LinearModel, Q: Any, R: Any) -> tuple[Array, Array]:
-    """
-    Check and return the noise covariances (Q, R) of a model; both may be singular.
-
-    Parameters
-    ----------
-    model : LinearModel
-        Model whose G (n, g) and C (p, n) fix the sizes.
-    Q : (g, g) array_like
-        Process-noise covariance of w in x[k+1] = A x + B u + G w (flat row-major list
-        accepted) [state units^2 per G column].
-    R : (p, p) array_like
-        Measurement-noise covariance of v in y = C x + D u + v [output units^2].
-
-    Returns
-    -------
-    Q, R : ndarray
-        Float matrices, checked symmetric positive semi-definite.
-
-    """
-    g, p = model.G.shape[1], model.p
-    q = check_psd('noise.Q', as_matrix('noise.Q', Q, rows=g, cols=g))
-    r = check_psd('noise.R', as_matrix('noise.R', R, rows=p, cols=p))
-    return q, r
 
 
 class PlantSimulator:
@@ -135,7 +109,7 @@ class PlantSimulator:
             Measurement-noise covariance, positive semi-definite.
 
         """
-        q, r = noise_matrices(self._model, Q, R)
+        q, r = noise_covariances(self._model, Q, R, r_definite=False)
         self._q_sqrt, self._r_sqrt = psd_sqrt(q), psd_sqrt(r)
 
     def step(self, u: Any) -> tuple[Array, Array]:

@@ -8,9 +8,8 @@ Times are log times: ISO 8601 UTC and seconds since the epoch.
 from __future__ import annotations
 
 import argparse
-from datetime import datetime, timezone
 
-from sysid.bagio import bag_info, BagInfo
+from sysid.bagio import bag_info, BagInfo, iso_utc
 
 __all__ = ['add_arguments', 'format_info', 'run']
 
@@ -30,8 +29,7 @@ def _time(t: float | None) -> str:
     """Format a log time [s since the epoch] as ISO UTC plus seconds."""
     if t is None:
         return '-'
-    iso = datetime.fromtimestamp(t, tz=timezone.utc).isoformat(timespec='milliseconds')
-    return f'{iso.replace("+00:00", "Z")} ({t:.3f} s)'
+    return f'{iso_utc(t)} ({t:.3f} s)'
 
 
 def _num(x: float | None, fmt: str) -> str:

@@ -9,8 +9,9 @@ import control
 import numpy as np
 import pytest
 
-from sysid.errors import DimensionError
-from sysid.models import first_order_plus_dead_time, LinearModel
+from sysid.errors import ConfigError, DimensionError
+from sysid.models import (first_order_plus_dead_time, LinearModel, observability_rank,
+                          require_observable, transfer_function_model)
 from sysid.simulate import simulate
 from support import REPO
 
@@ -92,3 +93,28 @@ def test_import_sysid_does_not_import_rclpy() -> None:
     where, bad = done.stdout.splitlines()
     assert Path(where).resolve().is_relative_to(REPO / 'sysid')
     assert bad == '[]'
+
+
+def test_observability_matrix_and_rank_test_of_the_tank() -> None:
+    tank = LinearModel.from_matrices([[0.0, -10.0], [0.0, 0.0]], [[0.02], [0.0]],
+                                     [[1.0, 0.0]]).discretize(0.1)
+    np.testing.assert_allclose(tank.observability_matrix(), [[1.0, 0.0], [1.0, -1.0]],
+                               atol=1e-15)
+    assert tank.is_observable()
+    blind = LinearModel.from_matrices(tank.A, tank.B, [[0.0, 1.0]], dt=0.1)
+    assert observability_rank(blind.A, blind.C) == 1 and not blind.is_observable()
+    with pytest.raises(ConfigError, match=r'rank 1 < n = 2, so the observer cannot'):
+        require_observable(blind.A, blind.C, 'observer')
+
+
+def test_transfer_function_model_matches_the_first_order_model() -> None:
+    """K*T/(T s + 1) with T = 5, K = 2, discretized, equals the FOPDT model without delay."""
+    model = transfer_function_model([10.0], [5.0, 1.0]).discretize(0.1)
+    fopdt = first_order_plus_dead_time(5.0, 2.0, 0.0, 0.1)
+    u = np.ones(50)
+    np.testing.assert_allclose(simulate(model, u, [[0.0]], [[0.0]]).y,
+                               simulate(fopdt, u, [[0.0]], [[0.0]]).y, atol=1e-12)
+    with pytest.raises(ConfigError, match='improper'):
+        transfer_function_model([1.0, 2.0, 3.0], [1.0, 1.0])
+    with pytest.raises(ConfigError, match='den must start with a non-zero'):
+        transfer_function_model([1.0], [0.0, 1.0])
