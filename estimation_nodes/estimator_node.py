@@ -24,6 +24,7 @@ from estimation_nodes.params import declare_all, Spec
 from estimation_nodes.qos import DATA_QOS
 from sysid.config import model_from_params
 from sysid.errors import SysidError
+from sysid.monitor import RateMeter
 from sysid.pairing import PairedSample, sample_stamp_ns, SamplePairer
 
 __all__ = ['EstimatorNode', 'WARN_EVERY_S']
@@ -52,6 +53,7 @@ class EstimatorNode(Node):
         self.pairer = SamplePairer(self.model.dt or 0.0, inputs=self.model.m)
         self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
                        'missing_input': 0, 'missing_measurement': 0}
+        self.rate_meter = RateMeter()
         self._candidate: Any = None
         self.add_on_set_parameters_callback(self._check_update)
         self.add_post_set_parameters_callback(self._apply_update)
@@ -156,6 +158,9 @@ class EstimatorNode(Node):
     # -- diagnostics ---------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
         values: dict[str, object] = dict(self.counts)
+        now = self.get_clock().now().nanoseconds
+        rate = self.rate_meter.rate(self.counts['samples'], now * 1e-9)
+        values['sample_rate_hz'] = f'{rate:.4g}'
         values['late'] = self.pairer.late
         values['restarts'] = self.pairer.restarts
         values.update(self.diagnostic_values())
@@ -164,5 +169,4 @@ class EstimatorNode(Node):
         text = 'running' if level == DiagnosticStatus.OK else \
             f'{rejected} messages rejected, {self.pairer.late} late'
         self.diagnostics_pub.publish(diagnostic_array(
-            self.get_fully_qualified_name(), level, text, values,
-            self.get_clock().now().nanoseconds))
+            self.get_fully_qualified_name(), level, text, values, now))

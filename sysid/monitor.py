@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
-__all__ = ['NisMonitor']
+__all__ = ['NisMonitor', 'RateMeter']
 
 
 @dataclass
@@ -48,3 +48,19 @@ class NisMonitor:
                 'nis_window': len(self._values),
                 'nis_mean_95_interval': f'[{low:.4g}, {high:.4g}]',
                 'nis_consistent': low <= mean <= high}
+
+
+@dataclass
+class RateMeter:
+    """Mean rate [1/s] of a counter between two readings, e.g. samples per second."""
+
+    _last_count: int = 0
+    _last_time: float | None = None
+
+    def rate(self, count: int, now: float) -> float:
+        """Rate since the previous call (0.0 on the first call); ``now`` in seconds."""
+        previous, self._last_time = self._last_time, now
+        delta, self._last_count = count - self._last_count, count
+        if previous is None or now <= previous:
+            return 0.0
+        return delta / (now - previous)

@@ -1,7 +1,8 @@
 """
 Over Fast DDS on loopback: the estimates the nodes publish equal the offline sysid
 estimators run on the (u, y) the plant published, to 1e-9 (they run the same code on the
-same float64 numbers, so any difference is a pairing or ordering bug, not round-off).
+same float64 numbers, so any difference is a pairing or ordering bug, not round-off); and
+the plant's signals equal sysid.simulate with the same seed, exactly.
 """
 from __future__ import annotations
 
@@ -12,8 +13,11 @@ import numpy as np
 from estimation_nodes.kalman import kalman_from_params
 from estimation_nodes.observer import observer_from_params
 from estimation_nodes.pipeline import NodeSpec, params_file_for, run_pipeline, Series
+from estimation_nodes.plant import excitation_from_params
 from support import config_file
-from sysid.config import load_params
+from sysid.config import initial_state, load_params, model_from_params, noise_from_params
+from sysid.pairing import sample_stamp_ns
+from sysid.simulate import simulate
 
 SAMPLES = 2000
 FAST = {'real_time_factor': '100.0'}
@@ -70,6 +74,21 @@ def _assert_observer_matches(series: dict[str, Series], params_file: Path) -> No
                       np.array([getattr(s, field) for s in steps]), f'observer/{topic}')
 
 
+def _assert_plant_matches(series: dict[str, Series], params_file: Path) -> None:
+    """The plant published the excitation and exactly sysid.simulate's state and output."""
+    params = load_params(params_file, 'plant')
+    model = model_from_params(params)
+    noise = noise_from_params(params, model, require_r_definite=False)
+    u = series['plant/input'].values()
+    np.testing.assert_array_equal(
+        u, excitation_from_params(params, model.dt, model.m).signal(len(u)))
+    offline = simulate(model, u, noise.Q, noise.R, x0=initial_state(params, model),
+                       seed=params['seed'])
+    np.testing.assert_array_equal(series['plant/state'].values(), offline.x)
+    np.testing.assert_array_equal(series['plant/measurement'].values(), offline.y)
+    assert series['plant/state'].stamps == [sample_stamp_ns(k, model.dt) for k in range(len(u))]
+
+
 def test_tank_kalman_both_modes_and_observer_equal_offline(ros_domain: int,
                                                            tmp_path: Path) -> None:
     kalman_yaml = config_file('kalman.yaml')
@@ -80,6 +99,7 @@ def test_tank_kalman_both_modes_and_observer_equal_offline(ros_domain: int,
                            _observer(config_file('observer.yaml'))], SAMPLES, tmp_path)
     assert len(series['plant/input'].stamps) == SAMPLES
     _check_same_stamps(series, ['kalman/estimate', 'kalman_ss/estimate', 'observer/estimate'])
+    _assert_plant_matches(series, config_file('plant.yaml'))
     _assert_kalman_matches(series, 'kalman', kalman_yaml)
     _assert_kalman_matches(series, 'kalman_ss', steady_yaml)
     _assert_observer_matches(series, config_file('observer.yaml'))
@@ -95,6 +115,7 @@ def test_fopdt_preset_with_30_delay_states_equals_offline(ros_domain: int,
                            _observer(config_file('observer_fopdt.yaml'))],
                           SAMPLES, tmp_path)
     _check_same_stamps(series, ['kalman/estimate', 'observer/estimate'])
+    _assert_plant_matches(series, config_file('plant_fopdt.yaml'))
     estimate = series['kalman/estimate']
     assert len(estimate.names) == 31 and estimate.names[-1] == 'u_delay_30'
     _assert_kalman_matches(series, 'kalman', kalman_yaml)

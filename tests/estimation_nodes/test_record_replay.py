@@ -238,12 +238,15 @@ def test_record_refuses_existing_output_and_bad_parameters(ros_domain: int,
     assert not (tmp_path / 'x').exists()
 
 
+@pytest.mark.parametrize('single_file', [False, True], ids=['rosbag2 folder', 'mcap file'])
 def test_replay_publishes_everything_in_order_with_timing_and_clock(
-        ros: RosHarness, tmp_path: Path) -> None:
+        ros: RosHarness, tmp_path: Path, single_file: bool) -> None:
     t = np.arange(101) * 0.02  # 2 s at 50 Hz
     bag = write_joint_state_bag(tmp_path / 'bag', {
         'plant/input': (t + 1000.0, ['pump'], np.sin(t)[:, None]),
         'plant/measurement': (t + 1000.0, ['h1', 'h2'], np.c_[np.cos(t), t ** 2])})
+    if single_file:  # an .mcap file on its own, as Foxglove and other writers leave it
+        bag = next(bag.glob('*.mcap')).rename(tmp_path / 'alone.mcap')
     recorded, _ = read_raw_messages(bag)
     got: dict[str, list[tuple[float, bytes]]] = {'/plant/input': [], '/replayed/y': []}
     clocks: list[int] = []

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sysid.monitor import NisMonitor
+from sysid.monitor import NisMonitor, RateMeter
 
 
 def test_consistent_nis_is_inside_and_inflated_nis_is_outside() -> None:
@@ -21,3 +21,10 @@ def test_consistent_nis_is_inside_and_inflated_nis_is_outside() -> None:
 
 def test_empty_monitor_reports_none() -> None:
     assert NisMonitor(p=2).summary()['nis_mean'] == 'none'
+
+
+def test_rate_meter_counts_per_second_between_readings() -> None:
+    meter = RateMeter()
+    assert meter.rate(0, 10.0) == 0.0
+    assert meter.rate(50, 10.5) == 100.0
+    assert meter.rate(50, 11.5) == 0.0
