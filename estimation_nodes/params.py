@@ -16,8 +16,8 @@ from rclpy.parameter import Parameter
 
 from sysid.errors import ConfigError
 
-__all__ = ['EXCITATION', 'KALMAN', 'MODEL', 'NOISE', 'OBSERVER', 'PLANT', 'Spec',
-           'declare_all', 'parameter_values']
+__all__ = ['EXCITATION', 'KALMAN', 'MODEL', 'NOISE', 'OBSERVER', 'PLANT', 'RECORD', 'REPLAY',
+           'Spec', 'declare_all', 'parameter_values']
 
 
 @dataclass(frozen=True)
@@ -93,6 +93,31 @@ OBSERVER = MODEL + (
          False),
     Spec('poles_imag', None, 'poles design: imaginary parts (empty: all real) [rad/s]', False),
     Spec('x0', None, 'initial estimate (default zeros)'),
+)
+
+RECORD = (
+    Spec('topics', ['plant/input', 'plant/measurement', 'plant/state'],
+         'topics to record; relative names resolve in the node namespace'),
+    Spec('output', '', 'bag folder to create (empty: bag_YYYYmmdd_HHMMSS in the current '
+         'directory); never overwritten'),
+    Spec('max_duration', 0.0, 'stop after this many seconds of recording [s], counted from '
+         'the first subscription; 0: no limit'),
+    Spec('max_messages', 0, 'stop after this many messages (all topics together); 0: no '
+         'limit'),
+    Spec('flush_period', 1.0, 'how often the open MCAP chunk is closed and flushed to disk '
+         '[s]; a SIGKILL loses at most this much'),
+)
+
+REPLAY = (
+    Spec('bag', '', 'bag to play: rosbag2 folder or .mcap file (required)'),
+    Spec('topics', None, 'topics to play (recorded names); unset: every topic whose type is '
+         'importable in this ROS install'),
+    Spec('rate', 1.0, 'timing factor: 2.0 plays twice as fast'),
+    Spec('clock', False, 'also publish rosgraph_msgs/Clock on /clock with the recorded log '
+         'time'),
+    Spec('wait_for_subscribers', 0, 'before playing, wait until every played topic has at '
+         'least this many subscriptions'),
+    Spec('wait_timeout', 30.0, 'how long to wait for the subscribers [s]'),
 )
 
 

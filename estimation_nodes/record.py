@@ -17,18 +17,18 @@ from pathlib import Path
 import sys
 from typing import Any, Sequence
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
+from estimation_nodes.params import declare_all, RECORD
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
 from sysid.bagio import BagWriter
+from sysid.checks import as_count, as_nonnegative, as_positive
 from sysid.errors import BagError, ConfigError
 
-__all__ = ['RecordNode', 'declare', 'main', 'message_class']
+__all__ = ['RecordNode', 'main', 'message_class']
 
 WAIT_POLL_S = 0.1
-MAX_INT64 = 2**63 - 1
 
 
 def message_class(msgtype: str) -> Any:
@@ -59,22 +59,6 @@ def message_class(msgtype: str) -> Any:
         raise ImportError(f'{msgtype} is not in {package}.{kind}') from err
 
 
-def declare(node: Node, name: str, default: Any, description: str, *,
-            floats: tuple[float, float] | None = None,
-            ints: tuple[int, int] | None = None) -> Any:
-    """Declare a read-only parameter with its range (enforced by rclpy); return its value."""
-    descriptor = ParameterDescriptor(description=description, read_only=True)
-    if floats is not None:
-        descriptor.floating_point_range = [
-            FloatingPointRange(from_value=floats[0], to_value=floats[1])]
-    if ints is not None:
-        descriptor.integer_range = [IntegerRange(from_value=ints[0], to_value=ints[1])]
-    if isinstance(default, list) and not default:
-        # rclpy types an empty list as a byte array and would then refuse a list of names.
-        descriptor.dynamic_typing = True
-    return node.declare_parameter(name, default, descriptor).value
-
-
 class RecordNode(Node):
     """Subscribe raw to the configured topics and write them to one MCAP bag."""
 
@@ -83,19 +67,12 @@ class RecordNode(Node):
         self.finished = False
         self.exit_code = 0
         self.writer: BagWriter | None = None
-        topics = declare(self, 'topics', ['plant/input', 'plant/measurement', 'plant/state'],
-                         'topics to record; relative names resolve in the node namespace')
-        output = declare(self, 'output', '', 'bag folder to create (empty: '
-                         'bag_YYYYmmdd_HHMMSS in the current directory); never overwritten')
-        self.max_duration = declare(self, 'max_duration', 0.0, 'stop after this many seconds '
-                                    'of recording [s], counted from the first subscription; '
-                                    '0: no limit', floats=(0.0, 1e9))
-        self.max_messages = declare(self, 'max_messages', 0, 'stop after this many messages '
-                                    '(all topics together); 0: no limit', ints=(0, MAX_INT64))
-        flush_period = declare(self, 'flush_period', 1.0, 'how often the open MCAP chunk is '
-                               'closed and flushed to disk [s]; a SIGKILL loses at most this '
-                               'much', floats=(0.01, 3600.0))
-        if not topics or not all(topics):
+        params = declare_all(self, RECORD)
+        topics, output = params['topics'], str(params['output'] or '')
+        self.max_duration = as_nonnegative('max_duration', params['max_duration'], 's')
+        self.max_messages = as_count('max_messages', params['max_messages'])
+        flush_period = as_positive('flush_period', params['flush_period'], 's')
+        if not topics or not all(isinstance(t, str) and t for t in topics):
             raise ConfigError('topics must list at least one topic name, without empty names')
         self.pending = list(dict.fromkeys(self.resolve_topic_name(t) for t in topics))
         self.subscribed: dict[str, Any] = {}

@@ -16,10 +16,12 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
+from estimation_nodes.params import declare_all, REPLAY
 from estimation_nodes.qos import DATA_QOS
-from estimation_nodes.record import declare, message_class
+from estimation_nodes.record import message_class
 from estimation_nodes.runner import run
 from sysid.bagio import RawMessage, read_raw_messages
+from sysid.checks import as_count, as_nonnegative, as_positive
 from sysid.errors import BagError
 
 __all__ = ['ReplayNode', 'main']
@@ -36,18 +38,12 @@ class ReplayNode(Node):
         super().__init__('replay')
         self.finished = False
         self.exit_code = 0
-        bag = declare(self, 'bag', '', 'bag to play: rosbag2 folder or .mcap file (required)')
-        topics = declare(self, 'topics', [], 'topics to play (recorded names); empty: every '
-                         'topic whose type is importable in this ROS install')
-        self.rate = declare(self, 'rate', 1.0, 'timing factor: 2.0 plays twice as fast',
-                            floats=(1e-3, 1e3))
-        clock = declare(self, 'clock', False, 'also publish rosgraph_msgs/Clock on /clock '
-                        'with the recorded log time')
-        self.wait_for = declare(self, 'wait_for_subscribers', 0, 'before playing, wait until '
-                                'every played topic has at least this many subscriptions',
-                                ints=(0, 1000))
-        self.wait_timeout = declare(self, 'wait_timeout', 30.0, 'how long to wait for the '
-                                    'subscribers [s]', floats=(0.0, 86400.0))
+        params = declare_all(self, REPLAY)
+        bag, topics = str(params['bag'] or ''), params['topics']
+        self.rate = as_positive('rate', params['rate'])
+        clock = bool(params['clock'])
+        self.wait_for = as_count('wait_for_subscribers', params['wait_for_subscribers'])
+        self.wait_timeout = as_nonnegative('wait_timeout', params['wait_timeout'], 's')
         self.messages: list[RawMessage] = []
         if not bag:
             self._fail('parameter bag is empty; give it a rosbag2 folder or .mcap file, '

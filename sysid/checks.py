@@ -8,8 +8,8 @@ from numpy.typing import NDArray
 
 from sysid.errors import ConfigError, DimensionError
 
-__all__ = ['as_count', 'as_matrix', 'as_number', 'as_positive', 'as_vector', 'check_finite',
-           'check_pd', 'check_psd', 'check_shape']
+__all__ = ['as_count', 'as_matrix', 'as_nonnegative', 'as_number', 'as_positive', 'as_vector',
+           'check_finite', 'check_pd', 'check_psd', 'check_shape']
 
 Array = NDArray[np.float64]
 
@@ -32,6 +32,14 @@ def as_positive(name: str, value: Any, unit: str = '') -> float:
     number = as_number(name, value)
     if number <= 0:
         raise ConfigError(f'{name} must be > 0{" " + unit if unit else ""}; got {value!r}')
+    return number
+
+
+def as_nonnegative(name: str, value: Any, unit: str = '') -> float:
+    """Return value as a finite float >= 0; ConfigError naming ``name`` otherwise."""
+    number = as_number(name, value)
+    if number < 0:
+        raise ConfigError(f'{name} must be >= 0{" " + unit if unit else ""}; got {value!r}')
     return number
 
 

@@ -131,6 +131,25 @@ def test_bad_fopdt_parameter(ros_domain: int, in_process, override: str, expecte
     _assert_refused(result, 'kalman', expected)
 
 
+@pytest.mark.parametrize(('node', 'override', 'expected'), [
+    ('record', 'flush_period:=0.0', 'flush_period must be > 0 s'),
+    ('record', 'max_messages:=-1', 'max_messages must be an integer >= 0'),
+    ('record', 'max_duration:=abc', 'max_duration must be a number'),
+    ('record', 'topics:=[1, 2]', 'topics must list at least one topic name'),
+    ('record', 'typo:=1.0', "unknown parameter 'typo' for node 'record'"),
+    ('replay', 'rate:=0.0', 'rate must be > 0'),
+    ('replay', 'wait_for_subscribers:=1.5', 'wait_for_subscribers must be an integer'),
+    ('replay', 'wait_timeout:=-1.0', 'wait_timeout must be >= 0 s'),
+])
+def test_bad_record_and_replay_parameters(ros_domain: int, in_process, tmp_path: Path,
+                                          node: str, override: str, expected: str) -> None:
+    given = ['-p', f'output:={tmp_path / "bag"}'] if node == 'record' else \
+        ['-p', f'bag:={tmp_path / "bag"}']
+    result = in_process(node, *given, '-p', override)
+    _assert_refused(result, node, expected)
+    assert not (tmp_path / 'bag').exists()
+
+
 def test_plant_accepts_zero_measurement_noise_but_not_negative(ros_domain: int) -> None:
     result = run_node('plant', '--params-file', str(config_file('plant.yaml')),
                       '-p', 'noise.R:=[-1.0]')
