@@ -21,7 +21,7 @@ from rclpy.node import Node
 
 from estimation_nodes.params import declare_all, RECORD
 from estimation_nodes.qos import DATA_QOS
-from estimation_nodes.runner import run
+from estimation_nodes.runner import fail_start, run
 from sysid.bagio import BagWriter
 from sysid.checks import as_count, as_nonnegative, as_positive
 from sysid.errors import BagError, ConfigError
@@ -78,25 +78,19 @@ class RecordNode(Node):
         self.subscribed: dict[str, Any] = {}
         self.path = Path(output or datetime.now().strftime('bag_%Y%m%d_%H%M%S'))
         if self.path.exists():
-            self._fail(f'output {self.path} exists already; choose another folder '
-                       '(record never overwrites a bag)')
+            fail_start(self, 'record', f'output {self.path} exists already; choose another '
+                       'folder (record never overwrites a bag)')
             return
         try:
             self.writer = BagWriter(self.path)
         except BagError as err:
-            self._fail(str(err))
+            fail_start(self, 'record', str(err))
             return
         self.recording = 0
         self.first_ns: int | None = None
         self.get_logger().info(f'waiting for topics: {", ".join(self.pending)}')
         self.create_timer(WAIT_POLL_S, self._subscribe_new_topics)
         self.create_timer(flush_period, self._flush)
-
-    def _fail(self, message: str) -> None:
-        """Report a start-up error in one line and stop with exit code 1."""
-        print(f'record: error: {message}', file=sys.stderr)
-        self.finished = True
-        self.exit_code = 1
 
     def _subscribe_new_topics(self) -> None:
         """Subscribe to every pending topic that has appeared in the graph; check limits."""

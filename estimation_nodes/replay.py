@@ -19,7 +19,7 @@ from rosgraph_msgs.msg import Clock
 from estimation_nodes.params import declare_all, REPLAY
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.record import message_class
-from estimation_nodes.runner import run
+from estimation_nodes.runner import fail_start, run
 from sysid.bagio import RawMessage, read_raw_messages
 from sysid.checks import as_count, as_nonnegative, as_positive
 from sysid.errors import BagError
@@ -46,18 +46,19 @@ class ReplayNode(Node):
         self.wait_timeout = as_nonnegative('wait_timeout', params['wait_timeout'], 's')
         self.messages: list[RawMessage] = []
         if not bag:
-            self._fail('parameter bag is empty; give it a rosbag2 folder or .mcap file, '
-                       'e.g. --ros-args -p bag:=my_bag')
+            fail_start(self, 'replay', 'parameter bag is empty; give it a rosbag2 folder or '
+                       '.mcap file, e.g. --ros-args -p bag:=my_bag')
             return
         try:
             self.messages, _ = read_raw_messages(bag, topics or None)
         except BagError as err:
-            self._fail(str(err))
+            fail_start(self, 'replay', str(err))
             return
         self.publishers_by_topic = self._make_publishers()
         self.messages = [m for m in self.messages if m.topic in self.publishers_by_topic]
         if not self.messages:
-            self._fail(f'bag {bag} has no message to play on a topic with an importable type')
+            fail_start(self, 'replay', f'bag {bag} has no message to play on a topic with an '
+                       'importable type')
             return
         self.clock_pub = self.create_publisher(Clock, '/clock', 100) if clock else None
         self.index = 0
@@ -67,12 +68,6 @@ class ReplayNode(Node):
                                f'{len(self.publishers_by_topic)} topics from {bag} at rate '
                                f'{self.rate}')
         self.timer = self.create_timer(WAIT_POLL_S, self._wait_then_start)
-
-    def _fail(self, message: str) -> None:
-        """Report a start-up error in one line and stop with exit code 1."""
-        print(f'replay: error: {message}', file=sys.stderr)
-        self.finished = True
-        self.exit_code = 1
 
     def _make_publishers(self) -> dict[str, Any]:
         """One publisher per topic of the bag whose message class can be imported."""

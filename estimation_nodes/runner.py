@@ -13,7 +13,7 @@ import yaml
 
 from sysid.errors import SysidError
 
-__all__ = ['EXIT_BAD_PARAMETERS', 'run']
+__all__ = ['EXIT_BAD_PARAMETERS', 'fail_start', 'run']
 
 EXIT_BAD_PARAMETERS = 2
 
@@ -50,6 +50,13 @@ def _mixed_list(node: Any, name: str = '') -> tuple[str, list[Any]] | None:
         if int in kinds and float in kinds:
             return name.split('ros__parameters.')[-1], node
     return None
+
+
+def fail_start(node: Node, name: str, message: str) -> None:
+    """Report a start-up failure (not a parameter error) in one line; stop with exit code 1."""
+    print(f'{name}: error: {message}', file=sys.stderr)
+    node.finished = True  # type: ignore[attr-defined]
+    node.exit_code = 1  # type: ignore[attr-defined]
 
 
 def run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:

@@ -461,13 +461,10 @@ def _arx_scan(u: Array, y: Array, n_est: int, d_max: int,
               progress: Progress | None) -> tuple[int, dict[int, tuple[float, float]]]:
     """ARX y[k+1] = a y[k] + b u[k-d] for d = 0..d_max on one common sample set."""
     k = np.arange(d_max, n_est - 1)
-    target = y[k + 1]
     costs, coeffs = np.empty(d_max + 1), {}
     for d in range(d_max + 1):
-        phi = np.column_stack([y[k], u[k - d]])
-        theta, *_ = np.linalg.lstsq(phi, target, rcond=None)
-        costs[d] = float(np.sum((target - phi @ theta) ** 2))
-        coeffs[d] = (float(theta[0]), float(theta[1]))
+        a, b, costs[d] = _arx(u, y, k, d)
+        coeffs[d] = (a, b)
         if progress is not None and d % 25 == 0:
             progress(0.3 * d / max(d_max, 1), f'delay search: d = {d} of {d_max} samples')
     return int(np.argmin(costs)), coeffs
@@ -545,11 +542,17 @@ def _refine(u: Array, y: Array, dt: float, starts: list[tuple[int, float, float]
     return best
 
 
-def _arx_at(u: Array, y: Array, n_est: int, d: int) -> tuple[float, float]:
-    k = np.arange(max(d, 0), n_est - 1)
-    phi = np.column_stack([y[k], u[k - max(d, 0)]])
+def _arx(u: Array, y: Array, k: Array, d: int) -> tuple[float, float, float]:
+    """Least squares y[k+1] = a y[k] + b u[k-d] on the samples k; return a, b and the SSR."""
+    phi = np.column_stack([y[k], u[k - d]])
     theta, *_ = np.linalg.lstsq(phi, y[k + 1], rcond=None)
-    return float(theta[0]), float(theta[1])
+    return float(theta[0]), float(theta[1]), float(np.sum((y[k + 1] - phi @ theta) ** 2))
+
+
+def _arx_at(u: Array, y: Array, n_est: int, d: int) -> tuple[float, float]:
+    d = max(d, 0)
+    a, b, _ = _arx(u, y, np.arange(d, n_est - 1), d)
+    return a, b
 
 
 def _check_optimum(res: optimize.OptimizeResult, params: Array, dt: float,

@@ -8,6 +8,8 @@ import sys
 
 import pytest
 
+from estimation_nodes.pipeline import executable
+
 PREFIX = Path(sys.prefix)
 REPO = Path(__file__).resolve().parent.parent
 SHARED = REPO.parent / 'shared'
@@ -15,7 +17,7 @@ SHARED = REPO.parent / 'shared'
 
 def node_executable(name: str) -> Path:
     """Return the installed executable of a node; fail clearly if the package is not installed."""
-    path = PREFIX / 'lib' / 'estimation_nodes' / name
+    path = executable(name)
     if not path.exists():
         pytest.fail(f'{path} is missing: install the package first (make install)')
     return path
