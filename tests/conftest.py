@@ -53,3 +53,9 @@ def shared_bags() -> Path:
     if not path.is_dir():
         pytest.skip(f'{path} is not there (it comes with the shared/ folder beside the repo)')
     return path
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Register the markers of the layout's rules (slow tests, tests that need ROS)."""
+    config.addinivalue_line('markers', 'slow: takes more than a few seconds')
+    config.addinivalue_line('markers', 'ros: starts real nodes over DDS')

@@ -1,0 +1,125 @@
+"""
+Tests of sysid.nonlinear.greybox: parameter recovery, interval coverage over 100 records,
+offsets and overflow, a user's entry-point model, and the errors.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sysid.errors import ConfigError, IdentificationError
+from sysid.excitation import make_excitation
+from sysid.nonlinear.greybox import default_free, fit_greybox
+from sysid.nonlinear.models import cascaded_tanks_model, model_factory, tank_model
+from sysid.nonlinear.simulate import simulate_nonlinear
+
+DT = 2.0
+TANK = {'dt': DT, 'area': 1.0, 'k_pump': 0.01, 'k_valve': 0.02, 'height': 1.0, 'substeps': 2}
+TANKS2 = {'dt': DT, 'area1': 1.0, 'area2': 1.0, 'k_pump': 0.01, 'k_valve1': 0.025,
+          'k_valve2': 0.02, 'height': 1.0, 'offset': 0.0, 'substeps': 2}
+R = 1e-4           # level sensor noise variance [m^2] (1 cm std)
+
+
+def _prbs(N: int, level: float, amplitude: float, seed: int) -> np.ndarray:
+    return make_excitation('prbs', dt=DT, level=level, amplitude=amplitude, period=40.0,
+                           seed=seed).signal(N)[:, 0]
+
+
+@pytest.mark.slow
+def test_tank_intervals_cover_the_true_parameters_90_to_99_percent() -> None:
+    # 100 records of 300 samples (10 min) with 1 cm sensor noise and no process noise (the
+    # output-error intervals assume white output errors). Each record has its own noise
+    # and PRBS; levels span about 6 % .. 90 % of the height.
+    true = {'k_pump': 0.01, 'k_valve': 0.02, 'x0[0]': 0.3}
+    hits = {name: 0 for name in true}
+    errors = {name: [] for name in true}
+    records = 100
+    for seed in range(records):
+        u = _prbs(300, 1.2, 0.7, seed)
+        data = simulate_nonlinear(tank_model(TANK), u, [[0.0]], [[R]], x0=[0.3], seed=seed)
+        start = dict(TANK, k_pump=0.012, k_valve=0.017)       # 20 % / 15 % off
+        fit = fit_greybox(tank_model, start, u, data.y[:, 0], free=default_free('tank'),
+                          family='tank')
+        for name, value in true.items():
+            lo, hi = fit.ci[name]
+            hits[name] += lo <= value <= hi
+            errors[name].append((fit.estimate[name] - value) / fit.std[name])
+    for name in true:
+        coverage = hits[name] / records
+        # The issue's band; the binomial standard error of a 95 % coverage over 100 records
+        # is 2.2 %, so 90..99 % is the nominal value -2.3/+1.8 standard errors.
+        assert 0.90 <= coverage <= 0.99, (name, coverage)
+        # The standardized errors have no bias beyond 3 standard errors of their mean.
+        assert abs(np.mean(errors[name])) < 3 / np.sqrt(records), name
+
+
+def test_tank_fit_recovers_parameters_and_validates() -> None:
+    u = _prbs(450, 1.2, 0.7, 5)
+    data = simulate_nonlinear(tank_model(TANK), u, [[0.0]], [[R]], x0=[0.3], seed=5)
+    fit = fit_greybox(tank_model, dict(TANK, k_pump=0.02, k_valve=0.01), u, data.y[:, 0],
+                      free=['k_pump', 'k_valve'], family='tank')
+    # Tolerance: 1 % relative (the standard deviations here are 0.4-0.5 %).
+    assert fit.estimate['k_pump'] == pytest.approx(0.01, rel=0.01)
+    assert fit.estimate['k_valve'] == pytest.approx(0.02, rel=0.01)
+    assert fit.n_validation == 150 and fit.rms_validation is not None
+    # The free run over the validation part errs by little more than the sensor noise.
+    assert fit.rms_validation < 1.2 * np.sqrt(R)
+    assert fit.parameters['area'] == 1.0 and fit.parameters['k_pump'] == fit.estimate['k_pump']
+
+
+def test_tanks2_fit_with_offset_and_overflow_stays_robust() -> None:
+    # The pump drives the tanks to overflow part of the time; the sensor reads 5 cm high.
+    true = dict(TANKS2, offset=0.05, height=0.8)
+    u = _prbs(900, 1.6, 0.9, 8)
+    data = simulate_nonlinear(cascaded_tanks_model(true), u, np.zeros((2, 2)), [[R]],
+                              x0=[0.2, 0.3], seed=8)
+    assert np.mean(data.x[:, 1] >= 0.8) > 0.05          # the lower tank is full 5+ % of the time
+    # The height starts at the highest level measured, as sysid fit starts it.
+    start = dict(TANKS2, k_pump=0.012, k_valve1=0.02, k_valve2=0.024, offset=0.0,
+                 height=float(data.y.max()))
+    free = [*default_free('tanks2'), 'offset', 'height']
+    fit = fit_greybox(cascaded_tanks_model, start, u, data.y[:, 0], free=free, family='tanks2')
+    # Tolerance: 2 % on the flows and the height, 5 mm on the offset, and each within 4
+    # of its standard deviations (the overflow makes the cost kinked in height).
+    for name in free:
+        value = true[name]
+        assert abs(fit.estimate[name] - value) < 4 * fit.std[name] + 1e-12, (name, fit.estimate)
+        tol = 0.005 if name == 'offset' else 0.02 * value
+        assert abs(fit.estimate[name] - value) < tol, (name, fit.estimate[name], value)
+    assert fit.nrmse_validation is not None and fit.nrmse_validation > 80.0
+
+
+def test_entry_point_model_with_named_free_parameters(tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / 'user_valve.py').write_text(
+        'import numpy as np\n'
+        'from sysid.nonlinear.models import NonlinearModel\n'
+        'def plant(p):\n'
+        '    # a tank whose valve follows a power law h**alpha\n'
+        '    f = lambda x, u: np.array([p["b"] * u[0] - p["c"] * max(x[0], 0.0) ** p["alpha"]])\n'
+        '    return NonlinearModel(f=f, h=lambda x, u: x.copy(), n=1, m=1, p=1, dt=p["dt"],\n'
+        '                          lower=np.zeros(1), substeps=2)\n')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    factory = model_factory('entry:user_valve:plant')
+    true = {'dt': DT, 'b': 0.01, 'c': 0.02, 'alpha': 0.6}
+    u = _prbs(450, 1.2, 0.7, 9)
+    data = simulate_nonlinear(factory(true), u, [[0.0]], [[R]], x0=[0.3], seed=9)
+    fit = fit_greybox(factory, dict(true, c=0.03, alpha=0.5), u, data.y[:, 0],
+                      free=['c', 'alpha'], family='entry:user_valve:plant')
+    for name in ('c', 'alpha'):
+        assert abs(fit.estimate[name] - true[name]) < 4 * fit.std[name], (name, fit.estimate)
+    assert fit.parameters['b'] == 0.01
+
+
+def test_errors_name_what_is_wrong() -> None:
+    u = _prbs(200, 1.2, 0.7, 1)
+    data = simulate_nonlinear(tank_model(TANK), u, [[0.0]], [[R]], x0=[0.3], seed=1)
+    with pytest.raises(ConfigError, match="free parameter 'k_leak' has no starting value"):
+        fit_greybox(tank_model, TANK, u, data.y[:, 0], free=['k_leak'])
+    with pytest.raises(IdentificationError, match='do not determine'):
+        fit_greybox(tank_model, TANK, u, data.y[:, 0], free=['area', 'k_pump', 'k_valve'])
+    with pytest.raises(ConfigError, match='validation fraction'):
+        fit_greybox(tank_model, TANK, u, data.y[:, 0], free=['k_pump'],
+                    validation_fraction=1.0)
