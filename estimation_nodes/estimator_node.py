@@ -48,7 +48,7 @@ class EstimatorNode(Node):
     def __init__(self, name: str) -> None:
         super().__init__(name)
         self.params = declare_all(self, self.specs)
-        self.model = model_from_params(self.params)
+        self.model = self.model_for(self.params)
         self.estimator = self.build(self.params)
         self.pairer = SamplePairer(self.model.dt or 0.0, inputs=self.model.m)
         self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
@@ -70,6 +70,10 @@ class EstimatorNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
 
     # -- to implement --------------------------------------------------------------------
+    def model_for(self, params: dict[str, Any]) -> Any:
+        """The model whose signal names and Ts the node uses (linear by default)."""
+        return model_from_params(params)
+
     def build(self, params: dict[str, Any]) -> Any:
         """Return a new sysid estimator for these parameters (raises SysidError)."""
         raise NotImplementedError

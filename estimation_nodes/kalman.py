@@ -1,39 +1,35 @@
 """
-kalman node: discrete Kalman filter over plant/input and plant/measurement.
+kalman node: Kalman filter (linear, extended or unscented) over plant/input and measurement.
 
 Publishes kalman/estimate x(k|k) and kalman/covariance P(k|k) stamped with sample k,
 kalman/prediction x(k+1|k) stamped with sample k+1, kalman/innovation e_k, and NIS with the
-message counts on /diagnostics at 1 Hz. Numbers come from sysid.kalman.KalmanFilter.
+message counts on /diagnostics at 1 Hz. Numbers come from sysid.kalman.KalmanFilter (mode
+time_varying | steady_state) or sysid.nonlinear's ExtendedKalmanFilter and
+UnscentedKalmanFilter (mode ekf | ukf, on the tank, tanks2, entry or linear models).
+Model parameters in RUNTIME_MODEL may change at run time: the filter is rebuilt on the new
+model and keeps its estimate and covariance (the adaptive loop of the rls node uses this).
 """
 from __future__ import annotations
 
 from typing import Any, Sequence
 
-import numpy as np
 from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import covariance_message
 from estimation_nodes.estimator_node import EstimatorNode
-from estimation_nodes.params import KALMAN
+from estimation_nodes.params import KALMAN, RUNTIME_MODEL
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
-from sysid.checks import as_matrix
-from sysid.config import initial_state, model_from_params, noise_from_params
-from sysid.kalman import KalmanFilter
+from sysid.config import noise_from_params
 from sysid.monitor import NisMonitor
+from sysid.nonlinear.config import estimator_from_params, plant_model_from_params
 
 __all__ = ['KalmanNode', 'main']
 
 
-def kalman_from_params(params: dict[str, Any]) -> KalmanFilter:
+def kalman_from_params(params: dict[str, Any]) -> Any:
     """Build the filter the node runs from its parameters (also used by the tests)."""
-    model = model_from_params(params)
-    noise = noise_from_params(params, model, require_r_definite=True)
-    p0 = params.get('P0')
-    p0_matrix = None if p0 is None or np.size(p0) == 0 else \
-        as_matrix('P0', p0, rows=model.n, cols=model.n)
-    return KalmanFilter(model, noise.Q, noise.R, x0=initial_state(params, model),
-                        P0=p0_matrix, mode=str(params.get('mode') or 'time_varying'))
+    return estimator_from_params(params)
 
 
 class KalmanNode(EstimatorNode):
@@ -46,20 +42,30 @@ class KalmanNode(EstimatorNode):
         self.nis = NisMonitor(self.model.p)
         self.covariance_pub = self.create_publisher(JointState, 'kalman/covariance', DATA_QOS)
         self.get_logger().info(
-            f'{self.params["mode"]} Kalman filter on {self.model.n} states '
+            f'{self.params["mode"]} Kalman filter ({self.params["model.type"]} model) on {self.model.n} states '
             f'({", ".join(self.model.state_names[:4])}{", ..." if self.model.n > 4 else ""}), '
             f'Ts = {self.model.dt} s')
 
-    def build(self, params: dict[str, Any]) -> KalmanFilter:
+    def model_for(self, params: dict[str, Any]) -> Any:
+        return plant_model_from_params(params)
+
+    def build(self, params: dict[str, Any]) -> Any:
         return kalman_from_params(params)
 
     def candidate_for(self, params: dict[str, Any]) -> Any:
         noise = noise_from_params(params, self.model, require_r_definite=True)
         kalman_from_params(params)  # the whole filter must build with the new values
-        return noise
+        model_changed = any(params.get(name) != self.params.get(name) for name in RUNTIME_MODEL)
+        return noise, model_changed
 
     def apply(self, candidate: Any) -> None:
-        self.estimator.set_noise(candidate.Q, candidate.R)
+        noise, model_changed = candidate
+        if model_changed:
+            # A new model: rebuild on it from the running estimate and covariance.
+            self.estimator = estimator_from_params(self.params, x0=self.estimator.x_prior,
+                                                   P0=self.estimator.P_prior)
+        else:
+            self.estimator.set_noise(noise.Q, noise.R)
 
     def published(self, result: Any, stamp: int, corrected: bool) -> None:
         self.covariance_pub.publish(covariance_message(self.model.state_names, result.P_post,

@@ -7,7 +7,7 @@ their one-line errors. Parameters that cannot change at run time are read-only.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Iterable
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -32,7 +32,8 @@ class Spec:
 
 MODEL = (
     Spec('Ts', 0.1, 'sample period [s], > 0'),
-    Spec('model.type', 'state_space', 'state_space | fopdt'),
+    Spec('model.type', 'state_space', 'state_space | fopdt | tank | tanks2 | entry '
+         '(nonlinear: tank, tanks2, a user entry point)'),
     Spec('model.continuous', True, 'true: A, B, C, D are continuous-time and are '
          'ZOH-discretized at Ts; false: they are already discrete at Ts'),
     Spec('model.A', None, 'state matrix, n*n numbers row-major'),
@@ -45,6 +46,13 @@ MODEL = (
     Spec('model.T', None, 'fopdt: time constant T [s] of dx/dt = -x/T + K u(t - tau)'),
     Spec('model.K', None, 'fopdt: input gain K (DC gain is K*T)'),
     Spec('model.tau', None, 'fopdt: input delay tau [s]'),
+    Spec('model.entry_point', None, 'entry: the model factory "module:function" (imported, '
+         'never evaluated)'),
+    Spec('model.parameter_names', None, 'tank | tanks2 | entry: names of the physical '
+         'parameters (tank: area, k_pump, k_valve, height, offset; tanks2: area1, area2, '
+         'k_pump, k_valve1, k_valve2, height, offset)'),
+    Spec('model.parameter_values', None, 'tank | tanks2 | entry: their values, same order'),
+    Spec('model.substeps', None, 'tank | tanks2 | entry: RK4 steps per Ts (default 10)'),
     Spec('model.state_names', None, 'names of the n states (JointState names)'),
     Spec('model.input_names', None, 'names of the m inputs'),
     Spec('model.output_names', None, 'names of the p outputs'),
@@ -68,7 +76,16 @@ EXCITATION = (
     Spec('excitation.seed', 0, 'prbs: seed of the bit sequence'),
 )
 
-PLANT = MODEL + NOISE + EXCITATION + (
+#: Model parameters that plant and kalman accept at run time (same number of states).
+RUNTIME_MODEL = ('model.T', 'model.K', 'model.parameter_values')
+
+
+def _runtime_model(specs: tuple[Spec, ...]) -> tuple[Spec, ...]:
+    return tuple(replace(spec, read_only=False) if spec.name in RUNTIME_MODEL else spec
+                 for spec in specs)
+
+
+PLANT = _runtime_model(MODEL) + NOISE + EXCITATION + (
     Spec('x0', None, 'initial state (n numbers, or the plant states only)'),
     Spec('seed', 0, 'seed of the process and measurement noise'),
     Spec('real_time_factor', 1.0, 'simulated seconds per wall-clock second, > 0'),
@@ -79,8 +96,13 @@ PLANT = MODEL + NOISE + EXCITATION + (
          'many subscribers (a recorder, an evaluation)'),
 )
 
-KALMAN = MODEL + NOISE + (
-    Spec('mode', 'time_varying', 'time_varying (propagates P) | steady_state (fixed gain)'),
+KALMAN = _runtime_model(MODEL) + NOISE + (
+    Spec('mode', 'time_varying', 'time_varying (propagates P) | steady_state (fixed gain) | '
+         'ekf (extended) | ukf (unscented); ekf and ukf run any model, the other two linear '
+         'ones only'),
+    Spec('ukf.alpha', 1e-3, 'ukf: sigma-point spread alpha, 0 < alpha <= 1'),
+    Spec('ukf.beta', 2.0, 'ukf: prior knowledge beta (2: Gaussian), >= 0'),
+    Spec('ukf.kappa', 0.0, 'ukf: secondary scaling kappa, n + kappa > 0'),
     Spec('x0', None, 'initial estimate x(0|-1) (default zeros)'),
     Spec('P0', None, 'initial covariance P(0|-1), n*n row-major (default identity)'),
 )

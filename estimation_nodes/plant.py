@@ -4,7 +4,10 @@ plant node: simulates the configured discrete model and publishes its signals.
 Each sample k (stamp k*Ts from the start) publishes plant/input u_k, plant/measurement
 y_k = C x_k + D u_k + v_k and plant/state x_k, then advances the state. The input comes from
 the built-in excitation or, with excitation.type = topic, from the last plant/command.
-Numbers come from sysid.simulate.PlantSimulator and sysid.excitation.
+Numbers come from sysid.simulate.PlantSimulator (linear models) or
+sysid.nonlinear.simulate.NonlinearPlantSimulator (tank, tanks2, entry) and sysid.excitation.
+The model parameters in RUNTIME_MODEL (fopdt T and K, the nonlinear parameter values) may
+change at run time: the state carries on under the new model.
 """
 from __future__ import annotations
 
@@ -20,15 +23,15 @@ from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import joint_state, RejectedMessage, vector_from_joint_state
 from estimation_nodes.estimator_node import WARN_EVERY_S
-from estimation_nodes.params import declare_all, PLANT
+from estimation_nodes.params import declare_all, PLANT, RUNTIME_MODEL
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
 from sysid.checks import as_count, as_positive
-from sysid.config import initial_state, model_from_params, noise_from_params
+from sysid.config import noise_from_params
 from sysid.errors import SysidError
 from sysid.excitation import make_excitation
+from sysid.nonlinear.config import plant_model_from_params, simulator_from_params
 from sysid.pairing import sample_stamp_ns
-from sysid.simulate import PlantSimulator
 
 __all__ = ['PlantNode', 'main']
 
@@ -52,11 +55,8 @@ class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__('plant')
         self.params = declare_all(self, PLANT)
-        self.model = model_from_params(self.params)
-        noise = noise_from_params(self.params, self.model, require_r_definite=False)
-        self.simulator = PlantSimulator(self.model, noise.Q, noise.R,
-                                        x0=initial_state(self.params, self.model),
-                                        seed=self._count('seed'))
+        self.model = plant_model_from_params(self.params)
+        self.simulator = simulator_from_params(self.params, self.model, self._count('seed'))
         self.excitation = excitation_from_params(self.params, self.model.dt or 0.0,
                                                  self.model.m)
         self.rate = as_positive('real_time_factor', self.params.get('real_time_factor'))
@@ -95,10 +95,18 @@ class PlantNode(Node):
         merged.update({p.name: p.value for p in parameters if p.name in self.params})
         try:
             noise = noise_from_params(merged, self.model, require_r_definite=False)
+            changed = any(merged.get(n) != self.params.get(n) for n in RUNTIME_MODEL)
+            model = plant_model_from_params(merged) if changed else None
+            if model is not None:
+                self.simulator.set_model(model)  # type: ignore[arg-type]
         except SysidError as err:
             return SetParametersResult(successful=False, reason=str(err))
         self.params = merged
         self.simulator.set_noise(noise.Q, noise.R)
+        if model is not None:
+            self.model = model
+            self.get_logger().info('plant model changed at sample '
+                                   f'{self.index}: {", ".join(RUNTIME_MODEL)}')
         return SetParametersResult(successful=True)
 
     def _subscribers_ready(self) -> bool:

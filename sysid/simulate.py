@@ -97,6 +97,24 @@ class PlantSimulator:
         """Index of the next sample that :meth:`step` returns (0 at the start)."""
         return self._k
 
+    def set_model(self, model: LinearModel) -> None:
+        """
+        Simulate another model of the same size from the next step; state and noise kept.
+
+        Parameters
+        ----------
+        model : LinearModel
+            Discrete model with the same n, m, p and G columns (a plant whose time constant
+            changes at run time).
+
+        """
+        old = self._model
+        if not model.is_discrete or (model.n, model.m, model.p, model.G.shape[1]) != \
+                (old.n, old.m, old.p, old.G.shape[1]):
+            raise ConfigError('a new plant model must be discrete and keep the numbers of '
+                              'states, inputs, outputs and noise inputs')
+        self._model = model
+
     def set_noise(self, Q: Any, R: Any) -> None:
         """
         Replace the noise covariances; takes effect from the next step.
