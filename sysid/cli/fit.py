@@ -38,9 +38,10 @@ DEFAULT_OUTPUT = 'plant/measurement'
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``sysid fit``."""
     parser.add_argument('bag', metavar='BAG', help='rosbag2 folder, .mcap or .db3 file')
-    parser.add_argument('--model', choices=('fopdt',), default='fopdt',
-                        help='model structure: fopdt, dx/dt = -x/T + K u(t - tau) '
-                             '(default: %(default)s)')
+    parser.add_argument('--model', default='fopdt', metavar='MODEL',
+                        help='fopdt: dx/dt = -x/T + K u(t - tau) (default); tank, tanks2: '
+                             'grey-box one tank / two cascaded tanks with square-root '
+                             'outflow; entry:module:function: a user model (with --free)')
     parser.add_argument('--input', default=DEFAULT_INPUT, metavar='TOPIC[:NAME]',
                         help='input topic and signal name (default: %(default)s)')
     parser.add_argument('--output', default=DEFAULT_OUTPUT, metavar='TOPIC[:NAME]',
@@ -63,6 +64,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--out', metavar='YAML',
                         help='write a params file (plant and kalman sections) with the model')
     parser.add_argument('--plot', metavar='PNG', help='write a four-panel PNG of the fit')
+    from sysid.cli.greybox import add_greybox_arguments
+    add_greybox_arguments(parser)
 
 
 def _progress(fraction: float, text: str) -> None:
@@ -84,6 +87,9 @@ def run(args: argparse.Namespace) -> int:
     y_sig = read_signal(args.bag, y_topic, y_names)
     data = align_io(u_sig, y_sig, args.dt)
     _print_data(args.bag, u_sig.topic, y_sig.topic, data)
+    if args.model != 'fopdt':
+        return _run_greybox(args, data, f'bag {args.bag}, input {u_sig.topic}:'
+                            f'{data.input_name}, output {y_sig.topic}:{data.output_name}')
     fit = fit_fopdt(data, method=args.method, max_delay=args.max_delay, tau=args.tau,
                     validation_fraction=args.validation_fraction, progress=_progress)
     _print_fit(fit)
@@ -96,6 +102,18 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         from sysid.plots import plot_fopdt_fit
         print(f'wrote {plot_fopdt_fit(fit, data, args.plot)}')
+    return 0
+
+
+def _run_greybox(args: argparse.Namespace, data: IOData, source: str) -> int:
+    from sysid.cli.greybox import print_greybox, run_greybox
+    from sysid.nonlinear.paramfile import write_greybox_params
+    fit, n = run_greybox(args, data.longest_stretch())
+    print_greybox(fit)
+    if args.out:
+        entry = args.model[len('entry:'):] if args.model.startswith('entry:') else None
+        path = write_greybox_params(args.out, fit, data.dt, n, source=source, entry_point=entry)
+        print(f'wrote {path} (sections plant, kalman with mode ekf)')
     return 0
 
 

@@ -1,0 +1,121 @@
+"""
+The grey-box part of ``sysid fit``: --model tank | tanks2 | entry:module:function.
+
+Reads the aligned input/output data, starts the flows from an equation-error least-squares
+fit of dh/dt = (k_pump u - k_valve sqrt(h)) / area on the measured level (unless given by
+--param), fits by output error (:func:`sysid.nonlinear.greybox.fit_greybox`), prints the
+estimates with 95 % intervals and the free-run validation, and writes --out.
+"""
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from sysid.errors import ConfigError
+from sysid.ident import IOData
+from sysid.nonlinear.greybox import default_free, fit_greybox, GreyBoxFit
+from sysid.nonlinear.models import model_factory
+
+__all__ = ['add_greybox_arguments', 'run_greybox']
+
+EQUATIONS = {
+    'tank': 'dh/dt = (k_pump u - k_valve sqrt(h)) / area, y = h + offset',
+    'tanks2': 'dh1/dt = (k_pump u - k_valve1 sqrt(h1)) / area1, dh2/dt = (k_valve1 sqrt(h1) '
+              '- k_valve2 sqrt(h2)) / area2, y = h2 + offset',
+}
+
+
+def add_greybox_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options used by the grey-box models only."""
+    parser.add_argument('--free', metavar='NAMES',
+                        help='grey-box: comma-separated parameters to fit (default tank: '
+                             'k_pump,k_valve; tanks2: k_pump,k_valve1,k_valve2); add offset, '
+                             'height to fit the sensor offset and the saturation level')
+    parser.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
+                        help='grey-box: a fixed value or the start of a free one (repeat); '
+                             'areas default to 1, height to the highest level measured when '
+                             'free (else no limit), offset to 0')
+
+
+def _pairs(items: list[str]) -> dict[str, float]:
+    out = {}
+    for item in items:
+        name, sep, value = item.partition('=')
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            sep = ''
+        if not sep or not name.strip():
+            raise ConfigError(f'--param must be NAME=NUMBER; got {item!r}')
+    return out
+
+
+def _equation_error_start(data: IOData, offset: float) -> tuple[float, float]:
+    """k_pump, k_valve (area 1) from least squares of the level's slope on u and -sqrt(h)."""
+    h = np.clip(data.y - offset, 0.0, None)
+    slope = np.diff(h) / data.dt
+    rows = np.column_stack([data.u[:-1], -np.sqrt(h[:-1])])
+    coef, *_ = np.linalg.lstsq(rows, slope, rcond=None)
+    kp, kv = float(coef[0]), float(coef[1])
+    if not (kp > 0 and kv > 0):
+        raise ConfigError('cannot start the flows from the data (a least-squares slope fit '
+                          'gave non-positive k_pump or k_valve); give --param k_pump=.. '
+                          '--param k_valve=..')
+    return kp, kv
+
+
+def _start(model: str, data: IOData, given: dict[str, float], free: list[str]) -> dict[str, float]:
+    params: dict[str, float] = {'dt': data.dt}
+    if model in ('tank', 'tanks2'):
+        offset = given.get('offset', 0.0)
+        kp, kv = _equation_error_start(data, offset)
+        if model == 'tank':
+            params.update(area=1.0, k_pump=kp, k_valve=kv)
+        else:
+            # Two tanks in series: the lower one sees the same steady flows.
+            params.update(area1=1.0, area2=1.0, k_pump=kp, k_valve1=kv, k_valve2=kv)
+        params['offset'] = offset
+        if 'height' in free:
+            params['height'] = float(np.max(data.y)) - offset
+    params.update(given)
+    return params
+
+
+def run_greybox(args: argparse.Namespace, data: IOData) -> tuple[GreyBoxFit, int]:
+    """Fit the grey-box model of ``args.model`` to data; return the fit and its state count."""
+    model = str(args.model)
+    factory = model_factory(model)
+    free = [n.strip() for n in args.free.split(',')] if args.free else \
+        list(default_free(model))
+    if not free:
+        raise ConfigError(f'--free is required for --model {model} (name the parameters to fit)')
+    params = _start(model, data, _pairs(args.param), free)
+    fit = fit_greybox(factory, params, data.u, data.y, free=free,
+                      validation_fraction=args.validation_fraction, family=model)
+    return fit, factory(params).n
+
+
+def print_greybox(fit: GreyBoxFit) -> None:
+    """Print the table of estimates and the validation."""
+    print(f'grey-box fit, model {fit.family}: output error')
+    if fit.family in EQUATIONS:
+        print(f'  {EQUATIONS[fit.family]}')
+    print(f'  estimation samples 0..{fit.n_estimation - 1} ({fit.n_estimation}), '
+          f'validation {fit.n_validation}')
+    print(f'  {"parameter":<12}{"estimate":>12}{"95 % interval":>28}{"std":>12}')
+    for name in fit.free:
+        lo, hi = fit.ci[name]
+        print(f'  {name:<12}{fit.estimate[name]:>12.5g}    [{lo:>10.5g}, {hi:>10.5g}]'
+              f'{fit.std[name]:>12.3g}')
+    fixed = ', '.join(f'{k} = {v:g}' for k, v in fit.parameters.items()
+                      if k not in fit.free and k not in ('dt', 'substeps'))
+    print(f'  fixed: {fixed}')
+    if fit.nrmse_validation is None:
+        print(f'  free-run fit: estimation {fit.nrmse_estimation:.2f} %, no validation part')
+    else:
+        print(f'  free-run validation: NRMSE fit {fit.nrmse_validation:.2f} %, RMS '
+              f'{fit.rms_validation:.4g} (estimation fit {fit.nrmse_estimation:.2f} %)')
+    print(f'  residual variance {fit.sigma2:.4g}')
+    for note in fit.notes:
+        print(f'  note: {note}')

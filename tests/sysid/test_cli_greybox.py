@@ -1,0 +1,106 @@
+"""
+Tests of ``sysid fit --model tank|tanks2|entry:...`` on bags written to disk, and of the
+params file it writes: the plant and kalman (ekf) readers load it.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+import re
+
+import numpy as np
+import pytest
+
+from sysid.bagio import write_joint_state_bag
+from sysid.cli import main
+from sysid.config import load_params
+from sysid.excitation import make_excitation
+from sysid.nonlinear.config import estimator_from_params, plant_model_from_params
+from sysid.nonlinear.ekf import ExtendedKalmanFilter
+from sysid.nonlinear.models import cascaded_tanks_model, NonlinearModel
+from sysid.nonlinear.simulate import simulate_nonlinear
+
+DT = 2.0
+TRUE = {'dt': DT, 'area1': 1.0, 'area2': 1.0, 'k_pump': 0.01, 'k_valve1': 0.025,
+        'k_valve2': 0.02, 'height': 0.8, 'offset': 0.05, 'substeps': 2}
+
+
+def _bag(path: Path, model: NonlinearModel, u: np.ndarray, x0: list[float]) -> Path:
+    y = simulate_nonlinear(model, u, np.zeros((model.n, model.n)), [[1e-4]], x0=x0, seed=3).y
+    t = np.arange(len(u)) * DT
+    return write_joint_state_bag(path, {'/plant/input': (t, ['pump'], u.reshape(-1, 1)),
+                                        '/plant/measurement': (t, ['lower'], y)})
+
+
+def _row(out: str, name: str) -> tuple[float, float, float]:
+    match = re.search(rf'^\s+{re.escape(name)}\s+(\S+)\s+\[\s*(\S+),\s*(\S+)\]', out, re.M)
+    assert match, f'no row {name!r} in:\n{out}'
+    return float(match[1]), float(match[2]), float(match[3])
+
+
+def test_fit_tanks2_with_offset_and_height_writes_a_params_file_the_nodes_load(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    u = make_excitation('prbs', dt=DT, level=1.6, amplitude=0.9, period=40.0,
+                        seed=8).signal(900)[:, 0]
+    bag = _bag(tmp_path / 'tanks2', cascaded_tanks_model(TRUE), u, [0.2, 0.3])
+    out_yaml = tmp_path / 'tanks2.yaml'
+    code = main(['fit', str(bag), '--model', 'tanks2', '--free',
+                 'k_pump,k_valve1,k_valve2,offset,height', '--param', 'substeps=2',
+                 '--out', str(out_yaml)])
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    with capsys.disabled():
+        print('\n' + cap.out)
+    for name in ('k_pump', 'k_valve1', 'k_valve2', 'offset', 'height'):
+        value, lo, hi = _row(cap.out, name)
+        # Within 3 standard deviations (1.5 half-widths of the 95 % interval), and the
+        # flows and the height within 4 %: the starts come from the equation-error fit.
+        assert abs(value - TRUE[name]) < 1.5 * (hi - lo) / 2, (name, value, lo, hi)
+        if name != 'offset':
+            assert abs(value - TRUE[name]) < 0.04 * TRUE[name], (name, value)
+    assert re.search(r'free-run validation: NRMSE fit (\d+\.\d+) %', cap.out)
+    for node in ('plant', 'kalman'):
+        params = load_params(out_yaml, node)
+        model = plant_model_from_params(params)
+        assert isinstance(model, NonlinearModel) and model.family == 'tanks2'
+    estimator = estimator_from_params(load_params(out_yaml, 'kalman'))
+    assert isinstance(estimator, ExtendedKalmanFilter)
+
+
+def test_entry_point_model_is_fitted_from_the_command_line(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / 'cli_valve.py').write_text(
+        'import numpy as np\n'
+        'from sysid.nonlinear.models import NonlinearModel\n'
+        'def plant(p):\n'
+        '    f = lambda x, u: np.array([p["b"] * u[0] - p["c"] * max(x[0], 0.0) ** 0.5])\n'
+        '    return NonlinearModel(f=f, h=lambda x, u: x.copy(), n=1, m=1, p=1, dt=p["dt"],\n'
+        '                          lower=np.zeros(1), substeps=2)\n')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    from sysid.nonlinear.models import model_factory
+    model = model_factory('entry:cli_valve:plant')({'dt': DT, 'b': 0.01, 'c': 0.02})
+    u = make_excitation('prbs', dt=DT, level=1.2, amplitude=0.7, period=40.0,
+                        seed=2).signal(450)[:, 0]
+    bag = _bag(tmp_path / 'entry', model, u, [0.3])
+    out_yaml = tmp_path / 'entry.yaml'
+    assert main(['fit', str(bag), '--model', 'entry:cli_valve:plant', '--free', 'b,c',
+                 '--param', 'b=0.02', '--param', 'c=0.01', '--out', str(out_yaml)]) == 0
+    out = capsys.readouterr().out
+    for name, true in (('b', 0.01), ('c', 0.02)):
+        value, lo, hi = _row(out, name)
+        assert lo < true < hi, (name, value)
+    params = load_params(out_yaml, 'plant')
+    assert params['model.type'] == 'entry' and params['model.entry_point'] == 'cli_valve:plant'
+    assert plant_model_from_params(params).parameters == {}
+
+
+def test_bad_grey_box_options_give_one_line_errors(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    u = np.full(100, 1.0)
+    bag = _bag(tmp_path / 'b', cascaded_tanks_model(TRUE), u, [0.2, 0.3])
+    assert main(['fit', str(bag), '--model', 'tank', '--param', 'k_pump']) == 1
+    assert 'sysid: error: --param must be NAME=NUMBER' in capsys.readouterr().err
+    assert main(['fit', str(bag), '--model', 'entry:nowhere_xyz:f', '--free', 'a']) == 1
+    assert 'cannot import' in capsys.readouterr().err
+    assert main(['fit', str(bag), '--model', 'pipe']) == 1
+    assert 'tank, tanks2 or entry:module:function' in capsys.readouterr().err
