@@ -29,6 +29,7 @@ setup(
             'plant = estimation_nodes.plant:main',
             'kalman = estimation_nodes.kalman:main',
             'observer = estimation_nodes.observer:main',
+            'rls = estimation_nodes.rls:main',
             'record = estimation_nodes.record:main',
             'replay = estimation_nodes.replay:main',
             'sysid = sysid.cli:main',

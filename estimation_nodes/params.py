@@ -17,7 +17,7 @@ from rclpy.parameter import Parameter
 from sysid.errors import ConfigError
 
 __all__ = ['EXCITATION', 'KALMAN', 'MODEL', 'NOISE', 'OBSERVER', 'PLANT', 'RECORD', 'REPLAY',
-           'Spec', 'declare_all', 'parameter_values']
+           'RLS', 'RUNTIME_MODEL', 'Spec', 'declare_all', 'parameter_values']
 
 
 @dataclass(frozen=True)
@@ -115,6 +115,31 @@ OBSERVER = MODEL + (
          False),
     Spec('poles_imag', None, 'poles design: imaginary parts (empty: all real) [rad/s]', False),
     Spec('x0', None, 'initial estimate (default zeros)'),
+)
+
+RLS = (
+    Spec('Ts', 0.1, 'sample period [s], > 0'),
+    Spec('input_name', 'u', 'name of the input in plant/input'),
+    Spec('output_name', 'y', 'name of the output in plant/measurement'),
+    Spec('method', 'rls', 'rls (least squares with forgetting) | kalman (random-walk '
+         'parameters)'),
+    Spec('order.na', 1, 'ARX poles a1..a_na (1 with nb = 1: also T, K, DC gain)', False),
+    Spec('order.nb', 1, 'ARX input taps b1..b_nb', False),
+    Spec('delay', 0, 'input delay [samples] beyond the hold (tau = delay * Ts)', False),
+    Spec('forgetting', 0.99, 'rls: forgetting factor lambda in (0, 1]; memory about '
+         '1/(1 - lambda) samples', False),
+    Spec('tracker.q', 1e-8, 'kalman: random-walk variance per sample of each parameter',
+         False),
+    Spec('tracker.r', 1e-2, 'kalman: equation-error variance [output units^2]', False),
+    Spec('P0', None, 'initial parameter covariance scale (rls default 1e4, kalman 1e2)',
+         False),
+    Spec('adapt.target', '', 'name of a kalman node to retune (empty: no adaptive loop)'),
+    Spec('adapt.max_rel_std', 0.02, 'send a model only when std(T)/T and std(K)/K are '
+         'below this', False),
+    Spec('adapt.min_interval', 5.0, 'at most one model per this much sample time [s]', False),
+    Spec('adapt.min_change', 0.02, 'send only when T or K changed by more than this '
+         '(relative) since the last model sent', False),
+    Spec('adapt.min_updates', 100, 'updates before the first model is sent', False),
 )
 
 RECORD = (

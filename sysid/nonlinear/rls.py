@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from sysid.checks import as_count, as_number, as_positive, as_vector
 from sysid.errors import ConfigError
 
-__all__ = ['FirstOrder', 'KalmanParameterTracker', 'RecursiveLeastSquares', 'RlsStep',
+__all__ = ['AdaptationGate', 'FirstOrder', 'KalmanParameterTracker', 'RecursiveLeastSquares', 'RlsStep',
            'arx_parameter_names', 'first_order_from_arx']
 
 Array = NDArray[np.float64]
@@ -143,6 +143,7 @@ class _ArxRecursion:
         self.names = arx_parameter_names(self.na, self.nb)
         d = self.na + self.nb
         self.theta = np.zeros(d) if theta0 is None else as_vector('theta0', theta0, d)
+        self.updates = 0
         self._ys: deque[float] = deque(maxlen=self.na)
         self._us: deque[float] = deque(maxlen=self.nb + self.delay)
 
@@ -260,6 +261,7 @@ class RecursiveLeastSquares(_ArxRecursion):
             self._C = 0.5 * (C + C.T)
             self._s = lam * self._s + e * e / scale
             self._w = lam * self._w + 1.0
+            self.updates += 1
         self.remember(u_k, y_k)
         cov = self.covariance()
         return RlsStep(x_post=self.theta.copy(), x_pred=self.theta.copy(), P_post=cov,
@@ -315,8 +317,74 @@ class KalmanParameterTracker(_ArxRecursion):
             self.theta = self.theta + gain * e
             Imk = np.eye(phi.size) - np.outer(gain, phi)
             P = Imk @ P @ Imk.T + self.r * np.outer(gain, gain)
+            self.updates += 1
         self._P = 0.5 * (P + P.T)
         self.remember(u_k, y_k)
         return RlsStep(x_post=self.theta.copy(), x_pred=self.theta.copy(), P_post=self._P.copy(),
                        innovation=np.array([e]), std=np.sqrt(np.diag(self._P)), sigma2=self.r,
                        updated=phi is not None)
+
+
+class AdaptationGate:
+    """
+    When a recursive first-order estimate may retune a running filter.
+
+    A model passes when (1) it is a valid first-order model (0 < -a_1 < 1), (2) the
+    estimator has made at least ``min_updates`` updates since it (re)started, (3) it is
+    confident: the relative standard deviations of T and K are below ``max_rel_std``,
+    (4) at least ``min_interval`` seconds of sample time have passed since the last model
+    passed (rate limit), and (5) T or K differs from the last model passed by more than
+    ``min_change`` (relative), so the filter is not rebuilt for noise.
+
+    Parameters
+    ----------
+    max_rel_std : float
+        Largest relative standard deviation of T and K, > 0.
+    min_interval : float
+        Shortest time between two models [s of sample time], >= 0.
+    min_change : float
+        Smallest relative change of T or K worth sending, >= 0.
+    min_updates : int
+        Updates needed before the first model, >= 0.
+
+    """
+
+    def __init__(self, max_rel_std: Any = 0.02, min_interval: Any = 5.0,
+                 min_change: Any = 0.02, min_updates: Any = 100) -> None:
+        self.max_rel_std = as_positive('adapt.max_rel_std', max_rel_std)
+        self.min_interval = as_number('adapt.min_interval', min_interval)
+        self.min_change = as_number('adapt.min_change', min_change)
+        self.min_updates = as_count('adapt.min_updates', min_updates)
+        if self.min_interval < 0 or self.min_change < 0:
+            raise ConfigError('adapt.min_interval and adapt.min_change must be >= 0; got '
+                              f'{min_interval!r}, {min_change!r}')
+        self.last: FirstOrder | None = None
+        self._last_time = -math.inf
+
+    def offer(self, model: FirstOrder | None, updates: int, time: float) -> FirstOrder | None:
+        """
+        Return the model if it passes the gate (and remember it), else None.
+
+        Parameters
+        ----------
+        model : FirstOrder or None
+            The current estimate.
+        updates : int
+            Updates since the estimator (re)started.
+        time : float
+            Sample time of the estimate [s].
+
+        """
+        if model is None or updates < self.min_updates:
+            return None
+        if model.T_std > self.max_rel_std * model.T or \
+                model.K_std > self.max_rel_std * abs(model.K):
+            return None
+        if time - self._last_time < self.min_interval:
+            return None
+        if self.last is not None and \
+                abs(model.T / self.last.T - 1.0) <= self.min_change and \
+                abs(model.K / self.last.K - 1.0) <= self.min_change:
+            return None
+        self.last, self._last_time = model, time
+        return model
