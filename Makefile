@@ -1,6 +1,8 @@
 # The two commands of the README: `make demo` and `make test`. Both set everything up first.
 PYTHON ?= python3.11
 VENV ?= .venv
+# A second venv with sysid's dependencies only (no ROS 2 wheels), for `make test-unit`.
+UNIT_VENV ?= .venv-unit
 OUT ?= out/demo
 PY := $(VENV)/bin/python
 PREFIX := $(abspath $(VENV))
@@ -11,7 +13,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 ROS_DOMAIN_ID ?= $(shell $(PYTHON) -c 'import os; print(os.getpid() % 90 + 5)')
 export ROS_DOMAIN_ID
 
-.PHONY: setup install test demo bags clean
+.PHONY: setup install lint test test-unit demo bags clean
 
 setup: $(VENV)/.deps-installed
 
@@ -26,14 +28,31 @@ install: setup
 	$(PY) setup.py --quiet build --build-base build install --prefix $(PREFIX) \
 	    --single-version-externally-managed --record build/install-record.txt
 
-test: install
+# Style (ruff: pycodestyle, pyflakes, pydocstyle numpy, import order) and mypy --strict.
+lint: setup
+	$(VENV)/bin/ruff check sysid estimation_nodes tests launch
+	$(VENV)/bin/mypy
+
+# The ROS-free tests, in a venv without rclpy: sysid must not need ROS.
+$(UNIT_VENV)/.deps-installed: requirements-unit.txt constraints.txt
+	$(PYTHON) -m venv $(UNIT_VENV)
+	$(UNIT_VENV)/bin/python -m pip install --quiet -r requirements-unit.txt -c constraints.txt
+	touch $@
+
+test-unit: $(UNIT_VENV)/.deps-installed
+	$(UNIT_VENV)/bin/python -c 'import importlib.util as u, sys; \
+	    sys.exit("rclpy is installed in $(UNIT_VENV)" if u.find_spec("rclpy") else 0)'
+	$(UNIT_VENV)/bin/python -m pytest tests/sysid -m 'not slow' -q
+
+# Everything: the checks, the ROS-free tests without ROS, then the whole suite with ROS.
+test: lint test-unit install
 	$(PY) -m pytest tests
 
 demo: install
 	$(VENV)/lib/estimation_nodes/demo --out $(OUT)
 
 clean:
-	rm -rf build $(VENV) *.egg-info out
+	rm -rf build $(VENV) $(UNIT_VENV) *.egg-info out
 
 # The sample bags of bags/, made by the package's own plant and record nodes.
 BAG_RUN = $(VENV)/lib/estimation_nodes

@@ -9,6 +9,8 @@ import numpy as np
 from numpy.typing import NDArray
 from sensor_msgs.msg import JointState
 
+from sysid.timebase import from_stamp, to_stamp
+
 __all__ = ['RejectedMessage', 'covariance_names', 'covariance_message', 'diagnostic_array',
            'joint_state', 'stamp_ns', 'vector_from_joint_state']
 
@@ -21,11 +23,12 @@ class RejectedMessage(ValueError):
 
 def stamp_ns(stamp: Time) -> int:
     """Return a builtin_interfaces/Time as integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return from_stamp(stamp.sec, stamp.nanosec)
 
 
 def _time(ns: int) -> Time:
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    sec, nanosec = to_stamp(ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def joint_state(names: Sequence[str], values: Array, ns: int, frame_id: str = '') -> JointState:
@@ -71,7 +74,7 @@ def covariance_names(state_names: Sequence[str]) -> list[str]:
 
 
 def covariance_message(state_names: Sequence[str], cov: Array, ns: int) -> JointState:
-    """A covariance as a JointState: names 'P[a,b]', positions row-major."""
+    """Build a JointState of a covariance: names 'P[a,b]', positions row-major."""
     return joint_state(covariance_names(state_names), np.asarray(cov).reshape(-1), ns)
 
 

@@ -20,19 +20,20 @@ from pathlib import Path
 import shutil
 import sys
 import time
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
-from estimation_nodes.pipeline import (config_path, NodeSpec, params_file_for, run_pipeline,
-                                       Series)
-from sysid.bagio import read_signal
-from sysid.config import load_params
+from estimation_nodes.pipeline import config_path, NodeSpec, params_file_for, run_pipeline, Series
+from sysid.bag.signals import read_signal
 from sysid.errors import SysidError
-from sysid.evaluation import align_by_stamp, plot_estimates, rmse
-from sysid.ident import align_io, fit_fopdt
-from sysid.paramfile import write_fopdt_params
-from sysid.plots import plot_fopdt_fit
+from sysid.estimators.evaluation import align_by_stamp, rmse
+from sysid.ident.data import align_io
+from sysid.ident.fopdt import fit_fopdt
+from sysid.io.config import load_params
+from sysid.io.paramfile import write_fopdt_params
+from sysid.plots.estimates import plot_estimates
+from sysid.plots.fopdt import plot_fopdt_fit
 
 __all__ = ['main']
 
@@ -43,7 +44,7 @@ def _say(text: str) -> None:
     print(text, flush=True)
 
 
-def _progress(label: str) -> object:
+def _progress(label: str) -> Callable[[int, int], None]:
     last = [-1]
 
     def report(done: int, total: int) -> None:

@@ -8,7 +8,7 @@ reason and leaves the running estimator as it was.
 """
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any, Generic, Sequence, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
@@ -18,25 +18,35 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from estimation_nodes.conversions import (diagnostic_array, joint_state, RejectedMessage,
-                                          stamp_ns, vector_from_joint_state)
+from estimation_nodes.conversions import (
+    diagnostic_array,
+    joint_state,
+    RejectedMessage,
+    stamp_ns,
+    vector_from_joint_state,
+)
 from estimation_nodes.params import declare_all, Spec
 from estimation_nodes.qos import DATA_QOS
-from sysid.config import model_from_params
 from sysid.errors import SysidError
-from sysid.monitor import RateMeter
-from sysid.pairing import PairedSample, sample_stamp_ns, SamplePairer
+from sysid.estimators.base import Estimator
+from sysid.estimators.monitor import RateMeter
+from sysid.estimators.pairing import PairedSample, SamplePairer
+from sysid.io.config import model_from_params
+from sysid.timebase import sample_stamp_ns, to_seconds
 
 __all__ = ['EstimatorNode', 'WARN_EVERY_S']
 
 Array = NDArray[np.float64]
+EstimatorT = TypeVar('EstimatorT', bound=Estimator[Any])
 
 WARN_EVERY_S = 5.0
 
 
-class EstimatorNode(Node):
+class EstimatorNode(Node, Generic[EstimatorT]):
     """
     Base of the estimator nodes; subclasses implement build, candidate_for and apply.
+
+    Generic over the sysid estimator it runs (the contract of :mod:`sysid.estimators.base`).
 
     The node named NAME publishes NAME/estimate, NAME/prediction and NAME/innovation.
 
@@ -49,8 +59,8 @@ class EstimatorNode(Node):
         super().__init__(name)
         self.params = declare_all(self, self.specs)
         self.model = model_from_params(self.params)
-        self.estimator = self.build(self.params)
-        self.pairer = SamplePairer(self.model.dt or 0.0, inputs=self.model.m)
+        self.estimator: EstimatorT = self.build(self.params)
+        self.pairer = SamplePairer(self.model.require_discrete(name), inputs=self.model.m)
         self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
                        'missing_input': 0, 'missing_measurement': 0}
         self.rate_meter = RateMeter()
@@ -70,7 +80,7 @@ class EstimatorNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
 
     # -- to implement --------------------------------------------------------------------
-    def build(self, params: dict[str, Any]) -> Any:
+    def build(self, params: dict[str, Any]) -> EstimatorT:
         """Return a new sysid estimator for these parameters (raises SysidError)."""
         raise NotImplementedError
 
@@ -88,14 +98,14 @@ class EstimatorNode(Node):
         names = self.model.state_names
         self.estimate_pub.publish(joint_state(names, result.x_post, stamp))
         self.prediction_pub.publish(joint_state(
-            names, result.x_pred, sample_stamp_ns(index + 1, self.model.dt or 0.0)))
+            names, result.x_pred, sample_stamp_ns(index + 1, self.pairer.dt)))
         if y is not None:
             self.innovation_pub.publish(joint_state(self.model.output_names,
                                                     result.innovation, stamp))
         self.published(result, stamp, y is not None)
 
     def published(self, result: Any, stamp: int, corrected: bool) -> None:
-        """Hook after each step, for what a subclass publishes besides."""
+        """Publish what a subclass adds after each step (a hook; nothing by default)."""
 
     def diagnostic_values(self) -> dict[str, object]:
         """Extra key/values for /diagnostics."""
@@ -159,7 +169,7 @@ class EstimatorNode(Node):
     def _publish_diagnostics(self) -> None:
         values: dict[str, object] = dict(self.counts)
         now = self.get_clock().now().nanoseconds
-        rate = self.rate_meter.rate(self.counts['samples'], now * 1e-9)
+        rate = self.rate_meter.rate(self.counts['samples'], to_seconds(now))
         values['sample_rate_hz'] = f'{rate:.4g}'
         values['late'] = self.pairer.late
         values['restarts'] = self.pairer.restarts

@@ -3,13 +3,13 @@ kalman node: discrete Kalman filter over plant/input and plant/measurement.
 
 Publishes kalman/estimate x(k|k) and kalman/covariance P(k|k) stamped with sample k,
 kalman/prediction x(k+1|k) stamped with sample k+1, kalman/innovation e_k, and NIS with the
-message counts on /diagnostics at 1 Hz. Numbers come from sysid.kalman.KalmanFilter.
+message counts on /diagnostics at 1 Hz. Numbers come from sysid.estimators.kalman.KalmanFilter,
+built by sysid.io.config.kalman_from_params.
 """
 from __future__ import annotations
 
 from typing import Any, Sequence
 
-import numpy as np
 from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import covariance_message
@@ -17,26 +17,14 @@ from estimation_nodes.estimator_node import EstimatorNode
 from estimation_nodes.params import KALMAN
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
-from sysid.checks import as_matrix
-from sysid.config import initial_state, model_from_params, noise_from_params
-from sysid.kalman import KalmanFilter
-from sysid.monitor import NisMonitor
+from sysid.estimators.kalman import KalmanFilter, KalmanStep
+from sysid.estimators.monitor import NisMonitor
+from sysid.io.config import kalman_from_params, noise_from_params, NoiseCovariances
 
 __all__ = ['KalmanNode', 'main']
 
 
-def kalman_from_params(params: dict[str, Any]) -> KalmanFilter:
-    """Build the filter the node runs from its parameters (also used by the tests)."""
-    model = model_from_params(params)
-    noise = noise_from_params(params, model, require_r_definite=True)
-    p0 = params.get('P0')
-    p0_matrix = None if p0 is None or np.size(p0) == 0 else \
-        as_matrix('P0', p0, rows=model.n, cols=model.n)
-    return KalmanFilter(model, noise.Q, noise.R, x0=initial_state(params, model),
-                        P0=p0_matrix, mode=str(params.get('mode') or 'time_varying'))
-
-
-class KalmanNode(EstimatorNode):
+class KalmanNode(EstimatorNode[KalmanFilter]):
     """The kalman node."""
 
     specs = KALMAN
@@ -53,7 +41,7 @@ class KalmanNode(EstimatorNode):
     def build(self, params: dict[str, Any]) -> KalmanFilter:
         return kalman_from_params(params)
 
-    def candidate_for(self, params: dict[str, Any]) -> Any:
+    def candidate_for(self, params: dict[str, Any]) -> NoiseCovariances:
         noise = noise_from_params(params, self.model, require_r_definite=True)
         kalman_from_params(params)  # the whole filter must build with the new values
         return noise
@@ -62,10 +50,11 @@ class KalmanNode(EstimatorNode):
         self.estimator.set_noise(candidate.Q, candidate.R)
 
     def published(self, result: Any, stamp: int, corrected: bool) -> None:
-        self.covariance_pub.publish(covariance_message(self.model.state_names, result.P_post,
+        step: KalmanStep = result
+        self.covariance_pub.publish(covariance_message(self.model.state_names, step.P_post,
                                                        stamp))
         if corrected:
-            self.nis.add(result.nis)
+            self.nis.add(step.nis)
 
     def diagnostic_values(self) -> dict[str, object]:
         return self.nis.summary()

@@ -4,47 +4,30 @@ observer node: Luenberger observer over plant/input and plant/measurement.
 Poles from a Butterworth polynomial of the plant order with response time Tr (T = Tr/n), or
 given explicitly as continuous-time poles; both are mapped to z = exp(s Ts). Publishes
 observer/estimate x(k|k) stamped with sample k, observer/prediction x(k+1|k) stamped with
-sample k+1 and observer/innovation. Numbers come from sysid.observers.LuenbergerObserver.
+sample k+1 and observer/innovation. Numbers come from
+sysid.estimators.luenberger.LuenbergerObserver, built by sysid.io.config.observer_from_params.
 """
 from __future__ import annotations
 
 from typing import Any, Sequence
 
-from numpy.typing import NDArray
-
 from estimation_nodes.estimator_node import EstimatorNode
 from estimation_nodes.params import OBSERVER
 from estimation_nodes.runner import run
-from sysid.config import initial_state, model_from_params
-from sysid.observers import LuenbergerObserver, observer_poles
+from sysid.estimators.luenberger import LuenbergerObserver
+from sysid.io.config import observer_from_params, poles_from_params
 
-__all__ = ['ObserverNode', 'main', 'observer_from_params', 'poles_from_params']
-
-
-def poles_from_params(params: dict[str, Any], order: int, dt: float) -> NDArray[Any]:
-    """Discrete observer poles from the design parameters."""
-    return observer_poles(design=str(params.get('design') or 'butterworth'), dt=dt,
-                          order=order, Tr=params.get('Tr'),
-                          poles_real=params.get('poles_real') or (),
-                          poles_imag=params.get('poles_imag') or ())
+__all__ = ['ObserverNode', 'main']
 
 
-def observer_from_params(params: dict[str, Any]) -> LuenbergerObserver:
-    """Build the observer the node runs from its parameters (also used by the tests)."""
-    model = model_from_params(params)
-    poles = poles_from_params(params, model.plant_order, model.dt or 0.0)
-    return LuenbergerObserver(model, poles, x0=initial_state(params, model))
-
-
-class ObserverNode(EstimatorNode):
+class ObserverNode(EstimatorNode[LuenbergerObserver]):
     """The observer node."""
 
     specs = OBSERVER
 
     def __init__(self) -> None:
         super().__init__('observer')
-        poles = ', '.join(f'{z:.4g}' for z in poles_from_params(
-            self.params, self.model.plant_order, self.model.dt or 0.0))
+        poles = ', '.join(f'{z:.4g}' for z in self.estimator.poles)
         self.get_logger().info(f'Luenberger observer on {self.model.n} states, '
                                f'discrete poles {poles}')
 
@@ -53,7 +36,7 @@ class ObserverNode(EstimatorNode):
 
     def candidate_for(self, params: dict[str, Any]) -> Any:
         observer_from_params(params)  # the whole design must succeed with the new values
-        return poles_from_params(params, self.model.plant_order, self.model.dt or 0.0)
+        return poles_from_params(params, self.model.plant_order, self.pairer.dt)
 
     def apply(self, candidate: Any) -> None:
         self.estimator.set_poles(candidate)

@@ -2,7 +2,7 @@
 Parameter tables of the nodes: each parameter declared once, with its description.
 
 Numbers are declared with dynamic typing, so that ``Ts: 1`` and ``Ts: 1.0`` both work; the
-checks live in ``sysid.config`` and the sysid constructors, which name the parameter in
+checks live in ``sysid.io.config`` and the sysid constructors, which name the parameter in
 their one-line errors. Parameters that cannot change at run time are read-only.
 """
 from __future__ import annotations

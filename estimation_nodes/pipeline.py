@@ -16,7 +16,7 @@ import signal
 import subprocess
 import sys
 import time
-from typing import Iterable, Sequence
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,12 +24,14 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import JointState
 import yaml
 
 from estimation_nodes.conversions import stamp_ns
 from estimation_nodes.qos import DATA_QOS
-from sysid.config import load_params
+from sysid.io.config import load_params
+from sysid.timebase import to_seconds
 
 __all__ = ['Collector', 'NodeSpec', 'Series', 'config_path', 'executable', 'package_prefix',
            'params_file_for', 'run_pipeline']
@@ -39,7 +41,7 @@ PLANT_TOPICS = ('plant/input', 'plant/measurement', 'plant/state')
 
 
 def package_prefix() -> Path:
-    """The install prefix of this package: from the ament index, else this interpreter's."""
+    """Return the install prefix of this package: the ament index's, else sys.prefix."""
     try:
         from ament_index_python.packages import get_package_prefix
         return Path(get_package_prefix('estimation_nodes'))
@@ -53,7 +55,7 @@ def executable(name: str) -> Path:
 
 
 def config_path(name: str) -> Path:
-    """A params file installed in <prefix>/share/estimation_nodes/config/."""
+    """Return a params file installed in <prefix>/share/estimation_nodes/config/."""
     return package_prefix() / 'share' / 'estimation_nodes' / 'config' / name
 
 
@@ -88,7 +90,7 @@ class NodeSpec:
     stops_by_itself: bool = False
 
     def command(self) -> list[str]:
-        """The command line, as ``ros2 run estimation_nodes EXE --ros-args ...`` would get it."""
+        """Return the command line, as ``ros2 run estimation_nodes EXE --ros-args ...`` has it."""
         cmd = [str(executable(self.executable)), '--ros-args']
         for path in self.params_files:
             cmd += ['--params-file', str(path)]
@@ -119,7 +121,7 @@ class Series:
 
     def times(self) -> Array:
         """Stamps in seconds."""
-        return np.array(self.stamps, dtype=float) * 1e-9
+        return np.array([to_seconds(s) for s in self.stamps], dtype=float)
 
 
 class Collector:
@@ -153,7 +155,7 @@ class Collector:
                                    f'{timeout:g} s')
             self.executor.spin_once(timeout_sec=0.05)
 
-    def spin_until(self, done: callable, timeout: float) -> bool:  # type: ignore[valid-type]
+    def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
         """Spin until done() is true or timeout seconds pass; return done()."""
         deadline = time.monotonic() + timeout
         while not done() and time.monotonic() < deadline:
@@ -163,12 +165,12 @@ class Collector:
     def close(self) -> None:
         """Destroy the node and shut the context down."""
         self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        try_shutdown(context=self.context)
 
 
 def _source_spec(source: NodeSpec, nodes: Sequence[NodeSpec], samples: int,
                  subscribers: int) -> NodeSpec:
-    """The plant (or replay) command with its start condition and length."""
+    """Return the plant (or replay) command with its start condition and length."""
     params = {**source.params, 'wait_for_subscribers': str(subscribers)}
     if source.executable == 'plant':
         recorders = sum(spec.executable == 'record' for spec in nodes)
@@ -192,7 +194,7 @@ def _stop(processes: Sequence[subprocess.Popen[bytes]], timeout: float = 10.0) -
 
 def run_pipeline(domain_id: int, plant: NodeSpec, nodes: Sequence[NodeSpec], samples: int,
                  log_dir: Path, timeout: float = 120.0, plant_subscribers: int | None = None,
-                 progress: callable | None = None,  # type: ignore[valid-type]
+                 progress: Callable[[int, int], None] | None = None,
                  source_topics: Sequence[str] = PLANT_TOPICS) -> dict[str, Series]:
     """
     Start ``nodes``, then ``plant`` for ``samples`` samples; return every collected topic.
@@ -232,8 +234,11 @@ def run_pipeline(domain_id: int, plant: NodeSpec, nodes: Sequence[NodeSpec], sam
         collector.subscribe(source_topics)
         count = plant_subscribers if plant_subscribers is not None else len(nodes) + 1
         plant_proc = start(_source_spec(plant, nodes, samples, count), plant.executable)
-        outputs_done = (lambda: all(len(collector.series[t].stamps) >= samples
-                                    for t in (*source_topics, *outputs)))
+
+        def outputs_done() -> bool:
+            return all(len(collector.series[t].stamps) >= samples
+                       for t in (*source_topics, *outputs))
+
         deadline = time.monotonic() + timeout
         while not outputs_done():
             collector.spin_until(outputs_done, timeout=0.5)

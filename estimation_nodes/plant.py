@@ -4,12 +4,12 @@ plant node: simulates the configured discrete model and publishes its signals.
 Each sample k (stamp k*Ts from the start) publishes plant/input u_k, plant/measurement
 y_k = C x_k + D u_k + v_k and plant/state x_k, then advances the state. The input comes from
 the built-in excitation or, with excitation.type = topic, from the last plant/command.
-Numbers come from sysid.simulate.PlantSimulator and sysid.excitation.
+Numbers come from sysid.sim.plant.PlantSimulator and sysid.sim.excitation.
 """
 from __future__ import annotations
 
 import time
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -24,26 +24,19 @@ from estimation_nodes.params import declare_all, PLANT
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
 from sysid.checks import as_count, as_positive
-from sysid.config import initial_state, model_from_params, noise_from_params
 from sysid.errors import SysidError
-from sysid.excitation import make_excitation
-from sysid.pairing import sample_stamp_ns
-from sysid.simulate import PlantSimulator
+from sysid.io.config import (
+    excitation_from_params,
+    initial_state,
+    model_from_params,
+    noise_from_params,
+)
+from sysid.sim.plant import PlantSimulator
+from sysid.timebase import sample_stamp_ns
 
 __all__ = ['PlantNode', 'main']
 
 MAX_SAMPLES_PER_TICK = 50
-
-
-def excitation_from_params(params: dict[str, Any], dt: float, inputs: int) -> Any:
-    """The built-in excitation, or None when the input follows plant/command."""
-    kind = str(params.get('excitation.type') or 'constant')
-    if kind == 'topic':
-        return None
-    options = {key: params[f'excitation.{key}'] for key in
-               ('level', 'amplitude', 'step_time', 'period', 'f0', 'f1', 'sweep_time', 'seed')
-               if params.get(f'excitation.{key}') is not None}
-    return make_excitation(kind, dt=dt, inputs=inputs, **options)
 
 
 class PlantNode(Node):
@@ -57,8 +50,8 @@ class PlantNode(Node):
         self.simulator = PlantSimulator(self.model, noise.Q, noise.R,
                                         x0=initial_state(self.params, self.model),
                                         seed=self._count('seed'))
-        self.excitation = excitation_from_params(self.params, self.model.dt or 0.0,
-                                                 self.model.m)
+        self.dt = self.model.require_discrete('the plant')
+        self.excitation = excitation_from_params(self.params, self.dt, self.model.m)
         self.rate = as_positive('real_time_factor', self.params.get('real_time_factor'))
         self.samples = self._count('samples')
         self.wait_for = self._count('wait_for_subscribers')
@@ -73,7 +66,7 @@ class PlantNode(Node):
         if self.excitation is None:
             self.create_subscription(JointState, 'plant/command', self._on_command, DATA_QOS)
         self.add_on_set_parameters_callback(self._check_noise)
-        period = (self.model.dt or 0.0) / self.rate
+        period = self.dt / self.rate
         self.timer = self.create_timer(min(period, 0.1), self._tick)
         self.get_logger().info(
             f'simulating {self.model.n} states at Ts = {self.model.dt} s, '
@@ -111,7 +104,7 @@ class PlantNode(Node):
             if not self._subscribers_ready():
                 return
             self.started_at = time.monotonic()
-        due = int((time.monotonic() - self.started_at) * self.rate / (self.model.dt or 1.0)) + 1
+        due = int((time.monotonic() - self.started_at) * self.rate / self.dt) + 1
         for _ in range(min(due - self.index, MAX_SAMPLES_PER_TICK)):
             if self.samples and self.index >= self.samples:
                 self._finish()
@@ -121,7 +114,7 @@ class PlantNode(Node):
     def _publish_sample(self) -> None:
         u = self.command if self.excitation is None else self.excitation.value(self.index)
         x, y = self.simulator.step(u)
-        stamp = sample_stamp_ns(self.index, self.model.dt or 0.0)
+        stamp = sample_stamp_ns(self.index, self.dt)
         self.input_pub.publish(joint_state(self.model.input_names, u, stamp))
         self.measurement_pub.publish(joint_state(self.model.output_names, y, stamp))
         self.state_pub.publish(joint_state(self.model.state_names, x, stamp))

@@ -4,7 +4,7 @@ record node: write topics to a rosbag2 MCAP bag, CDR bytes as they arrive.
 Types come from the ROS graph (the node waits for each topic to appear); messages are
 taken raw (no deserialization) and written with their receive time as log time and with
 the message definition from rosbags' ROS 2 Jazzy typestore, so ``ros2 bag``, Foxglove and
-PlotJuggler open the bag. The writing is :class:`sysid.bagio.BagWriter`; this node only
+PlotJuggler open the bag. The writing is :class:`sysid.bag.writing.BagWriter`; this node only
 subscribes, times and stops. SIGINT/SIGTERM, max_duration and max_messages all close the
 bag completely (MCAP summary and metadata.yaml); a SIGKILL loses at most the last
 flush_period seconds.
@@ -22,9 +22,10 @@ from rclpy.node import Node
 from estimation_nodes.params import declare_all, RECORD
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import fail_start, run
-from sysid.bagio import BagWriter
+from sysid.bag.writing import BagWriter
 from sysid.checks import as_count, as_nonnegative, as_positive
 from sysid.errors import BagError, ConfigError
+from sysid.timebase import to_ns
 
 __all__ = ['RecordNode', 'main', 'message_class']
 
@@ -101,7 +102,7 @@ class RecordNode(Node):
             if not self.pending:
                 self.get_logger().info(f'recording {self.recording} topics to {self.path}')
         if self.max_duration and self.first_ns is not None and \
-                self.get_clock().now().nanoseconds - self.first_ns >= self.max_duration * 1e9:
+                self.get_clock().now().nanoseconds - self.first_ns >= to_ns(self.max_duration):
             self._stop(f'max_duration {self.max_duration} s reached')
 
     def _subscribe(self, topic: str, msgtype: str) -> None:

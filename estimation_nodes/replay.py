@@ -4,7 +4,7 @@ replay node: publish a bag's messages with their recorded timing, then exit.
 Each topic is published under its recorded name (so ``--ros-args -r old:=new`` remaps it)
 with its recorded type, as the raw CDR bytes from the bag (nothing is re-serialized). The
 gap between two messages is their log-time gap divided by ``rate``. With ``clock`` the
-recorded log time is also published on /clock. Bag reading is :mod:`sysid.bagio`.
+recorded log time is also published on /clock. Bag reading is :mod:`sysid.bag`.
 """
 from __future__ import annotations
 
@@ -20,15 +20,16 @@ from estimation_nodes.params import declare_all, REPLAY
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.record import message_class
 from estimation_nodes.runner import fail_start, run
-from sysid.bagio import RawMessage, read_raw_messages
+from sysid.bag.reading import read_raw_messages
+from sysid.bag.records import RawMessage
 from sysid.checks import as_count, as_nonnegative, as_positive
 from sysid.errors import BagError
+from sysid.timebase import to_stamp
 
 __all__ = ['ReplayNode', 'main']
 
 WAIT_POLL_S = 0.05
 ACK_TIMEOUT_S = 5.0
-_NS_PER_S = 1_000_000_000
 
 
 class ReplayNode(Node):
@@ -123,7 +124,7 @@ class ReplayNode(Node):
     def _publish(self, message: RawMessage) -> None:
         """Publish /clock (if asked) and the message's CDR bytes unchanged."""
         if self.clock_pub is not None:
-            sec, nanosec = divmod(message.log_time_ns, _NS_PER_S)
+            sec, nanosec = to_stamp(message.log_time_ns)
             clock = Clock()
             clock.clock.sec, clock.clock.nanosec = sec, nanosec
             self.clock_pub.publish(clock)

@@ -9,6 +9,7 @@ import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.utilities import ok, try_shutdown
 import yaml
 
 from sysid.errors import SysidError
@@ -87,7 +88,7 @@ def run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None = N
             return EXIT_BAD_PARAMETERS
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not getattr(node, 'finished', False):
+        while ok() and not getattr(node, 'finished', False):
             executor.spin_once(timeout_sec=0.1)
         return int(getattr(node, 'exit_code', 0))
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -95,4 +96,4 @@ def run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None = N
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()

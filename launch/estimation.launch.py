@@ -6,10 +6,11 @@ Launch the plant with the Kalman filter and the Luenberger observer (full ROS 2 
 import os
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from launch import LaunchDescription
 
 PRESETS = {'tank': '', 'fopdt': '_fopdt'}
 

@@ -3,34 +3,109 @@ sysid: ROS-free state estimation and system identification for small linear plan
 
 Array convention: time-major, ``(N, n)`` for N samples of n signals; matrices follow
 python-control (``A`` is n x n, ``B`` n x m, ``C`` p x n). Times are float seconds;
-bag timestamps (integer nanoseconds) are converted once, in :mod:`sysid.bagio`.
+stamps and bag times (integer nanoseconds) are converted in :mod:`sysid.timebase` only.
 Nothing here imports rclpy: every number a node publishes comes from these functions.
+
+Subpackages: :mod:`sysid.models`, :mod:`sysid.sim`, :mod:`sysid.estimators` (one
+estimator contract, :mod:`sysid.estimators.base`), :mod:`sysid.design`,
+:mod:`sysid.ident`, :mod:`sysid.bag`, :mod:`sysid.io`, :mod:`sysid.plots` (not imported
+here: it needs matplotlib) and :mod:`sysid.cli`.
 """
-from sysid.bagio import (BagInfo, BagWriter, RawMessage, Signal, TopicInfo, bag_info,
-                          parse_topic_spec, read_raw_messages, read_signal,
-                          write_joint_state_bag)
-from sysid.errors import BagError, ConfigError, DimensionError, IdentificationError, SysidError
-from sysid.excitation import Excitation, make_excitation
-from sysid.ident import (FopdtFit, IOData, align_io, fit_fopdt, fopdt_noise_from_residuals,
-                         simulate_fopdt)
-from sysid.kalman import (KalmanFilter, KalmanRun, KalmanStep, continuous_kalman_gain, filter_gain,
-                          predictor_gain, run_kalman)
-from sysid.lsq import EulerFit, LeastSquaresResult, euler_fopdt_ls, least_squares
-from sysid.models import (LinearModel, first_order_plus_dead_time, fopdt_coefficients,
-                          transfer_function_model)
-from sysid.observers import (LuenbergerObserver, ObserverRun, ObserverStep, butterworth_poles,
-                             butterworth_polynomial, discrete_poles, gain_from_polynomial,
-                             luenberger_gain, observer_poles, run_observer)
-from sysid.paramfile import write_fopdt_params
-from sysid.simulate import PlantSimulator, SimulationResult, simulate
-from sysid.validation import WhitenessResult, input_correlation, nrmse_fit, whiteness_test
+from sysid.bag import (
+                       bag_info,
+                       BagInfo,
+                       BagWriter,
+                       parse_topic_spec,
+                       RawMessage,
+                       read_raw_messages,
+                       read_signal,
+                       Signal,
+                       TopicInfo,
+                       write_joint_state_bag,
+)
+from sysid.design import (
+                       butterworth_poles,
+                       butterworth_polynomial,
+                       continuous_kalman_gain,
+                       discrete_poles,
+                       filter_gain,
+                       gain_from_polynomial,
+                       luenberger_gain,
+                       observer_poles,
+                       predictor_gain,
+)
+from sysid.errors import (
+                       BagError,
+                       ConfigError,
+                       DataError,
+                       DimensionError,
+                       IdentificationError,
+                       OutputError,
+                       SysidError,
+)
+from sysid.estimators import (
+                       align_by_stamp,
+                       Estimator,
+                       hold_missing_inputs,
+                       KalmanFilter,
+                       KalmanRun,
+                       KalmanStep,
+                       LuenbergerObserver,
+                       NisMonitor,
+                       ObserverRun,
+                       ObserverStep,
+                       PairedSample,
+                       RateMeter,
+                       rmse,
+                       run_estimator,
+                       run_kalman,
+                       run_observer,
+                       SamplePairer,
+                       StepResult,
+)
+from sysid.ident import (
+                       align_io,
+                       euler_fopdt_ls,
+                       EulerFit,
+                       fit_fopdt,
+                       fopdt_noise_from_residuals,
+                       FopdtFit,
+                       input_correlation,
+                       IOData,
+                       least_squares,
+                       LeastSquaresResult,
+                       nrmse_fit,
+                       whiteness_test,
+                       WhitenessResult,
+)
+from sysid.io import (
+                       excitation_from_params,
+                       initial_state,
+                       kalman_from_params,
+                       load_params,
+                       model_from_params,
+                       noise_from_params,
+                       observer_from_params,
+                       poles_from_params,
+                       write_fopdt_params,
+)
+from sysid.models import (
+                       first_order_plus_dead_time,
+                       fopdt_coefficients,
+                       LinearModel,
+                       simulate_fopdt,
+                       transfer_function_model,
+)
+from sysid.sim import Excitation, make_excitation, PlantSimulator, simulate, SimulationResult
 
 __all__ = [
     'BagError',
     'BagInfo',
     'BagWriter',
     'ConfigError',
+    'DataError',
     'DimensionError',
+    'Estimator',
     'EulerFit',
     'Excitation',
     'FopdtFit',
@@ -42,15 +117,22 @@ __all__ = [
     'LeastSquaresResult',
     'LinearModel',
     'LuenbergerObserver',
+    'NisMonitor',
     'ObserverRun',
     'ObserverStep',
+    'OutputError',
+    'PairedSample',
     'PlantSimulator',
+    'RateMeter',
     'RawMessage',
+    'SamplePairer',
     'Signal',
     'SimulationResult',
+    'StepResult',
     'SysidError',
     'TopicInfo',
     'WhitenessResult',
+    'align_by_stamp',
     'align_io',
     'bag_info',
     'butterworth_poles',
@@ -58,22 +140,33 @@ __all__ = [
     'continuous_kalman_gain',
     'discrete_poles',
     'euler_fopdt_ls',
+    'excitation_from_params',
     'filter_gain',
     'first_order_plus_dead_time',
     'fit_fopdt',
     'fopdt_coefficients',
     'fopdt_noise_from_residuals',
     'gain_from_polynomial',
+    'hold_missing_inputs',
+    'initial_state',
     'input_correlation',
+    'kalman_from_params',
     'least_squares',
+    'load_params',
     'luenberger_gain',
     'make_excitation',
+    'model_from_params',
+    'noise_from_params',
     'nrmse_fit',
+    'observer_from_params',
     'observer_poles',
     'parse_topic_spec',
+    'poles_from_params',
     'predictor_gain',
     'read_raw_messages',
     'read_signal',
+    'rmse',
+    'run_estimator',
     'run_kalman',
     'run_observer',
     'simulate',

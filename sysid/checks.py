@@ -8,7 +8,8 @@ from numpy.typing import NDArray
 
 from sysid.errors import ConfigError, DimensionError
 
-__all__ = ['as_count', 'as_matrix', 'as_nonnegative', 'as_number', 'as_positive', 'as_vector',
+__all__ = ['as_count', 'as_matrix', 'as_nonnegative', 'as_number', 'as_positive',
+           'as_time_series', 'as_vector',
            'check_finite', 'check_pd', 'check_psd', 'check_shape']
 
 Array = NDArray[np.float64]
@@ -152,3 +153,24 @@ def _check_symmetric(name: str, mat: Array) -> None:
         raise DimensionError(f'{name} must be square; got shape {mat.shape}')
     if not np.allclose(mat, mat.T, rtol=1e-9, atol=1e-12):
         raise ConfigError(f'{name} must be symmetric; got {mat.tolist()!r}')
+
+
+def as_time_series(name: str, value: Any, columns: int, missing_rows: bool = False) -> Array:
+    """
+    Return value as a finite (N, columns) float array, time-major; (N,) accepted for one column.
+
+    With ``missing_rows``, rows that are all NaN (a sample that never arrived) are kept.
+
+    """
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 1 and columns == 1:
+        arr = arr.reshape(-1, 1)
+    if arr.ndim != 2 or arr.shape[1] != columns:
+        raise DimensionError(f'{name} must have shape (N, {columns}) (time-major, one column '
+                             f'per signal); got {arr.shape}')
+    bad = ~np.isfinite(arr)
+    if missing_rows:
+        bad &= ~np.isnan(arr).all(axis=1, keepdims=True)
+    if bad.any():
+        raise ConfigError(f'{name} has non-finite entries (NaN or inf)')
+    return arr

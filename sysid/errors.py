@@ -1,7 +1,18 @@
-"""Error classes of sysid: every error a user can cause is one of these."""
+"""
+Error classes of sysid, by meaning: every error a user can cause is one of these.
+
+- :class:`ConfigError`: a parameter, option or matrix is invalid (``ValueError`` too).
+- :class:`DimensionError`: a matrix, vector or array has the wrong shape.
+- :class:`DataError`: recorded data cannot be used: unreadable bags, missing topics,
+  too few samples, data that cannot support an identification.
+- :class:`OutputError`: a result cannot be written (params file, plot, bag).
+
+Each carries one message that names what is wrong and how to fix it.
+"""
 from __future__ import annotations
 
-__all__ = ['BagError', 'ConfigError', 'DimensionError', 'IdentificationError', 'SysidError']
+__all__ = ['BagError', 'ConfigError', 'DataError', 'DimensionError', 'IdentificationError',
+           'OutputError', 'SysidError']
 
 
 class SysidError(Exception):
@@ -16,9 +27,17 @@ class DimensionError(ConfigError):
     """A matrix or vector has the wrong shape."""
 
 
-class BagError(SysidError):
+class DataError(SysidError):
+    """Recorded data cannot be used as it is; the message says what is wrong with it."""
+
+
+class BagError(DataError):
     """A bag cannot be read, or lacks what was asked for."""
 
 
-class IdentificationError(SysidError):
+class IdentificationError(DataError):
     """The data cannot support the requested identification."""
+
+
+class OutputError(SysidError):
+    """A result (params file, plot, bag) cannot be written where it was asked for."""

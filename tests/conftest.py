@@ -1,10 +1,16 @@
 """
-Shared test fixtures.
+Shared test fixtures; ROS-free, so that tests/sysid runs where rclpy is not installed.
 
 DDS stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) and every test that uses
 DDS gets a ROS_DOMAIN_ID of its own from ``ros_domain``, so tests and parallel runs do not
-hear each other. Node tests run the installed executables in <prefix>/lib/estimation_nodes,
-exactly what ``ros2 run estimation_nodes NAME`` starts; ``make test`` installs them first.
+hear each other. Node tests (tests/estimation_nodes, marked ``ros``) run the installed
+executables in <prefix>/lib/estimation_nodes, exactly what ``ros2 run estimation_nodes
+NAME`` starts; ``make test`` installs them first.
+
+Markers: ``ros`` (needs rclpy and DDS; every test under tests/estimation_nodes gets it) and
+``slow`` (takes more than a few seconds). ``make test-unit`` runs ``-m "not ros and not
+slow"``. Figures a test measures go to the ``figures`` fixture, which writes them into the
+test report (a "figures" section per test and a summary at the end of the run).
 """
 from __future__ import annotations
 
@@ -13,6 +19,7 @@ import os
 from pathlib import Path
 import random
 import sys
+from typing import Iterator
 
 import pytest
 
@@ -29,6 +36,35 @@ _START = int(os.environ['ROS_DOMAIN_ID']) - 1 \
     if os.environ.get('ROS_DOMAIN_ID', '').isdigit() \
     else random.Random(os.getpid()).randrange(100)
 _DOMAINS = itertools.cycle((_START + i) % 100 + 1 for i in range(100))
+_FIGURES: list[tuple[str, str]] = []
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark every test under tests/estimation_nodes as ``ros``."""
+    for item in items:
+        if 'estimation_nodes' in Path(str(item.fspath)).parts:
+            item.add_marker(pytest.mark.ros)
+
+
+def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
+    """Print the figures that tests measured, once, at the end of the run."""
+    if _FIGURES:
+        terminalreporter.section('figures measured by the tests')
+        for nodeid, text in _FIGURES:
+            terminalreporter.write_line(f'{nodeid}:')
+            for line in text.splitlines():
+                terminalreporter.write_line(f'    {line}')
+
+
+@pytest.fixture
+def figures(request: pytest.FixtureRequest) -> Iterator[list[str]]:
+    """Lines a test appends here go into its report section 'figures' and the run summary."""
+    lines: list[str] = []
+    yield lines
+    if lines:
+        text = '\n'.join(lines)
+        request.node.add_report_section('call', 'figures', text)
+        _FIGURES.append((request.node.nodeid, text))
 
 
 @pytest.fixture

@@ -25,9 +25,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-from sysid.bagio import parse_topic_spec, read_signal
+from sysid.bag.signals import parse_topic_spec, read_signal
 from sysid.errors import ConfigError
-from sysid.ident import align_io, fit_fopdt, FOPDT_METHODS, FopdtFit, IOData
+from sysid.ident.data import align_io, IOData
+from sysid.ident.fopdt import fit_fopdt, FOPDT_METHODS, FopdtFit
 
 __all__ = ['add_arguments', 'run']
 
@@ -90,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     source = f'bag {args.bag}, input {u_sig.topic}:{data.input_name}, output ' \
              f'{y_sig.topic}:{data.output_name}'
     if args.out:
-        from sysid.paramfile import write_fopdt_params
+        from sysid.io.paramfile import write_fopdt_params
         print(f'wrote {write_fopdt_params(args.out, fit, source=source)} '
               '(sections plant, kalman)')
     if args.plot:

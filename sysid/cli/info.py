@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 
-from sysid.bagio import bag_info, BagInfo, iso_utc
+from sysid.bag.reading import bag_info
+from sysid.bag.records import BagInfo
+from sysid.timebase import iso_utc
 
 __all__ = ['add_arguments', 'format_info', 'run']
 
@@ -44,7 +46,7 @@ def format_info(info: BagInfo) -> str:
     Parameters
     ----------
     info : BagInfo
-        The summary from :func:`sysid.bagio.bag_info`.
+        The summary from :func:`sysid.bag.bag_info`.
 
     Returns
     -------

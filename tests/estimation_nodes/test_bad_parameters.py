@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from support import config_file, run_node
+from node_support import config_file, run_node
 
 
 @dataclass

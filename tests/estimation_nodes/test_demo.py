@@ -6,7 +6,7 @@ from pathlib import Path
 import re
 import subprocess
 
-from support import node_executable
+from node_support import node_executable
 
 
 def test_demo_runs_end_to_end(ros_domain: int, tmp_path: Path) -> None:

@@ -21,13 +21,19 @@ from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import joint_state
-from estimation_nodes.kalman import kalman_from_params
-from estimation_nodes.observer import observer_from_params, poles_from_params
 from estimation_nodes.pipeline import Collector
 from estimation_nodes.qos import DATA_QOS
-from support import config_file, node_executable
-from sysid.config import load_params, model_from_params, noise_from_params
-from sysid.pairing import sample_stamp_ns
+from sysid.io.config import (
+    kalman_from_params,
+    load_params,
+    model_from_params,
+    noise_from_params,
+    observer_from_params,
+    poles_from_params,
+)
+from sysid.timebase import sample_stamp_ns
+
+from node_support import config_file, node_executable
 
 DT = 0.1
 

@@ -10,14 +10,20 @@ from pathlib import Path
 
 import numpy as np
 
-from estimation_nodes.kalman import kalman_from_params
-from estimation_nodes.observer import observer_from_params
 from estimation_nodes.pipeline import NodeSpec, params_file_for, run_pipeline, Series
-from estimation_nodes.plant import excitation_from_params
-from support import config_file
-from sysid.config import initial_state, load_params, model_from_params, noise_from_params
-from sysid.pairing import sample_stamp_ns
-from sysid.simulate import simulate
+from sysid.io.config import (
+    excitation_from_params,
+    initial_state,
+    kalman_from_params,
+    load_params,
+    model_from_params,
+    noise_from_params,
+    observer_from_params,
+)
+from sysid.sim.plant import simulate
+from sysid.timebase import sample_stamp_ns
+
+from node_support import config_file
 
 SAMPLES = 2000
 FAST = {'real_time_factor': '100.0'}

@@ -15,6 +15,8 @@ import pytest
 import yaml
 
 from estimation_nodes import params as tables
+
+from node_support import node_executable
 from support import REPO
 
 EXECUTABLES = ('plant', 'kalman', 'observer', 'record', 'replay', 'sysid', 'demo')
@@ -67,7 +69,7 @@ def test_package_xml_is_format_3_ament_python() -> None:
 def test_every_key_of_the_shipped_configs_is_declared_by_its_node(config: str) -> None:
     document = yaml.safe_load((REPO / 'config' / config).read_text())
     (node, section), = document.items()
-    from sysid.config import flatten
+    from sysid.io.config import flatten
     declared = {spec.name for spec in NODE_TABLES[node]}
     assert set(flatten(section['ros__parameters'])) <= declared
 
@@ -81,3 +83,15 @@ def test_launch_file_describes_the_three_nodes() -> None:
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     assert module.generate_launch_description().entities
+
+
+def test_installed_sysid_executable(shared_bags: Path, tmp_path: Path) -> None:
+    exe = node_executable('sysid')
+    done = subprocess.run([str(exe), 'info', str(shared_bags / 'talker')], capture_output=True,
+                          text=True, timeout=60, env=dict(os.environ))
+    assert done.returncode == 0, done.stderr
+    assert '/topic' in done.stdout and 'std_msgs/msg/String' in done.stdout
+    bad = subprocess.run([str(exe), 'info', str(tmp_path / 'none')], capture_output=True,
+                         text=True, timeout=60, env=dict(os.environ))
+    assert bad.returncode == 1 and bad.stderr.startswith('sysid: error: ')
+    assert 'Traceback' not in bad.stderr

@@ -14,7 +14,8 @@ from sensor_msgs.msg import JointState
 from estimation_nodes.conversions import joint_state
 from estimation_nodes.pipeline import Collector
 from estimation_nodes.qos import DATA_QOS
-from support import config_file, node_executable
+
+from node_support import config_file, node_executable
 
 
 def test_plant_follows_plant_command_and_drops_bad_commands(ros_domain: int,

@@ -25,9 +25,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from estimation_nodes.qos import DATA_QOS
-from support import node_executable
-from sysid.bagio import bag_info, read_raw_messages, read_signal, write_joint_state_bag
+from sysid.bag.reading import bag_info, read_raw_messages
+from sysid.bag.signals import read_signal
+from sysid.bag.writing import write_joint_state_bag
 from sysid.cli import main as sysid_main
+
+from node_support import node_executable
 
 START_TIMEOUT_S = 30.0  # discovery plus the interpreter re-exec of the wheels, on a busy machine
 EXIT_TIMEOUT_S = 30.0
@@ -150,8 +153,10 @@ def test_signal_stopped_recorder_loses_nothing(ros: RosHarness, tmp_path: Path,
     np.testing.assert_allclose(u.t, 0.01 * np.arange(n), rtol=0, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_sigkill_loses_at_most_the_flush_period(ros: RosHarness, tmp_path: Path,
-                                                capsys: pytest.CaptureFixture[str]) -> None:
+                                                capsys: pytest.CaptureFixture[str],
+                                                figures: list[str]) -> None:
     rate, flush, kill_after = 200.0, 0.5, 3.0
     bag = tmp_path / 'bag'
     pub_u, pub_y = make_publishers(ros)
@@ -176,9 +181,9 @@ def test_sigkill_loses_at_most_the_flush_period(ros: RosHarness, tmp_path: Path,
     # 0.5 s margin covers DDS delivery and a flush timer that fires late on a busy machine.
     must_have = sum(1 for t in sent_at if t < kill_after - flush - 0.5)
     counts = {t.name: t.count for t in info.topics}
-    with capsys.disabled():
-        print(f'\nSIGKILL after {kill_after} s at {rate} Hz, flush_period {flush} s: published '
-              f'{len(sent_at)} per topic, recovered {counts}, required >= {must_have}')
+    figures.append(f'SIGKILL after {kill_after} s at {rate} Hz, flush_period {flush} s: '
+                   f'published {len(sent_at)} per topic, recovered {counts}, required >= '
+                   f'{must_have}')
     assert min(counts.values()) >= must_have
     assert not info.complete
     assert any('the bag was not closed cleanly: recovered' in p for p in info.problems)

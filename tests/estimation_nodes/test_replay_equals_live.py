@@ -9,8 +9,9 @@ from pathlib import Path
 import numpy as np
 
 from estimation_nodes.pipeline import NodeSpec, run_pipeline
-from support import config_file
-from sysid.bagio import bag_info
+from sysid.bag.reading import bag_info
+
+from node_support import config_file
 
 SAMPLES = 1000
 ESTIMATE = ['kalman/estimate', 'kalman/covariance']

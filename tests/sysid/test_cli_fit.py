@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 import yaml
 
-from sysid.bagio import write_joint_state_bag
+from sysid.bag.writing import write_joint_state_bag
 from sysid.cli import main
-from sysid.excitation import make_excitation
-from sysid.models import first_order_plus_dead_time
-from sysid.simulate import simulate
+from sysid.models.fopdt import first_order_plus_dead_time
+from sysid.sim.excitation import make_excitation
+from sysid.sim.plant import simulate
 
 DT, T_TRUE, K_TRUE, TAU_TRUE, N = 0.1, 5.0, 2.0, 3.0, 3000
 
@@ -44,12 +44,12 @@ def printed(out: str, label: str) -> tuple[float, float, float]:
 
 
 def test_fit_prints_writes_params_and_plot(prbs_bag: Path, tmp_path: Path,
-                                           capsys: pytest.CaptureFixture[str]) -> None:
+                                           capsys: pytest.CaptureFixture[str],
+                                           figures: list[str]) -> None:
     out_yaml, out_png = tmp_path / 'model.yaml', tmp_path / 'fit.png'
     assert main(['fit', str(prbs_bag), '--out', str(out_yaml), '--plot', str(out_png)]) == 0
     cap = capsys.readouterr()
-    with capsys.disabled():
-        print('\n' + cap.out)
+    figures.append(cap.out)
     assert '3000 samples, dt = 0.1 s' in cap.out and '0 gap(s)' in cap.out
     # Same tolerances as test_ident's 3000-sample case (about 4 standard errors).
     for label, true, tol in (('T [s]', T_TRUE, 0.02 * T_TRUE), ('K', K_TRUE, 0.02 * K_TRUE),
@@ -82,9 +82,10 @@ def test_fit_prints_writes_params_and_plot(prbs_bag: Path, tmp_path: Path,
 
 
 def test_params_file_numbers_read_back_exactly(prbs_bag: Path, tmp_path: Path) -> None:
-    from sysid.bagio import read_signal
-    from sysid.ident import align_io, fit_fopdt
-    from sysid.paramfile import write_fopdt_params
+    from sysid.bag.signals import read_signal
+    from sysid.ident.data import align_io
+    from sysid.ident.fopdt import fit_fopdt
+    from sysid.io.paramfile import write_fopdt_params
 
     data = align_io(read_signal(prbs_bag, 'plant/input'),
                     read_signal(prbs_bag, 'plant/measurement'))
@@ -131,10 +132,11 @@ def test_shared_rosbag2_bags_have_no_usable_numbers(shared_bags: Path, name: str
 
 
 def test_params_file_builds_the_nodes_model_and_noise(prbs_bag: Path, tmp_path: Path) -> None:
-    from sysid.bagio import read_signal
-    from sysid.config import load_params, model_from_params, noise_from_params
-    from sysid.ident import align_io, fit_fopdt
-    from sysid.paramfile import write_fopdt_params
+    from sysid.bag.signals import read_signal
+    from sysid.ident.data import align_io
+    from sysid.ident.fopdt import fit_fopdt
+    from sysid.io.config import load_params, model_from_params, noise_from_params
+    from sysid.io.paramfile import write_fopdt_params
 
     fit = fit_fopdt(align_io(read_signal(prbs_bag, 'plant/input'),
                              read_signal(prbs_bag, 'plant/measurement')))

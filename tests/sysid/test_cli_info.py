@@ -1,17 +1,15 @@
 """Tests of ``sysid info BAG`` through sysid.cli.main and the installed executable."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
-import subprocess
 
 import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 
-from support import node_executable
-from sysid.bagio import BagWriter, read_raw_messages, write_joint_state_bag
+from sysid.bag.reading import read_raw_messages
+from sysid.bag.writing import BagWriter, write_joint_state_bag
 from sysid.cli import main
 
 
@@ -97,15 +95,3 @@ def test_bad_bag_exits_1_with_one_line(capsys: pytest.CaptureFixture[str], tmp_p
     expected = {'missing': 'does not exist', 'not_a_bag': 'is not a bag',
                 'bad_metadata': 'unreadable or corrupt'}[make]
     assert expected in err
-
-
-def test_installed_executable(shared_bags: Path, tmp_path: Path) -> None:
-    exe = node_executable('sysid')
-    done = subprocess.run([str(exe), 'info', str(shared_bags / 'talker')], capture_output=True,
-                          text=True, timeout=60, env=dict(os.environ))
-    assert done.returncode == 0, done.stderr
-    assert '/topic' in done.stdout and 'std_msgs/msg/String' in done.stdout
-    bad = subprocess.run([str(exe), 'info', str(tmp_path / 'none')], capture_output=True,
-                         text=True, timeout=60, env=dict(os.environ))
-    assert bad.returncode == 1 and bad.stderr.startswith('sysid: error: ')
-    assert 'Traceback' not in bad.stderr

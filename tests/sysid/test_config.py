@@ -6,10 +6,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sysid.config import flatten, initial_state, load_params, model_from_params, \
-    noise_from_params
 from sysid.errors import ConfigError, DimensionError
-from sysid.models import first_order_plus_dead_time, LinearModel
+from sysid.io.config import (
+    flatten,
+    initial_state,
+    load_params,
+    model_from_params,
+    noise_from_params,
+)
+from sysid.models.fopdt import first_order_plus_dead_time
+from sysid.models.statespace import LinearModel
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from sysid.errors import ConfigError
-from sysid.excitation import EXCITATION_KINDS, make_excitation
+from sysid.sim.excitation import EXCITATION_KINDS, make_excitation
 
 
 @pytest.mark.parametrize('kind', EXCITATION_KINDS)

@@ -12,12 +12,14 @@ import numpy as np
 import pytest
 import scipy.signal as sps
 
-from sysid.bagio import Signal
+from sysid.bag.records import Signal
 from sysid.errors import ConfigError, IdentificationError
-from sysid.excitation import make_excitation
-from sysid.ident import align_io, fit_fopdt, fopdt_noise_from_residuals, IOData, simulate_fopdt
-from sysid.models import first_order_plus_dead_time
-from sysid.simulate import simulate
+from sysid.ident.data import align_io, IOData
+from sysid.ident.fopdt import fit_fopdt
+from sysid.ident.noise import fopdt_noise_from_residuals
+from sysid.models.fopdt import first_order_plus_dead_time, simulate_fopdt
+from sysid.sim.excitation import make_excitation
+from sysid.sim.plant import simulate
 
 DT, T_TRUE, K_TRUE, TAU_TRUE = 0.1, 5.0, 2.0, 3.0
 
@@ -97,14 +99,13 @@ def test_simulate_fopdt_matches_the_state_space_model() -> None:
 
 # ---------------------------------------------------------------- identification
 
-def test_oe_fit_of_3000_samples_at_20_db(capsys: pytest.CaptureFixture[str]) -> None:
+def test_oe_fit_of_3000_samples_at_20_db(figures: list[str]) -> None:
     u, y = noisy_record(3000, seed=1)
     fit = fit_fopdt(IOData.from_arrays(u, y, DT))
-    with capsys.disabled():
-        print(f'\n3000 samples, 20 dB: T = {fit.T:.4f} {fit.ci["T"]}, K = {fit.K:.4f} '
-              f'{fit.ci["K"]}, tau = {fit.tau:.4f} {fit.ci["tau"]}, K*T = {fit.dc_gain:.4f} '
-              f'{fit.ci["dc_gain"]}, validation NRMSE {fit.nrmse_validation:.2f} %, '
-              f'Ljung-Box p {fit.whiteness.p_value:.3f}')
+    figures.append(f'3000 samples, 20 dB: T = {fit.T:.4f} {fit.ci["T"]}, K = {fit.K:.4f} '
+                   f'{fit.ci["K"]}, tau = {fit.tau:.4f} {fit.ci["tau"]}, K*T = '
+                   f'{fit.dc_gain:.4f} {fit.ci["dc_gain"]}, validation NRMSE '
+                   f'{fit.nrmse_validation:.2f} %, Ljung-Box p {fit.whiteness.p_value:.3f}')
     # The Jacobian standard errors here are about 0.5 % for T and 0.4 % for K, so 2 % is
     # four standard errors; the delay is resolved to a few hundredths of a sample period.
     assert fit.T == pytest.approx(T_TRUE, rel=0.02)

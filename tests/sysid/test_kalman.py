@@ -4,15 +4,16 @@ from __future__ import annotations
 import control
 import numpy as np
 import pytest
-import scipy.linalg
 from scipy import stats
+import scipy.linalg
 
+from sysid.design.kalman_gains import continuous_kalman_gain, filter_gain, predictor_gain
 from sysid.errors import ConfigError, DimensionError
-from sysid.excitation import make_excitation
-from sysid.kalman import (continuous_kalman_gain, filter_gain, KalmanFilter, predictor_gain,
-                          run_kalman)
-from sysid.models import first_order_plus_dead_time, LinearModel
-from sysid.simulate import simulate
+from sysid.estimators.kalman import KalmanFilter, run_kalman
+from sysid.models.fopdt import first_order_plus_dead_time
+from sysid.models.statespace import LinearModel
+from sysid.sim.excitation import make_excitation
+from sysid.sim.plant import simulate
 
 MSD_A = [[0.0, 1.0], [-1.0, -1.0]]
 MSD_B = [[0.0], [1.0]]
@@ -244,7 +245,7 @@ def test_dlqe_reference_is_python_control() -> None:
 
 
 def test_missing_measurement_predicts_without_correction() -> None:
-    """y = None (a NaN row offline) skips the correction; the prediction still uses u."""
+    """Y = None (a NaN row offline) skips the correction; the prediction still uses u."""
     model = LinearModel.from_matrices([[0.0, -10.0], [0.0, 0.0]], [[0.02], [0.0]],
                                       [[1.0, 0.0]]).discretize(0.1)
     Q, R = np.diag([1e-4, 1e-6]), np.array([[1e-2]])

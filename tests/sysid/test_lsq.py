@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from sysid.errors import IdentificationError
-from sysid.lsq import euler_fopdt_ls, least_squares
+from sysid.ident.euler import euler_fopdt_ls
+from sysid.ident.lsq import least_squares
 
 
 def test_course_line_fit() -> None:

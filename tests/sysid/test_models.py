@@ -10,9 +10,11 @@ import numpy as np
 import pytest
 
 from sysid.errors import ConfigError, DimensionError
-from sysid.models import (first_order_plus_dead_time, LinearModel, observability_rank,
-                          require_observable, transfer_function_model)
-from sysid.simulate import simulate
+from sysid.models.fopdt import first_order_plus_dead_time
+from sysid.models.statespace import LinearModel, observability_rank, require_observable
+from sysid.models.transfer import transfer_function_model
+from sysid.sim.plant import simulate
+
 from support import REPO
 
 MSD = dict(A=[[0.0, 1.0], [-1.0, -1.0]], B=[[0.0], [1.0]], C=[[1.0, 0.0]])
@@ -81,9 +83,13 @@ def test_from_matrices_dimension_errors_name_the_matrix(kwargs: dict, match: str
 
 
 def test_import_sysid_does_not_import_rclpy() -> None:
-    code = ('import sys, sysid, sysid.simulate, sysid.excitation, sysid.kalman, '
-            'sysid.observers, sysid.lsq\n'
-            'bad = sorted(m for m in sys.modules if m.startswith("rclpy"))\n'
+    # Every module of sysid (but the two __main__ modules, which run the CLI).
+    code = ('import importlib, pkgutil, sys, sysid\n'
+            'for info in pkgutil.walk_packages(sysid.__path__, "sysid."):\n'
+            '    if not info.name.endswith("__main__"):\n'
+            '        importlib.import_module(info.name)\n'
+            'bad = sorted(m for m in sys.modules\n'
+            '             if m.split(".")[0] in ("rclpy", "estimation_nodes"))\n'
             'print(sysid.__file__)\nprint(bad)\n')
     # A fresh interpreter started in the repo root, so `-c` puts the working tree (not an
     # installed copy) first on sys.path; -E -s keep PYTHONPATH and user site-packages out.

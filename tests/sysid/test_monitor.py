@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sysid.monitor import NisMonitor, RateMeter
+from sysid.estimators.monitor import NisMonitor, RateMeter
 
 
 def test_consistent_nis_is_inside_and_inflated_nis_is_outside() -> None:

@@ -18,8 +18,10 @@ import time
 import numpy as np
 import pytest
 
-from sysid.excitation import make_excitation
-from sysid.ident import fit_fopdt, IOData, simulate_fopdt
+from sysid.ident.data import IOData
+from sysid.ident.fopdt import fit_fopdt
+from sysid.models.fopdt import simulate_fopdt
+from sysid.sim.excitation import make_excitation
 
 DT, T_TRUE, K_TRUE, TAU_TRUE = 0.1, 5.0, 2.0, 3.0
 RECORDS, N = 100, 1000
@@ -40,7 +42,8 @@ def coverage(fits: list, key: str, true: float) -> float:
     return float(np.mean([f.ci[key][0] <= true <= f.ci[key][1] for f in fits]))
 
 
-def test_monte_carlo_bias_and_coverage(capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.slow
+def test_monte_carlo_bias_and_coverage(figures: list[str]) -> None:
     start = time.perf_counter()
     data = [IOData.from_arrays(*record(seed), DT) for seed in range(RECORDS)]
     oe = [fit_fopdt(d) for d in data]
@@ -78,9 +81,7 @@ def test_monte_carlo_bias_and_coverage(capsys: pytest.CaptureFixture[str]) -> No
         f'euler-ls mean {nrmse[1].mean():.2f} %',
         f'  time: oe fits {oe_time:.2f} s, all {elapsed:.2f} s',
     ]
-    with capsys.disabled():
-        print('\n' + '\n'.join(lines))
-    print('\n'.join(lines))  # also kept in the captured output of the -rA summary
+    figures.extend(lines)
 
     assert abs(err[:, 0].mean()) < 0.01 and abs(err[:, 1].mean()) < 0.01
     assert 0.90 <= cov['T'] <= 0.99 and 0.90 <= cov['K'] <= 0.99

@@ -6,12 +6,18 @@ import math
 import numpy as np
 import pytest
 
+from sysid.design.placement import gain_from_polynomial, luenberger_gain
+from sysid.design.poles import (
+    butterworth_poles,
+    butterworth_polynomial,
+    discrete_poles,
+    observer_poles,
+)
 from sysid.errors import ConfigError
-from sysid.models import first_order_plus_dead_time, LinearModel
-from sysid.observers import (butterworth_poles, butterworth_polynomial, discrete_poles,
-                             gain_from_polynomial, luenberger_gain, LuenbergerObserver,
-                             observer_poles, run_observer)
-from sysid.simulate import simulate
+from sysid.estimators.luenberger import LuenbergerObserver, run_observer
+from sysid.models.fopdt import first_order_plus_dead_time
+from sysid.models.statespace import LinearModel
+from sysid.sim.plant import simulate
 
 TANK_A = [[0.0, -10.0], [0.0, 0.0]]
 TANK_C = [[1.0, 0.0]]

@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from sysid.kalman import run_kalman
-from sysid.models import LinearModel
-from sysid.pairing import hold_missing_inputs, sample_stamp_ns, SamplePairer
+from sysid.estimators.kalman import run_kalman
+from sysid.estimators.pairing import hold_missing_inputs, SamplePairer
+from sysid.models.statespace import LinearModel
+from sysid.timebase import sample_stamp_ns
 
 DT = 0.1
 

@@ -7,9 +7,10 @@ import re
 import numpy as np
 import pytest
 
-from sysid.bagio import bag_info, read_signal
+from sysid.bag.reading import bag_info
+from sysid.bag.signals import read_signal
 from sysid.cli import main
-from sysid.config import load_params, model_from_params
+from sysid.io.config import load_params, model_from_params
 
 BAGS = Path(__file__).resolve().parents[2] / 'bags'
 CONFIG = BAGS.parent / 'config'

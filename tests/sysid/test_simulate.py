@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from sysid.errors import ConfigError, DimensionError
-from sysid.models import LinearModel
-from sysid.simulate import PlantSimulator, psd_sqrt, simulate
+from sysid.models.statespace import LinearModel
+from sysid.sim.plant import PlantSimulator, psd_sqrt, simulate
 
 
 @pytest.fixture

@@ -1,6 +1,9 @@
 """
 Read the parameter sets of the nodes' YAML files into sysid objects, with the checks.
 
+This is the one place where parameters become models, noise covariances, estimators and
+excitations: the nodes pass their parameters here and hold what comes back.
+
 Parameters arrive as one flat mapping with dotted names, exactly as ROS 2 holds them
 (``model.A``, ``noise.Q``); :func:`flatten` turns the nested ``ros__parameters`` section of
 a YAML file into that form. Missing or ``None`` entries take their defaults. Every error
@@ -19,12 +22,19 @@ import numpy as np
 from numpy.typing import NDArray
 import yaml
 
-from sysid.checks import as_number, as_positive, as_vector
+from sysid.checks import as_matrix, as_number, as_positive, as_vector
+from sysid.design.poles import observer_poles
 from sysid.errors import ConfigError
-from sysid.models import first_order_plus_dead_time, LinearModel, noise_covariances
+from sysid.estimators.kalman import KalmanFilter
+from sysid.estimators.luenberger import LuenbergerObserver
+from sysid.models.fopdt import first_order_plus_dead_time
+from sysid.models.statespace import LinearModel, noise_covariances
+from sysid.sim.excitation import Excitation, make_excitation
+from sysid.timebase import whole_samples
 
-__all__ = ['MODEL_TYPES', 'NoiseCovariances', 'flatten', 'initial_state', 'load_params',
-           'model_from_params', 'noise_from_params']
+__all__ = ['MODEL_TYPES', 'NoiseCovariances', 'excitation_from_params', 'flatten',
+           'initial_state', 'kalman_from_params', 'load_params', 'model_from_params',
+           'noise_from_params', 'observer_from_params', 'poles_from_params']
 
 Array = NDArray[np.float64]
 Params = Mapping[str, Any]
@@ -112,11 +122,7 @@ def model_from_params(params: Params) -> LinearModel:
     if model.dt is None:
         model = model.discretize(dt)
     delay = as_number('model.input_delay', _get(params, 'model.input_delay', 0.0))
-    samples = int(round(delay / dt))
-    if not np.isfinite(delay) or delay < 0 or abs(samples * dt - delay) > 1e-9 * max(1.0, delay):
-        raise ConfigError(f'model.input_delay must be a non-negative multiple of Ts = {dt} s; '
-                          f'got {delay!r}')
-    return model.with_input_delay(samples)
+    return model.with_input_delay(whole_samples('model.input_delay', delay, dt))
 
 
 def _fopdt_from_params(params: Params, dt: float) -> LinearModel:
@@ -133,13 +139,10 @@ def _fopdt_from_params(params: Params, dt: float) -> LinearModel:
         if value is None:
             raise ConfigError(f'model.{key} is required for model.type fopdt '
                               '(dx/dt = -x/T + K u(t - tau))')
-        values[key] = as_number(f'model.{key}', value)
-    try:
-        return first_order_plus_dead_time(values['T'], values['K'], values['tau'], dt,
-                                          input_name=names['input_names'],
-                                          output_name=names['output_names'][0])
-    except ConfigError as err:
-        raise ConfigError(f'model.{err}' if not str(err).startswith('Ts') else str(err)) from err
+        values[key] = value
+    return first_order_plus_dead_time(values['T'], values['K'], values['tau'], dt,
+                                      input_name=names['input_names'],
+                                      output_name=names['output_names'], prefix='model.')
 
 
 def noise_from_params(params: Params, model: LinearModel, *,
@@ -176,3 +179,47 @@ def initial_state(params: Params, model: LinearModel, name: str = 'x0') -> Array
         raise ConfigError(f'{name} must have {model.n} entries{extra}, one per state '
                           f'{list(model.state_names[:model.plant_order])!r}; got {vector.size}')
     return vector
+
+
+def kalman_from_params(params: Params) -> KalmanFilter:
+    """Build the Kalman filter of the ``kalman`` node from its parameters."""
+    model = model_from_params(params)
+    noise = noise_from_params(params, model, require_r_definite=True)
+    p0 = _get(params, 'P0')
+    p0_matrix = None if p0 is None else as_matrix('P0', p0, rows=model.n, cols=model.n)
+    return KalmanFilter(model, noise.Q, noise.R, x0=initial_state(params, model),
+                        P0=p0_matrix, mode=str(_get(params, 'mode', 'time_varying')))
+
+
+def poles_from_params(params: Params, order: int, dt: float) -> NDArray[np.complex128]:
+    """Discrete observer poles of ``order`` plant states at sample period dt [s]."""
+    return observer_poles(design=str(_get(params, 'design', 'butterworth')), dt=dt,
+                          order=order, Tr=_get(params, 'Tr'),
+                          poles_real=_get(params, 'poles_real', ()),
+                          poles_imag=_get(params, 'poles_imag', ()))
+
+
+def observer_from_params(params: Params) -> LuenbergerObserver:
+    """Build the Luenberger observer of the ``observer`` node from its parameters."""
+    model = model_from_params(params)
+    poles = poles_from_params(params, model.plant_order, model.require_discrete('the observer'))
+    return LuenbergerObserver(model, poles, x0=initial_state(params, model))
+
+
+_EXCITATION_OPTIONS = ('level', 'amplitude', 'step_time', 'period', 'f0', 'f1', 'sweep_time',
+                       'seed')
+
+
+def excitation_from_params(params: Params, dt: float, inputs: int) -> Excitation | None:
+    """
+    Build the plant's excitation of ``inputs`` inputs at sample period dt [s].
+
+    Returns None when the input follows plant/command (``excitation.type`` topic).
+
+    """
+    kind = str(_get(params, 'excitation.type', 'constant'))
+    if kind == 'topic':
+        return None
+    options = {key: params[f'excitation.{key}'] for key in _EXCITATION_OPTIONS
+               if _get(params, f'excitation.{key}') is not None}
+    return make_excitation(kind, dt=dt, inputs=inputs, **options)

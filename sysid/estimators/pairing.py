@@ -28,17 +28,13 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.errors import ConfigError
+from sysid.checks import as_positive
+from sysid.timebase import sample_index, sample_stamp_ns
 
-__all__ = ['PairedSample', 'SamplePairer', 'hold_missing_inputs', 'sample_stamp_ns']
+__all__ = ['PairedSample', 'SamplePairer', 'hold_missing_inputs']
 
 Array = NDArray[np.float64]
 Part = Literal['u', 'y']
-
-
-def sample_stamp_ns(index: int, dt: float) -> int:
-    """Return the stamp of sample ``index`` (index * Ts from the start) in nanoseconds."""
-    return int(round(index * dt * 1e9))
 
 
 def hold_missing_inputs(u: Array) -> Array:
@@ -111,13 +107,12 @@ class SamplePairer:
     _held_u: Array = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
-        if not (self.dt > 0):
-            raise ConfigError(f'Ts must be positive; got {self.dt!r}')
+        self.dt = as_positive('Ts', self.dt, 's')
         self._held_u = np.zeros(self.inputs)
 
     def index_of(self, stamp_ns: int) -> int:
         """Return the sample index of a stamp in nanoseconds."""
-        return int(round(stamp_ns * 1e-9 / self.dt))
+        return sample_index(stamp_ns, self.dt)
 
     def add(self, part: Part, stamp_ns: int, values: Array) -> list[PairedSample]:
         """Add one part; return the samples that are ready, oldest first."""

@@ -13,12 +13,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.checks import as_vector
-from sysid.errors import ConfigError, DimensionError
-from sysid.models import LinearModel, noise_covariances
+from sysid.checks import as_time_series, as_vector
+from sysid.models.statespace import LinearModel, noise_covariances
 
-__all__ = ['PlantSimulator', 'SimulationResult', 'input_array', 'psd_sqrt',
-           'simulate']
+__all__ = ['PlantSimulator', 'SimulationResult', 'psd_sqrt', 'simulate']
 
 Array = NDArray[np.float64]
 
@@ -73,9 +71,7 @@ class PlantSimulator:
 
     def __init__(self, model: LinearModel, Q: Any, R: Any, x0: Any = None,
                  seed: int | None = 0) -> None:
-        if not model.is_discrete:
-            raise ConfigError('the plant model must be discrete (set its sample period Ts); '
-                              'discretize a continuous model first')
+        model.require_discrete('the plant simulator')
         self._model = model
         self._rng = np.random.default_rng(seed)
         self._x = np.zeros(model.n) if x0 is None else as_vector('x0', x0, model.n)
@@ -158,27 +154,6 @@ class SimulationResult:
     y: Array
 
 
-def input_array(u: Any, m: int, name: str = 'u', missing_rows: bool = False) -> Array:
-    """
-    Return u as a finite (N, m) float array; a 1-D array is accepted when m == 1.
-
-    With ``missing_rows``, rows that are all NaN (a sample that never arrived) are kept.
-
-    """
-    arr = np.asarray(u, dtype=float)
-    if arr.ndim == 1 and m == 1:
-        arr = arr.reshape(-1, 1)
-    if arr.ndim != 2 or arr.shape[1] != m:
-        raise DimensionError(f'{name} must have shape (N, {m}) (time-major, one column per '
-                             f'input); got {arr.shape}')
-    bad = ~np.isfinite(arr)
-    if missing_rows:
-        bad &= ~np.isnan(arr).all(axis=1, keepdims=True)
-    if bad.any():
-        raise ConfigError(f'{name} has non-finite entries (NaN or inf)')
-    return arr
-
-
 def simulate(model: LinearModel, u: Any, Q: Any, R: Any, x0: Any = None,
              seed: int | None = 0) -> SimulationResult:
     """
@@ -206,7 +181,7 @@ def simulate(model: LinearModel, u: Any, Q: Any, R: Any, x0: Any = None,
 
     """
     sim = PlantSimulator(model, Q, R, x0=x0, seed=seed)
-    inputs = input_array(u, model.m)
+    inputs = as_time_series('u', u, model.m)
     x = np.empty((len(inputs), model.n))
     y = np.empty((len(inputs), model.p))
     for k, u_k in enumerate(inputs):

@@ -70,7 +70,7 @@ class Excitation:
         """
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
             raise ConfigError(f'the sample index k must be a non-negative integer; got {k!r}')
-        return self._at(np.array([int(k)]))[0]
+        return np.asarray(self._at(np.array([int(k)]))[0], dtype=float)
 
     def signal(self, N: int) -> Array:
         """
@@ -92,25 +92,25 @@ class Excitation:
         return self._at(np.arange(int(N)))
 
     def _at(self, k: NDArray[np.int_]) -> Array:
-        t = k * self.dt
+        t = np.asarray(k * self.dt, dtype=float)
         if self.kind == 'prbs':
             index = np.floor(t / self.period + _EPS).astype(np.int64) % self._prbs.shape[1]
             bits = self._prbs[:, index].T
-            return self.level + self.amplitude * (2.0 * bits - 1.0)
+            return np.asarray(self.level + self.amplitude * (2.0 * bits - 1.0), dtype=float)
         return np.repeat(self._common(t)[:, None], self.inputs, axis=1)
 
     def _common(self, t: Array) -> Array:
         if self.kind == 'constant':
             return np.full(t.shape, self.level)
         if self.kind == 'step':
-            return self.level + self.amplitude * (t + _EPS >= self.step_time)
-        if self.kind == 'updown':
-            high = np.floor(t / self.period + _EPS).astype(np.int64) % 2 == 1
-            return self.level + self.amplitude * high
-        # chirp: phi=-90 degrees turns scipy's cosine into a sine that starts at 0.
-        t_sweep = np.mod(t, self.sweep_time)
-        return self.level + self.amplitude * sps.chirp(
-            t_sweep, f0=self.f0, t1=self.sweep_time, f1=self.f1, method='linear', phi=-90.0)
+            shape = (t + _EPS >= self.step_time).astype(float)
+        elif self.kind == 'updown':
+            shape = (np.floor(t / self.period + _EPS).astype(np.int64) % 2 == 1).astype(float)
+        else:  # chirp: phi=-90 degrees turns scipy's cosine into a sine that starts at 0.
+            shape = np.asarray(sps.chirp(np.mod(t, self.sweep_time), f0=self.f0,
+                                         t1=self.sweep_time, f1=self.f1, method='linear',
+                                         phi=-90.0), dtype=float)
+        return np.asarray(self.level + self.amplitude * shape, dtype=float)
 
 
 def _number(name: str, value: Any) -> float:

@@ -10,12 +10,13 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 import numpy as np
 
-from sysid.errors import SysidError
+from sysid.errors import OutputError
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from sysid.ident import FopdtFit, IOData
+    from sysid.ident.data import IOData
+    from sysid.ident.fopdt import FopdtFit
 
 __all__ = ['plot_fopdt_fit']
 
@@ -60,7 +61,7 @@ def plot_fopdt_fit(fit: FopdtFit, data: IOData | None, path: str | Path) -> Path
     try:
         fig.savefig(out, format='png', dpi=100)
     except OSError as err:
-        raise SysidError(f'cannot write the plot {out}: {err.strerror or err}') from err
+        raise OutputError(f'cannot write the plot {out}: {err.strerror or err}') from err
     return out
 
 

@@ -33,7 +33,7 @@ class NisMonitor:
             self._values.popleft()
 
     def interval(self) -> tuple[float, float]:
-        """The 95% interval of the window mean for the current number of values."""
+        """Return the 95% interval of the window mean for the current number of values."""
         count = max(len(self._values), 1)
         low, high = stats.chi2.ppf([0.025, 0.975], count * self.p) / count
         return float(low), float(high)

@@ -12,12 +12,12 @@ from __future__ import annotations
 from datetime import datetime, timezone
 from pathlib import Path
 import re
-from typing import TYPE_CHECKING, Iterable
+from typing import Iterable, TYPE_CHECKING
 
-from sysid.errors import SysidError
+from sysid.errors import OutputError
 
 if TYPE_CHECKING:
-    from sysid.ident import FopdtFit
+    from sysid.ident.fopdt import FopdtFit
 
 __all__ = ['NODE_SECTIONS', 'format_float', 'write_fopdt_params']
 
@@ -111,7 +111,7 @@ def write_fopdt_params(path: str | Path, fit: FopdtFit, dt: float | None = None,
     path : str or pathlib.Path
         YAML file to write (overwritten if it exists).
     fit : FopdtFit
-        Result of :func:`sysid.ident.fit_fopdt`.
+        Result of :func:`sysid.ident.fopdt.fit_fopdt`.
     dt : float, optional
         Sample period Ts [s]; default the fit's.
     input_name, output_name : str, optional
@@ -135,6 +135,6 @@ def write_fopdt_params(path: str | Path, fit: FopdtFit, dt: float | None = None,
     try:
         out.write_text('\n'.join(lines) + '\n', encoding='utf-8')
     except OSError as err:
-        raise SysidError(f'cannot write the parameter file {out}: {err.strerror or err}') \
+        raise OutputError(f'cannot write the parameter file {out}: {err.strerror or err}') \
             from err
     return out

@@ -1,5 +1,5 @@
 """
-Linear models: one state-space class used by simulation, estimation and identification.
+The linear state-space model: one class used by simulation, estimation and identification.
 
 Conventions: time-major arrays (N samples by n signals); ``dt`` in seconds, ``None`` for a
 continuous-time model. Discrete models follow
@@ -18,12 +18,10 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.checks import as_matrix, check_pd, check_psd
+from sysid.checks import as_matrix, as_positive, check_pd, check_psd
 from sysid.errors import ConfigError
 
-__all__ = ['LinearModel', 'first_order_plus_dead_time', 'fopdt_coefficients',
-           'noise_covariances', 'observability_rank', 'require_observable',
-           'transfer_function_model']
+__all__ = ['LinearModel', 'noise_covariances', 'observability_rank', 'require_observable']
 
 Array = NDArray[np.float64]
 
@@ -102,9 +100,8 @@ class LinearModel:
         d = np.zeros((p, m)) if D is None or np.size(D) == 0 else \
             as_matrix(prefix + 'D', D, rows=p, cols=m)
         g = np.eye(n) if G is None or np.size(G) == 0 else as_matrix(prefix + 'G', G, rows=n)
-        if dt is not None and not (np.isfinite(dt) and dt > 0):
-            raise ConfigError(f'{prefix}Ts must be a positive number of seconds; got {dt!r}')
-        return cls(a, b, c, d, g, None if dt is None else float(dt),
+        period = None if dt is None else as_positive(f'{prefix}Ts', dt, 's')
+        return cls(a, b, c, d, g, period,
                    _names(state_names, 'x', n, prefix + 'state_names'),
                    _names(input_names, 'u', m, prefix + 'input_names'),
                    _names(output_names, 'y', p, prefix + 'output_names'))
@@ -138,6 +135,21 @@ class LinearModel:
         """True for a sampled model (dt set)."""
         return self.dt is not None
 
+    def require_discrete(self, what: str) -> float:
+        """
+        Return the sample period; ConfigError saying that ``what`` needs a discrete model.
+
+        Parameters
+        ----------
+        what : str
+            What needs it, for the message, e.g. 'the Kalman filter'.
+
+        """
+        if self.dt is None:
+            raise ConfigError(f'{what} needs a discrete model (set its sample period Ts); '
+                              'discretize the continuous model first')
+        return self.dt
+
     def to_control(self) -> control.StateSpace:
         """Return the python-control StateSpace (dt=0 for continuous time)."""
         return control.ss(self.A, self.B, self.C, self.D, 0 if self.dt is None else self.dt,
@@ -153,8 +165,7 @@ class LinearModel:
         """
         if self.dt is not None:
             raise ConfigError('the model is already discrete; discretize a continuous model')
-        if not (np.isfinite(dt) and dt > 0):
-            raise ConfigError(f'Ts must be a positive number of seconds; got {dt!r}')
+        dt = as_positive('Ts', dt, 's')
         sysd = control.c2d(control.ss(self.A, self.B, self.C, self.D), dt, method='zoh')
         return replace(self, A=np.array(sysd.A, dtype=float), B=np.array(sysd.B, dtype=float),
                        C=np.array(sysd.C, dtype=float), D=np.array(sysd.D, dtype=float),
@@ -169,8 +180,7 @@ class LinearModel:
         zero, i.e. the input is taken as zero before the first sample.
 
         """
-        if self.dt is None:
-            raise ConfigError('an input delay in samples needs a discrete model')
+        self.require_discrete('an input delay in samples')
         if samples < 0:
             raise ConfigError(f'the input delay must not be negative; got {samples} samples')
         if samples == 0:
@@ -197,7 +207,7 @@ class LinearModel:
         return np.array(control.obsv(self.A, self.C), dtype=float)
 
     def is_observable(self) -> bool:
-        """True if the observability matrix has full rank n."""
+        """Return True if the observability matrix has full rank n."""
         return observability_rank(self.A, self.C) == self.n
 
 
@@ -257,90 +267,3 @@ def noise_covariances(model: LinearModel, Q: Any, R: Any, *,
     r = as_matrix('noise.R', R, rows=p, cols=p)
     return q, (check_pd if r_definite else check_psd)('noise.R', r)
 
-
-def fopdt_coefficients(T: float, K: float, tau: float,
-                       dt: float) -> tuple[float, float, float, int]:
-    """
-    Exact ZOH sampling of dx/dt = -x/T + K u(t - tau), fractional delays included.
-
-    Returns (a, b1, b2, d) of x[k+1] = a x[k] + b1 u[k-d] + b2 u[k-d-1], where
-    d = floor(tau/dt) and b2 is the share of the input held over the fractional part
-    tau - d*dt of the delay (b2 = 0 when tau is a whole number of samples).
-
-    """
-    _check_fopdt(T, K, tau, dt)
-    d = int(np.floor(tau / dt + 1e-9))
-    frac = max(tau - d * dt, 0.0)
-    if frac < 1e-9 * dt:
-        frac = 0.0
-    a = float(np.exp(-dt / T))
-    b1 = K * T * (1.0 - np.exp(-(dt - frac) / T))
-    b2 = K * T * np.exp(-(dt - frac) / T) * (1.0 - np.exp(-frac / T))
-    return a, float(b1), float(b2), d
-
-
-def _check_fopdt(T: float, K: float, tau: float, dt: float) -> None:
-    for name, value in (('T', T), ('K', K), ('tau', tau), ('Ts', dt)):
-        if not np.isfinite(value):
-            raise ConfigError(f'{name} must be a finite number; got {value!r}')
-    if T <= 0:
-        raise ConfigError(f'T must be a positive time constant in seconds; got {T!r}')
-    if dt <= 0:
-        raise ConfigError(f'Ts must be a positive number of seconds; got {dt!r}')
-    if tau < 0:
-        raise ConfigError(f'tau must be a non-negative delay in seconds; got {tau!r}')
-
-
-def first_order_plus_dead_time(T: float, K: float, tau: float, dt: float,
-                               input_name: str = 'u', output_name: str = 'y') -> LinearModel:
-    """
-    Discrete model of dx/dt = -x/T + K u(t - tau), y = x, sampled exactly with ZOH at dt.
-
-    The DC gain is K*T and the transfer function K*T/(T s + 1) e^(-tau s). The delay becomes
-    shift states holding past inputs: tau = 3 s at dt = 0.1 s gives 30 delay states. A delay
-    that is not a whole number of samples takes one more delay state, and the input held
-    over the fractional part enters through it (see :func:`fopdt_coefficients`).
-
-    Parameters
-    ----------
-    T : float
-        Time constant [s], > 0.
-    K : float
-        Input gain [output units per input unit per s]; the DC gain is K*T.
-    tau : float
-        Input delay [s], >= 0.
-    dt : float
-        Sample period [s], > 0.
-    input_name, output_name : str
-        Signal names.
-
-    """
-    a, b1, b2, d = fopdt_coefficients(T, K, tau, dt)
-    base = LinearModel.from_matrices([[a]], [[1.0]], [[1.0]], dt=dt, state_names=[output_name],
-                                     input_names=[input_name], output_names=[output_name])
-    taps = d + (1 if b2 else 0)
-    if taps == 0:
-        return replace(base, B=np.array([[b1]]))
-    model = base.with_input_delay(taps)
-    a_aug = np.array(model.A)
-    b_aug = np.array(model.B)
-    a_aug[0, 1:] = 0.0
-    if d == 0:
-        b_aug[0, 0] = b1
-    else:
-        a_aug[0, d] = b1
-    if b2:
-        a_aug[0, d + 1] = b2
-    return replace(model, A=a_aug, B=b_aug)
-
-
-def transfer_function_model(num: Sequence[float], den: Sequence[float],
-                            dt: float | None = None) -> LinearModel:
-    """Single-input single-output model from transfer-function coefficients (descending)."""
-    if len(den) == 0 or den[0] == 0:
-        raise ConfigError(f'den must start with a non-zero coefficient; got {list(den)!r}')
-    if len(num) > len(den):
-        raise ConfigError('num must not have a higher degree than den (improper transfer '
-                          'function)')
-    sys = control.tf2ss(control.tf(list(num), list(den), 0 if dt is None else dt))
-    return LinearModel.from_matrices(sys.A, sys.B, sys.C, sys.D, dt=dt)

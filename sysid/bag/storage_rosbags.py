@@ -1,0 +1,29 @@
+"""Storage reader for sqlite3 (.db3) bags and rosbag2 folders, with rosbags' AnyReader."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.rosbag2 import ReaderError
+from rosbags.serde import SerdeError
+from rosbags.typesys import get_typestore, Stores
+from rosbags.typesys.base import TypesysError
+
+from sysid.bag.records import Scan, TopicStats, Wanted
+from sysid.errors import BagError
+
+__all__ = ['scan_rosbags']
+
+
+def scan_rosbags(path: Path, wanted: Wanted, storage: str) -> Scan:
+    """Read a rosbag2 folder or .db3 file with rosbags' AnyReader."""
+    try:
+        with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+            scan = Scan(storage, reader.typestore)
+            for conn, log_ns, data in reader.messages():
+                scan.add(conn.topic, conn.msgtype, log_ns, data if wanted(conn.topic) else None)
+            for conn in reader.connections:
+                scan.topics.setdefault(conn.topic, TopicStats(conn.msgtype))
+            return scan
+    except (ReaderError, AnyReaderError, OSError, SerdeError, TypesysError) as err:
+        raise BagError(f'cannot read bag {path}: {err}') from err
