@@ -134,7 +134,7 @@ def discrete_poles(poles_s: Any, dt: float) -> CArray:
         Discrete poles, same order.
 
     """
-    dt = as_positive('Ts', dt, 's')
+    dt = as_positive('dt', dt, 's (the sample period)')
     poles = as_poles('poles', poles_s)
     check_stable('poles', poles, 's')
     return np.asarray(np.exp(poles * dt), dtype=complex)

@@ -107,7 +107,7 @@ class SamplePairer:
     _held_u: Array = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
-        self.dt = as_positive('Ts', self.dt, 's')
+        self.dt = as_positive('dt', self.dt, 's (the sample period)')
         self._held_u = np.zeros(self.inputs)
 
     def index_of(self, stamp_ns: int) -> int:

@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sysid.checks import as_positive
 from sysid.errors import IdentificationError
+from sysid.timebase import to_ns, to_seconds
 
 __all__ = ['GAP_FACTOR', 'IOData', 'SignalLike', 'align_io']
 
@@ -202,7 +203,7 @@ def align_io(u: SignalLike, y: SignalLike, dt: float | None = None) -> IOData:
     # Stamps are whole nanoseconds, so the median step is rounded to 1 ns: 0.1, not the
     # 0.09999999999999432 that float subtraction of large times gives.
     step = as_positive('dt', dt, 's') if dt is not None else \
-        round(float(np.median(np.diff(np.sort(t_y)))) * 1e9) / 1e9
+        to_seconds(to_ns(float(np.median(np.diff(np.sort(t_y))))))
     if not step > 0:
         raise IdentificationError(f'the stamps of {y.topic} do not advance (median step '
                                   f'{step!r} s); the sample grid needs increasing stamps')

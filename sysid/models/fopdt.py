@@ -36,7 +36,7 @@ def fopdt_coefficients(T: float, K: float, tau: float, dt: float,
     """
     T, K, tau = (as_number(f'{prefix}{name}', value)
                  for name, value in (('T', T), ('K', K), ('tau', tau)))
-    dt = as_positive('Ts', dt, 's (the sample period)')
+    dt = as_positive('dt', dt, 's (the sample period)')
     if T <= 0:
         raise ConfigError(f'{prefix}T must be a positive time constant in seconds; got {T!r}')
     if tau < 0:

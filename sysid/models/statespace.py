@@ -100,7 +100,7 @@ class LinearModel:
         d = np.zeros((p, m)) if D is None or np.size(D) == 0 else \
             as_matrix(prefix + 'D', D, rows=p, cols=m)
         g = np.eye(n) if G is None or np.size(G) == 0 else as_matrix(prefix + 'G', G, rows=n)
-        period = None if dt is None else as_positive(f'{prefix}Ts', dt, 's')
+        period = None if dt is None else as_positive('dt', dt, 's (the sample period)')
         return cls(a, b, c, d, g, period,
                    _names(state_names, 'x', n, prefix + 'state_names'),
                    _names(input_names, 'u', m, prefix + 'input_names'),
@@ -165,7 +165,7 @@ class LinearModel:
         """
         if self.dt is not None:
             raise ConfigError('the model is already discrete; discretize a continuous model')
-        dt = as_positive('Ts', dt, 's')
+        dt = as_positive('dt', dt, 's (the sample period)')
         sysd = control.c2d(control.ss(self.A, self.B, self.C, self.D), dt, method='zoh')
         return replace(self, A=np.array(sysd.A, dtype=float), B=np.array(sysd.B, dtype=float),
                        C=np.array(sysd.C, dtype=float), D=np.array(sysd.D, dtype=float),

@@ -1,6 +1,7 @@
 """Tests of sysid.models: ZOH, input delays, exact FOPDT sampling, shape errors; import hygiene."""
 from __future__ import annotations
 
+import ast
 from pathlib import Path
 import subprocess
 import sys
@@ -124,3 +125,36 @@ def test_transfer_function_model_matches_the_first_order_model() -> None:
         transfer_function_model([1.0, 2.0, 3.0], [1.0, 1.0])
     with pytest.raises(ConfigError, match='den must start with a non-zero'):
         transfer_function_model([1.0], [0.0, 1.0])
+
+
+def test_sysid_modules_have_no_import_cycles() -> None:
+    # The module graph of sysid from its import statements (module level and deferred).
+    graph: dict[str, set[str]] = {}
+    for path in (REPO / 'sysid').rglob('*.py'):
+        parts = path.relative_to(REPO).with_suffix('').parts
+        name = '.'.join(parts[:-1] if parts[-1] == '__init__' else parts)
+        imports: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and \
+                    node.module.startswith('sysid'):
+                imports.add(node.module)
+            elif isinstance(node, ast.Import):
+                imports.update(a.name for a in node.names if a.name.startswith('sysid'))
+        graph[name] = imports - {name}
+    # Packages import their modules to re-export them; only module-to-module edges count.
+    packages = {name for name in graph if (REPO / name.replace('.', '/')).is_dir()}
+    edges = {m: {d for d in deps if d in graph and d not in packages}
+             for m, deps in graph.items() if m not in packages}
+    state: dict[str, int] = {}
+
+    def visit(module: str, path: list[str]) -> None:
+        state[module] = 1
+        for dep in sorted(edges.get(module, ())):
+            assert state.get(dep) != 1, f'import cycle: {" -> ".join([*path, module, dep])}'
+            if dep not in state:
+                visit(dep, [*path, module])
+        state[module] = 2
+
+    for module in sorted(edges):
+        if module not in state:
+            visit(module, [])

@@ -4,8 +4,18 @@ from __future__ import annotations
 import pytest
 
 from sysid.errors import ConfigError
-from sysid.timebase import (from_stamp, iso_utc, NS_PER_S, sample_index, sample_stamp_ns,
-                            split_samples, to_ns, to_seconds, to_stamp, whole_samples)
+from sysid.timebase import (
+    from_stamp,
+    iso_utc,
+    NS_PER_S,
+    sample_index,
+    sample_stamp_ns,
+    split_samples,
+    to_ns,
+    to_seconds,
+    to_stamp,
+    whole_samples,
+)
 
 
 def test_ns_and_seconds_round_trip_to_the_nanosecond() -> None:
