@@ -1,11 +1,11 @@
 """
-kalman node: Kalman filter (linear, extended or unscented) over plant/input and measurement.
+kalman node: discrete Kalman filter over plant/input and plant/measurement.
 
 Publishes kalman/estimate x(k|k) and kalman/covariance P(k|k) stamped with sample k,
 kalman/prediction x(k+1|k) stamped with sample k+1, kalman/innovation e_k, and NIS with the
-message counts on /diagnostics at 1 Hz. Numbers come from sysid.kalman.KalmanFilter (mode
-time_varying | steady_state) or sysid.nonlinear's ExtendedKalmanFilter and
-UnscentedKalmanFilter (mode ekf | ukf, on the tank, tanks2, entry or linear models).
+message counts on /diagnostics at 1 Hz. Numbers come from sysid.estimators.kalman.KalmanFilter
+(mode time_varying | steady_state) or sysid.estimators.ekf / ukf (mode ekf | ukf, on the
+tank, tanks2, entry or linear models), built by sysid.io.nonlinear.estimator_from_params.
 Model parameters in RUNTIME_MODEL may change at run time: the filter is rebuilt on the new
 model and keeps its estimate and covariance (the adaptive loop of the rls node uses this).
 """
@@ -20,19 +20,20 @@ from estimation_nodes.estimator_node import EstimatorNode
 from estimation_nodes.params import KALMAN, RUNTIME_MODEL
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
-from sysid.config import noise_from_params
-from sysid.monitor import NisMonitor
-from sysid.nonlinear.config import estimator_from_params, plant_model_from_params
+from sysid.estimators.ekf import ExtendedKalmanFilter
+from sysid.estimators.kalman import KalmanFilter, KalmanStep
+from sysid.estimators.monitor import NisMonitor
+from sysid.estimators.ukf import UnscentedKalmanFilter
+from sysid.io.config import noise_from_params, NoiseCovariances
+from sysid.io.nonlinear import estimator_from_params, plant_model_from_params
+
+AnyFilter = KalmanFilter | ExtendedKalmanFilter | UnscentedKalmanFilter
 
 __all__ = ['KalmanNode', 'main']
 
 
-def kalman_from_params(params: dict[str, Any]) -> Any:
-    """Build the filter the node runs from its parameters (also used by the tests)."""
-    return estimator_from_params(params)
-
-
-class KalmanNode(EstimatorNode):
+# Any: the contract's Estimator.model is a LinearModel, the EKF's and UKF's a NonlinearModel.
+class KalmanNode(EstimatorNode[Any]):
     """The kalman node."""
 
     specs = KALMAN
@@ -42,19 +43,20 @@ class KalmanNode(EstimatorNode):
         self.nis = NisMonitor(self.model.p)
         self.covariance_pub = self.create_publisher(JointState, 'kalman/covariance', DATA_QOS)
         self.get_logger().info(
-            f'{self.params["mode"]} Kalman filter ({self.params["model.type"]} model) on {self.model.n} states '
+            f'{self.params["mode"]} Kalman filter ({self.params["model.type"]} model) on '
+            f'{self.model.n} states '
             f'({", ".join(self.model.state_names[:4])}{", ..." if self.model.n > 4 else ""}), '
             f'Ts = {self.model.dt} s')
 
     def model_for(self, params: dict[str, Any]) -> Any:
         return plant_model_from_params(params)
 
-    def build(self, params: dict[str, Any]) -> Any:
-        return kalman_from_params(params)
+    def build(self, params: dict[str, Any]) -> AnyFilter:
+        return estimator_from_params(params)
 
-    def candidate_for(self, params: dict[str, Any]) -> Any:
+    def candidate_for(self, params: dict[str, Any]) -> tuple[NoiseCovariances, bool]:
         noise = noise_from_params(params, self.model, require_r_definite=True)
-        kalman_from_params(params)  # the whole filter must build with the new values
+        estimator_from_params(params)  # the whole filter must build with the new values
         model_changed = any(params.get(name) != self.params.get(name) for name in RUNTIME_MODEL)
         return noise, model_changed
 
@@ -68,10 +70,11 @@ class KalmanNode(EstimatorNode):
             self.estimator.set_noise(noise.Q, noise.R)
 
     def published(self, result: Any, stamp: int, corrected: bool) -> None:
-        self.covariance_pub.publish(covariance_message(self.model.state_names, result.P_post,
+        step: KalmanStep = result
+        self.covariance_pub.publish(covariance_message(self.model.state_names, step.P_post,
                                                        stamp))
         if corrected:
-            self.nis.add(result.nis)
+            self.nis.add(step.nis)
 
     def diagnostic_values(self) -> dict[str, object]:
         return self.nis.summary()

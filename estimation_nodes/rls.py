@@ -4,12 +4,12 @@ rls node: recursive ARX identification over plant/input and plant/measurement.
 Publishes ``~/parameters`` (JointState, stamped like its measurement): names a1.. b1.. with
 their values, each followed by NAME_std, and for a first-order model (order.na = order.nb
 = 1) also T, K and dc_gain (K*T) with their _std. The numbers come from
-sysid.nonlinear.rls (RecursiveLeastSquares with forgetting, or KalmanParameterTracker).
+sysid.estimators.rls (RecursiveLeastSquares with forgetting, or KalmanParameterTracker).
 ``forgetting`` changes at run time and keeps the estimate; ``order.*``, ``delay`` and the
 tracker settings restart the identification.
 
 Adaptive loop: with ``adapt.target`` set to a kalman node's name, every first-order model
-that passes sysid.nonlinear.rls.AdaptationGate (confident, rate-limited, changed) is sent
+that passes sysid.estimators.rls.AdaptationGate (confident, rate-limited, changed) is sent
 to that node as model.T and model.K through its set_parameters_atomically service; the
 kalman node rebuilds its filter on it and keeps its estimate.
 """
@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Sequence
 
+import numpy as np
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
@@ -28,8 +29,8 @@ from estimation_nodes.params import RLS
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
 from sysid.checks import as_positive
-from sysid.nonlinear.config import rls_from_params
-from sysid.nonlinear.rls import AdaptationGate, RlsStep
+from sysid.estimators.rls import AdaptationGate, RlsStep
+from sysid.io.nonlinear import rls_from_params
 
 __all__ = ['RlsNode', 'main', 'parameter_names', 'parameter_values']
 
@@ -65,7 +66,7 @@ def parameter_values(estimator: Any, step: RlsStep) -> list[float]:
     return [float(v) for v in values]
 
 
-class RlsNode(EstimatorNode):
+class RlsNode(EstimatorNode[Any]):
     """The rls node."""
 
     specs = RLS
@@ -113,8 +114,8 @@ class RlsNode(EstimatorNode):
 
     def published(self, result: Any, stamp: int, corrected: bool) -> None:
         est = self.estimator
-        self.parameters_pub.publish(joint_state(parameter_names(est),
-                                                parameter_values(est, result), stamp))
+        self.parameters_pub.publish(joint_state(
+            parameter_names(est), np.array(parameter_values(est, result)), stamp))
         if self.client is None or not result.updated:
             return
         first = self.gate.offer(est.first_order(result.P_post), est.updates, stamp * 1e-9)

@@ -3,7 +3,7 @@ The grey-box part of ``sysid fit``: --model tank | tanks2 | entry:module:functio
 
 Reads the aligned input/output data, starts the flows from an equation-error least-squares
 fit of dh/dt = (k_pump u - k_valve sqrt(h)) / area on the measured level (unless given by
---param), fits by output error (:func:`sysid.nonlinear.greybox.fit_greybox`), prints the
+--param), fits by output error (:func:`sysid.ident.greybox.fit_greybox`), prints the
 estimates with 95 % intervals and the free-run validation, and writes --out.
 """
 from __future__ import annotations
@@ -13,9 +13,9 @@ import argparse
 import numpy as np
 
 from sysid.errors import ConfigError
-from sysid.ident import IOData
-from sysid.nonlinear.greybox import default_free, fit_greybox, GreyBoxFit
-from sysid.nonlinear.models import model_factory
+from sysid.ident.data import IOData
+from sysid.ident.greybox import default_free, fit_greybox, GreyBoxFit
+from sysid.models.nonlinear import model_factory
 
 __all__ = ['add_greybox_arguments', 'run_greybox']
 

@@ -2,7 +2,7 @@
 Over Fast DDS on loopback: the kalman node in modes ekf and ukf on the one-tank and the
 cascaded-tank plants publishes exactly what sysid's EKF and UKF compute offline on the
 (u, y) the plant published (1e-9: the same code on the same float64 numbers), and the
-plant's signals equal sysid.nonlinear.simulate_nonlinear with the same seed, exactly.
+plant's signals equal sysid.sim.nonlinear_nonlinear with the same seed, exactly.
 """
 from __future__ import annotations
 
@@ -11,13 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimation_nodes.kalman import kalman_from_params
 from estimation_nodes.pipeline import NodeSpec, params_file_for, run_pipeline, Series
-from estimation_nodes.plant import excitation_from_params
-from support import config_file
-from sysid.config import initial_state, load_params, noise_from_params
-from sysid.nonlinear.config import nonlinear_model_from_params
-from sysid.nonlinear.simulate import simulate_nonlinear
+from sysid.io.config import excitation_from_params, initial_state, load_params, noise_from_params
+from sysid.io.nonlinear import estimator_from_params, nonlinear_model_from_params
+from sysid.sim.nonlinear import simulate_nonlinear
+
+from node_support import config_file
 
 SAMPLES = 1500
 FAST = {'real_time_factor': '1000.0'}      # Ts = 1 s: 1000 samples per second
@@ -37,7 +36,7 @@ def _assert_close(live: np.ndarray, offline: np.ndarray, what: str) -> None:
 
 
 def _assert_matches(series: dict[str, Series], name: str, params_file: Path) -> None:
-    estimator = kalman_from_params(load_params(params_file, name))
+    estimator = estimator_from_params(load_params(params_file, name))
     u = series['plant/input'].values()
     y = series['plant/measurement'].values()
     steps = [estimator.step(u[k], y[k]) for k in range(len(u))]

@@ -22,10 +22,11 @@ from rclpy.parameter_client import AsyncParameterClient
 
 from estimation_nodes.pipeline import NodeSpec, params_file_for, run_pipeline, Series
 from estimation_nodes.rls import parameter_names, parameter_values
-from support import config_file
-from sysid.config import load_params, model_from_params, noise_from_params
-from sysid.kalman import KalmanFilter
-from sysid.nonlinear.config import rls_from_params
+from sysid.estimators.kalman import KalmanFilter
+from sysid.io.config import load_params, model_from_params, noise_from_params
+from sysid.io.nonlinear import rls_from_params
+
+from node_support import config_file
 
 SAMPLES, CHANGE = 5000, 2000
 FAST = {'real_time_factor': '50.0'}        # Ts = 0.1 s: 500 samples per second
@@ -86,8 +87,8 @@ def _settling(T_hat: np.ndarray, T_true: float) -> int:
 
 
 @pytest.mark.ros
-def test_rls_node_tracks_a_run_time_change_of_T_and_equals_offline(ros_domain: int,
-                                                                   tmp_path: Path) -> None:
+def test_rls_node_tracks_a_run_time_change_of_T_and_equals_offline(
+        ros_domain: int, tmp_path: Path, figures: list[str]) -> None:
     rls_yaml = config_file('rls.yaml')
     series, change = _run(ros_domain, tmp_path,
                           [NodeSpec('rls', [rls_yaml], outputs=['rls/parameters'])])
@@ -102,6 +103,9 @@ def test_rls_node_tracks_a_run_time_change_of_T_and_equals_offline(ros_domain: i
     assert np.array_equal(same, np.isfinite(live))
     assert np.max(np.abs(live[same] - offline[same])) <= 1e-9
     T_hat = live[:, published.names.index('T')]
+    figures.append(f'max |live - offline| {np.max(np.abs(live[same] - offline[same])):.2g}; '
+                   f'change at sample {change}; within 5 % of T = 10 s '
+                   f'{_settling(T_hat[change:], T_NEW)} samples after it')
     # Forgetting 0.99: T within 5 % of 5 s from sample 1000 to the change, and within 5 %
     # of the new 10 s from 400 samples (40 s) after it to the end (sysid's test: 229).
     assert _settling(T_hat[1000:change], 5.0) == 0
@@ -111,7 +115,7 @@ def test_rls_node_tracks_a_run_time_change_of_T_and_equals_offline(ros_domain: i
 
 @pytest.mark.ros
 def test_adaptive_loop_keeps_the_filter_within_10_percent_of_the_true_model(
-        ros_domain: int, tmp_path: Path) -> None:
+        ros_domain: int, tmp_path: Path, figures: list[str]) -> None:
     kalman_yaml = config_file('kalman_adaptive.yaml')
     rls_yaml = params_file_for(tmp_path, config_file('rls.yaml'), 'rls',
                                **{'adapt.target': 'kalman'})
@@ -143,5 +147,8 @@ def test_adaptive_loop_keeps_the_filter_within_10_percent_of_the_true_model(
     kf_stale = KalmanFilter(before, noise.Q, noise.R)
     stale = np.array([kf_stale.step(u[k], y[k]).x_post[0] for k in range(len(u))])
     rmse_stale = float(np.sqrt(np.mean((stale[window] - truth[window]) ** 2)))
+    figures.append(f'RMSE after the change: adaptive {rmse_live:.4g}, true model '
+                   f'{rmse_ref:.4g} (ratio {rmse_live / rmse_ref:.3f}), no adaptation '
+                   f'{rmse_stale:.4g}')
     assert rmse_live <= 1.10 * rmse_ref, (rmse_live, rmse_ref, rmse_stale)
     assert rmse_stale > 1.10 * rmse_ref, (rmse_live, rmse_ref, rmse_stale)

@@ -10,14 +10,14 @@ import re
 import numpy as np
 import pytest
 
-from sysid.bagio import write_joint_state_bag
+from sysid.bag import write_joint_state_bag
 from sysid.cli import main
-from sysid.config import load_params
-from sysid.excitation import make_excitation
-from sysid.nonlinear.config import estimator_from_params, plant_model_from_params
-from sysid.nonlinear.ekf import ExtendedKalmanFilter
-from sysid.nonlinear.models import cascaded_tanks_model, NonlinearModel
-from sysid.nonlinear.simulate import simulate_nonlinear
+from sysid.estimators.ekf import ExtendedKalmanFilter
+from sysid.io.config import load_params
+from sysid.io.nonlinear import estimator_from_params, plant_model_from_params
+from sysid.models.nonlinear import cascaded_tanks_model, NonlinearModel
+from sysid.sim.excitation import make_excitation
+from sysid.sim.nonlinear import simulate_nonlinear
 
 DT = 2.0
 TRUE = {'dt': DT, 'area1': 1.0, 'area2': 1.0, 'k_pump': 0.01, 'k_valve1': 0.025,
@@ -38,7 +38,7 @@ def _row(out: str, name: str) -> tuple[float, float, float]:
 
 
 def test_fit_tanks2_with_offset_and_height_writes_a_params_file_the_nodes_load(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], figures: list[str]) -> None:
     u = make_excitation('prbs', dt=DT, level=1.6, amplitude=0.9, period=40.0,
                         seed=8).signal(900)[:, 0]
     bag = _bag(tmp_path / 'tanks2', cascaded_tanks_model(TRUE), u, [0.2, 0.3])
@@ -48,8 +48,7 @@ def test_fit_tanks2_with_offset_and_height_writes_a_params_file_the_nodes_load(
                  '--out', str(out_yaml)])
     cap = capsys.readouterr()
     assert code == 0, cap.err
-    with capsys.disabled():
-        print('\n' + cap.out)
+    figures.append(cap.out)
     for name in ('k_pump', 'k_valve1', 'k_valve2', 'offset', 'height'):
         value, lo, hi = _row(cap.out, name)
         # Within 3 standard deviations (1.5 half-widths of the 95 % interval), and the
@@ -71,13 +70,13 @@ def test_entry_point_model_is_fitted_from_the_command_line(
         capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / 'cli_valve.py').write_text(
         'import numpy as np\n'
-        'from sysid.nonlinear.models import NonlinearModel\n'
+        'from sysid.models.nonlinear import NonlinearModel\n'
         'def plant(p):\n'
         '    f = lambda x, u: np.array([p["b"] * u[0] - p["c"] * max(x[0], 0.0) ** 0.5])\n'
         '    return NonlinearModel(f=f, h=lambda x, u: x.copy(), n=1, m=1, p=1, dt=p["dt"],\n'
         '                          lower=np.zeros(1), substeps=2)\n')
     monkeypatch.syspath_prepend(str(tmp_path))
-    from sysid.nonlinear.models import model_factory
+    from sysid.models.nonlinear import model_factory
     model = model_factory('entry:cli_valve:plant')({'dt': DT, 'b': 0.01, 'c': 0.02})
     u = make_excitation('prbs', dt=DT, level=1.2, amplitude=0.7, period=40.0,
                         seed=2).signal(450)[:, 0]

@@ -1,5 +1,5 @@
 """
-Tests of sysid.nonlinear.greybox: parameter recovery, interval coverage over 100 records,
+Tests of sysid.ident.greybox: parameter recovery, interval coverage over 100 records,
 offsets and overflow, a user's entry-point model, and the errors.
 """
 from __future__ import annotations
@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from sysid.errors import ConfigError, IdentificationError
-from sysid.excitation import make_excitation
-from sysid.nonlinear.greybox import default_free, fit_greybox
-from sysid.nonlinear.models import cascaded_tanks_model, model_factory, tank_model
-from sysid.nonlinear.simulate import simulate_nonlinear
+from sysid.ident.greybox import default_free, fit_greybox
+from sysid.models.nonlinear import cascaded_tanks_model, model_factory, tank_model
+from sysid.sim.excitation import make_excitation
+from sysid.sim.nonlinear import simulate_nonlinear
 
 DT = 2.0
 TANK = {'dt': DT, 'area': 1.0, 'k_pump': 0.01, 'k_valve': 0.02, 'height': 1.0, 'substeps': 2}
@@ -28,7 +28,7 @@ def _prbs(N: int, level: float, amplitude: float, seed: int) -> np.ndarray:
 
 
 @pytest.mark.slow
-def test_tank_intervals_cover_the_true_parameters_90_to_99_percent() -> None:
+def test_tank_intervals_cover_the_true_parameters_90_to_99_percent(figures: list[str]) -> None:
     # 100 records of 300 samples (10 min) with 1 cm sensor noise and no process noise (the
     # output-error intervals assume white output errors). Each record has its own noise
     # and PRBS; levels span about 6 % .. 90 % of the height.
@@ -48,6 +48,8 @@ def test_tank_intervals_cover_the_true_parameters_90_to_99_percent() -> None:
             errors[name].append((fit.estimate[name] - value) / fit.std[name])
     for name in true:
         coverage = hits[name] / records
+        figures.append(f'{name}: coverage {coverage:.2f} over {records} records, mean '
+                       f'standardized error {np.mean(errors[name]):+.3f}')
         # The issue's band; the binomial standard error of a 95 % coverage over 100 records
         # is 2.2 %, so 90..99 % is the nominal value -2.3/+1.8 standard errors.
         assert 0.90 <= coverage <= 0.99, (name, coverage)
@@ -69,7 +71,7 @@ def test_tank_fit_recovers_parameters_and_validates() -> None:
     assert fit.parameters['area'] == 1.0 and fit.parameters['k_pump'] == fit.estimate['k_pump']
 
 
-def test_tanks2_fit_with_offset_and_overflow_stays_robust() -> None:
+def test_tanks2_fit_with_offset_and_overflow_stays_robust(figures: list[str]) -> None:
     # The pump drives the tanks to overflow part of the time; the sensor reads 5 cm high.
     true = dict(TANKS2, offset=0.05, height=0.8)
     u = _prbs(900, 1.6, 0.9, 8)
@@ -83,6 +85,9 @@ def test_tanks2_fit_with_offset_and_overflow_stays_robust() -> None:
     fit = fit_greybox(cascaded_tanks_model, start, u, data.y[:, 0], free=free, family='tanks2')
     # Tolerance: 2 % on the flows and the height, 5 mm on the offset, and each within 4
     # of its standard deviations (the overflow makes the cost kinked in height).
+    figures.append(', '.join(f'{n} {fit.estimate[n]:.5g} (true {true[n]:.5g}, std '
+                             f'{fit.std[n]:.2g})' for n in free)
+                   + f'; validation NRMSE fit {fit.nrmse_validation:.2f} %')
     for name in free:
         value = true[name]
         assert abs(fit.estimate[name] - value) < 4 * fit.std[name] + 1e-12, (name, fit.estimate)
@@ -95,7 +100,7 @@ def test_entry_point_model_with_named_free_parameters(tmp_path: Path,
                                                       monkeypatch: pytest.MonkeyPatch) -> None:
     (tmp_path / 'user_valve.py').write_text(
         'import numpy as np\n'
-        'from sysid.nonlinear.models import NonlinearModel\n'
+        'from sysid.models.nonlinear import NonlinearModel\n'
         'def plant(p):\n'
         '    # a tank whose valve follows a power law h**alpha\n'
         '    f = lambda x, u: np.array([p["b"] * u[0] - p["c"] * max(x[0], 0.0) ** p["alpha"]])\n'

@@ -12,16 +12,27 @@ import pytest
 from scipy import stats
 
 from sysid.errors import ConfigError
-from sysid.kalman import KalmanFilter, run_kalman
-from sysid.models import LinearModel
-from sysid.nonlinear.ekf import ExtendedKalmanFilter
-from sysid.nonlinear.models import (cascaded_tanks_model, linear_as_nonlinear, linearize,
-                                    model_factory, NonlinearModel, tank_model)
-from sysid.nonlinear.run import run_nonlinear
-from sysid.nonlinear.simulate import simulate_nonlinear
-from sysid.nonlinear.ukf import merwe_weights, UnscentedKalmanFilter
+from sysid.estimators.base import run_estimator
+from sysid.estimators.ekf import ExtendedKalmanFilter
+from sysid.estimators.kalman import KalmanFilter, KalmanRun, run_kalman
+from sysid.estimators.ukf import merwe_weights, UnscentedKalmanFilter
+from sysid.models.nonlinear import (
+    cascaded_tanks_model,
+    linear_as_nonlinear,
+    linearize,
+    model_factory,
+    NonlinearModel,
+    tank_model,
+)
+from sysid.models.statespace import LinearModel
+from sysid.sim.nonlinear import simulate_nonlinear
 
 DT = 1.0
+
+
+def run_nonlinear(estimator: object, u: np.ndarray, y: np.ndarray) -> KalmanRun:
+    return run_estimator(estimator, u, y, KalmanRun)  # type: ignore[arg-type]
+
 HEIGHT = 1.0
 TANK = {'dt': DT, 'area': 1.0, 'k_pump': 0.01, 'k_valve': 0.02, 'height': HEIGHT}
 TANKS2 = {'dt': DT, 'area1': 1.0, 'area2': 1.0, 'k_pump': 0.01, 'k_valve1': 0.025,
@@ -140,7 +151,7 @@ def test_entry_point_model_is_imported_not_evaluated(tmp_path: Path,
                                                      monkeypatch: pytest.MonkeyPatch) -> None:
     (tmp_path / 'my_plant.py').write_text(
         'import numpy as np\n'
-        'from sysid.nonlinear.models import NonlinearModel\n'
+        'from sysid.models.nonlinear import NonlinearModel\n'
         'def leaky(params):\n'
         '    a = params["a"]\n'
         '    return NonlinearModel(f=lambda x, u: np.array([-a * x[0] ** 3 + u[0]]),\n'
@@ -182,7 +193,8 @@ def _filters(model: NonlinearModel, x0: np.ndarray) -> dict[str, object]:
 
 
 @pytest.mark.parametrize('family', ['tank', 'tanks2'])
-def test_ekf_and_ukf_beat_the_linear_filter_over_10_to_90_percent(family: str) -> None:
+def test_ekf_and_ukf_beat_the_linear_filter_over_10_to_90_percent(family: str,
+                                                                  figures: list[str]) -> None:
     model = tank_model(TANK) if family == 'tank' else cascaded_tanks_model(TANKS2)
     u = _updown(3000, 600)
     x0 = _equilibrium(model, u[0])
@@ -197,6 +209,9 @@ def test_ekf_and_ukf_beat_the_linear_filter_over_10_to_90_percent(family: str) -
     for name, est in _filters(model, x0).items():
         run = run_nonlinear(est, u, truth.y)  # type: ignore[arg-type]
         rmse = np.sqrt(np.mean((run.x_post - truth.x) ** 2, axis=0))
+        figures.append(f'{family} {name}: level RMSE {np.array2string(rmse, precision=3)} '
+                       f'vs linear KF {np.array2string(rmse_kf, precision=3)} (ratio '
+                       f'{np.array2string(rmse / rmse_kf, precision=3)})')
         # Claim of the issue: at least 30 % lower on every level.
         assert np.all(rmse <= 0.7 * rmse_kf), (name, rmse, rmse_kf)
 
@@ -208,7 +223,8 @@ N_NEES, BURN_IN = 10_000, 200
 
 @pytest.mark.parametrize('family', ['tank', 'tanks2'])
 @pytest.mark.parametrize('kind', ['ekf', 'ukf'])
-def test_nees_is_inside_its_95_percent_band_for_small_noise(family: str, kind: str) -> None:
+def test_nees_is_inside_its_95_percent_band_for_small_noise(family: str, kind: str,
+                                                            figures: list[str]) -> None:
     model = tank_model(TANK) if family == 'tank' else cascaded_tanks_model(TANKS2)
     u = _updown(N_NEES, 1000)
     x0 = _equilibrium(model, u[0])
@@ -227,6 +243,8 @@ def test_nees_is_inside_its_95_percent_band_for_small_noise(family: str, kind: s
     thin = nees[::stride]
     dof = thin.size * model.n
     low, high = stats.chi2.ppf([0.025, 0.975], dof) / thin.size
+    figures.append(f'{family} {kind}: mean NEES {thin.mean():.3f} over {thin.size} samples '
+                   f'(stride {stride}), 95 % band [{low:.3f}, {high:.3f}]')
     assert low < thin.mean() < high, (kind, family, stride, low, thin.mean(), high)
 
 

@@ -1,5 +1,5 @@
 """
-Tests of sysid.nonlinear.rls: batch equivalence, tracking a step change of T, standard
+Tests of sysid.estimators.rls: batch equivalence, tracking a step change of T, standard
 deviations, the random-walk Kalman tracker, first-order conversion and the errors.
 """
 from __future__ import annotations
@@ -10,11 +10,14 @@ import numpy as np
 import pytest
 
 from sysid.errors import ConfigError
-from sysid.excitation import make_excitation
-from sysid.models import first_order_plus_dead_time, fopdt_coefficients
-from sysid.nonlinear.rls import (first_order_from_arx, KalmanParameterTracker,
-                                 RecursiveLeastSquares)
-from sysid.simulate import PlantSimulator
+from sysid.estimators.rls import (
+    first_order_from_arx,
+    KalmanParameterTracker,
+    RecursiveLeastSquares,
+)
+from sysid.models.fopdt import first_order_plus_dead_time, fopdt_coefficients
+from sysid.sim.excitation import make_excitation
+from sysid.sim.plant import PlantSimulator
 
 DT, DELAY = 0.1, 3                  # tau = 0.3 s: three samples beyond the hold
 N, CHANGE = 6000, 3000
@@ -59,7 +62,8 @@ def test_rls_without_forgetting_equals_batch_least_squares() -> None:
     np.testing.assert_allclose(batch, [-1.5, 0.7, 0.5, 0.2], atol=0.02)
 
 
-def test_rls_tracks_a_step_change_of_T_within_5_percent_in_300_samples() -> None:
+def test_rls_tracks_a_step_change_of_T_within_5_percent_in_300_samples(
+        figures: list[str]) -> None:
     u, y = _fopdt_with_a_step_in_T()
     rls = RecursiveLeastSquares(na=1, nb=1, delay=DELAY, dt=DT, forgetting=0.99)
     T_hat, dc = np.full(N, np.nan), np.full(N, np.nan)
@@ -71,6 +75,9 @@ def test_rls_tracks_a_step_change_of_T_within_5_percent_in_300_samples() -> None
     # forgetting 0.99 (memory ~100 samples = 10 s): before the change T is within 5 %
     # from sample 1000 on; after it within 5 % of the new T = 10 s from 300 samples (30 s,
     # 3 time constants) after the change to the end of the record (measured: 229).
+    settled = _settling(T_hat[CHANGE:], 10.0)
+    figures.append(f'rls forgetting 0.99: within 5 % of the new T {settled} samples after '
+                   f'the change; final T {T_hat[-1]:.4g} s, DC {dc[-1]:.4g}')
     assert _settling(T_hat[1000:CHANGE], 5.0) == 0
     assert _settling(T_hat[CHANGE:], 10.0) <= 300
     np.testing.assert_allclose(dc[-1], 10.0, rtol=0.05)
@@ -98,7 +105,7 @@ def test_rls_standard_deviations_match_the_spread_for_white_equation_errors() ->
     assert rls.sigma2 == pytest.approx(0.014 ** 2, rel=0.3)
 
 
-def test_random_walk_tracker_follows_the_step_change() -> None:
+def test_random_walk_tracker_follows_the_step_change(figures: list[str]) -> None:
     u, y = _fopdt_with_a_step_in_T()
     tracker = KalmanParameterTracker(na=1, nb=1, delay=DELAY, dt=DT, q=3e-9, r=2e-4)
     T_hat = np.full(N, np.nan)
@@ -110,6 +117,8 @@ def test_random_walk_tracker_follows_the_step_change() -> None:
     # q = 3e-9 per sample and parameter (tuned: 1e-8 lets noise move T by 5 %, 1e-9 is
     # slower): slower than forgetting 0.99 but smoother; within 5 % of the new T from
     # 1200 samples after the change on (measured: 1025).
+    figures.append(f'random-walk tracker q = 3e-9: within 5 % '
+                   f'{_settling(T_hat[CHANGE:], 10.0)} samples after the change')
     assert _settling(T_hat[1000:CHANGE], 5.0) == 0
     assert _settling(T_hat[CHANGE:], 10.0) <= 1200
 
