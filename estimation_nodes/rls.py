@@ -47,6 +47,10 @@ class _Signals:
     m: int = 1
     p: int = 1
 
+    def require_discrete(self, what: str) -> float:
+        """Return Ts [s] (the ARX model is discrete)."""
+        return self.dt
+
 
 def parameter_names(estimator: Any) -> list[str]:
     """Names of ``~/parameters``: each ARX parameter and then T, K, dc_gain, with _std."""

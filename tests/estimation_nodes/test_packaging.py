@@ -20,7 +20,8 @@ from node_support import node_executable
 from support import REPO
 
 EXECUTABLES = ('plant', 'kalman', 'observer', 'record', 'replay', 'sysid', 'demo')
-NODE_TABLES = {'plant': tables.PLANT, 'kalman': tables.KALMAN, 'observer': tables.OBSERVER}
+NODE_TABLES = {'plant': tables.PLANT, 'kalman': tables.KALMAN, 'observer': tables.OBSERVER,
+               'rls': tables.RLS}
 
 
 @pytest.fixture(scope='module')
