@@ -32,7 +32,10 @@ from sysid.checks import as_positive
 from sysid.estimators.rls import AdaptationGate, RlsStep
 from sysid.io.nonlinear import rls_from_params
 
-__all__ = ['RlsNode', 'main', 'parameter_names', 'parameter_values']
+__all__ = ['RESTART', 'RlsNode', 'main', 'parameter_names', 'parameter_values']
+
+#: Parameters whose change restarts the identification (forgetting and adapt.* do not).
+RESTART = ('method', 'order.na', 'order.nb', 'delay', 'tracker.q', 'tracker.r', 'P0')
 
 
 @dataclass(frozen=True)
@@ -102,19 +105,20 @@ class RlsNode(EstimatorNode[Any]):
         return rls_from_params(params)
 
     def candidate_for(self, params: dict[str, Any]) -> Any:
-        only_forgetting = all(params.get(k) == self.params.get(k) for k in params
-                              if k != 'forgetting')
-        self._gate(params)
-        return params, only_forgetting, rls_from_params(params)
+        restart = any(params.get(k) != self.params.get(k) for k in RESTART)
+        regate = any(params.get(k) != self.params.get(k) for k in params
+                     if k.startswith('adapt.'))
+        return params, restart, rls_from_params(params), self._gate(params) if regate else None
 
     def apply(self, candidate: Any) -> None:
-        params, only_forgetting, fresh = candidate
-        if only_forgetting and hasattr(self.estimator, 'set_forgetting'):
+        params, restart, fresh, gate = candidate
+        if restart:
+            self.estimator = fresh
+            self.model = self.model_for(params)
+        elif hasattr(self.estimator, 'set_forgetting'):
             self.estimator.set_forgetting(params['forgetting'])
-            return
-        self.estimator = fresh
-        self.model = self.model_for(params)
-        self.gate = self._gate(params)
+        if gate is not None:  # new gate settings; its rate limit starts again
+            self.gate = gate
 
     def published(self, result: Any, stamp: int, corrected: bool) -> None:
         est = self.estimator

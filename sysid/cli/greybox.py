@@ -85,6 +85,9 @@ def _start(model: str, data: IOData, given: dict[str, float], free: list[str]) -
 def run_greybox(args: argparse.Namespace, data: IOData) -> tuple[GreyBoxFit, int]:
     """Fit the grey-box model of ``args.model`` to data; return the fit and its state count."""
     model = str(args.model)
+    if model not in EQUATIONS and not model.startswith('entry:'):
+        raise ConfigError(f'--model must be fopdt, tank, tanks2 or entry:module:function; got '
+                          f'{model!r}')
     factory = model_factory(model)
     free = [n.strip() for n in args.free.split(',')] if args.free else \
         list(default_free(model))
