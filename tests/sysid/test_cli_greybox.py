@@ -15,7 +15,7 @@ from sysid.cli import main
 from sysid.estimators.ekf import ExtendedKalmanFilter
 from sysid.io.config import load_params
 from sysid.io.nonlinear import estimator_from_params, plant_model_from_params
-from sysid.models.nonlinear import cascaded_tanks_model, NonlinearModel
+from sysid.models.nonlinear import cascaded_tanks_model, NonlinearModel, tank_model
 from sysid.sim.excitation import make_excitation
 from sysid.sim.nonlinear import simulate_nonlinear
 
@@ -63,6 +63,19 @@ def test_fit_tanks2_with_offset_and_height_writes_a_params_file_the_nodes_load(
         assert isinstance(model, NonlinearModel) and model.family == 'tanks2'
     estimator = estimator_from_params(load_params(out_yaml, 'kalman'))
     assert isinstance(estimator, ExtendedKalmanFilter)
+
+
+def test_fit_tank_with_the_defaults(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    true = {'dt': DT, 'k_pump': 0.01, 'k_valve': 0.02, 'height': 1.0, 'substeps': 2}
+    u = make_excitation('prbs', dt=DT, level=1.2, amplitude=0.7, period=40.0,
+                        seed=6).signal(450)[:, 0]
+    bag = _bag(tmp_path / 'tank', tank_model(true), u, [0.3])
+    assert main(['fit', str(bag), '--model', 'tank', '--param', 'substeps=2']) == 0
+    out = capsys.readouterr().out
+    for name in ('k_pump', 'k_valve'):       # the default free parameters
+        value, lo, hi = _row(out, name)
+        assert lo < true[name] < hi, (name, value)
+    assert 'fixed: area = 1, offset = 0' in out          # height: none given, no limit
 
 
 def test_entry_point_model_is_fitted_from_the_command_line(
