@@ -1,0 +1,44 @@
+"""
+Data from outside ROS: LabVIEW LVM and TDMS, CSV and MATLAB files as sysid signals.
+
+Each format has a reader module (:mod:`~sysid.datafiles.lvm`, :mod:`~sysid.datafiles.tdms`,
+:mod:`~sysid.datafiles.csvfile`, :mod:`~sysid.datafiles.matfile`) that returns a
+:class:`DataFile` of named channels with times in seconds; :data:`FORMATS` picks the
+reader by extension or ``--format`` and checks the content; :func:`read_file_signal`
+gives channels as the :class:`sysid.bag.Signal` that bags give, so ``align_io`` and the
+fits take files unchanged. :mod:`~sysid.datafiles.convert` writes files into rosbag2
+bags and bags into CSV or MAT files.
+"""
+from sysid.datafiles.formats import (
+                                     file_info,
+                                     Format,
+                                     FORMATS,
+                                     is_data_file,
+                                     read_file,
+                                     read_file_signal,
+                                     sniff,
+)
+from sysid.datafiles.records import (
+                                     Channel,
+                                     ChannelInfo,
+                                     DataFile,
+                                     FileInfo,
+                                     ReadOptions,
+                                     to_signal,
+)
+
+__all__ = [
+    'FORMATS',
+    'Channel',
+    'ChannelInfo',
+    'DataFile',
+    'FileInfo',
+    'Format',
+    'ReadOptions',
+    'file_info',
+    'is_data_file',
+    'read_file',
+    'read_file_signal',
+    'sniff',
+    'to_signal',
+]

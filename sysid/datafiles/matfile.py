@@ -1,0 +1,204 @@
+"""
+MATLAB ``.mat`` files (v4 to v7), read with ``scipy.io.loadmat``.
+
+What is recognized, per variable:
+
+- a struct with ``t``, ``values`` (N, k) and ``names`` (k strings), optionally ``topic``:
+  what ``sysid convert BAG --out x.mat`` writes, one struct per topic;
+- an ``iddata``-like struct with ``y`` (and usually ``u``) and ``Ts``: channels from
+  ``OutputName``/``InputName`` (else ``y``, ``u``, or ``y1``, ``y2``... for several
+  columns), units from ``OutputUnit``/``InputUnit``, times ``Tstart + k * Ts`` (``Tstart``
+  0 when absent) or ``SamplingInstants``. A real MATLAB ``iddata`` object is a class
+  instance that scipy cannot read; ``s = struct(z)`` or saving ``z.u``, ``z.y``, ``z.Ts``
+  makes it readable;
+- any other struct with a ``t``/``time`` field: its numeric fields of the same length;
+- top-level numeric vectors and (N, k) arrays of the same length, with a top-level
+  ``t``/``time`` variable (or ``--time-column``) or ``--dt``.
+
+MATLAB v7.3 files are HDF5 files that scipy does not read; they are refused with a message
+(h5py, which could read them, is not a dependency of this package).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+import scipy.io
+
+from sysid.datafiles.records import Channel, DataFile, ReadOptions, times_checked
+from sysid.errors import DataFileError
+
+__all__ = ['MAGIC', 'read_mat']
+
+#: The text header of a level-5 MAT-file (v5, v6, v7 and the v7.3 HDF5 variant) starts so.
+MAGIC = b'MATLAB '
+Array = NDArray[np.float64]
+TIME_NAMES = ('t', 'time', 'Time', 'T')
+
+
+def _strings(value: Any) -> list[str]:
+    """Return a MATLAB char or cellstr as a list of str."""
+    if isinstance(value, str):
+        return [value]
+    return [str(v) for v in np.ravel(np.asarray(value, dtype=object))]
+
+
+def _columns(value: Any) -> Array | None:
+    """Return a numeric array as (N, k) floats, None when it is not numeric."""
+    array = np.asarray(value)
+    if not (np.issubdtype(array.dtype, np.number) or array.dtype == bool):
+        return None
+    array = array.astype(np.float64)
+    return array.reshape(-1, 1) if array.ndim <= 1 else array.reshape(array.shape[0], -1)
+
+
+def _names(base: str, k: int, given: Any) -> list[str]:
+    """Channel names: the given ones when there are k, else base, base1, base2..."""
+    if given is not None:
+        names = _strings(given)
+        if len(names) == k and all(names):
+            return names
+    return [base] if k == 1 else [f'{base}{i + 1}' for i in range(k)]
+
+
+def _read(path: Path) -> dict[str, Any]:
+    """Load the variables; DataFileError for v7.3 and for files scipy cannot read."""
+    head = path.read_bytes()[:128]
+    if head.startswith(b'MATLAB 7.3') or head[:8] == b'\x89HDF\r\n\x1a\n':
+        raise DataFileError(f'{path} is a MATLAB v7.3 (HDF5) file, which scipy.io cannot '
+                            "read; save it again with save(FILE, '-v7') in MATLAB")
+    try:
+        data = scipy.io.loadmat(path, simplify_cells=True)
+    except NotImplementedError as err:
+        raise DataFileError(f'{path}: {err}; save it again with -v7') from err
+    except (ValueError, TypeError, OSError, EOFError) as err:
+        raise DataFileError(f'{path} is not a readable MATLAB .mat file ({err})') from err
+    return {name: value for name, value in data.items() if not name.startswith('__')}
+
+
+def _sysid_struct(name: str, s: dict[str, Any], path: Path) -> list[Channel]:
+    """Channels of a struct written by sysid convert: t, values (N, k), names, topic."""
+    values = _columns(s['values'])
+    t = np.asarray(s['t'], dtype=np.float64).ravel()
+    if values is None or values.shape[0] != t.size:
+        raise DataFileError(f'{path}, struct {name}: values must be (N, k) numbers with N = '
+                            f'len(t) = {t.size}')
+    group = str(s.get('topic', name)) or name
+    names = _names('data', values.shape[1], s.get('names'))
+    t = times_checked(t, f'{path}, struct {name}')
+    return [Channel(n, group, '', t, values[:, i]) for i, n in enumerate(names)]
+
+
+def _iddata(name: str, s: dict[str, Any], options: ReadOptions, path: Path) -> list[Channel]:
+    """Channels of an iddata-like struct: y, u, Ts, Tstart, names and units."""
+    parts = []
+    for key, base, names_key, units_key in (('u', 'u', 'InputName', 'InputUnit'),
+                                            ('y', 'y', 'OutputName', 'OutputUnit')):
+        if key in s:
+            array = _columns(s[key])
+            if array is None:
+                raise DataFileError(f'{path}, struct {name}: field {key} is not numeric')
+            names = _names(base, array.shape[1], s.get(names_key))
+            units = _strings(s[units_key]) if units_key in s else []
+            units = units if len(units) == len(names) else [''] * len(names)
+            parts += [(n, unit, array[:, i]) for i, (n, unit) in enumerate(zip(names, units))]
+    rows = parts[0][2].size
+    if any(values.size != rows for _, _, values in parts):
+        raise DataFileError(f'{path}, struct {name}: u and y have different lengths')
+    if 'SamplingInstants' in s:
+        t = np.asarray(s['SamplingInstants'], dtype=np.float64).ravel()
+    else:
+        ts = s.get('Ts', options.dt)
+        if ts is None:
+            raise DataFileError(f'{path}, struct {name} has u, y but no Ts; give --dt')
+        t0 = float(np.asarray(s.get('Tstart', 0.0), dtype=np.float64).ravel()[0])
+        t = (t0 + np.arange(rows) * float(ts)).astype(np.float64)
+    t = times_checked(t, f'{path}, struct {name}')
+    return [Channel(n, name, unit, t, values) for n, unit, values in parts]
+
+
+def _with_time(group: str, variables: dict[str, Any], t_key: str | None,
+               options: ReadOptions, path: Path, problems: list[str]) -> list[Channel]:
+    """Channels of numeric variables (or struct fields) that share a time vector or dt."""
+    if t_key is not None:
+        t = np.asarray(variables[t_key], dtype=np.float64).ravel()
+    elif options.dt is not None:
+        lengths = [a.shape[0] for a in map(_columns, variables.values()) if a is not None]
+        t = np.arange(max(lengths, default=0)) * options.dt
+    else:
+        raise DataFileError(f'{path}: {group} has no time vector (t or time) and no Ts; give '
+                            f'--dt or --time-column; its variables: {", ".join(variables)}')
+    t = times_checked(t, f'{path}, {group} time {t_key or "from --dt"}')
+    channels = []
+    for key, value in variables.items():
+        if key == t_key:
+            continue
+        array = _columns(value)
+        if array is None:
+            continue
+        if array.shape[0] != t.size:
+            problems.append(f'{key} has {array.shape[0]} rows, the time {t.size}; skipped')
+            continue
+        names = _names(key, array.shape[1], None)
+        channels += [Channel(n, group, '', t, array[:, i]) for i, n in enumerate(names)]
+    return channels
+
+
+def _time_key(variables: dict[str, Any], options: ReadOptions) -> str | None:
+    """Return the name of the time variable or field, None when there is none."""
+    if options.time_column is not None and options.time_column in variables:
+        return options.time_column
+    return next((key for key in TIME_NAMES if key in variables), None)
+
+
+def read_mat(path: Path, options: ReadOptions) -> DataFile:
+    """
+    Read a MATLAB ``.mat`` file (v4 to v7).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+    options : ReadOptions
+        ``dt`` [s] for data without times; ``time_column`` names the time variable.
+
+    Returns
+    -------
+    DataFile
+        Channels grouped by struct (the struct's name, or its ``topic`` field); top-level
+        arrays in the group named after the file.
+
+    Raises
+    ------
+    DataFileError
+        A v7.3 file, a file scipy cannot read, data without times, or no numeric data.
+
+    """
+    variables = _read(path)
+    channels: list[Channel] = []
+    problems: list[str] = []
+    plain: dict[str, Any] = {}
+    for name, value in variables.items():
+        if isinstance(value, dict):
+            if {'t', 'values'} <= value.keys():
+                channels += _sysid_struct(name, value, path)
+            elif 'y' in value and ('Ts' in value or 'u' in value):
+                channels += _iddata(name, value, options, path)
+            elif (key := _time_key(value, options)) is not None:
+                channels += _with_time(name, value, key, options, path, problems)
+            else:
+                problems.append(f'struct {name} has no t, values or iddata fields (u, y, Ts); '
+                                'skipped')
+        elif _columns(value) is not None:
+            plain[name] = value
+        else:
+            problems.append(f'variable {name} is not numeric; skipped')
+    if plain and (list(plain) != [_time_key(plain, options)]):
+        channels += _with_time(path.name, plain, _time_key(plain, options), options, path,
+                               problems)
+    if not channels:
+        raise DataFileError(f'{path} holds no numeric data sysid can use; its variables: '
+                            f'{", ".join(variables) or "none"}')
+    return DataFile(path, 'mat', tuple(channels), problems=tuple(problems))
