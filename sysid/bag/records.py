@@ -127,8 +127,8 @@ class Signal:
         Sample times [s]: the header stamp when the message has one, else the log time.
     values : (N, k) ndarray of float
         One row per message, one column per name; NaN where a message lacks a value.
-    stamp_source : {'header', 'log'}
-        Where ``t`` comes from.
+    stamp_source : {'header', 'log', 'file'}
+        Where ``t`` comes from (``'file'``: a data file's times, :mod:`sysid.datafiles`).
     problems : tuple of str
         Problems of the bag and of this topic (missing values, stamps going backwards).
 

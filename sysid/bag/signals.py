@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Sequence, TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,6 +20,9 @@ from sysid.bag.records import (
 from sysid.bag.scan import scan_bag
 from sysid.errors import BagError, ConfigError
 from sysid.timebase import from_stamp, to_seconds
+
+if TYPE_CHECKING:
+    from sysid.datafiles.records import ReadOptions
 
 __all__ = ['parse_topic_spec', 'read_signal']
 
@@ -53,19 +56,25 @@ def parse_topic_spec(spec: str) -> tuple[str, tuple[str, ...] | None]:
     return topic.strip(), names
 
 
-def read_signal(path: str | Path, topic: str, names: Sequence[str] | None = None) -> Signal:
+def read_signal(path: str | Path, topic: str, names: Sequence[str] | None = None,
+                options: ReadOptions | None = None) -> Signal:
     """
     Read the numbers of one topic as time-major arrays.
 
     Parameters
     ----------
     path : str or pathlib.Path
-        A rosbag2 folder, a single ``.mcap`` file or a ``.db3`` file.
+        A rosbag2 folder, a single ``.mcap`` file or a ``.db3`` file; or a data file
+        (``.lvm``, ``.tdms``, ``.csv``, ``.mat``), read by :mod:`sysid.datafiles`.
     topic : str
-        Topic name, with or without the leading ``/``.
+        Topic name, with or without the leading ``/``; for a data file the file, a group
+        or (names None) a channel: see :func:`sysid.datafiles.to_signal`.
     names : sequence of str, optional
         Columns to return (JointState names, ``data`` or ``data0``...); default all columns
         of the first message.
+    options : sysid.datafiles.ReadOptions, optional
+        Read path as a data file with these options (forced format, CSV separator...);
+        default: a data file by its extension, anything else as a bag.
 
     Returns
     -------
@@ -77,8 +86,14 @@ def read_signal(path: str | Path, topic: str, names: Sequence[str] | None = None
     BagError
         The bag cannot be read, the topic is missing, has no usable numbers or no messages,
         or a name is not in the messages.
+    DataFileError
+        A data file cannot be read or lacks the channel.
 
     """
+    # Imported here: sysid.datafiles builds on sysid.bag's Signal.
+    from sysid.datafiles import is_data_file, read_file_signal
+    if options is not None or is_data_file(path):
+        return read_file_signal(path, topic, names, options)
     path = Path(path)
     wanted_topic = absolute_topic(topic)
     scan = scan_bag(path, lambda name: absolute_topic(name) == wanted_topic)

@@ -15,7 +15,7 @@ from sysid.errors import SysidError
 
 __all__ = ['build_parser', 'main']
 
-SUBCOMMANDS = ('info', 'fit')
+SUBCOMMANDS = ('info', 'fit', 'convert')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -23,7 +23,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='sysid',
         description='Identify linear models, first of all the first-order-plus-dead-time '
-                    'model dx/dt = -x/T + K u(t - tau) (DC gain K*T), from rosbag2 bags.')
+                    'model dx/dt = -x/T + K u(t - tau) (DC gain K*T), from rosbag2 bags '
+                    'and from LabVIEW LVM/TDMS, CSV and MATLAB files.')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     for name in SUBCOMMANDS:
         module = importlib.import_module(f'sysid.cli.{name}')

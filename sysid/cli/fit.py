@@ -26,6 +26,7 @@ import argparse
 import sys
 
 from sysid.bag.signals import parse_topic_spec, read_signal
+from sysid.cli.datafile import add_file_arguments, file_options, is_file_input
 from sysid.errors import ConfigError
 from sysid.ident.data import align_io, IOData
 from sysid.ident.fopdt import fit_fopdt, FOPDT_METHODS, FopdtFit
@@ -38,7 +39,9 @@ DEFAULT_OUTPUT = 'plant/measurement'
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``sysid fit``."""
-    parser.add_argument('bag', metavar='BAG', help='rosbag2 folder, .mcap or .db3 file')
+    parser.add_argument('bag', metavar='BAG', help='rosbag2 folder, .mcap or .db3 file, or an '
+                        '.lvm, .tdms, .csv or .mat data file (then --input/--output are '
+                        'FILE:CHANNEL or CHANNEL)')
     parser.add_argument('--model', choices=('fopdt',), default='fopdt',
                         help='model structure: fopdt, dx/dt = -x/T + K u(t - tau) '
                              '(default: %(default)s)')
@@ -64,6 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--out', metavar='YAML',
                         help='write a params file (plant and kalman sections) with the model')
     parser.add_argument('--plot', metavar='PNG', help='write a four-panel PNG of the fit')
+    add_file_arguments(parser, dt=False)
 
 
 def _progress(fraction: float, text: str) -> None:
@@ -81,8 +85,9 @@ def run(args: argparse.Namespace) -> int:
     """Read the bag, fit, print the results; write --out and --plot if asked."""
     u_topic, u_names = _topic(args.input, 'input')
     y_topic, y_names = _topic(args.output, 'output')
-    u_sig = read_signal(args.bag, u_topic, u_names)
-    y_sig = read_signal(args.bag, y_topic, y_names)
+    options = file_options(args) if is_file_input(args.bag, args) else None
+    u_sig = read_signal(args.bag, u_topic, u_names, options)
+    y_sig = read_signal(args.bag, y_topic, y_names, options)
     data = align_io(u_sig, y_sig, args.dt)
     _print_data(args.bag, u_sig.topic, y_sig.topic, data)
     fit = fit_fopdt(data, method=args.method, max_delay=args.max_delay, tau=args.tau,

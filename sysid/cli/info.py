@@ -4,6 +4,9 @@ Show what a bag holds: storage, clean close, times, and a table of topics with r
 BAG is a rosbag2 folder (MCAP or sqlite3 storage), a single .mcap file, or the folder of
 a recorder that was killed (its complete chunks are recovered and a warning says so).
 Times are log times: ISO 8601 UTC and seconds since the epoch.
+
+A data file (LVM, TDMS, CSV, MAT) shows its channels with units, counts, times from the
+file's origin and rates, its start time, segments and the problems found.
 """
 from __future__ import annotations
 
@@ -11,6 +14,8 @@ import argparse
 
 from sysid.bag.reading import bag_info
 from sysid.bag.records import BagInfo
+from sysid.cli.datafile import add_file_arguments, file_options, format_file_info, is_file_input
+from sysid.datafiles import file_info
 from sysid.timebase import iso_utc
 
 __all__ = ['add_arguments', 'format_info', 'run']
@@ -18,11 +23,16 @@ __all__ = ['add_arguments', 'format_info', 'run']
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the BAG argument."""
-    parser.add_argument('bag', metavar='BAG', help='rosbag2 folder or .mcap/.db3 file')
+    parser.add_argument('bag', metavar='BAG', help='rosbag2 folder or .mcap/.db3 file, or an '
+                        '.lvm, .tdms, .csv or .mat data file')
+    add_file_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Print the summary of args.bag; return 0 (a bag that was not closed cleanly included)."""
+    if is_file_input(args.bag, args):
+        print(format_file_info(file_info(args.bag, file_options(args))))
+        return 0
     print(format_info(bag_info(args.bag)))
     return 0
 
