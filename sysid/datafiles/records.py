@@ -338,7 +338,7 @@ def times_checked(t: Array, what: str) -> Array:
     if np.any(steps <= 0):
         bad = int(np.flatnonzero(steps <= 0)[0])
         raise DataFileError(f'{what}: times are not increasing (sample {bad + 1} at '
-                            f'{t[bad + 1]!r} s follows {t[bad]!r} s); sort the rows or fix '
-                            'the time column')
+                            f'{float(t[bad + 1])!r} s follows {float(t[bad])!r} s); sort the '
+                            'rows or fix the time column')
     return t
 
