@@ -93,9 +93,9 @@ def sniff(path: Path) -> str | None:
 
 
 def is_data_file(path: str | Path) -> bool:
-    """Tell whether path is a file with the extension of a data-file format (not a bag)."""
+    """Tell whether path has the extension of a data-file format (a folder is a bag)."""
     path = Path(path)
-    return path.is_file() and any(path.suffix.lower() in f.extensions
+    return not path.is_dir() and any(path.suffix.lower() in f.extensions
                                   for f in FORMATS.values())
 
 
