@@ -11,20 +11,21 @@ import pytest
 
 from sysid import (
     align_io,
+    bag_info,
     ConfigError,
     DataFileError,
+    first_order_plus_dead_time,
     fit_fopdt,
     FopdtFit,
+    make_excitation,
+    read_raw_messages,
     read_signal,
+    simulate,
     write_joint_state_bag,
 )
-from sysid.bagio import bag_info, read_raw_messages
 from sysid.cli import main
 from sysid.datafiles import read_file
 from sysid.datafiles.convert import bag_to_file, file_to_bag, parse_topic_choice, topic_name
-from sysid.excitation import make_excitation
-from sysid.models import first_order_plus_dead_time
-from sysid.simulate import simulate
 
 REPO = Path(__file__).resolve().parents[2]
 FOPDT_BAG = REPO / 'bags' / 'fopdt_prbs'
