@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimation_nodes.kalman import kalman_from_params
 from estimation_nodes.pipeline import NodeSpec, run_pipeline
 from sysid.cli import main
-from sysid.config import load_params
 from sysid.datafiles import read_file
+from sysid.io.config import kalman_from_params, load_params
 
-from support import config_file, SHARED
+from node_support import config_file
+from support import SHARED
 
 # short.lvm: 10 samples of 2 channels every Delta_X = 3.90625e-5 s; the tank's kalman is
 # run at that sample period so that its pairing (stamp / Ts) sees one sample per row.

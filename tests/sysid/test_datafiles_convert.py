@@ -27,11 +27,12 @@ from sysid.cli import main
 from sysid.datafiles import read_file
 from sysid.datafiles.convert import bag_to_file, file_to_bag, parse_topic_choice, topic_name
 
-REPO = Path(__file__).resolve().parents[2]
+from support import REPO, SHARED
+
 FOPDT_BAG = REPO / 'bags' / 'fopdt_prbs'
-SAMPLES = next((p / 'labview-samples' for p in (REPO.parent / 'shared',
-                                                  REPO.parent.parent / 'shared')
-                if (p / 'labview-samples').is_dir()), REPO.parent / 'shared' / 'labview-samples')
+# ../shared beside the repo (main, CI), or beside the worktrees' folder (/work/wt/NAME).
+SAMPLES = next((p / 'labview-samples' for p in (SHARED, REPO.parent.parent / 'shared')
+                if (p / 'labview-samples').is_dir()), SHARED / 'labview-samples')
 
 
 def fit_bag(path: Path) -> FopdtFit:

@@ -14,11 +14,11 @@ import pytest
 from sysid import DataFileError, read_signal
 from sysid.datafiles import read_file, read_file_signal
 
-REPO = Path(__file__).resolve().parents[2]
+from support import REPO, SHARED
+
 # ../shared beside the repo (main, CI), or beside the worktrees' folder (/work/wt/NAME).
-SAMPLES = next((p / 'labview-samples' for p in (REPO.parent / 'shared',
-                                                  REPO.parent.parent / 'shared')
-                if (p / 'labview-samples').is_dir()), REPO.parent / 'shared' / 'labview-samples')
+SAMPLES = next((p / 'labview-samples' for p in (SHARED, REPO.parent.parent / 'shared')
+                if (p / 'labview-samples').is_dir()), SHARED / 'labview-samples')
 
 
 def sample(name: str) -> Path:
