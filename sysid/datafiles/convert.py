@@ -12,6 +12,11 @@ shortest text that reads back to the same float) and one ``TOPIC:NAME`` column p
 empty where a topic has no sample at that stamp, which is what :mod:`~sysid.datafiles.csvfile`
 reads back into the same topics. MAT: one struct per topic with fields ``topic``,
 ``names``, ``t`` (N, 1) [s] and ``values`` (N, k).
+
+The exported times are the float seconds that ``read_signal`` gives: exact to the
+nanosecond for stamps counted from zero (sim time, the sample bags), but for stamps since
+the epoch (~1.7e9 s) a float resolves only ~0.2 us, so a bag -> CSV -> bag round trip
+moves such stamps by up to ~0.1 us.
 """
 from __future__ import annotations
 

@@ -198,3 +198,13 @@ def test_file_colon_channel_spec_like_a_bag_topic() -> None:
     assert sig.values.shape == (10, 2) and sig.values[0].tolist() == [0.914018, 1.204792]
     assert np.array_equal(read_signal(path, 'Response (Trigger)').values[:, 0],
                           sig.values[:, 1])
+
+
+def test_comma_separated_lvm(tmp_path: Path) -> None:
+    # The same file saved with Separator Comma: lvm-read takes the separator from the header.
+    text = sample('multi_time_column.lvm').read_text().replace('\t', ',').replace(
+        'Separator,Tab', 'Separator,Comma')
+    (tmp_path / 'comma.lvm').write_text(text)
+    volt, acc = read_file(tmp_path / 'comma.lvm').channels
+    assert volt.t.tolist() == [0.0, 1.953125e-5, 3.906250e-5]
+    assert acc.values.tolist() == [0.532608, 0.502991, 0.467541]
