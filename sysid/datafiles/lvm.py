@@ -125,7 +125,7 @@ class _Column:
     delta_x: float
 
 
-def _segment_columns(seg: dict[Any, Any], x_columns: str, path: Path,
+def _segment_columns(seg: dict[Any, Any], x_columns: str, multi: str, path: Path,
                      problems: list[str]) -> list[_Column]:
     """Return the channels of one lvm_read segment with their times."""
     data = np.asarray(seg.get('data', np.zeros((0, 0))), dtype=np.float64)
@@ -168,7 +168,6 @@ def _segment_columns(seg: dict[Any, Any], x_columns: str, path: Path,
             counts.setdefault((int(stated), rows), []).append(name)
         columns.append(_Column(name, str(header('Y_Unit_Label', col)).strip(), t, values,
                                delta))
-    multi = seg.get('_multi_headings', 'Yes')
     for (stated, held), which in counts.items():
         why = ''
         if stated and held % stated == 0 and held > stated and multi == 'No' \
@@ -225,9 +224,8 @@ def read_lvm(path: Path, options: ReadOptions) -> DataFile:
     segments = [lvm[i] for i in range(count) if 'data' in lvm[i]]
     if not segments:
         raise DataFileError(f'{path} holds no data segment (no X_Value heading line)')
-    for seg in segments:
-        seg['_multi_headings'] = str(lvm.get('Multi_Headings', 'Yes'))
-    per_segment = [_segment_columns(seg, x_columns, path, problems) for seg in segments]
+    multi = str(lvm.get('Multi_Headings', 'Yes'))
+    per_segment = [_segment_columns(seg, x_columns, multi, path, problems) for seg in segments]
     starts = [_segment_start(seg) for seg in segments]
     start = starts[0] if starts[0] is not None else \
         _start_ns(str(lvm.get('Date', '')), str(lvm.get('Time', '')))
