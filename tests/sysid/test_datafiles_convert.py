@@ -30,9 +30,7 @@ from sysid.datafiles.convert import bag_to_file, file_to_bag, parse_topic_choice
 from support import REPO, SHARED
 
 FOPDT_BAG = REPO / 'bags' / 'fopdt_prbs'
-# ../shared beside the repo (main, CI), or beside the worktrees' folder (/work/wt/NAME).
-SAMPLES = next((p / 'labview-samples' for p in (SHARED, REPO.parent.parent / 'shared')
-                if (p / 'labview-samples').is_dir()), SHARED / 'labview-samples')
+SAMPLES = SHARED / 'labview-samples'  # written by LabVIEW; ../shared beside the repo
 
 
 def fit_bag(path: Path) -> FopdtFit:

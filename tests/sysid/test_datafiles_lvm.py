@@ -14,11 +14,9 @@ import pytest
 from sysid import DataFileError, read_signal
 from sysid.datafiles import read_file, read_file_signal
 
-from support import REPO, SHARED
+from support import SHARED
 
-# ../shared beside the repo (main, CI), or beside the worktrees' folder (/work/wt/NAME).
-SAMPLES = next((p / 'labview-samples' for p in (SHARED, REPO.parent.parent / 'shared')
-                if (p / 'labview-samples').is_dir()), SHARED / 'labview-samples')
+SAMPLES = SHARED / 'labview-samples'  # written by LabVIEW; ../shared beside the repo
 
 
 def sample(name: str) -> Path:
