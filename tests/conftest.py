@@ -89,4 +89,3 @@ def shared_bags() -> Path:
     if not path.is_dir():
         pytest.skip(f'{path} is not there (it comes with the shared/ folder beside the repo)')
     return path
-
