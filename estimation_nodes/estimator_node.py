@@ -58,7 +58,7 @@ class EstimatorNode(Node, Generic[EstimatorT]):
     def __init__(self, name: str) -> None:
         super().__init__(name)
         self.params = declare_all(self, self.specs)
-        self.model = model_from_params(self.params)
+        self.model = self.model_for(self.params)
         self.estimator: EstimatorT = self.build(self.params)
         self.pairer = SamplePairer(self.model.require_discrete(name), inputs=self.model.m)
         self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
@@ -80,6 +80,10 @@ class EstimatorNode(Node, Generic[EstimatorT]):
         self.create_timer(1.0, self._publish_diagnostics)
 
     # -- to implement --------------------------------------------------------------------
+    def model_for(self, params: dict[str, Any]) -> Any:
+        """Return the model whose signal names and Ts the node uses (linear by default)."""
+        return model_from_params(params)
+
     def build(self, params: dict[str, Any]) -> EstimatorT:
         """Return a new sysid estimator for these parameters (raises SysidError)."""
         raise NotImplementedError

@@ -4,7 +4,10 @@ plant node: simulates the configured discrete model and publishes its signals.
 Each sample k (stamp k*Ts from the start) publishes plant/input u_k, plant/measurement
 y_k = C x_k + D u_k + v_k and plant/state x_k, then advances the state. The input comes from
 the built-in excitation or, with excitation.type = topic, from the last plant/command.
-Numbers come from sysid.sim.plant.PlantSimulator and sysid.sim.excitation.
+Numbers come from sysid.sim.plant.PlantSimulator (linear models) or
+sysid.sim.nonlinear.NonlinearPlantSimulator (tank, tanks2, entry) and sysid.sim.excitation.
+The model parameters in RUNTIME_MODEL (fopdt T and K, the nonlinear parameter values) may
+change at run time: the state carries on under the new model.
 """
 from __future__ import annotations
 
@@ -20,18 +23,13 @@ from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import joint_state, RejectedMessage, vector_from_joint_state
 from estimation_nodes.estimator_node import WARN_EVERY_S
-from estimation_nodes.params import declare_all, PLANT
+from estimation_nodes.params import declare_all, PLANT, RUNTIME_MODEL
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
 from sysid.checks import as_count, as_positive
 from sysid.errors import SysidError
-from sysid.io.config import (
-    excitation_from_params,
-    initial_state,
-    model_from_params,
-    noise_from_params,
-)
-from sysid.sim.plant import PlantSimulator
+from sysid.io.config import excitation_from_params, noise_from_params
+from sysid.io.nonlinear import plant_model_from_params, simulator_from_params
 from sysid.timebase import sample_stamp_ns
 
 __all__ = ['PlantNode', 'main']
@@ -45,11 +43,8 @@ class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__('plant')
         self.params = declare_all(self, PLANT)
-        self.model = model_from_params(self.params)
-        noise = noise_from_params(self.params, self.model, require_r_definite=False)
-        self.simulator = PlantSimulator(self.model, noise.Q, noise.R,
-                                        x0=initial_state(self.params, self.model),
-                                        seed=self._count('seed'))
+        self.model = plant_model_from_params(self.params)
+        self.simulator = simulator_from_params(self.params, self.model, self._count('seed'))
         self.dt = self.model.require_discrete('the plant')
         self.excitation = excitation_from_params(self.params, self.dt, self.model.m)
         self.rate = as_positive('real_time_factor', self.params.get('real_time_factor'))
@@ -86,12 +81,21 @@ class PlantNode(Node):
     def _check_noise(self, parameters: list[Parameter]) -> SetParametersResult:
         merged = dict(self.params)
         merged.update({p.name: p.value for p in parameters if p.name in self.params})
+        changed = [n for n in RUNTIME_MODEL if merged.get(n) != self.params.get(n)]
         try:
-            noise = noise_from_params(merged, self.model, require_r_definite=False)
+            noise = noise_from_params(merged, self.model,  # type: ignore[arg-type]
+                                      require_r_definite=False)
+            model = plant_model_from_params(merged) if changed else None
+            if model is not None:
+                self.simulator.set_model(model)  # type: ignore[arg-type]
         except SysidError as err:
             return SetParametersResult(successful=False, reason=str(err))
         self.params = merged
         self.simulator.set_noise(noise.Q, noise.R)
+        if model is not None:
+            self.model = model
+            self.get_logger().info(f'plant model changed at sample {self.index}: '
+                                   f'{", ".join(changed)}')
         return SetParametersResult(successful=True)
 
     def _subscribers_ready(self) -> bool:

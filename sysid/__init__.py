@@ -64,6 +64,15 @@ from sysid.estimators import (
                        SamplePairer,
                        StepResult,
 )
+from sysid.estimators.ekf import ExtendedKalmanFilter
+from sysid.estimators.rls import (
+                       AdaptationGate,
+                       FirstOrder,
+                       KalmanParameterTracker,
+                       RecursiveLeastSquares,
+                       RlsStep,
+)
+from sysid.estimators.ukf import UnscentedKalmanFilter
 from sysid.ident import (
                        align_io,
                        euler_fopdt_ls,
@@ -79,6 +88,7 @@ from sysid.ident import (
                        whiteness_test,
                        WhitenessResult,
 )
+from sysid.ident.greybox import fit_greybox, GreyBoxFit
 from sysid.io import (
                        excitation_from_params,
                        initial_state,
@@ -97,9 +107,17 @@ from sysid.models import (
                        simulate_fopdt,
                        transfer_function_model,
 )
+from sysid.models.nonlinear import (
+                       cascaded_tanks_model,
+                       linearize,
+                       NonlinearModel,
+                       tank_model,
+)
 from sysid.sim import Excitation, make_excitation, PlantSimulator, simulate, SimulationResult
+from sysid.sim.nonlinear import NonlinearPlantSimulator, simulate_nonlinear
 
 __all__ = [
+    'AdaptationGate',
     'BagError',
     'BagInfo',
     'BagWriter',
@@ -110,16 +128,22 @@ __all__ = [
     'Estimator',
     'EulerFit',
     'Excitation',
+    'ExtendedKalmanFilter',
+    'FirstOrder',
     'FopdtFit',
+    'GreyBoxFit',
     'IOData',
     'IdentificationError',
     'KalmanFilter',
+    'KalmanParameterTracker',
     'KalmanRun',
     'KalmanStep',
     'LeastSquaresResult',
     'LinearModel',
     'LuenbergerObserver',
     'NisMonitor',
+    'NonlinearModel',
+    'NonlinearPlantSimulator',
     'ObserverRun',
     'ObserverStep',
     'OutputError',
@@ -127,18 +151,22 @@ __all__ = [
     'PlantSimulator',
     'RateMeter',
     'RawMessage',
+    'RecursiveLeastSquares',
+    'RlsStep',
     'SamplePairer',
     'Signal',
     'SimulationResult',
     'StepResult',
     'SysidError',
     'TopicInfo',
+    'UnscentedKalmanFilter',
     'WhitenessResult',
     'align_by_stamp',
     'align_io',
     'bag_info',
     'butterworth_poles',
     'butterworth_polynomial',
+    'cascaded_tanks_model',
     'continuous_kalman_gain',
     'discrete_poles',
     'euler_fopdt_ls',
@@ -146,6 +174,7 @@ __all__ = [
     'filter_gain',
     'first_order_plus_dead_time',
     'fit_fopdt',
+    'fit_greybox',
     'fopdt_coefficients',
     'fopdt_noise_from_residuals',
     'gain_from_polynomial',
@@ -154,6 +183,7 @@ __all__ = [
     'input_correlation',
     'kalman_from_params',
     'least_squares',
+    'linearize',
     'load_params',
     'luenberger_gain',
     'make_excitation',
@@ -173,6 +203,8 @@ __all__ = [
     'run_observer',
     'simulate',
     'simulate_fopdt',
+    'simulate_nonlinear',
+    'tank_model',
     'transfer_function_model',
     'whiteness_test',
     'write_fopdt_params',
