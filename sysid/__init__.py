@@ -107,12 +107,8 @@ from sysid.models import (
                        simulate_fopdt,
                        transfer_function_model,
 )
-from sysid.models.nonlinear import (
-                       cascaded_tanks_model,
-                       linearize,
-                       NonlinearModel,
-                       tank_model,
-)
+from sysid.models.nonlinear import linearize, NonlinearModel
+from sysid.models.tanks import cascaded_tanks_model, tank_model
 from sysid.sim import Excitation, make_excitation, PlantSimulator, simulate, SimulationResult
 from sysid.sim.nonlinear import NonlinearPlantSimulator, simulate_nonlinear
 

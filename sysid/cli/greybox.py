@@ -15,7 +15,7 @@ import numpy as np
 from sysid.errors import ConfigError
 from sysid.ident.data import IOData
 from sysid.ident.greybox import default_free, fit_greybox, GreyBoxFit
-from sysid.models.nonlinear import model_factory
+from sysid.models.tanks import model_factory
 
 __all__ = ['add_greybox_arguments', 'run_greybox']
 

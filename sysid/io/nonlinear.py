@@ -24,13 +24,9 @@ from sysid.estimators.kalman import KalmanFilter
 from sysid.estimators.rls import KalmanParameterTracker, RecursiveLeastSquares
 from sysid.estimators.ukf import UKF_DEFAULTS, UnscentedKalmanFilter
 from sysid.io.config import initial_state, model_from_params, noise_from_params
-from sysid.models.nonlinear import (
-    linear_as_nonlinear,
-    model_factory,
-    NonlinearModel,
-    with_noise_matrix,
-)
+from sysid.models.nonlinear import linear_as_nonlinear, NonlinearModel, with_noise_matrix
 from sysid.models.statespace import LinearModel
+from sysid.models.tanks import model_factory
 from sysid.sim.nonlinear import NonlinearPlantSimulator
 from sysid.sim.plant import PlantSimulator
 

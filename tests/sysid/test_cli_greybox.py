@@ -15,7 +15,8 @@ from sysid.cli import main
 from sysid.estimators.ekf import ExtendedKalmanFilter
 from sysid.io.config import load_params
 from sysid.io.nonlinear import estimator_from_params, plant_model_from_params
-from sysid.models.nonlinear import cascaded_tanks_model, NonlinearModel, tank_model
+from sysid.models.nonlinear import NonlinearModel
+from sysid.models.tanks import cascaded_tanks_model, tank_model
 from sysid.sim.excitation import make_excitation
 from sysid.sim.nonlinear import simulate_nonlinear
 
@@ -89,7 +90,7 @@ def test_entry_point_model_is_fitted_from_the_command_line(
         '    return NonlinearModel(f=f, h=lambda x, u: x.copy(), n=1, m=1, p=1, dt=p["dt"],\n'
         '                          lower=np.zeros(1), substeps=2)\n')
     monkeypatch.syspath_prepend(str(tmp_path))
-    from sysid.models.nonlinear import model_factory
+    from sysid.models.tanks import model_factory
     model = model_factory('entry:cli_valve:plant')({'dt': DT, 'b': 0.01, 'c': 0.02})
     u = make_excitation('prbs', dt=DT, level=1.2, amplitude=0.7, period=40.0,
                         seed=2).signal(450)[:, 0]

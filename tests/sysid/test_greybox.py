@@ -11,7 +11,7 @@ import pytest
 
 from sysid.errors import ConfigError, IdentificationError
 from sysid.ident.greybox import default_free, fit_greybox
-from sysid.models.nonlinear import cascaded_tanks_model, model_factory, tank_model
+from sysid.models.tanks import cascaded_tanks_model, model_factory, tank_model
 from sysid.sim.excitation import make_excitation
 from sysid.sim.nonlinear import simulate_nonlinear
 

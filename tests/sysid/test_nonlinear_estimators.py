@@ -16,15 +16,9 @@ from sysid.estimators.base import run_estimator
 from sysid.estimators.ekf import ExtendedKalmanFilter
 from sysid.estimators.kalman import KalmanFilter, KalmanRun, run_kalman
 from sysid.estimators.ukf import merwe_weights, UnscentedKalmanFilter
-from sysid.models.nonlinear import (
-    cascaded_tanks_model,
-    linear_as_nonlinear,
-    linearize,
-    model_factory,
-    NonlinearModel,
-    tank_model,
-)
+from sysid.models.nonlinear import linear_as_nonlinear, linearize, NonlinearModel
 from sysid.models.statespace import LinearModel
+from sysid.models.tanks import cascaded_tanks_model, model_factory, tank_model
 from sysid.sim.nonlinear import simulate_nonlinear
 
 DT = 1.0
