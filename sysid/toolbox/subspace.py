@@ -1,0 +1,340 @@
+"""
+Subspace identification of the innovation form x[k+1] = A x + B u + K e, y = C x + D u + e.
+
+The three classic weightings of the oblique projection of the future outputs on the past
+data along the future inputs (Van Overschee and De Moor, 1996):
+
+- 'n4sid': W1 = I, W2 = I;
+- 'moesp': W1 = I, W2 = the projection on the orthogonal complement of the future inputs;
+- 'cva': W1 = (Y_f Pi Y_f^T)^(-1/2) (canonical correlations), W2 as for moesp.
+
+Everything works on the triangular factor L of the LQ decomposition of the block Hankel
+data matrix, never on the (j x j) projections: L comes from a QR factorization of the
+transposed Hankel matrix built and reduced in chunks of rows (``numpy.linalg.qr``), so the
+memory is a few chunks of the data, independent of how many samples there are. A and C
+follow from the shift invariance of the extended observability matrix; B, D and the
+initial state from one linear least-squares fit of the output equation; K from the
+residual's innovations (a long AR model gives them, then K by linear least squares,
+the Hannan-Rissanen idea applied to the stochastic part); noise covariances
+R = cov(e), Q = K R K^T, S = K R. Written by hand: neither scipy nor python-control has
+subspace identification.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import linalg, signal as sps
+
+from sysid.errors import ConfigError, IdentificationError
+from sysid.models import LinearModel
+
+__all__ = ['SUBSPACE_METHODS', 'SubspaceModel', 'fit_subspace', 'filter_state_space',
+           'hankel_lq']
+
+Array = NDArray[np.float64]
+
+SUBSPACE_METHODS = ('n4sid', 'moesp', 'cva')
+# Rows of the transposed Hankel matrix per QR step: bounds the working memory.
+_CHUNK = 8192
+
+
+def _as_signals(x: ArrayLike, name: str) -> Array:
+    arr = np.asarray(x, dtype=float)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2:
+        raise ConfigError(f'{name} must be (N,) or (N, k); got shape {arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        raise IdentificationError(f'{name} must be finite; remove NaN samples first')
+    return arr
+
+
+def hankel_lq(u: Array, y: Array, horizon: int) -> Array:
+    """
+    Return L (lower triangular) of [U_f; U_p; Y_p; Y_f] / sqrt(j) = L Q^T.
+
+    The block Hankel rows have ``horizon`` blocks each (past and future), j = N - 2 i + 1
+    columns. Its transpose is formed chunk by chunk and folded into the R factor of a QR
+    factorization, so the peak memory is O(chunk x rows), not O(N x rows) or O(j^2).
+
+    Parameters
+    ----------
+    u : (N, m) ndarray
+        Inputs.
+    y : (N, p) ndarray
+        Outputs.
+    horizon : int
+        Block rows i of the past and of the future.
+
+    Returns
+    -------
+    (2 i (m + p), 2 i (m + p)) ndarray
+        L, with rows in the order U_f, U_p, Y_p, Y_f.
+
+    """
+    i = horizon
+    N, m = u.shape
+    p = y.shape[1]
+    j = N - 2 * i + 1
+    rows = 2 * i * (m + p)
+    r_acc = np.zeros((0, rows))
+    for start in range(0, j, _CHUNK):
+        stop = min(start + _CHUNK, j)
+        # Fortran order: LAPACK's QR then works in place (about 4x faster than a copy).
+        work = np.empty((r_acc.shape[0] + stop - start, rows), order='F')
+        work[:r_acc.shape[0]] = r_acc
+        below = work[r_acc.shape[0]:]
+        col = 0
+        for sig, offset in ((u, i), (u, 0), (y, 0), (y, i)):
+            for r in range(i):
+                k = sig.shape[1]
+                below[:, col:col + k] = sig[start + offset + r:stop + offset + r]
+                col += k
+        r_acc = linalg.qr(work, mode='r', overwrite_a=True, check_finite=False)[0]
+        r_acc = r_acc[:min(r_acc.shape[0], rows)]
+    # Pad to square when the first chunks had fewer rows than columns.
+    if r_acc.shape[0] < rows:
+        r_acc = np.vstack([r_acc, np.zeros((rows - r_acc.shape[0], rows))])
+    return np.asarray(r_acc.T / np.sqrt(j), dtype=float)
+
+
+def filter_state_space(A: Array, B: Array, C: Array, D: Array, u: Array) -> Array:
+    """
+    Output (N, p) of x[k+1] = A x + B u, y = C x + D u from x0 = 0, through ``lfilter``.
+
+    ``scipy.signal.dlsim`` steps in a Python loop; converting each input channel to a
+    transfer function (``scipy.signal.ss2tf``) and filtering is O(N) in compiled code.
+    Fine for the small orders identified here (the ss2tf conversion loses accuracy for
+    orders far above 10).
+
+    """
+    N = u.shape[0]
+    out = np.zeros((N, C.shape[0]))
+    for c in range(B.shape[1]):
+        num, den = sps.ss2tf(A, B[:, [c]], C, D[:, [c]])
+        for q in range(C.shape[0]):
+            out[:, q] += sps.lfilter(num[q], den, u[:, c])
+    return out
+
+
+@dataclass(frozen=True)
+class SubspaceModel:
+    """
+    An identified innovation-form model x[k+1] = A x + B u + K e, y = C x + D u + e.
+
+    Attributes
+    ----------
+    model : LinearModel
+        A, B, C, D at ``dt``, G = I (the process noise of the kalman node's model).
+    K : (n, p) ndarray
+        Innovation (predictor) gain.
+    Q, R, S : ndarray
+        Noise covariances of w = K e and v = e: Q = K R K^T (n, n), R = cov(e) (p, p),
+        S = K R (n, p).
+    x0 : (n,) ndarray
+        Initial state estimated with B and D.
+    singular_values : ndarray
+        Singular values of the weighted projection (the order is read from their drop).
+    order : int
+        Chosen order n.
+    method : str
+        'n4sid', 'moesp' or 'cva'.
+    horizon : int
+        Block rows i.
+    u0, y0 : (m,), (p,) ndarray
+        Operating point.
+    notes : tuple of str
+        What was adjusted (stability).
+
+    """
+
+    model: LinearModel
+    K: Array
+    Q: Array
+    R: Array
+    S: Array
+    x0: Array
+    singular_values: Array
+    order: int
+    method: str
+    horizon: int
+    u0: Array
+    y0: Array
+    notes: tuple[str, ...] = ()
+
+    def simulate(self, u: ArrayLike, x0: ArrayLike | None = None) -> Array:
+        """Free-run output (N, p) in absolute units from x0 (default: the estimated one)."""
+        uu = _as_signals(u, 'u') - self.u0
+        m = self.model
+        start = self.x0 if x0 is None else np.asarray(x0, dtype=float)
+        free = _free_response(m.A, m.C, start, uu.shape[0])
+        return np.asarray(filter_state_space(m.A, m.B, m.C, m.D, uu) + free + self.y0,
+                          dtype=float)
+
+
+def _free_response(A: Array, C: Array, x0: Array, N: int) -> Array:
+    """C A^k x0 for k = 0..N-1, (N, p)."""
+    impulse = np.zeros((N, 1))
+    impulse[0, 0] = 1.0
+    return filter_state_space(A, (A @ x0).reshape(-1, 1), C, (C @ x0).reshape(-1, 1),
+                              impulse)
+
+
+def _choose_order(sv: Array, max_order: int) -> int:
+    """The order where log10 of the singular values drops most (at least 1)."""
+    top = min(max_order, sv.size - 1)
+    if top < 1:
+        return 1
+    logs = np.log10(np.maximum(sv[:top + 1], 1e-300))
+    return int(np.argmax(logs[:-1] - logs[1:])) + 1
+
+
+def fit_subspace(u: ArrayLike, y: ArrayLike, *, dt: float, order: int | None = None,
+                 method: str = 'n4sid', horizon: int | None = None, max_order: int = 10,
+                 stable: bool = False, u0: ArrayLike | None = None,
+                 y0: ArrayLike | None = None) -> SubspaceModel:
+    """
+    Identify A, B, C, D, K and the noise covariances by a subspace method.
+
+    Parameters
+    ----------
+    u : (N,) or (N, m) array_like
+        Input deviations from the operating point.
+    y : (N,) or (N, p) array_like
+        Output deviations from the operating point.
+    dt : float
+        Sample period [s].
+    order : int, optional
+        Model order n; default: the largest drop of the singular values up to max_order.
+    method : str
+        'n4sid', 'moesp' or 'cva'.
+    horizon : int, optional
+        Block rows i of past and future (> n); default max(2 max_order, 10) // p.
+    max_order : int
+        Largest order considered by the automatic choice.
+    stable : bool
+        Guarantee |eig(A)| < 1 by Maciejowski's zero-padded shift (A = Gamma^+ [Gamma_down;
+        0]) when the plain shift estimate is unstable.
+    u0, y0 : array_like, optional
+        Operating point stored with the model (default zeros).
+
+    Returns
+    -------
+    SubspaceModel
+        The model, gains, covariances, singular values and initial state.
+
+    """
+    if method not in SUBSPACE_METHODS:
+        raise ConfigError(f'method must be one of {", ".join(SUBSPACE_METHODS)}; got {method!r}')
+    uu, yy = _as_signals(u, 'u'), _as_signals(y, 'y')
+    if uu.shape[0] != yy.shape[0]:
+        raise IdentificationError(f'u and y must have the same number of samples; got '
+                                  f'{uu.shape[0]} and {yy.shape[0]}')
+    N, m = uu.shape
+    p = yy.shape[1]
+    i = horizon if horizon is not None else max(2 * max_order, 10) // p
+    if order is not None and order < 1:
+        raise ConfigError(f'order must be >= 1; got {order}')
+    if order is not None and order >= i * p:
+        raise ConfigError(f'order {order} needs a horizon above {order // p}; give a larger '
+                          'horizon')
+    if N - 2 * i + 1 < 2 * i * (m + p) + 10:
+        raise IdentificationError(f'{N} samples are too few for horizon {i}: need more than '
+                                  f'{2 * i * (m + p) + 2 * i + 9}')
+    if np.all(np.ptp(uu, axis=0) == 0):
+        raise IdentificationError('the input is constant, so it does not excite the plant: '
+                                  'use a step, PRBS, multisine or chirp input')
+    L = hankel_lq(uu, yy, i)
+    r1, r2 = i * m, i * (m + p)
+    L22 = L[r1:r1 + r2, r1:r1 + r2]
+    L21 = L[r1:r1 + r2, :r1]
+    L32 = L[r1 + r2:, r1:r1 + r2]
+    L33 = L[r1 + r2:, r1 + r2:]
+    proj = L32 @ np.linalg.pinv(L22, rcond=1e-12)
+    w1_inv = np.eye(i * p)
+    if method == 'n4sid':
+        mat = proj @ np.hstack([L21, L22])
+    else:
+        mat = proj @ L22
+        if method == 'cva':
+            cov_f = L32 @ L32.T + L33 @ L33.T
+            w1 = np.real(linalg.inv(linalg.sqrtm(cov_f)))
+            w1_inv = np.real(linalg.sqrtm(cov_f))
+            mat = w1 @ mat
+    U, sv, _ = np.linalg.svd(mat)
+    n = order if order is not None else _choose_order(sv, min(max_order, i * p - 1))
+    gamma = w1_inv @ U[:, :n] * np.sqrt(sv[:n])
+    C = gamma[:p]
+    A = np.linalg.lstsq(gamma[:-p], gamma[p:], rcond=None)[0]
+    notes: list[str] = []
+    if stable and np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
+        A = np.linalg.lstsq(gamma, np.vstack([gamma[p:], np.zeros((p, n))]), rcond=None)[0]
+        notes.append('A was unstable; re-estimated with the zero-padded shift (stable)')
+    B, D, x0 = _input_matrices(A, C, uu, yy)
+    det = filter_state_space(A, B, C, D, uu) + _free_response(A, C, x0, N)
+    K, R = _innovation_gain(A, C, yy - det)
+    model = LinearModel.from_matrices(A, B, C, D, dt=dt)
+    return SubspaceModel(model=model, K=K, Q=K @ R @ K.T, R=R, S=K @ R, x0=x0,
+                         singular_values=sv, order=n, method=method, horizon=i,
+                         u0=np.zeros(m) if u0 is None else np.asarray(u0, float).reshape(m),
+                         y0=np.zeros(p) if y0 is None else np.asarray(y0, float).reshape(p),
+                         notes=tuple(notes))
+
+
+def _input_matrices(A: Array, C: Array, u: Array, y: Array) -> tuple[Array, Array, Array]:
+    """B, D and x0 from y = C A^k x0 + sum C A^(k-1-j) B u_j + D u_k by least squares."""
+    N, m = u.shape
+    n, p = A.shape[0], C.shape[0]
+    cols: list[Array] = []
+    eye = np.eye(n)
+    for s in range(n):  # x0 entries
+        cols.append(_free_response(A, C, eye[s], N).reshape(-1))
+    zero_d = np.zeros((p, 1))
+    for s in range(n):  # B[s, c]
+        num, den = sps.ss2tf(A, eye[:, [s]], C, zero_d)
+        for c in range(m):
+            cols.append(np.column_stack([sps.lfilter(num[q], den, u[:, c])
+                                         for q in range(p)]).reshape(-1))
+    for q in range(p):  # D[q, c]
+        for c in range(m):
+            col = np.zeros((N, p))
+            col[:, q] = u[:, c]
+            cols.append(col.reshape(-1))
+    phi = np.column_stack(cols)
+    theta = np.linalg.lstsq(phi, y.reshape(-1), rcond=None)[0]
+    x0 = theta[:n]
+    B = theta[n:n + n * m].reshape(n, m)
+    D = theta[n + n * m:].reshape(p, m)
+    return B, D, x0
+
+
+def _innovation_gain(A: Array, C: Array, r: Array) -> tuple[Array, Array]:
+    """K and R = cov(e) for r = C x + e, x[k+1] = A x + K e (the stochastic part)."""
+    N, p = r.shape
+    n = A.shape[0]
+    lags = max(2 * n + 2, 10)
+    t = np.arange(lags, N)
+    phi = np.hstack([r[t - k] for k in range(1, lags + 1)])
+    coef = np.linalg.lstsq(phi, r[t], rcond=None)[0]
+    e = np.zeros_like(r)
+    e[t] = r[t] - phi @ coef
+    eye = np.eye(n)
+    zero_d = np.zeros((p, 1))
+    cols = []
+    for s in range(n):
+        num, den = sps.ss2tf(A, eye[:, [s]], C, zero_d)
+        for c in range(p):
+            cols.append(np.column_stack([sps.lfilter(num[q], den, e[:, c])
+                                         for q in range(p)])[lags:].reshape(-1))
+    target = (r[lags:] - e[lags:]).reshape(-1)
+    k_vec = np.linalg.lstsq(np.column_stack(cols), target, rcond=None)[0]
+    K = k_vec.reshape(n, p)
+    # A predictor A - K C outside the unit circle would diverge: shrink K until it is stable.
+    for _ in range(20):
+        if np.max(np.abs(np.linalg.eigvals(A - K @ C))) < 1.0:
+            break
+        K = 0.8 * K
+    innov = r - filter_state_space(A - K @ C, K, C, np.zeros((p, p)), r)
+    R = np.atleast_2d(np.cov(innov[lags:].T))
+    return K, R
