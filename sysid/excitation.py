@@ -8,7 +8,8 @@ so they agree sample by sample.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+import math
+from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,11 +18,15 @@ from scipy import signal as sps
 from sysid.checks import as_count, as_number, as_positive
 from sysid.errors import ConfigError
 
-__all__ = ['EXCITATION_KINDS', 'Excitation', 'make_excitation']
+__all__ = ['CHIRP_METHODS', 'EXCITATION_KINDS', 'Excitation', 'PrbsDesign', 'crest_factor',
+           'make_excitation', 'prbs_design', 'schroeder_phases']
 
 Array = NDArray[np.float64]
 
-EXCITATION_KINDS = ('constant', 'step', 'prbs', 'chirp', 'updown')
+EXCITATION_KINDS = ('constant', 'step', 'prbs', 'chirp', 'updown', 'rbs', 'multisine')
+CHIRP_METHODS = ('linear', 'logarithmic')
+# Bits in the table of the random binary signal; it repeats after this many bits.
+_RBS_BITS = 1 << 16
 
 # Sample times k*dt that land on a switching time up to round-off count as "at" it
 # (e.g. 30 * 0.1 = 3.0000000000000004 must switch at step_time = 3.0).
@@ -51,7 +56,10 @@ class Excitation:
     seed: int = 0
     inputs: int = 1
     prbs_bits: int = 10
+    chirp_method: str = 'linear'
+    harmonics: tuple[int, ...] = ()
     _prbs: Array = field(default_factory=lambda: np.zeros((0, 0)), repr=False, compare=False)
+    _scale: float = field(default=1.0, repr=False, compare=False)
 
     def value(self, k: int) -> Array:
         """
@@ -93,7 +101,7 @@ class Excitation:
 
     def _at(self, k: NDArray[np.int_]) -> Array:
         t = k * self.dt
-        if self.kind == 'prbs':
+        if self.kind in ('prbs', 'rbs'):
             index = np.floor(t / self.period + _EPS).astype(np.int64) % self._prbs.shape[1]
             bits = self._prbs[:, index].T
             return self.level + self.amplitude * (2.0 * bits - 1.0)
@@ -107,10 +115,116 @@ class Excitation:
         if self.kind == 'updown':
             high = np.floor(t / self.period + _EPS).astype(np.int64) % 2 == 1
             return self.level + self.amplitude * high
+        if self.kind == 'multisine':
+            return self.level + self.amplitude * _multisine(t, self.period, self.harmonics) \
+                / self._scale
         # chirp: phi=-90 degrees turns scipy's cosine into a sine that starts at 0.
         t_sweep = np.mod(t, self.sweep_time)
         return self.level + self.amplitude * sps.chirp(
-            t_sweep, f0=self.f0, t1=self.sweep_time, f1=self.f1, method='linear', phi=-90.0)
+            t_sweep, f0=self.f0, t1=self.sweep_time, f1=self.f1, method=self.chirp_method,
+            phi=-90.0)
+
+
+def schroeder_phases(count: int) -> Array:
+    """
+    Schroeder's phases phi_k = -pi k (k - 1) / K, k = 1..K, for K equal-amplitude lines.
+
+    They keep the crest factor of a multisine low (about 1.7 instead of up to sqrt(2 K)
+    for equal phases); hand-written, as scipy has no multisine generator.
+
+    """
+    k = np.arange(1, count + 1)
+    return np.asarray(-np.pi * k * (k - 1) / count, dtype=float)
+
+
+def _multisine(t: Array, period: float, harmonics: Sequence[int]) -> Array:
+    phases = schroeder_phases(len(harmonics))
+    out = np.zeros(t.shape)
+    for h, phi in zip(harmonics, phases):
+        out += np.cos(2.0 * np.pi * h * t / period + phi)
+    return out
+
+
+def crest_factor(x: Any) -> float:
+    """Peak over RMS of the zero-mean part of a signal: max |x - mean| / rms(x - mean)."""
+    arr = np.asarray(x, dtype=float).reshape(-1)
+    arr = arr - arr.mean()
+    rms = float(np.sqrt(np.mean(arr ** 2)))
+    return float(np.max(np.abs(arr))) / rms if rms else float('nan')
+
+
+@dataclass(frozen=True)
+class PrbsDesign:
+    """
+    A PRBS designed for a plant with time constant T and delay tau (:func:`prbs_design`).
+
+    Attributes
+    ----------
+    bits : int
+        Shift-register length n (period 2^n - 1 clock periods).
+    clock_samples : int
+        Clock period in samples (each bit held this long).
+    bit_time : float
+        Clock period Tc = clock_samples dt [s] (``excitation.period``).
+    period_time : float
+        Sequence period (2^n - 1) Tc [s].
+    bandwidth_hz : float
+        0.443 / Tc: the PRBS spectrum is within 3 dB of its low-frequency level up to here.
+    plant_corner_hz : float
+        1 / (2 pi T).
+
+    """
+
+    bits: int
+    clock_samples: int
+    bit_time: float
+    period_time: float
+    bandwidth_hz: float
+    plant_corner_hz: float
+
+
+def prbs_design(time_constant: float, dt: float, *, delay: float = 0.0,
+                bandwidth_factor: float = 3.0) -> PrbsDesign:
+    """
+    Design rule for a maximum-length PRBS exciting a plant of time constant T.
+
+    1. Bandwidth: a PRBS with clock period Tc has a power spectrum within 3 dB of its
+       low-frequency level up to about 0.443/Tc (its sinc^2 envelope). Cover
+       ``bandwidth_factor`` times the plant's corner frequency 1/(2 pi T):
+       Tc <= 0.443 2 pi T / bandwidth_factor, rounded down to whole samples (>= 1).
+    2. Low frequencies (Landau's rule): the longest pulse n Tc must outlast the rise of
+       the plant, 2.2 T + tau (10-90 % rise of a first-order lag plus its delay), so the
+       data show its static gain: n = ceil((2.2 T + tau) / Tc), between 3 and 24.
+
+    Parameters
+    ----------
+    time_constant : float
+        Dominant time constant T of the plant [s].
+    dt : float
+        Sample period [s].
+    delay : float
+        Plant delay tau [s].
+    bandwidth_factor : float
+        How far above the plant's corner frequency the excitation should reach.
+
+    Returns
+    -------
+    PrbsDesign
+        Register length, clock period and the resulting figures.
+
+    """
+    T = as_positive('time_constant', time_constant, 's')
+    dt_s = as_positive('dt', dt, 's')
+    factor = as_positive('bandwidth_factor', bandwidth_factor)
+    tau = as_number('delay', delay)
+    if tau < 0:
+        raise ConfigError(f'delay must be >= 0 s; got {delay!r}')
+    clock = max(1, int(math.floor(0.443 * 2.0 * math.pi * T / factor / dt_s + 1e-9)))
+    tc = clock * dt_s
+    bits = min(24, max(3, int(math.ceil((2.2 * T + tau) / tc - 1e-9))))
+    return PrbsDesign(bits=bits, clock_samples=clock, bit_time=tc,
+                      period_time=(2 ** bits - 1) * tc, bandwidth_hz=0.443 / tc,
+                      plant_corner_hz=1.0 / (2.0 * math.pi * T))
 
 
 def _number(name: str, value: Any) -> float:
@@ -145,7 +259,8 @@ def _prbs_table(bits: int, inputs: int, seed: int) -> Array:
 def make_excitation(kind: str, *, dt: float, level: float = 0.0, amplitude: float = 1.0,
                     step_time: float = 0.0, period: float = 1.0, f0: float = 0.01,
                     f1: float = 1.0, sweep_time: float = 100.0, seed: int = 0,
-                    inputs: int = 1, prbs_bits: int = 10) -> Excitation:
+                    inputs: int = 1, prbs_bits: int = 10, chirp_method: str = 'linear',
+                    harmonics: Sequence[int] = ()) -> Excitation:
     """
     Build and check an excitation signal.
 
@@ -157,14 +272,21 @@ def make_excitation(kind: str, *, dt: float, level: float = 0.0, amplitude: floa
       ``scipy.signal.max_len_seq`` (``prbs_bits`` register bits, period 2^bits - 1 bits,
       repeating), each bit held for ``period`` s; ``seed`` selects the register's start
       state, so different seeds give shifted sequences.
-    - 'chirp': level + amplitude * sin(phase) of a linear sweep from f0 to f1 Hz over
-      sweep_time s (``scipy.signal.chirp``), restarting every sweep_time s.
+    - 'chirp': level + amplitude * sin(phase) of a linear or logarithmic
+      (``chirp_method``) sweep from f0 to f1 Hz over sweep_time s (``scipy.signal.chirp``),
+      restarting every sweep_time s; the logarithmic sweep needs f0 > 0.
     - 'updown': square wave, level for period s, then level + amplitude for period s, ...
+    - 'rbs': random binary signal, level +/- amplitude with a fair random sign per bit of
+      ``period`` s (``numpy.random.default_rng(seed)``; repeats after 65536 bits).
+    - 'multisine': level + amplitude * sum_k cos(2 pi h_k t / period + phi_k) / peak, the
+      lines at the ``harmonics`` h_k of 1/period Hz with Schroeder's phases
+      (:func:`schroeder_phases`), scaled so that its peak over a period is ``amplitude``.
+      ``period`` should be a whole number of samples for an exact line spectrum.
 
     Parameters
     ----------
     kind : str
-        One of 'constant', 'step', 'prbs', 'chirp', 'updown'.
+        One of 'constant', 'step', 'prbs', 'chirp', 'updown', 'rbs', 'multisine'.
     dt : float
         Sample period [s], > 0.
     level : float
@@ -185,6 +307,11 @@ def make_excitation(kind: str, *, dt: float, level: float = 0.0, amplitude: floa
         Number of inputs m, >= 1.
     prbs_bits : int
         Length of the PRBS shift register, 2..24.
+    chirp_method : str
+        'linear' or 'logarithmic'.
+    harmonics : sequence of int
+        Multisine lines as multiples of 1/period (distinct, each >= 1, below Nyquist);
+        default the first ten (or fewer, up to Nyquist).
 
     Returns
     -------
@@ -211,9 +338,36 @@ def make_excitation(kind: str, *, dt: float, level: float = 0.0, amplitude: floa
     if bits > 24:
         raise ConfigError(f'excitation.prbs_bits must be <= 24; got {prbs_bits!r}')
     m, seed_i = _integer('inputs', inputs, 1), _integer('seed', seed, 0)
-    table = _prbs_table(bits, m, seed_i) if kind == 'prbs' else np.zeros((0, 0))
+    if chirp_method not in CHIRP_METHODS:
+        raise ConfigError(f'excitation.chirp_method must be linear or logarithmic; got '
+                          f'{chirp_method!r}')
+    if kind == 'chirp' and chirp_method == 'logarithmic' and f0_hz <= 0:
+        raise ConfigError(f'a logarithmic chirp needs excitation.f0 > 0 Hz; got {f0!r}')
+    period_s = _positive('period', period, 's')
+    lines = tuple(int(h) for h in harmonics)
+    scale = 1.0
+    if kind == 'multisine' and not lines:
+        # Default: the first ten lines, or as many as fit below Nyquist.
+        lines = tuple(range(1, min(10, int(math.floor(nyquist * period_s + 1e-9))) + 1))
+    if kind == 'multisine':
+        if not lines or len(set(lines)) != len(lines) or min(lines) < 1:
+            raise ConfigError(f'excitation.harmonics must list distinct integers >= 1 for a '
+                              f'multisine; got {list(harmonics)!r}')
+        if max(lines) / period_s > nyquist:
+            raise ConfigError(f'the highest multisine line {max(lines) / period_s:g} Hz '
+                              f'exceeds the Nyquist frequency {nyquist:g} Hz')
+        grid = np.arange(max(int(round(period_s / dt_s)), 1)) * dt_s
+        scale = float(np.max(np.abs(_multisine(grid, period_s, lines)))) or 1.0
+    if kind == 'prbs':
+        table = _prbs_table(bits, m, seed_i)
+    elif kind == 'rbs':
+        rng = np.random.default_rng(seed_i)
+        table = rng.integers(0, 2, size=(m, _RBS_BITS)).astype(float)
+    else:
+        table = np.zeros((0, 0))
     return Excitation(kind=kind, dt=dt_s, level=_number('level', level),
                       amplitude=_number('amplitude', amplitude), step_time=step_s,
-                      period=_positive('period', period, 's'), f0=f0_hz, f1=f1_hz,
+                      period=period_s, f0=f0_hz, f1=f1_hz,
                       sweep_time=_positive('sweep_time', sweep_time, 's'), seed=seed_i,
-                      inputs=m, prbs_bits=bits, _prbs=table)
+                      inputs=m, prbs_bits=bits, chirp_method=chirp_method, harmonics=lines,
+                      _prbs=table, _scale=scale)
