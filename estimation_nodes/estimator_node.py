@@ -22,7 +22,7 @@ from estimation_nodes.conversions import (diagnostic_array, joint_state, Rejecte
                                           stamp_ns, vector_from_joint_state)
 from estimation_nodes.params import declare_all, Spec
 from estimation_nodes.qos import DATA_QOS
-from sysid.config import model_from_params
+from sysid.config import model_from_params, operating_point
 from sysid.errors import SysidError
 from sysid.monitor import RateMeter
 from sysid.pairing import PairedSample, sample_stamp_ns, SamplePairer
@@ -49,6 +49,7 @@ class EstimatorNode(Node):
         super().__init__(name)
         self.params = declare_all(self, self.specs)
         self.model = model_from_params(self.params)
+        self.u0, self.y0 = operating_point(self.params, self.model)
         self.estimator = self.build(self.params)
         self.pairer = SamplePairer(self.model.dt or 0.0, inputs=self.model.m)
         self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
@@ -84,7 +85,8 @@ class EstimatorNode(Node):
 
     def step(self, index: int, stamp: int, u: Array, y: Array | None) -> None:
         """Run one estimator step; publish x(k|k), x(k+1|k) and, with a measurement, e_k."""
-        result = self.estimator.step(u, y)
+        # The model describes deviations from the operating point (model.u0, model.y0).
+        result = self.estimator.step(u - self.u0, None if y is None else y - self.y0)
         names = self.model.state_names
         self.estimate_pub.publish(joint_state(names, result.x_post, stamp))
         self.prediction_pub.publish(joint_state(

@@ -48,6 +48,10 @@ MODEL = (
     Spec('model.state_names', None, 'names of the n states (JointState names)'),
     Spec('model.input_names', None, 'names of the m inputs'),
     Spec('model.output_names', None, 'names of the p outputs'),
+    Spec('model.u0', None, 'input operating point, m numbers: the model sees u - u0 '
+         '(default zeros)'),
+    Spec('model.y0', None, 'output operating point, p numbers: y = y0 + C x + D (u - u0) + v '
+         '(default zeros)'),
 )
 
 NOISE = (

@@ -24,7 +24,7 @@ from estimation_nodes.params import declare_all, PLANT
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
 from sysid.checks import as_count, as_positive
-from sysid.config import initial_state, model_from_params, noise_from_params
+from sysid.config import initial_state, model_from_params, noise_from_params, operating_point
 from sysid.errors import SysidError
 from sysid.excitation import make_excitation
 from sysid.pairing import sample_stamp_ns
@@ -53,6 +53,7 @@ class PlantNode(Node):
         super().__init__('plant')
         self.params = declare_all(self, PLANT)
         self.model = model_from_params(self.params)
+        self.u0, self.y0 = operating_point(self.params, self.model)
         noise = noise_from_params(self.params, self.model, require_r_definite=False)
         self.simulator = PlantSimulator(self.model, noise.Q, noise.R,
                                         x0=initial_state(self.params, self.model),
@@ -120,7 +121,9 @@ class PlantNode(Node):
 
     def _publish_sample(self) -> None:
         u = self.command if self.excitation is None else self.excitation.value(self.index)
-        x, y = self.simulator.step(u)
+        # The model runs on deviations; the published input and output are absolute.
+        x, y = self.simulator.step(u - self.u0)
+        y = y + self.y0
         stamp = sample_stamp_ns(self.index, self.model.dt or 0.0)
         self.input_pub.publish(joint_state(self.model.input_names, u, stamp))
         self.measurement_pub.publish(joint_state(self.model.output_names, y, stamp))

@@ -24,7 +24,7 @@ from sysid.errors import ConfigError
 from sysid.models import first_order_plus_dead_time, LinearModel, noise_covariances
 
 __all__ = ['MODEL_TYPES', 'NoiseCovariances', 'flatten', 'initial_state', 'load_params',
-           'model_from_params', 'noise_from_params']
+           'model_from_params', 'noise_from_params', 'operating_point']
 
 Array = NDArray[np.float64]
 Params = Mapping[str, Any]
@@ -176,3 +176,26 @@ def initial_state(params: Params, model: LinearModel, name: str = 'x0') -> Array
         raise ConfigError(f'{name} must have {model.n} entries{extra}, one per state '
                           f'{list(model.state_names[:model.plant_order])!r}; got {vector.size}')
     return vector
+
+
+def operating_point(params: Params, model: LinearModel) -> tuple[Array, Array]:
+    """
+    Read the operating point ``model.u0`` (m numbers) and ``model.y0`` (p numbers).
+
+    The model describes deviations: x[k+1] = A x + B (u - u0) + G w and
+    y = y0 + C x + D (u - u0) + v, so a model identified on data around y = 5 V runs on
+    the raw signals unchanged. Both default to zeros.
+
+    """
+    out = []
+    for name, size, what in (('model.u0', model.m, 'input'), ('model.y0', model.p, 'output')):
+        value = _get(params, name)
+        if value is None:
+            out.append(np.zeros(size))
+            continue
+        vector = as_vector(name, value)
+        if vector.size != size:
+            raise ConfigError(f'{name} must have {size} entries, one per {what}; got '
+                              f'{vector.size}')
+        out.append(vector)
+    return out[0], out[1]

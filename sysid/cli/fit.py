@@ -1,5 +1,10 @@
 """
-Identify a first-order-plus-dead-time model from a bag.
+Identify a first-order-plus-dead-time model, or a linear model of the toolbox, from a bag.
+
+--model arx|armax|oe|bj fits a polynomial model (orders --na --nb --nc --nd --nf --nk, or
+chosen automatically with the table of candidates), --model ss a subspace model (--method
+n4sid|moesp|cva, --order or from the singular values); see the README section "The
+identification toolbox". The rest of this text is about --model fopdt (the default).
 
 Model: dx/dt = -x/T + K u(t - tau), y = x + v, with time constant T [s], input gain K,
 delay tau [s] and DC gain K*T (transfer function K*T/(T s + 1) e^(-tau s)).
@@ -28,6 +33,7 @@ import sys
 from sysid.bagio import parse_topic_spec, read_signal
 from sysid.errors import ConfigError
 from sysid.ident import align_io, fit_fopdt, FOPDT_METHODS, FopdtFit, IOData
+from sysid.toolbox.subspace import SUBSPACE_METHODS
 
 __all__ = ['add_arguments', 'run']
 
@@ -38,16 +44,19 @@ DEFAULT_OUTPUT = 'plant/measurement'
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``sysid fit``."""
     parser.add_argument('bag', metavar='BAG', help='rosbag2 folder, .mcap or .db3 file')
-    parser.add_argument('--model', choices=('fopdt',), default='fopdt',
+    parser.add_argument('--model', choices=('fopdt', 'arx', 'armax', 'oe', 'bj', 'ss'),
+                        default='fopdt',
                         help='model structure: fopdt, dx/dt = -x/T + K u(t - tau) '
-                             '(default: %(default)s)')
+                             '(default: %(default)s); arx, armax, oe, bj polynomial models; '
+                             'ss subspace state space')
     parser.add_argument('--input', default=DEFAULT_INPUT, metavar='TOPIC[:NAME]',
                         help='input topic and signal name (default: %(default)s)')
     parser.add_argument('--output', default=DEFAULT_OUTPUT, metavar='TOPIC[:NAME]',
                         help='measured output topic and signal name (default: %(default)s)')
-    parser.add_argument('--method', choices=FOPDT_METHODS, default='oe',
-                        help='oe: delay search + output-error fit (default); euler-ls: Euler '
-                             'least squares with a given --tau')
+    parser.add_argument('--method', choices=FOPDT_METHODS + SUBSPACE_METHODS,
+                        help='fopdt: oe (delay search + output-error fit, default) or euler-ls '
+                             '(Euler least squares with a given --tau); ss: n4sid (default), '
+                             'moesp or cva')
     parser.add_argument('--tau', type=float, metavar='S',
                         help='known delay tau [s]: required for euler-ls; with oe it fixes '
                              'the delay instead of estimating it')
@@ -63,6 +72,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--out', metavar='YAML',
                         help='write a params file (plant and kalman sections) with the model')
     parser.add_argument('--plot', metavar='PNG', help='write a four-panel PNG of the fit')
+    from sysid.cli._linear_fit import add_linear_arguments
+    add_linear_arguments(parser)
 
 
 def _progress(fraction: float, text: str) -> None:
@@ -83,8 +94,17 @@ def run(args: argparse.Namespace) -> int:
     u_sig = read_signal(args.bag, u_topic, u_names)
     y_sig = read_signal(args.bag, y_topic, y_names)
     data = align_io(u_sig, y_sig, args.dt)
+    if args.model != 'fopdt':
+        from sysid.cli._linear_fit import run_linear
+        if not args.json:
+            _print_data(args.bag, u_sig.topic, y_sig.topic, data)
+        source = f'bag {args.bag}, input {u_sig.topic}:{data.input_name}, output ' \
+                 f'{y_sig.topic}:{data.output_name}'
+        return run_linear(args, data.longest_stretch() if data.gaps else data, source)
+    if args.method not in (None, *FOPDT_METHODS):
+        raise ConfigError(f'--model fopdt takes --method oe or euler-ls; got {args.method!r}')
     _print_data(args.bag, u_sig.topic, y_sig.topic, data)
-    fit = fit_fopdt(data, method=args.method, max_delay=args.max_delay, tau=args.tau,
+    fit = fit_fopdt(data, method=args.method or 'oe', max_delay=args.max_delay, tau=args.tau,
                     validation_fraction=args.validation_fraction, progress=_progress)
     _print_fit(fit)
     source = f'bag {args.bag}, input {u_sig.topic}:{data.input_name}, output ' \

@@ -34,7 +34,7 @@ from sysid.models import LinearModel
 from sysid.validation import nrmse_fit
 
 __all__ = ['POLYNOMIAL_STRUCTURES', 'OrderCandidate', 'OrderSelection', 'PolynomialModel',
-           'fit_armax', 'fit_arx', 'fit_bj', 'fit_oe', 'fit_polynomial', 'select_order']
+           'arx_delay', 'fit_armax', 'fit_arx', 'fit_bj', 'fit_oe', 'fit_polynomial', 'select_order']
 
 Array = NDArray[np.float64]
 
@@ -746,7 +746,8 @@ def select_order(structure: str, u: ArrayLike, y: ArrayLike, *, dt: float = 1.0,
     (Akaike's final prediction error) on the estimation data, or 'fit': the free-run
     simulation NRMSE on the validation part. With 'fit', the smallest model whose fit is
     within ``fit_tolerance`` percentage points of the best is chosen, so that an order that
-    only fits noise does not win. The chosen model is refitted on the whole record.
+    only fits noise does not win. The chosen model is the table's fit (estimation part
+    only), with the operating point attached.
 
     Parameters
     ----------
@@ -786,6 +787,7 @@ def select_order(structure: str, u: ArrayLike, y: ArrayLike, *, dt: float = 1.0,
     uu, yy = _vector(u, 'u'), _vector(y, 'y')
     n_est = int(round(uu.size * (1.0 - validation_fraction)))
     rows: list[OrderCandidate] = []
+    models: list[PolynomialModel] = []
     scores: list[float] = []
     for nk in (range(6) if delays is None else delays):
         for n in range(1, max_order + 1):
@@ -805,6 +807,7 @@ def select_order(structure: str, u: ArrayLike, y: ArrayLike, *, dt: float = 1.0,
                                  fpe=float(loss * (1 + d / big_n) / (1 - d / big_n)),
                                  fit_percent=fit, stable=model.is_stable())
             rows.append(row)
+            models.append(model)
             scores.append(row.aic if criterion == 'aic' else row.fpe if criterion == 'fpe'
                           else -fit if np.isfinite(fit) else np.inf)
     if not rows:
@@ -816,8 +819,7 @@ def select_order(structure: str, u: ArrayLike, y: ArrayLike, *, dt: float = 1.0,
         chosen = min(near, key=lambda i: (rows[i].parameters, scores[i]))
     else:
         chosen = int(np.argmin(scores))
-    orders = {k: v for k, v in rows[chosen].orders.items()}
-    model = fit_polynomial(structure, uu, yy, dt=dt, stable=stable, u0=u0, y0=y0, **orders)
+    model = replace(models[chosen], u0=float(u0), y0=float(y0))
     return OrderSelection(model=model, candidates=tuple(rows), criterion=criterion,
                           chosen=chosen)
 
@@ -826,3 +828,34 @@ def _simulate_continue(model: PolynomialModel, u: Array, start: int) -> Array:
     """Free-run simulation over u from rest, returned from sample ``start`` on."""
     num = np.concatenate([np.zeros(model.nk), model.B])
     return np.asarray(sps.lfilter(num, np.convolve(model.A, model.F), u)[start:], dtype=float)
+
+
+def arx_delay(u: ArrayLike, y: ArrayLike, max_nk: int, order: int = 2) -> int:
+    """
+    Delay [samples] whose ARX(order, order, nk) fit leaves the smallest residual.
+
+    Every nk in 0..max_nk is fitted on the same rows (t >= order + max_nk), so the losses
+    compare like with like.
+
+    Parameters
+    ----------
+    u, y : (N,) array_like
+        Input and output deviations.
+    max_nk : int
+        Longest delay tried [samples].
+    order : int
+        na = nb of the ARX models.
+
+    """
+    uu, yy = _vector(u, 'u'), _vector(y, 'y')
+    start = order + max_nk
+    if uu.size < start + 4 * order + 10:
+        raise IdentificationError(f'{uu.size} samples are too few for a delay search up to '
+                                  f'{max_nk} samples')
+    losses = []
+    for nk in range(max_nk + 1):
+        phi, target = _arx_regressors(uu, yy, order, order, nk, start)
+        theta = np.linalg.lstsq(phi, target, rcond=None)[0]
+        r = target - phi @ theta
+        losses.append(float(r @ r))
+    return int(np.argmin(losses))

@@ -1,0 +1,62 @@
+"""Helpers shared by the toolbox subcommands: the data options and reading them from a bag."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from typing import Any
+
+from sysid.bagio import parse_topic_spec, read_signal
+from sysid.errors import ConfigError
+from sysid.ident import align_io, IOData
+
+__all__ = ['DEFAULT_INPUT', 'DEFAULT_OUTPUT', 'add_data_arguments', 'dump_json', 'read_io']
+
+DEFAULT_INPUT = 'plant/input'
+DEFAULT_OUTPUT = 'plant/measurement'
+
+
+def add_data_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add --input, --output and --dt."""
+    parser.add_argument('--input', default=DEFAULT_INPUT, metavar='TOPIC[:NAME]',
+                        help='input topic and signal name (default: %(default)s)')
+    parser.add_argument('--output', default=DEFAULT_OUTPUT, metavar='TOPIC[:NAME]',
+                        help='measured output topic and signal name (default: %(default)s)')
+    parser.add_argument('--dt', type=float, metavar='S',
+                        help='sample period [s] (default: the median step of the output '
+                             'stamps)')
+
+
+def _topic(spec: str, what: str) -> tuple[str, tuple[str, ...] | None]:
+    topic, names = parse_topic_spec(spec)
+    if names is not None and len(names) != 1:
+        raise ConfigError(f'--{what} must name one signal (TOPIC:NAME); got {spec!r}')
+    return topic, names
+
+
+def read_io(bag: str, args: argparse.Namespace) -> tuple[IOData, str]:
+    """Read and align the input and output of a bag; return the data and a source line."""
+    u_topic, u_names = _topic(args.input, 'input')
+    y_topic, y_names = _topic(args.output, 'output')
+    u_sig = read_signal(bag, u_topic, u_names)
+    y_sig = read_signal(bag, y_topic, y_names)
+    data = align_io(u_sig, y_sig, args.dt)
+    data = data.longest_stretch() if data.gaps else data
+    source = f'bag {bag}, input {u_sig.topic}:{data.input_name}, output ' \
+             f'{y_sig.topic}:{data.output_name}'
+    return data, source
+
+
+def _clean(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    return value
+
+
+def dump_json(value: Any) -> str:
+    """JSON text with NaN and inf written as null (JSON has neither)."""
+    return json.dumps(_clean(value), indent=2)

@@ -1,0 +1,191 @@
+"""
+Params files of identified state-space models, read by the plant and kalman nodes.
+
+One YAML file holds ``plant:`` and ``kalman:`` sections with ``Ts``, ``model.type:
+state_space``, ``model.continuous: false``, ``model.A/B/C/D`` (flat row-major),
+``model.u0``/``model.y0`` (the operating point), names and ``noise.Q``/``noise.R``, and a
+``sysid:`` section that no node reads: the innovation gain K, the cross-covariance S and
+the structure, for ``sysid compare``, ``resid`` and ``show``. Written by hand (as
+:mod:`sysid.paramfile`) to keep flow lists and the comment header.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+import yaml
+
+from sysid.config import flatten, model_from_params, noise_from_params, operating_point
+from sysid.errors import ConfigError, SysidError
+from sysid.kalman import predictor_gain
+from sysid.models import LinearModel
+from sysid.paramfile import format_float
+
+__all__ = ['IdentifiedModel', 'read_model_file', 'write_model_file']
+
+Array = NDArray[np.float64]
+
+
+def _flow(values: Iterable[float]) -> str:
+    return '[' + ', '.join(format_float(v) for v in values) + ']'
+
+
+def _names(values: Sequence[str]) -> str:
+    return '[' + ', '.join('"' + v.replace('"', '\\"') + '"' for v in values) + ']'
+
+
+@dataclass(frozen=True)
+class IdentifiedModel:
+    """
+    A model read from a params file, with what validation needs.
+
+    Attributes
+    ----------
+    model : LinearModel
+        Discrete model (deviation coordinates).
+    Q, R : ndarray
+        Noise covariances of the kalman section.
+    u0, y0 : ndarray
+        Operating point (m,), (p,).
+    K : (n, p) ndarray
+        Innovation (one-step predictor) gain: the ``sysid`` section's, else the steady-state
+        Kalman predictor gain of (Q, R).
+    info : dict
+        The rest of the ``sysid`` section (structure, orders, ...), flat.
+    path : str
+        Where it was read from.
+
+    """
+
+    model: LinearModel
+    Q: Array
+    R: Array
+    u0: Array
+    y0: Array
+    K: Array
+    info: dict[str, Any]
+    path: str
+
+    @property
+    def name(self) -> str:
+        """Label for tables: the structure if recorded, else the file name."""
+        return str(self.info.get('label') or Path(self.path).name)
+
+
+def write_model_file(path: str | Path, model: LinearModel, Q: Any, R: Any, *,
+                     u0: Any = None, y0: Any = None, K: Any = None, S: Any = None,
+                     info: Mapping[str, Any] | None = None, header: Sequence[str] = (),
+                     nodes: Sequence[str] = ('plant', 'kalman')) -> Path:
+    """
+    Write the params file of a discrete state-space model for the plant and kalman nodes.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        File to write (overwritten).
+    model : LinearModel
+        Discrete model with G = I (n, n).
+    Q : (n, n) array_like
+        Process-noise covariance.
+    R : (p, p) array_like
+        Measurement-noise covariance.
+    u0, y0 : array_like, optional
+        Operating point (m,), (p,); default zeros.
+    K, S : array_like, optional
+        Innovation gain (n, p) and cross-covariance (n, p), stored in the ``sysid`` section.
+    info : mapping, optional
+        More ``sysid`` entries: strings, numbers or lists of numbers.
+    header : sequence of str
+        Comment lines for the top of the file.
+    nodes : sequence of str
+        Node sections to write.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+
+    """
+    if model.dt is None:
+        raise ConfigError('write_model_file needs a discrete model (dt set)')
+    q = np.asarray(Q, dtype=float).reshape(model.n, model.n)
+    r = np.asarray(R, dtype=float).reshape(model.p, model.p)
+    uu = np.zeros(model.m) if u0 is None else np.asarray(u0, dtype=float).reshape(model.m)
+    yy = np.zeros(model.p) if y0 is None else np.asarray(y0, dtype=float).reshape(model.p)
+    lines = ['# ' + h.replace('\n', ' ') for h in header]
+    for node in nodes:
+        lines += [
+            f'{node}:', '  ros__parameters:', f'    Ts: {format_float(model.dt)}', '    model:',
+            '      type: state_space', '      continuous: false',
+            f'      A: {_flow(model.A.ravel())}', f'      B: {_flow(model.B.ravel())}',
+            f'      C: {_flow(model.C.ravel())}', f'      D: {_flow(model.D.ravel())}',
+            f'      u0: {_flow(uu)}    # operating point: the model sees u - u0',
+            f'      y0: {_flow(yy)}    # y = y0 + C x + D (u - u0) + v',
+            f'      input_names: {_names(model.input_names)}',
+            f'      output_names: {_names(model.output_names)}',
+            '    noise:', f'      Q: {_flow(q.ravel())}', f'      R: {_flow(r.ravel())}']
+    lines += ['sysid:', '  ros__parameters:']
+    if K is not None:
+        lines.append(f'    K: {_flow(np.asarray(K, dtype=float).ravel())}    # innovation gain')
+    if S is not None:
+        lines.append(f'    S: {_flow(np.asarray(S, dtype=float).ravel())}    # cov(w, v)')
+    for key, value in (info or {}).items():
+        if isinstance(value, str):
+            lines.append(f'    {key}: "{value}"')
+        elif isinstance(value, (list, tuple, np.ndarray)):
+            lines.append(f'    {key}: {_flow(np.asarray(value, dtype=float).ravel())}')
+        else:
+            lines.append(f'    {key}: {format_float(float(value))}')
+    out = Path(path)
+    try:
+        out.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    except OSError as err:
+        raise SysidError(f'cannot write the parameter file {out}: {err.strerror or err}') \
+            from err
+    return out
+
+
+def read_model_file(path: str | Path) -> IdentifiedModel:
+    """
+    Read a params file's ``kalman`` section (else ``plant``) and its ``sysid`` section.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        Params file written by ``sysid fit --out`` or by hand.
+
+    Returns
+    -------
+    IdentifiedModel
+        Model, noise, operating point, predictor gain and info.
+
+    """
+    try:
+        document = yaml.safe_load(Path(path).read_text()) or {}
+    except (OSError, yaml.YAMLError) as err:
+        raise ConfigError(f'cannot read model file {path}: {err}') from err
+    if not isinstance(document, Mapping):
+        raise ConfigError(f'model file {path} is not a params file (no node sections)')
+    section = None
+    for key in ('kalman', 'plant', '/**'):
+        part = document.get(key)
+        if isinstance(part, Mapping) and 'ros__parameters' in part:
+            section = flatten(part['ros__parameters'])
+            break
+    if section is None:
+        raise ConfigError(f'model file {path} has no kalman: or plant: ros__parameters section')
+    model = model_from_params(section)
+    noise = noise_from_params(section, model, require_r_definite=True)
+    u0, y0 = operating_point(section, model)
+    extra_part = document.get('sysid')
+    extra = flatten(extra_part['ros__parameters']) if isinstance(extra_part, Mapping) and \
+        'ros__parameters' in extra_part else {}
+    if extra.get('K') is not None:
+        K = np.asarray(extra.pop('K'), dtype=float).reshape(model.n, model.p)
+    else:
+        K, _ = predictor_gain(model, noise.Q, noise.R)
+    return IdentifiedModel(model=model, Q=noise.Q, R=noise.R, u0=u0, y0=y0,
+                           K=np.asarray(K, dtype=float), info=extra, path=str(path))
