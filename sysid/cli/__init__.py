@@ -15,7 +15,7 @@ from sysid.errors import SysidError
 
 __all__ = ['build_parser', 'main']
 
-SUBCOMMANDS = ('info', 'fit')
+SUBCOMMANDS = ('info', 'fit', 'compare', 'resid', 'show', 'excite')
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -19,7 +19,7 @@ from scipy import linalg
 from sysid.errors import ConfigError
 from sysid.models import LinearModel
 
-__all__ = ['ModelSummary', 'd2c', 'pade_delay', 'plot_step_bode', 'summarize']
+__all__ = ['ModelSummary', 'd2c', 'pade_delay', 'plot_step_bode', 'split_delay', 'summarize']
 
 Array = NDArray[np.float64]
 
@@ -86,9 +86,13 @@ class ModelSummary:
     transfer_function : control.TransferFunction
         G(z).
     continuous : control.StateSpace or None
-        d2c of the model, None when it does not exist.
+        d2c of the delay-free part, None when it does not exist.
     note : str
         Why ``continuous`` is missing.
+    delay_samples : int
+        Pure delay z^-d factored out of G (poles at z = 0 that only delay the input).
+    reduced : control.TransferFunction
+        G(z) z^d: the transfer function without the delay.
 
     """
 
@@ -100,6 +104,48 @@ class ModelSummary:
     transfer_function: control.TransferFunction
     continuous: control.StateSpace | None
     note: str
+    delay_samples: int = 0
+    reduced: control.TransferFunction | None = None
+
+
+def split_delay(tf: control.TransferFunction,
+                rtol: float = 1e-8) -> tuple[int, control.TransferFunction]:
+    """
+    Factor G(z) = z^-d G_r(z): drop coefficients below rtol of the largest, then cancel
+    the common powers of z (the trailing zero coefficients of the denominator beyond the
+    numerator's).
+
+    Parameters
+    ----------
+    tf : control.TransferFunction
+        Discrete SISO transfer function.
+    rtol : float
+        Relative size below which a coefficient counts as zero (round-off of ss2tf).
+
+    Returns
+    -------
+    (int, control.TransferFunction)
+        d and G_r.
+
+    """
+    num = np.array(tf.num[0][0], dtype=float)
+    den = np.array(tf.den[0][0], dtype=float)
+    num[np.abs(num) < rtol * np.max(np.abs(num), initial=0.0)] = 0.0
+    den[np.abs(den) < rtol * np.max(np.abs(den), initial=0.0)] = 0.0
+
+    def trailing(c: Array) -> int:
+        nz = np.flatnonzero(c)
+        return int(c.size - 1 - nz[-1]) if nz.size else 0
+
+    num = np.trim_zeros(num, 'f')
+    if num.size == 0:
+        return 0, tf
+    common = min(trailing(num), trailing(den))
+    num, den = num[:num.size - common], den[:den.size - common]
+    d = trailing(den)
+    den = den[:den.size - d]
+    num = np.trim_zeros(num, 'f')
+    return d, control.tf(num, den, tf.dt)
 
 
 def summarize(model: LinearModel) -> ModelSummary:
@@ -114,19 +160,26 @@ def summarize(model: LinearModel) -> ModelSummary:
     """
     sys = model.to_control()
     siso = sys[0, 0] if (model.m > 1 or model.p > 1) else sys
-    wn, zeta, poles = control.damp(sys, doprint=False)
     tf = control.ss2tf(siso)
-    try:
-        cont: control.StateSpace | None = d2c(model)
-        note = ''
-    except ConfigError as err:
-        cont, note = None, str(err)
+    delay, reduced = split_delay(tf)
+    # Poles, zeros and damping of the delay-free part: the d poles at z = 0 only delay.
+    rsys = control.tf2ss(reduced)
+    wn, zeta, poles = control.damp(rsys, doprint=False)
+    cont: control.StateSpace | None = None
+    note = ''
+    if rsys.nstates == 0:
+        note = 'a static gain'
+    else:
+        try:
+            cont = d2c(LinearModel.from_matrices(rsys.A, rsys.B, rsys.C, rsys.D, dt=model.dt))
+        except ConfigError as err:
+            note = str(err)
     return ModelSummary(poles=np.asarray(poles, dtype=complex),
-                        zeros=np.asarray(control.zeros(siso), dtype=complex),
+                        zeros=np.asarray(control.zeros(reduced), dtype=complex),
                         natural_frequency=np.asarray(wn, dtype=float),
                         damping=np.asarray(zeta, dtype=float),
                         dc_gain=float(np.real(control.dcgain(siso))), transfer_function=tf,
-                        continuous=cont, note=note)
+                        continuous=cont, note=note, delay_samples=delay, reduced=reduced)
 
 
 def plot_step_bode(model: LinearModel, step_png: str | Path, bode_png: str | Path,
