@@ -76,9 +76,10 @@ def impulse_correlation(u: ArrayLike, y: ArrayLike, *, dt: float = 1.0, lags: in
 
     An AR(prewhiten) model A_u(q) u = w is fitted to u; u and y are both filtered by A_u,
     so the filtered input is nearly white and g[k] = R_yw(k) / R_ww(0) (the Wiener-Hopf
-    equation with a white input). The band: with the filtered output's residual
-    v = y_f - g * w, var g[k] = var(v) / (N var(w)) (white w, independent v), two-sided at
-    ``level``. Mean values are removed first.
+    equation with a white input). The band: for white Gaussian w independent of the noise,
+    var g[k] = (var(y_f) / var(w) + g[k]^2) / N, two-sided at ``level``. (The correlation
+    estimate is noisier than a least-squares FIR fit, which would remove the other lags'
+    contributions; the band says so honestly.) Mean values are removed first.
 
     Parameters
     ----------
@@ -115,9 +116,11 @@ def impulse_correlation(u: ArrayLike, y: ArrayLike, *, dt: float = 1.0, lags: in
     n = w.size
     var_w = float(w @ w) / n
     g = np.array([float(yf[k:] @ w[:n - k]) / (n * var_w) for k in range(lags)])
-    fitted = np.convolve(w, g)[:n]
-    v = yf - fitted
-    std = np.full(lags, np.sqrt(float(v @ v) / n / (n * var_w)))
+    # Variance of a sample cross-correlation with white Gaussian w: every other lag's
+    # contribution g_j w(t - j) and the noise add (1/N) var(y_f)/var(w); the lag itself
+    # adds g_k^2/N (the variance of w^2).
+    var_yf = float(yf @ yf) / n
+    std = np.sqrt((var_yf / var_w + g ** 2) / n)
     z = float(stats.norm.ppf(0.5 + level / 2.0))
     return ImpulseResponse(t=np.arange(lags) * dt, g=g, std=std, level=level,
                            lower=g - z * std, upper=g + z * std, prewhitening_order=prewhiten)
