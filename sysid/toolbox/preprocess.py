@@ -102,10 +102,11 @@ def _butter(rec: Prepared, band: float | list[float], btype: str, order: int,
     d = rec.data
     nyquist = 0.5 / d.dt
     edges = np.atleast_1d(np.asarray(band, dtype=float))
+    wn: float | Array = float(edges[0]) if edges.size == 1 else edges
     if np.any(edges <= 0) or np.any(edges >= nyquist):
         raise ConfigError(f'{label} frequencies must lie in (0, {nyquist:g}) Hz (below the '
                           f'Nyquist frequency); got {edges.tolist()}')
-    sos = sps.butter(order, edges, btype=btype, fs=1.0 / d.dt, output='sos')
+    sos = sps.butter(order, wn, btype=btype, fs=1.0 / d.dt, output='sos')
     if d.N <= 3 * (2 * order + 1):
         raise IdentificationError(f'{d.N} samples are too few for an order-{order} '
                                   'zero-phase filter')
@@ -255,10 +256,11 @@ def clip_outliers(rec: Prepared, threshold: float = 5.0, window: int = 7) -> Pre
     """
     Replace output samples far from a running median by the median; report them.
 
-    A sample is an outlier when |y - median| > threshold * 1.4826 MAD, where the median is
-    over ``window`` samples (``scipy.signal.medfilt``) and MAD is the median absolute
-    deviation of y - median (1.4826 MAD estimates the standard deviation of Gaussian
-    noise).
+    A sample is an outlier when |y - median| > threshold * sigma, where the median is over
+    ``window`` samples (``scipy.signal.medfilt``) and sigma = 1.4826 MAD(diff y) / sqrt(2)
+    is a robust noise level from the sample-to-sample differences (1.4826 MAD estimates a
+    Gaussian standard deviation; differencing removes the slow signal; deviations from
+    the running median itself are zero at most samples, so they cannot give the scale).
 
     Parameters
     ----------
@@ -275,7 +277,8 @@ def clip_outliers(rec: Prepared, threshold: float = 5.0, window: int = 7) -> Pre
     d = rec.data
     med = sps.medfilt(d.y, window)
     dev = d.y - med
-    scale = 1.4826 * float(np.median(np.abs(dev - np.median(dev))))
+    diff = np.diff(d.y)
+    scale = 1.4826 * float(np.median(np.abs(diff - np.median(diff)))) / np.sqrt(2.0)
     if scale == 0:
         return rec._with(d, 'clip outliers: none (the output has no spread)')
     bad = np.flatnonzero(np.abs(dev) > threshold * scale)
