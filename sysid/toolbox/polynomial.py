@@ -801,7 +801,10 @@ def select_order(structure: str, u: ArrayLike, y: ArrayLike, *, dt: float = 1.0,
             loss = big_n and model.noise_variance * (big_n - d) / big_n
             fit = float('nan')
             if n_est < uu.size - 2:
-                fit = nrmse_fit(yy[n_est:], _simulate_continue(model, uu, n_est))
+                sim = _simulate_continue(model, uu, n_est)
+                # An unstable candidate's simulation diverges: it gets no fit (NaN).
+                if np.all(np.isfinite(sim)) and np.max(np.abs(sim)) < 1e12:
+                    fit = nrmse_fit(yy[n_est:], sim)
             row = OrderCandidate(orders=dict(model.orders), parameters=d, loss=float(loss),
                                  aic=float(big_n * math.log(max(loss, 1e-300)) + 2 * d),
                                  fpe=float(loss * (1 + d / big_n) / (1 - d / big_n)),
