@@ -356,7 +356,7 @@ def make_excitation(kind: str, *, dt: float, level: float = 0.0, amplitude: floa
         if max(lines) / period_s > nyquist:
             raise ConfigError(f'the highest multisine line {max(lines) / period_s:g} Hz '
                               f'exceeds the Nyquist frequency {nyquist:g} Hz')
-        grid = np.arange(max(int(round(period_s / dt_s)), 1)) * dt_s
+        grid = np.arange(max(int(round(period_s / dt_s)), 1), dtype=float) * dt_s
         scale = float(np.max(np.abs(_multisine(grid, period_s, lines)))) or 1.0
     if kind == 'prbs':
         table = _prbs_table(bits, m, seed_i)

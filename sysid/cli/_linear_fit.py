@@ -15,10 +15,23 @@ from sysid.errors import ConfigError
 from sysid.ident import IOData
 from sysid.toolbox.compare import compare_model, Comparison
 from sysid.toolbox.modelfile import IdentifiedModel, write_model_file
-from sysid.toolbox.polynomial import (arx_delay, fit_polynomial, OrderSelection,
-                                      PolynomialModel, select_order)
-from sysid.toolbox.preprocess import (clip_outliers, detrend, downsample, lowpass, prepare,
-                                      Prepared, remove_delay, split)
+from sysid.toolbox.polynomial import (
+    arx_delay,
+    fit_polynomial,
+    OrderSelection,
+    PolynomialModel,
+    select_order,
+)
+from sysid.toolbox.preprocess import (
+    clip_outliers,
+    detrend,
+    downsample,
+    lowpass,
+    prepare,
+    Prepared,
+    remove_delay,
+    split,
+)
 from sysid.toolbox.subspace import fit_subspace, SubspaceModel
 
 __all__ = ['add_linear_arguments', 'run_linear']
@@ -190,7 +203,7 @@ def run_linear(args: argparse.Namespace, data: IOData, source: str) -> int:
 
 
 def _joined(est: Prepared, val: Prepared) -> Prepared:
-    """The detrended record again, estimation and validation parts end to end."""
+    """Join the detrended estimation and validation parts again, end to end."""
     a, b = est.data, val.data
     data = IOData(np.concatenate([a.t, b.t]), np.concatenate([a.u, b.u]),
                   np.concatenate([a.y, b.y]), a.dt, (), a.problems, a.input_name,
@@ -251,7 +264,7 @@ def _print_report(label: str, d: IOData, est: Prepared, poly: PolynomialModel | 
                                                poly.std, poly.intervals()):
             print(f'  {name:<10}{value:>14.6g}{std:>12.3g}    [{lo:>11.6g}, {hi:>11.6g}]')
         print(f'  noise variance lambda = {poly.noise_variance:.5g}')
-        poles = poly.poles()
+        poles = np.asarray(poly.poles(), dtype=complex)
     else:
         assert sub is not None
         sv = ' '.join(f'{v:.4g}' for v in sub.singular_values[:10])
@@ -260,7 +273,7 @@ def _print_report(label: str, d: IOData, est: Prepared, poly: PolynomialModel | 
               f'R = {sub.R[0, 0]:.5g}')
         for note in sub.notes:
             print(f'  note: {note}')
-        poles = np.linalg.eigvals(sub.model.A)
+        poles = np.asarray(np.linalg.eigvals(sub.model.A), dtype=complex)
     print('  poles: ' + ', '.join(_complex(z) for z in poles))
     if comparison is not None:
         pred = ', '.join(f'{k}-step {v:.2f} %' for k, v in comparison.pred_fit_percent.items())

@@ -49,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
     zeros = ', '.join(_z(z) for z in s.zeros) or 'none'
     print(f'  zeros: {zeros}')
     print(f'  DC gain: {s.dc_gain:.6g}')
+    assert s.reduced is not None
     print(f'  G_r(z) = {_poly(s.reduced.num[0][0], "z")} / {_poly(s.reduced.den[0][0], "z")}')
     if s.continuous is not None:
         import control

@@ -111,9 +111,10 @@ class ModelSummary:
 def split_delay(tf: control.TransferFunction,
                 rtol: float = 1e-8) -> tuple[int, control.TransferFunction]:
     """
-    Factor G(z) = z^-d G_r(z): drop coefficients below rtol of the largest, then cancel
-    the common powers of z (the trailing zero coefficients of the denominator beyond the
-    numerator's).
+    Factor G(z) = z^-d G_r(z), the pure delay out of a transfer function.
+
+    Coefficients below rtol of the largest are dropped, then the common powers of z (the
+    trailing zero coefficients of the denominator beyond the numerator's) are cancelled.
 
     Parameters
     ----------
@@ -250,4 +251,4 @@ def _settle(model: LinearModel) -> float:
     radius = float(np.max(np.abs(np.linalg.eigvals(model.A)))) if model.n else 0.0
     if radius <= 0 or radius >= 1:
         return 100 * dt
-    return min(5.0 * dt / -np.log(radius), 1e4 * dt)
+    return float(min(5.0 * dt / -np.log(radius), 1e4 * dt))

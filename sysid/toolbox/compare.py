@@ -1,6 +1,8 @@
 """
-Validation of identified models on a record: free-run simulation from an estimated initial
-state, k-step-ahead prediction, and residual tests.
+Validation of identified models on a record: simulation, prediction and residual tests.
+
+Free-run simulation starts from an initial state estimated by least squares; k-step-ahead
+predictions use the innovation-form predictor.
 
 The model is the innovation form x[k+1] = A x + B (u - u0) + K e, y = y0 + C x + D (u - u0)
 + e of :class:`sysid.toolbox.modelfile.IdentifiedModel`. Simulations use
@@ -165,7 +167,7 @@ class Comparison:
     y_sim: Array
 
     def as_json(self) -> dict[str, object]:
-        """The JSON object of ``sysid compare --json``."""
+        """Return the JSON object of ``sysid compare --json``."""
         return {'model': self.model, 'sim_rms': self.sim_rms,
                 'sim_fit_percent': self.sim_fit_percent,
                 'pred_fit_percent': {str(k): v for k, v in self.pred_fit_percent.items()}}

@@ -1,6 +1,8 @@
 """
-Nonparametric estimates: impulse response by correlation analysis, frequency response by
-the empirical transfer-function estimate (ETFE) and by Welch spectral analysis.
+Nonparametric estimates: impulse and frequency responses without a model structure.
+
+The impulse response comes from correlation analysis, the frequency response from the
+empirical transfer-function estimate (ETFE) and from Welch spectral analysis.
 
 Spectra and coherence come from ``scipy.signal`` (``welch``, ``csd``, ``coherence``) and
 FFTs from numpy; the prewhitening filter is an AR model fitted by least squares
@@ -122,7 +124,8 @@ def impulse_correlation(u: ArrayLike, y: ArrayLike, *, dt: float = 1.0, lags: in
     var_yf = float(yf @ yf) / n
     std = np.sqrt((var_yf / var_w + g ** 2) / n)
     z = float(stats.norm.ppf(0.5 + level / 2.0))
-    return ImpulseResponse(t=np.arange(lags) * dt, g=g, std=std, level=level,
+    lag_times = np.arange(lags, dtype=np.float64) * float(dt)
+    return ImpulseResponse(t=lag_times, g=g, std=std, level=level,
                            lower=g - z * std, upper=g + z * std, prewhitening_order=prewhiten)
 
 

@@ -1,4 +1,4 @@
-"""
+r"""
 Polynomial input-output models: ARX, ARMAX, output error (OE) and Box-Jenkins (BJ).
 
 The general single-input single-output structure, in the backward shift q^-1, is
@@ -9,7 +9,7 @@ with A = 1 + a1 q^-1 + ... + a_na q^-na, B = b0 + b1 q^-1 + ... + b_(nb-1) q^-(n
 coefficients, the first at lag nk), C, D, F monic like A. ARX has C = D = F = 1, ARMAX
 D = F = 1, OE A = C = D = 1, BJ A = 1.
 
-ARX is linear least squares theta = Phi \\ Y (:func:`sysid.lsq.least_squares`). ARMAX, OE
+ARX is linear least squares theta = Phi \ Y (:func:`sysid.lsq.least_squares`). ARMAX, OE
 and BJ minimize the sum of squared one-step prediction errors
 e = D/C (A y - B/F u[t - nk]) with ``scipy.optimize.least_squares``, started from ARX
 (ARMAX: the Hannan-Rissanen two-stage estimate) or from instrumental variables (OE, BJ).
@@ -34,7 +34,8 @@ from sysid.models import LinearModel
 from sysid.validation import nrmse_fit
 
 __all__ = ['POLYNOMIAL_STRUCTURES', 'OrderCandidate', 'OrderSelection', 'PolynomialModel',
-           'arx_delay', 'fit_armax', 'fit_arx', 'fit_bj', 'fit_oe', 'fit_polynomial', 'select_order']
+           'arx_delay', 'fit_armax', 'fit_arx', 'fit_bj', 'fit_oe', 'fit_polynomial',
+           'select_order']
 
 Array = NDArray[np.float64]
 
@@ -224,7 +225,7 @@ class PolynomialModel:
         n = den.size - 1
         if n == 0:
             # A static model: one state that nothing drives keeps the matrices non-empty.
-            a_mat, b, c, k = np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1))
+            a_mat, b, c, k = (np.zeros((1, 1)) for _ in range(4))
         else:
             a_mat = np.zeros((n, n))
             a_mat[:, 0] = -den[1:]
@@ -249,13 +250,12 @@ class PolynomialModel:
         lam = self.noise_variance
         return model, k, lam * (k @ k.T), np.array([[lam]])
 
-    def poles(self) -> Array:
+    def poles(self) -> NDArray[np.complex128]:
         """Poles of G (roots of A F in z)."""
-        return np.roots(np.convolve(self.A, self.F)) if self.A.size + self.F.size > 2 \
-            else np.zeros(0)
+        return _roots(np.convolve(self.A, self.F))
 
     def is_stable(self) -> bool:
-        """True when every pole of G and H lies strictly inside the unit circle."""
+        """Return True when every pole of G and H lies strictly inside the unit circle."""
         roots = np.concatenate([self.poles(), _roots(self.D), _roots(self.C)])
         return bool(np.all(np.abs(roots) < 1.0))
 
@@ -278,8 +278,8 @@ class PolynomialModel:
                           dtype=float)
 
 
-def _roots(poly: Array) -> Array:
-    return np.roots(poly) if poly.size > 1 else np.zeros(0)
+def _roots(poly: Array) -> NDArray[np.complex128]:
+    return np.asarray(np.roots(poly) if poly.size > 1 else np.zeros(0), dtype=complex)
 
 
 def _vector(x: ArrayLike, name: str) -> Array:
@@ -293,7 +293,7 @@ def _vector(x: ArrayLike, name: str) -> Array:
 
 def _prediction_errors(A: Array, B: Array, C: Array, D: Array, F: Array, nk: int, u: Array,
                        y: Array) -> Array:
-    """e = D/C (A y - B/F u[t - nk]) with zero initial conditions."""
+    """E = D/C (A y - B/F u[t - nk]) with zero initial conditions."""
     num = np.concatenate([np.zeros(nk), B])
     w = sps.lfilter(num, F, u) if B.size else np.zeros_like(u)
     v = sps.lfilter(A, [1.0], y) - w
@@ -345,8 +345,8 @@ def _reflect(poly: Array) -> Array:
 
 def fit_arx(u: ArrayLike, y: ArrayLike, na: int, nb: int, nk: int = 1, *, dt: float = 1.0,
             stable: bool = False, u0: float = 0.0, y0: float = 0.0) -> PolynomialModel:
-    """
-    ARX A(q) y[t] = B(q) u[t - nk] + e[t] by linear least squares, theta = Phi \\ Y.
+    r"""
+    ARX A(q) y[t] = B(q) u[t - nk] + e[t] by linear least squares, theta = Phi \ Y.
 
     Rows t = lag .. N-1 of Phi are [-y[t-1] .. -y[t-na], u[t-nk] .. u[t-nk-nb+1]]. The
     covariance is sigma2 (Phi^T Phi)^-1 (:func:`sysid.lsq.least_squares`), exact for white
@@ -426,7 +426,7 @@ def _iv_start(u: Array, y: Array, na: int, nb: int, nk: int) -> tuple[Array, Arr
     except np.linalg.LinAlgError:
         return arx.A, arx.B
     a = np.concatenate([[1.0], theta[:na]])
-    return _reflect(a), theta[na:]
+    return _reflect(a), np.asarray(theta[na:], dtype=float)
 
 
 def _hannan_rissanen(u: Array, y: Array, na: int, nb: int, nc: int,

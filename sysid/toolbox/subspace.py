@@ -22,6 +22,7 @@ subspace identification.
 from __future__ import annotations
 
 from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import linalg, signal as sps
@@ -182,7 +183,7 @@ def _free_response(A: Array, C: Array, x0: Array, N: int) -> Array:
 
 
 def _choose_order(sv: Array, max_order: int) -> int:
-    """The order where log10 of the singular values drops most (at least 1)."""
+    """Return the order where log10 of the singular values drops most (at least 1)."""
     top = min(max_order, sv.size - 1)
     if top < 1:
         return 1
@@ -306,7 +307,7 @@ def _input_matrices(A: Array, C: Array, u: Array, y: Array) -> tuple[Array, Arra
     x0 = theta[:n]
     B = theta[n:n + n * m].reshape(n, m)
     D = theta[n + n * m:].reshape(p, m)
-    return B, D, x0
+    return np.asarray(B, dtype=float), np.asarray(D, dtype=float), np.asarray(x0, dtype=float)
 
 
 def _innovation_gain(A: Array, C: Array, r: Array) -> tuple[Array, Array]:
