@@ -57,7 +57,8 @@ def add_linear_arguments(parser: argparse.ArgumentParser) -> None:
                        help='largest order tried by the automatic choice (default: 4; ss: '
                             '10)')
     group.add_argument('--max-nk', type=int, default=5, metavar='N',
-                       help='delays 0..N tried by the automatic choice (default: %(default)s)')
+                       help='delays 0..N tried by the automatic choice unless --nk is given '
+                            '(default: %(default)s)')
     group.add_argument('--criterion', choices=('aic', 'fpe', 'fit'),
                        help='order selection: aic, fpe (estimation data) or fit (validation '
                             'simulation; default when there is a validation part)')
@@ -152,7 +153,8 @@ def run_linear(args: argparse.Namespace, data: IOData, source: str) -> int:
             criterion = args.criterion or ('aic' if val is None else 'fit')
             selection = select_order(args.model, whole.data.u, whole.data.y, dt=d.dt,
                                      max_order=args.max_order or 4,
-                                     delays=range(args.max_nk + 1), criterion=criterion,
+                                     delays=[given['nk']] if 'nk' in given
+                                     else range(args.max_nk + 1), criterion=criterion,
                                      validation_fraction=fraction, stable=args.stable,
                                      u0=est.u0, y0=est.y0)
             poly = selection.model

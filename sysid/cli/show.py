@@ -5,7 +5,8 @@ Poles are the eigenvalues of A (z-plane) with the natural frequency and damping 
 continuous equivalents s = log(z)/Ts (python-control damp). The transfer function G(z) is
 python-control's ss2tf; the continuous model is the inverse of the zero-order hold (d2c),
 when it exists; --pade N prints the Pade approximation of the input delay recorded in the
-file (nk samples). --step and --bode write PNGs.
+file (nk samples). --step and --bode write PNGs; with --bag, the Bode plot overlays the
+nonparametric estimates of that bag's data (Welch with coherence, smoothed ETFE).
 """
 from __future__ import annotations
 
@@ -13,8 +14,10 @@ import argparse
 
 import numpy as np
 
+from sysid.cli._common import add_data_arguments, read_io
 from sysid.toolbox.analysis import pade_delay, plot_step_bode, summarize
 from sysid.toolbox.modelfile import read_model_file
+from sysid.toolbox.nonparametric import etfe, welch_tf
 
 __all__ = ['add_arguments', 'run']
 
@@ -27,6 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              '%(default)s)')
     parser.add_argument('--step', metavar='PNG', help='write the step response')
     parser.add_argument('--bode', metavar='PNG', help='write the Bode diagram')
+    parser.add_argument('--bag', metavar='BAG',
+                        help='overlay the Welch and ETFE estimates of this bag on --bode')
+    add_data_arguments(parser)
 
 
 def _z(z: complex) -> str:
@@ -62,8 +68,19 @@ def run(args: argparse.Namespace) -> int:
         tf = pade_delay(s.delay_samples * m.dt, args.pade)
         print(f'  Pade order {args.pade} of e^(-{s.delay_samples * m.dt:g} s): '
               f'{_poly(tf.num[0][0], "s")} / {_poly(tf.den[0][0], "s")}')
+    overlays = {}
+    if args.bag:
+        data, _ = read_io(args.bag, args)
+        welch = welch_tf(data.u, data.y, dt=data.dt, segment=512)
+        raw = etfe(data.u, data.y, dt=data.dt, smoothing=8)
+        coherence = welch.coherence if welch.coherence is not None else np.ones(0)
+        good = coherence > 0.5
+        overlays = {'Welch (coherence > 0.5)': (welch.f[good], welch.G[good]),
+                    'ETFE, smoothed': (raw.f, raw.G)}
+        print(f'  Welch estimate from {args.bag}: coherence above 0.5 at {int(good.sum())} '
+              f'of {good.size} frequencies')
     if args.step or args.bode:
-        plot_step_bode(m, args.step or '/dev/null', args.bode or '/dev/null')
+        plot_step_bode(m, args.step or '/dev/null', args.bode or '/dev/null', overlays)
         for path in (args.step, args.bode):
             if path:
                 print(f'wrote {path}')
