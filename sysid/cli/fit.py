@@ -30,10 +30,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from sysid.bagio import parse_topic_spec, read_signal
+from sysid.bag.signals import parse_topic_spec, read_signal
+from sysid.cli.datafile import add_file_arguments, file_options, is_file_input
 from sysid.errors import ConfigError
-from sysid.ident import align_io, fit_fopdt, FOPDT_METHODS, FopdtFit, IOData
-from sysid.toolbox.subspace import SUBSPACE_METHODS
+from sysid.ident.data import align_io, IOData
+from sysid.ident.fopdt import fit_fopdt, FOPDT_METHODS, FopdtFit
+from sysid.ident.subspace import SUBSPACE_METHODS
 
 __all__ = ['add_arguments', 'run']
 
@@ -43,7 +45,9 @@ DEFAULT_OUTPUT = 'plant/measurement'
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``sysid fit``."""
-    parser.add_argument('bag', metavar='BAG', help='rosbag2 folder, .mcap or .db3 file')
+    parser.add_argument('bag', metavar='BAG', help='rosbag2 folder, .mcap or .db3 file, or an '
+                        '.lvm, .tdms, .csv or .mat data file (then --input/--output are '
+                        'FILE:CHANNEL or CHANNEL)')
     parser.add_argument('--model', choices=('fopdt', 'arx', 'armax', 'oe', 'bj', 'ss'),
                         default='fopdt',
                         help='model structure: fopdt, dx/dt = -x/T + K u(t - tau) '
@@ -72,6 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--out', metavar='YAML',
                         help='write a params file (plant and kalman sections) with the model')
     parser.add_argument('--plot', metavar='PNG', help='write a four-panel PNG of the fit')
+    add_file_arguments(parser, dt=False)
     from sysid.cli._linear_fit import add_linear_arguments
     add_linear_arguments(parser)
 
@@ -91,8 +96,9 @@ def run(args: argparse.Namespace) -> int:
     """Read the bag, fit, print the results; write --out and --plot if asked."""
     u_topic, u_names = _topic(args.input, 'input')
     y_topic, y_names = _topic(args.output, 'output')
-    u_sig = read_signal(args.bag, u_topic, u_names)
-    y_sig = read_signal(args.bag, y_topic, y_names)
+    options = file_options(args) if is_file_input(args.bag, args) else None
+    u_sig = read_signal(args.bag, u_topic, u_names, options)
+    y_sig = read_signal(args.bag, y_topic, y_names, options)
     data = align_io(u_sig, y_sig, args.dt)
     if args.model != 'fopdt':
         from sysid.cli._linear_fit import run_linear
@@ -110,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     source = f'bag {args.bag}, input {u_sig.topic}:{data.input_name}, output ' \
              f'{y_sig.topic}:{data.output_name}'
     if args.out:
-        from sysid.paramfile import write_fopdt_params
+        from sysid.io.paramfile import write_fopdt_params
         print(f'wrote {write_fopdt_params(args.out, fit, source=source)} '
               '(sections plant, kalman)')
     if args.plot:
