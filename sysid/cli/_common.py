@@ -6,9 +6,10 @@ import json
 import math
 from typing import Any
 
-from sysid.bagio import parse_topic_spec, read_signal
+from sysid.bag.signals import parse_topic_spec, read_signal
+from sysid.cli.datafile import add_file_arguments, file_options, is_file_input
 from sysid.errors import ConfigError
-from sysid.ident import align_io, IOData
+from sysid.ident.data import align_io, IOData
 
 __all__ = ['DEFAULT_INPUT', 'DEFAULT_OUTPUT', 'add_data_arguments', 'dump_json', 'read_io']
 
@@ -17,7 +18,7 @@ DEFAULT_OUTPUT = 'plant/measurement'
 
 
 def add_data_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add --input, --output and --dt."""
+    """Add --input, --output, --dt and the data-file options (LVM, TDMS, CSV, MAT)."""
     parser.add_argument('--input', default=DEFAULT_INPUT, metavar='TOPIC[:NAME]',
                         help='input topic and signal name (default: %(default)s)')
     parser.add_argument('--output', default=DEFAULT_OUTPUT, metavar='TOPIC[:NAME]',
@@ -25,6 +26,7 @@ def add_data_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--dt', type=float, metavar='S',
                         help='sample period [s] (default: the median step of the output '
                              'stamps)')
+    add_file_arguments(parser, dt=False)
 
 
 def _topic(spec: str, what: str) -> tuple[str, tuple[str, ...] | None]:
@@ -38,8 +40,9 @@ def read_io(bag: str, args: argparse.Namespace) -> tuple[IOData, str]:
     """Read and align the input and output of a bag; return the data and a source line."""
     u_topic, u_names = _topic(args.input, 'input')
     y_topic, y_names = _topic(args.output, 'output')
-    u_sig = read_signal(bag, u_topic, u_names)
-    y_sig = read_signal(bag, y_topic, y_names)
+    options = file_options(args) if is_file_input(bag, args) else None
+    u_sig = read_signal(bag, u_topic, u_names, options)
+    y_sig = read_signal(bag, y_topic, y_names, options)
     data = align_io(u_sig, y_sig, args.dt)
     data = data.longest_stretch() if data.gaps else data
     source = f'bag {bag}, input {u_sig.topic}:{data.input_name}, output ' \

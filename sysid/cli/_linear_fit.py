@@ -12,17 +12,16 @@ import numpy as np
 
 from sysid.cli._common import dump_json
 from sysid.errors import ConfigError
-from sysid.ident import IOData
-from sysid.toolbox.compare import compare_model, Comparison
-from sysid.toolbox.modelfile import IdentifiedModel, write_model_file
-from sysid.toolbox.polynomial import (
+from sysid.ident.compare import compare_model, Comparison
+from sysid.ident.data import IOData
+from sysid.ident.polynomial import (
     arx_delay,
     fit_polynomial,
     OrderSelection,
     PolynomialModel,
     select_order,
 )
-from sysid.toolbox.preprocess import (
+from sysid.ident.preprocess import (
     clip_outliers,
     detrend,
     downsample,
@@ -32,7 +31,8 @@ from sysid.toolbox.preprocess import (
     remove_delay,
     split,
 )
-from sysid.toolbox.subspace import fit_subspace, SubspaceModel
+from sysid.ident.subspace import fit_subspace, SubspaceModel
+from sysid.io.modelfile import IdentifiedModel, write_model_file
 
 __all__ = ['add_linear_arguments', 'run_linear']
 

@@ -15,15 +15,16 @@ import numpy as np
 
 from sysid.cli._common import add_data_arguments, dump_json, read_io
 from sysid.errors import ConfigError
-from sysid.toolbox.compare import compare_model
-from sysid.toolbox.modelfile import read_model_file
+from sysid.ident.compare import compare_model
+from sysid.io.modelfile import read_model_file
 
 __all__ = ['add_arguments', 'run']
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add BAG, MODEL... and the options of ``sysid compare``."""
-    parser.add_argument('bag', metavar='BAG', help='rosbag2 folder, .mcap or .db3 file')
+    parser.add_argument('bag', metavar='BAG', help='rosbag2 folder, .mcap or .db3 file, or an '
+                        '.lvm, .tdms, .csv or .mat data file')
     parser.add_argument('models', metavar='MODEL.yaml', nargs='+', help='params files')
     add_data_arguments(parser)
     parser.add_argument('--horizons', default='1,5,10', metavar='K,K,..',

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sysid.bagio import write_joint_state_bag
+from sysid.bag.writing import write_joint_state_bag
 from sysid.errors import ConfigError, SysidError
-from sysid.excitation import crest_factor, EXCITATION_KINDS, make_excitation, prbs_design
+from sysid.sim.excitation import crest_factor, EXCITATION_KINDS, make_excitation, prbs_design
 
 __all__ = ['add_arguments', 'run']
 

@@ -13,15 +13,16 @@ import argparse
 import numpy as np
 
 from sysid.cli._common import add_data_arguments, dump_json, read_io
-from sysid.toolbox.compare import residual_analysis
-from sysid.toolbox.modelfile import read_model_file
+from sysid.ident.compare import residual_analysis
+from sysid.io.modelfile import read_model_file
 
 __all__ = ['add_arguments', 'run']
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add BAG, MODEL and the options of ``sysid resid``."""
-    parser.add_argument('bag', metavar='BAG', help='rosbag2 folder, .mcap or .db3 file')
+    parser.add_argument('bag', metavar='BAG', help='rosbag2 folder, .mcap or .db3 file, or an '
+                        '.lvm, .tdms, .csv or .mat data file')
     parser.add_argument('model', metavar='MODEL.yaml', help='params file')
     add_data_arguments(parser)
     parser.add_argument('--lags', type=int, default=25, metavar='L',

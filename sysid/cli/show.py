@@ -15,9 +15,9 @@ import argparse
 import numpy as np
 
 from sysid.cli._common import add_data_arguments, read_io
-from sysid.toolbox.analysis import pade_delay, plot_step_bode, summarize
-from sysid.toolbox.modelfile import read_model_file
-from sysid.toolbox.nonparametric import etfe, welch_tf
+from sysid.ident.nonparametric import etfe, welch_tf
+from sysid.io.modelfile import read_model_file
+from sysid.models.analysis import pade_delay, plot_step_bode, summarize
 
 __all__ = ['add_arguments', 'run']
 

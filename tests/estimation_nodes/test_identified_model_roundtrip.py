@@ -19,10 +19,10 @@ import pytest
 from scipy import signal as sps
 
 from estimation_nodes.pipeline import executable, NodeSpec, run_pipeline
-from sysid.bagio import write_joint_state_bag
-from sysid.config import load_params, model_from_params, noise_from_params, operating_point
-from sysid.excitation import make_excitation
-from sysid.kalman import run_kalman
+from sysid.bag.writing import write_joint_state_bag
+from sysid.estimators.kalman import run_kalman
+from sysid.io.config import load_params, model_from_params, noise_from_params, operating_point
+from sysid.sim.excitation import make_excitation
 
 SAMPLES, DT = 600, 0.1
 ESTIMATE = ['kalman/estimate']

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 from scipy import signal as sps
 
-from sysid.bagio import read_signal, write_joint_state_bag
+from sysid import read_signal, write_joint_state_bag
 from sysid.cli import main
-from sysid.excitation import make_excitation
-from sysid.toolbox.modelfile import read_model_file
+from sysid.io.modelfile import read_model_file
+from sysid.sim.excitation import make_excitation
 
 N, DT = 1500, 0.1
 

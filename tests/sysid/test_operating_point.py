@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sysid.config import model_from_params, operating_point
 from sysid.errors import ConfigError
+from sysid.io.config import model_from_params, operating_point
 
 PARAMS = {'Ts': 0.1, 'model.type': 'state_space', 'model.continuous': False,
           'model.A': [0.9], 'model.B': [0.1], 'model.C': [1.0]}

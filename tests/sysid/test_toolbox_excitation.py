@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from sysid.errors import ConfigError
-from sysid.excitation import crest_factor, make_excitation, prbs_design, schroeder_phases
+from sysid.sim.excitation import crest_factor, make_excitation, prbs_design, schroeder_phases
 
 
 @pytest.mark.parametrize('bits', [5, 7, 10])

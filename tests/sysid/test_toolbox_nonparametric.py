@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy import signal as sps
 
-from sysid.excitation import make_excitation
-from sysid.toolbox.nonparametric import etfe, impulse_correlation, welch_tf
+from sysid.ident.nonparametric import etfe, impulse_correlation, welch_tf
+from sysid.sim.excitation import make_excitation
 
 NUM, DEN = [0.0, 1.0, 0.5], [1.0, -1.5, 0.7]
 

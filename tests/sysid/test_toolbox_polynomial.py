@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 from scipy import signal as sps
 
-from sysid.toolbox.polynomial import (arx_delay, fit_armax, fit_arx, fit_bj, fit_oe,
-                                      select_order)
+from sysid.ident.polynomial import arx_delay, fit_armax, fit_arx, fit_bj, fit_oe, select_order
 
 A = np.array([1.0, -1.5, 0.7])
 B = np.array([1.0, 0.5])

@@ -5,9 +5,18 @@ import numpy as np
 import pytest
 
 from sysid.errors import ConfigError
-from sysid.ident import IOData
-from sysid.toolbox.preprocess import (bandpass, clip_outliers, detrend, downsample, lowpass,
-                                      prepare, remove_delay, resample, split)
+from sysid.ident.data import IOData
+from sysid.ident.preprocess import (
+    bandpass,
+    clip_outliers,
+    detrend,
+    downsample,
+    lowpass,
+    prepare,
+    remove_delay,
+    resample,
+    split,
+)
 
 
 def data(N: int = 1000, dt: float = 0.1) -> IOData:

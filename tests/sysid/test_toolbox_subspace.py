@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy import signal as sps
 
-from sysid.toolbox.subspace import fit_subspace, hankel_lq
+from sysid.ident.subspace import fit_subspace, hankel_lq
 
 A = [1.0, -1.5, 0.7]
 TRUE_POLES = np.sort_complex(np.roots(A))
@@ -75,8 +75,8 @@ def test_memory_stays_linear_in_the_samples() -> None:
 
 def test_poles_agree_with_nfoursid() -> None:
     try:
-        import pandas as pd
         from nfoursid.nfoursid import NFourSID
+        import pandas as pd
     except ImportError as err:  # pragma: no cover - depends on the environment
         pytest.skip(f'nfoursid is not installed ({err}); pip install -r requirements.txt')
     u, y = record(5, N=3000)

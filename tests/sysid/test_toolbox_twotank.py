@@ -17,11 +17,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sysid.excitation import make_excitation
-from sysid.toolbox.compare import compare_model
-from sysid.toolbox.modelfile import IdentifiedModel
-from sysid.toolbox.polynomial import select_order
-from sysid.toolbox.subspace import fit_subspace
+from sysid.ident.compare import compare_model
+from sysid.ident.polynomial import select_order
+from sysid.ident.subspace import fit_subspace
+from sysid.io.modelfile import IdentifiedModel
+from sysid.sim.excitation import make_excitation
 
 DT = 4.0
 BOUNDS = {'arx': 0.30, 'armax': 0.10, 'oe': 0.10, 'bj': 0.10, 'n4sid': 0.10, 'moesp': 0.10,

@@ -19,10 +19,10 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 
 from sysid.errors import IdentificationError
-from sysid.models import LinearModel
-from sysid.toolbox.modelfile import IdentifiedModel
-from sysid.toolbox.subspace import filter_state_space
-from sysid.validation import input_correlation, nrmse_fit, whiteness_test, WhitenessResult
+from sysid.ident.subspace import filter_state_space
+from sysid.ident.validation import input_correlation, nrmse_fit, whiteness_test, WhitenessResult
+from sysid.io.modelfile import IdentifiedModel
+from sysid.models.statespace import LinearModel
 
 __all__ = ['Comparison', 'ResidualAnalysis', 'compare_model', 'estimate_initial_state',
            'predict_k_step', 'residual_analysis', 'simulate_from']

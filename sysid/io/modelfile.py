@@ -18,11 +18,11 @@ import numpy as np
 from numpy.typing import NDArray
 import yaml
 
-from sysid.config import flatten, model_from_params, noise_from_params, operating_point
+from sysid.design.kalman_gains import predictor_gain
 from sysid.errors import ConfigError, SysidError
-from sysid.kalman import predictor_gain
-from sysid.models import LinearModel
-from sysid.paramfile import format_float
+from sysid.io.config import flatten, model_from_params, noise_from_params, operating_point
+from sysid.io.paramfile import format_float
+from sysid.models.statespace import LinearModel
 
 __all__ = ['IdentifiedModel', 'read_model_file', 'write_model_file']
 

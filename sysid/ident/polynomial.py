@@ -26,12 +26,13 @@ from typing import Any, Sequence
 import control
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import optimize, signal as sps, stats
+from scipy import optimize, stats
+from scipy import signal as sps
 
 from sysid.errors import ConfigError, IdentificationError
-from sysid.lsq import least_squares
-from sysid.models import LinearModel
-from sysid.validation import nrmse_fit
+from sysid.ident.lsq import least_squares
+from sysid.ident.validation import nrmse_fit
+from sysid.models.statespace import LinearModel
 
 __all__ = ['POLYNOMIAL_STRUCTURES', 'OrderCandidate', 'OrderSelection', 'PolynomialModel',
            'arx_delay', 'fit_armax', 'fit_arx', 'fit_bj', 'fit_oe', 'fit_polynomial',

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from scipy import signal as sps
 
 from sysid.errors import ConfigError, IdentificationError
-from sysid.ident import IOData
+from sysid.ident.data import IOData
 
 __all__ = ['Prepared', 'bandpass', 'clip_outliers', 'detrend', 'downsample', 'lowpass',
            'prepare', 'remove_delay', 'resample', 'split']

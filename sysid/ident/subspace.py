@@ -25,10 +25,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import linalg, signal as sps
+from scipy import linalg
+from scipy import signal as sps
 
 from sysid.errors import ConfigError, IdentificationError
-from sysid.models import LinearModel
+from sysid.models.statespace import LinearModel
 
 __all__ = ['SUBSPACE_METHODS', 'SubspaceModel', 'fit_subspace', 'filter_state_space',
            'hankel_lq']

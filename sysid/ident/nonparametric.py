@@ -15,10 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal as sps, stats
+from scipy import signal as sps
+from scipy import stats
 
 from sysid.errors import ConfigError, IdentificationError
-from sysid.lsq import least_squares
+from sysid.ident.lsq import least_squares
 
 __all__ = ['FrequencyResponse', 'ImpulseResponse', 'etfe', 'impulse_correlation', 'welch_tf']
 

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from scipy import linalg
 
 from sysid.errors import ConfigError
-from sysid.models import LinearModel
+from sysid.models.statespace import LinearModel
 
 __all__ = ['ModelSummary', 'd2c', 'pade_delay', 'plot_step_bode', 'split_delay', 'summarize']
 
