@@ -126,13 +126,17 @@ def run_linear(args: argparse.Namespace, data: IOData, source: str) -> int:
             raise ConfigError(f'--model ss takes --method n4sid, moesp or cva; got {method!r}')
         max_order = 10 if args.max_order is None else args.max_order
         nk = args.nk if args.nk is not None else arx_delay(d.u, d.y, args.max_nk)
-        shifted = remove_delay(est, nk)
+        # A delay of nk >= 1 samples: take nk - 1 out and fit with D = 0, so that the plant
+        # part supplies the last sample (a biproper part behind a delay line would leave
+        # the model numerically unobservable, and the kalman node would refuse it).
+        removed = max(nk - 1, 0)
+        shifted = remove_delay(est, removed)
         d = shifted.data
         sub = fit_subspace(d.u, d.y, dt=d.dt, order=args.order, method=method,
                            horizon=args.horizon, max_order=max_order, stable=args.stable,
-                           u0=[est.u0], y0=[est.y0])
-        label = f'ss {method} n={sub.order}' + (f' nk={nk}' if nk else '')
-        identified = _from_subspace(sub, label, nk)
+                           feedthrough=nk == 0, u0=[est.u0], y0=[est.y0])
+        label = f'ss {method} n={sub.order} nk={nk}'
+        identified = _from_subspace(sub, label, removed)
         steps_extra = shifted.steps[len(est.steps):]
     else:
         if args.method is not None:

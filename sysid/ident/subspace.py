@@ -194,7 +194,7 @@ def _choose_order(sv: Array, max_order: int) -> int:
 
 def fit_subspace(u: ArrayLike, y: ArrayLike, *, dt: float, order: int | None = None,
                  method: str = 'n4sid', horizon: int | None = None, max_order: int = 10,
-                 stable: bool = False, u0: ArrayLike | None = None,
+                 stable: bool = False, feedthrough: bool = True, u0: ArrayLike | None = None,
                  y0: ArrayLike | None = None) -> SubspaceModel:
     """
     Identify A, B, C, D, K and the noise covariances by a subspace method.
@@ -218,6 +218,9 @@ def fit_subspace(u: ArrayLike, y: ArrayLike, *, dt: float, order: int | None = N
     stable : bool
         Guarantee |eig(A)| < 1 by Maciejowski's zero-padded shift (A = Gamma^+ [Gamma_down;
         0]) when the plain shift estimate is unstable.
+    feedthrough : bool
+        Estimate D; False fixes D = 0 (a sampled plant with at least one sample of delay,
+        which keeps a model with delay states numerically observable).
     u0, y0 : array_like, optional
         Operating point stored with the model (default zeros).
 
@@ -273,7 +276,7 @@ def fit_subspace(u: ArrayLike, y: ArrayLike, *, dt: float, order: int | None = N
     if stable and np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
         A = np.linalg.lstsq(gamma, np.vstack([gamma[p:], np.zeros((p, n))]), rcond=None)[0]
         notes.append('A was unstable; re-estimated with the zero-padded shift (stable)')
-    B, D, x0 = _input_matrices(A, C, uu, yy)
+    B, D, x0 = _input_matrices(A, C, uu, yy, feedthrough)
     det = filter_state_space(A, B, C, D, uu) + _free_response(A, C, x0, N)
     K, R = _innovation_gain(A, C, yy - det)
     model = LinearModel.from_matrices(A, B, C, D, dt=dt)
@@ -284,7 +287,8 @@ def fit_subspace(u: ArrayLike, y: ArrayLike, *, dt: float, order: int | None = N
                          notes=tuple(notes))
 
 
-def _input_matrices(A: Array, C: Array, u: Array, y: Array) -> tuple[Array, Array, Array]:
+def _input_matrices(A: Array, C: Array, u: Array, y: Array,
+                    feedthrough: bool = True) -> tuple[Array, Array, Array]:
     """B, D and x0 from y = C A^k x0 + sum C A^(k-1-j) B u_j + D u_k by least squares."""
     N, m = u.shape
     n, p = A.shape[0], C.shape[0]
@@ -298,7 +302,7 @@ def _input_matrices(A: Array, C: Array, u: Array, y: Array) -> tuple[Array, Arra
         for c in range(m):
             cols.append(np.column_stack([sps.lfilter(num[q], den, u[:, c])
                                          for q in range(p)]).reshape(-1))
-    for q in range(p):  # D[q, c]
+    for q in range(p if feedthrough else 0):  # D[q, c]
         for c in range(m):
             col = np.zeros((N, p))
             col[:, q] = u[:, c]
@@ -307,7 +311,7 @@ def _input_matrices(A: Array, C: Array, u: Array, y: Array) -> tuple[Array, Arra
     theta = np.linalg.lstsq(phi, y.reshape(-1), rcond=None)[0]
     x0 = theta[:n]
     B = theta[n:n + n * m].reshape(n, m)
-    D = theta[n + n * m:].reshape(p, m)
+    D = theta[n + n * m:].reshape(p, m) if feedthrough else np.zeros((p, m))
     return np.asarray(B, dtype=float), np.asarray(D, dtype=float), np.asarray(x0, dtype=float)
 
 

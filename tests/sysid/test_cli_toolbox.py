@@ -15,6 +15,7 @@ from scipy import signal as sps
 
 from sysid import read_signal, write_joint_state_bag
 from sysid.cli import main
+from sysid.io.config import kalman_from_params, load_params, model_from_params
 from sysid.io.modelfile import read_model_file
 from sysid.sim.excitation import make_excitation
 
@@ -115,3 +116,23 @@ def test_errors_are_one_line(bag: Path, capsys: pytest.CaptureFixture[str]) -> N
         'automatic choice)'
     assert main(['fit', str(bag), '--model', 'ss', '--method', 'oe']) == 1
     assert 'n4sid, moesp or cva' in capsys.readouterr().err
+
+
+def test_ss_with_a_long_delay_gives_a_model_the_kalman_node_accepts(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # The sample bag: FOPDT T = 5 s, K = 2, tau = 3 s at Ts = 0.1 s (31 samples of delay
+    # including the zero-order hold). The delay is found by the ARX search, 30 samples go
+    # into delay states and the plant part (D = 0) supplies the last one.
+    out = tmp_path / 'ss.yaml'
+    bag = Path(__file__).resolve().parents[2] / 'bags' / 'fopdt_prbs'
+    assert main(['fit', str(bag), '--model', 'ss', '--max-nk', '40', '--out', str(out),
+                 '--json']) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result['model'] == 'ss n4sid n=1 nk=31'
+    assert result['sim_fit_percent'] > 87.0  # 20 dB SNR: about 88 % is the ceiling
+    params = load_params(out, 'kalman')
+    model = model_from_params(params)
+    assert model.n == 31 and model.is_observable()
+    kalman_from_params(params)  # what the node builds: must not refuse the model
+    (pole,) = [z for z in np.linalg.eigvals(model.A) if abs(z) > 0.5]
+    assert pole.real == pytest.approx(np.exp(-0.1 / 5.0), abs=0.002)
