@@ -11,9 +11,11 @@ from typing import Any
 import numpy as np
 
 from sysid.cli._common import dump_json
+from sysid.design.kalman_gains import predictor_gain
 from sysid.errors import ConfigError
 from sysid.ident.compare import compare_model, Comparison
 from sysid.ident.data import IOData
+from sysid.ident.fopdt import FopdtFit
 from sysid.ident.polynomial import (
     arx_delay,
     fit_polynomial,
@@ -34,7 +36,7 @@ from sysid.ident.preprocess import (
 from sysid.ident.subspace import fit_subspace, SubspaceModel
 from sysid.io.modelfile import IdentifiedModel, write_model_file
 
-__all__ = ['add_linear_arguments', 'run_linear']
+__all__ = ['add_linear_arguments', 'check_no_linear_options', 'fopdt_json', 'run_linear']
 
 ORDER_KEYS = ('na', 'nb', 'nc', 'nd', 'nf', 'nk')
 NEEDED = {'arx': ('na', 'nb'), 'armax': ('na', 'nb', 'nc'), 'oe': ('nb', 'nf'),
@@ -75,6 +77,48 @@ def add_linear_arguments(parser: argparse.ArgumentParser) -> None:
                             'median')
     group.add_argument('--json', action='store_true',
                        help='print one JSON object instead of the text report')
+
+
+def check_no_linear_options(args: argparse.Namespace) -> None:
+    """Refuse options of the linear structures given with --model fopdt (not ignore them)."""
+    for key in (*ORDER_KEYS, 'order', 'horizon', 'max_order', 'criterion', 'lowpass',
+                'downsample', 'clip_outliers'):
+        if getattr(args, key, None) is not None:
+            raise ConfigError(f'--{key.replace("_", "-")} is an option of --model '
+                              'arx|armax|oe|bj|ss, not of --model fopdt')
+    if args.stable:
+        raise ConfigError('--stable is an option of --model arx|armax|oe|bj|ss; the fopdt '
+                          'model is stable by construction (T > 0)')
+
+
+def fopdt_json(fit: FopdtFit) -> dict[str, Any]:
+    """
+    Return the ``--json`` object of a FOPDT fit, scored on its validation part.
+
+    sim_rms, sim_fit_percent and pred_fit_percent are those of ``sysid compare`` on the
+    held-out samples (initial state estimated there; predictor from the fit's Q and R), so
+    that every model family reports the same figures.
+
+    """
+    model = fit.model()
+    out: dict[str, Any] = {'model': f'fopdt T={fit.T:.5g} K={fit.K:.5g} tau={fit.tau:.5g}',
+                           'structure': 'fopdt', 'sim_rms': None, 'sim_fit_percent': None,
+                           'pred_fit_percent': {}}
+    if fit.n_validation >= 20:
+        q = np.array([[fit.Q]])  # on the plant state, through G (n, 1)
+        K, _ = predictor_gain(model, q, [[fit.R]])
+        im = IdentifiedModel(model=model, Q=q, R=np.array([[fit.R]]), u0=np.zeros(1),
+                             y0=np.zeros(1), K=np.asarray(K, dtype=float), info={},
+                             path='fopdt')
+        part = slice(fit.n_estimation, fit.data.N)
+        comparison = compare_model(im, fit.data.u[part], fit.data.y[part])
+        out.update(comparison.as_json())
+        out['model'] = f'fopdt T={fit.T:.5g} K={fit.K:.5g} tau={fit.tau:.5g}'
+    out.update({'T': fit.T, 'K': fit.K, 'tau': fit.tau, 'dc_gain': fit.dc_gain,
+                'ci95': {k: list(v) for k, v in fit.ci.items()}, 'std': dict(fit.std),
+                'Q': fit.Q, 'R': fit.R, 'nrmse_validation': fit.nrmse_validation,
+                'method': fit.method})
+    return out
 
 
 def _prepare(data: IOData, args: argparse.Namespace) -> tuple[Prepared, Prepared | None]:

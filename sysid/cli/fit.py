@@ -109,19 +109,29 @@ def run(args: argparse.Namespace) -> int:
         return run_linear(args, data.longest_stretch() if data.gaps else data, source)
     if args.method not in (None, *FOPDT_METHODS):
         raise ConfigError(f'--model fopdt takes --method oe or euler-ls; got {args.method!r}')
-    _print_data(args.bag, u_sig.topic, y_sig.topic, data)
+    from sysid.cli._linear_fit import check_no_linear_options, fopdt_json
+    check_no_linear_options(args)
+    if not args.json:
+        _print_data(args.bag, u_sig.topic, y_sig.topic, data)
     fit = fit_fopdt(data, method=args.method or 'oe', max_delay=args.max_delay, tau=args.tau,
                     validation_fraction=args.validation_fraction, progress=_progress)
-    _print_fit(fit)
+    if args.json:
+        from sysid.cli._common import dump_json
+        print(dump_json(fopdt_json(fit)))
+    else:
+        _print_fit(fit)
     source = f'bag {args.bag}, input {u_sig.topic}:{data.input_name}, output ' \
              f'{y_sig.topic}:{data.output_name}'
     if args.out:
         from sysid.io.paramfile import write_fopdt_params
-        print(f'wrote {write_fopdt_params(args.out, fit, source=source)} '
-              '(sections plant, kalman)')
+        written = write_fopdt_params(args.out, fit, source=source)
+        if not args.json:
+            print(f'wrote {written} (sections plant, kalman)')
     if args.plot:
         from sysid.plots import plot_fopdt_fit
-        print(f'wrote {plot_fopdt_fit(fit, data, args.plot)}')
+        plotted = plot_fopdt_fit(fit, data, args.plot)
+        if not args.json:
+            print(f'wrote {plotted}')
     return 0
 
 

@@ -136,3 +136,16 @@ def test_ss_with_a_long_delay_gives_a_model_the_kalman_node_accepts(
     kalman_from_params(params)  # what the node builds: must not refuse the model
     (pole,) = [z for z in np.linalg.eigvals(model.A) if abs(z) > 0.5]
     assert pole.real == pytest.approx(np.exp(-0.1 / 5.0), abs=0.002)
+
+
+def test_fopdt_json_and_refused_linear_options(capsys: pytest.CaptureFixture[str]) -> None:
+    bag = Path(__file__).resolve().parents[2] / 'bags' / 'fopdt_prbs'
+    assert main(['fit', str(bag), '--json']) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert {'model', 'sim_rms', 'sim_fit_percent', 'pred_fit_percent', 'T', 'K', 'tau'} \
+        <= set(result)
+    assert result['T'] == pytest.approx(5.0, rel=0.02)  # true T = 5 s, K = 2, tau = 3 s
+    assert result['sim_fit_percent'] > 87.0
+    assert main(['fit', str(bag), '--na', '2']) == 1
+    assert capsys.readouterr().err.strip() == \
+        'sysid: error: --na is an option of --model arx|armax|oe|bj|ss, not of --model fopdt'
