@@ -31,7 +31,7 @@ from sysid.errors import SysidError
 from sysid.estimators.base import Estimator
 from sysid.estimators.monitor import RateMeter
 from sysid.estimators.pairing import PairedSample, SamplePairer
-from sysid.io.config import model_from_params
+from sysid.io.config import model_from_params, operating_point
 from sysid.timebase import sample_stamp_ns, to_seconds
 
 __all__ = ['EstimatorNode', 'WARN_EVERY_S']
@@ -59,6 +59,7 @@ class EstimatorNode(Node, Generic[EstimatorT]):
         super().__init__(name)
         self.params = declare_all(self, self.specs)
         self.model = self.model_for(self.params)
+        self.u0, self.y0 = operating_point(self.params, self.model)
         self.estimator: EstimatorT = self.build(self.params)
         self.pairer = SamplePairer(self.model.require_discrete(name), inputs=self.model.m)
         self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
@@ -98,7 +99,8 @@ class EstimatorNode(Node, Generic[EstimatorT]):
 
     def step(self, index: int, stamp: int, u: Array, y: Array | None) -> None:
         """Run one estimator step; publish x(k|k), x(k+1|k) and, with a measurement, e_k."""
-        result = self.estimator.step(u, y)
+        # The model describes deviations from the operating point (model.u0, model.y0).
+        result = self.estimator.step(u - self.u0, None if y is None else y - self.y0)
         names = self.model.state_names
         self.estimate_pub.publish(joint_state(names, result.x_post, stamp))
         self.prediction_pub.publish(joint_state(

@@ -1,8 +1,9 @@
 """
-The first-order ARX regression y[k+1] = a y[k] + b u[k-d], and the delay scan built on it.
+ARX regressors: the general A(q) y = B(q) u[t - nk] + e, and the first-order special case.
 
-One regressor serves the FOPDT delay search, the start values of the output-error fit and
-the course's Euler least squares (:mod:`sysid.ident.euler`).
+:func:`arx_regressors` serves the polynomial fits and the order selection; the first-order
+regression y[k+1] = a y[k] + b u[k-d] serves the FOPDT delay search, the start values of
+its output-error fit and the course's Euler least squares (:mod:`sysid.ident.euler`).
 """
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['arx_delay_scan', 'first_order_arx', 'first_order_regressor']
+__all__ = ['arx_delay_scan', 'arx_regressors', 'first_order_arx', 'first_order_regressor']
 
 Array = NDArray[np.float64]
 NDInt = NDArray[np.int_]
@@ -74,3 +75,17 @@ def arx_delay_scan(u: Array, y: Array, n_est: int, d_max: int, progress: Progres
         if progress is not None and d % 25 == 0:
             progress(0.3 * d / max(d_max, 1), f'delay search: d = {d} of {d_max} samples')
     return int(np.argmin(costs)), coeffs
+
+
+def arx_regressors(u: Array, y: Array, na: int, nb: int, nk: int,
+                   start: int) -> tuple[Array, Array]:
+    """
+    Return Phi and the target of A(q) y[t] = B(q) u[t - nk] + e for t = start .. N-1.
+
+    Rows are [-y[t-1] .. -y[t-na], u[t-nk] .. u[t-nk-nb+1]]; start must be at least
+    max(na, nk + nb - 1).
+
+    """
+    t = np.arange(start, y.size)
+    cols = [-y[t - i] for i in range(1, na + 1)] + [u[t - nk - j] for j in range(nb)]
+    return np.column_stack(cols), y[t]
