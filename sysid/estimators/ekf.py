@@ -19,18 +19,17 @@ import numpy as np
 from numpy.typing import NDArray
 import scipy.linalg
 
-from sysid.checks import as_matrix, as_vector, check_psd
+from sysid.checks import as_vector
 from sysid.design.kalman_gains import joseph_update, measurement_gain
+from sysid.estimators.gaussian import GaussianFilter
 from sysid.estimators.kalman import KalmanStep
-from sysid.models.nonlinear import NonlinearModel
-from sysid.sim.nonlinear import nonlinear_noise
 
 __all__ = ['ExtendedKalmanFilter']
 
 Array = NDArray[np.float64]
 
 
-class ExtendedKalmanFilter:
+class ExtendedKalmanFilter(GaussianFilter):
     """
     Extended Kalman filter (first-order linearization, time-varying covariance).
 
@@ -48,33 +47,6 @@ class ExtendedKalmanFilter:
         Prior covariance P(0|-1), PSD, default identity.
 
     """
-
-    def __init__(self, model: NonlinearModel, Q: Any, R: Any, x0: Any = None,
-                 P0: Any = None) -> None:
-        self.model = model
-        self._x = np.zeros(model.n) if x0 is None else as_vector('x0', x0, model.n)
-        self._P = np.eye(model.n) if P0 is None else \
-            check_psd('P0', as_matrix('P0', P0, rows=model.n, cols=model.n))
-        self.set_noise(Q, R)
-
-    @property
-    def x_prior(self) -> Array:
-        """Current prior estimate x(k|k-1), (n,)."""
-        return self._x.copy()
-
-    @property
-    def P_prior(self) -> Array:
-        """Current prior covariance P(k|k-1), (n, n)."""
-        return self._P.copy()
-
-    def set_noise(self, Q: Any, R: Any) -> None:
-        """Replace Q and R from the next step; the estimate is kept."""
-        self._Q, self._R = nonlinear_noise(self.model, Q, R, r_definite=True)
-
-    def set_model(self, model: NonlinearModel) -> None:
-        """Run on another model of the same size from the next step; the estimate is kept."""
-        nonlinear_noise(model, self._Q, self._R, r_definite=True)
-        self.model = model
 
     def step(self, u: Any, y: Any) -> KalmanStep:
         """

@@ -22,11 +22,11 @@ import numpy as np
 from numpy.typing import NDArray
 import scipy.linalg
 
-from sysid.checks import as_matrix, as_number, as_vector, check_psd
+from sysid.checks import as_number, as_vector
 from sysid.errors import ConfigError
+from sysid.estimators.gaussian import GaussianFilter
 from sysid.estimators.kalman import KalmanStep
 from sysid.models.nonlinear import NonlinearModel
-from sysid.sim.nonlinear import nonlinear_noise
 
 __all__ = ['UKF_DEFAULTS', 'UnscentedKalmanFilter', 'merwe_weights']
 
@@ -66,7 +66,7 @@ def merwe_weights(n: int, alpha: float, beta: float, kappa: float) -> tuple[Arra
     return wm, wc, lam
 
 
-class UnscentedKalmanFilter:
+class UnscentedKalmanFilter(GaussianFilter):
     """
     Unscented Kalman filter (additive noise), one correct-then-predict step per sample.
 
@@ -90,35 +90,12 @@ class UnscentedKalmanFilter:
     def __init__(self, model: NonlinearModel, Q: Any, R: Any, x0: Any = None,
                  P0: Any = None, alpha: Any = UKF_DEFAULTS[0], beta: Any = UKF_DEFAULTS[1],
                  kappa: Any = UKF_DEFAULTS[2]) -> None:
-        self.model = model
-        self._x = np.zeros(model.n) if x0 is None else as_vector('x0', x0, model.n)
-        self._P = np.eye(model.n) if P0 is None else \
-            check_psd('P0', as_matrix('P0', P0, rows=model.n, cols=model.n))
         self.alpha = as_number('ukf.alpha', alpha)
         self.beta = as_number('ukf.beta', beta)
         self.kappa = as_number('ukf.kappa', kappa)
         self._wm, self._wc, self._lam = merwe_weights(model.n, self.alpha, self.beta,
                                                       self.kappa)
-        self.set_noise(Q, R)
-
-    @property
-    def x_prior(self) -> Array:
-        """Current prior estimate x(k|k-1), (n,)."""
-        return self._x.copy()
-
-    @property
-    def P_prior(self) -> Array:
-        """Current prior covariance P(k|k-1), (n, n)."""
-        return self._P.copy()
-
-    def set_noise(self, Q: Any, R: Any) -> None:
-        """Replace Q and R from the next step; the estimate is kept."""
-        self._Q, self._R = nonlinear_noise(self.model, Q, R, r_definite=True)
-
-    def set_model(self, model: NonlinearModel) -> None:
-        """Run on another model of the same size from the next step; the estimate is kept."""
-        nonlinear_noise(model, self._Q, self._R, r_definite=True)
-        self.model = model
+        super().__init__(model, Q, R, x0=x0, P0=P0)
 
     def sigma_points(self, x: Array, P: Array) -> Array:
         """Return the 2n+1 sigma points of (x, P) as rows, (2n+1, n)."""

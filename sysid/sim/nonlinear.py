@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from sysid.checks import as_matrix, as_time_series, as_vector, check_psd
 from sysid.errors import ConfigError
 from sysid.models.nonlinear import NonlinearModel
-from sysid.sim.plant import psd_sqrt, SimulationResult
+from sysid.sim.plant import psd_sqrt, run_simulator, SimulationResult
 
 __all__ = ['NonlinearPlantSimulator', 'nonlinear_noise', 'simulate_nonlinear']
 
@@ -136,10 +136,6 @@ def simulate_nonlinear(model: NonlinearModel, u: Any, Q: Any, R: Any, x0: Any = 
         States (N, n) and measurements (N, p).
 
     """
-    sim = NonlinearPlantSimulator(model, Q, R, x0=x0, seed=seed)
     inputs = as_time_series('u', u, model.m)
-    x = np.empty((len(inputs), model.n))
-    y = np.empty((len(inputs), model.p))
-    for k, u_k in enumerate(inputs):
-        x[k], y[k] = sim.step(u_k)
-    return SimulationResult(x=x, y=y)
+    return run_simulator(NonlinearPlantSimulator(model, Q, R, x0=x0, seed=seed), inputs,
+                         model.n, model.p)

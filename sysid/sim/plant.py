@@ -8,7 +8,7 @@ same model, input, noise and seed.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,7 +17,8 @@ from sysid.checks import as_time_series, as_vector
 from sysid.errors import ConfigError
 from sysid.models.statespace import LinearModel, noise_covariances
 
-__all__ = ['PlantSimulator', 'SimulationResult', 'psd_sqrt', 'simulate']
+__all__ = ['PlantSimulator', 'SimulationResult', 'Stepper', 'psd_sqrt', 'run_simulator',
+           'simulate']
 
 Array = NDArray[np.float64]
 
@@ -200,9 +201,32 @@ def simulate(model: LinearModel, u: Any, Q: Any, R: Any, x0: Any = None,
 
     """
     sim = PlantSimulator(model, Q, R, x0=x0, seed=seed)
-    inputs = as_time_series('u', u, model.m)
-    x = np.empty((len(inputs), model.n))
-    y = np.empty((len(inputs), model.p))
+    return run_simulator(sim, as_time_series('u', u, model.m), model.n, model.p)
+
+
+class Stepper(Protocol):
+    """A simulator stepped once per sample: u_k in, (x_k, y_k) out."""
+
+    def step(self, u: Any) -> tuple[Array, Array]:
+        """Produce sample k and advance the state."""
+
+
+def run_simulator(sim: Stepper, inputs: Array, n: int, p: int) -> SimulationResult:
+    """
+    Step a simulator through every row of the inputs, as the plant node does.
+
+    Parameters
+    ----------
+    sim : Stepper
+        A fresh simulator of n states and p outputs.
+    inputs : (N, m) ndarray
+        Checked inputs, time-major (:func:`sysid.checks.as_time_series`).
+    n, p : int
+        Number of states and outputs.
+
+    """
+    x = np.empty((len(inputs), n))
+    y = np.empty((len(inputs), p))
     for k, u_k in enumerate(inputs):
         x[k], y[k] = sim.step(u_k)
     return SimulationResult(x=x, y=y)

@@ -1,0 +1,68 @@
+"""
+What the extended and the unscented Kalman filter share: the Gaussian prior and the noise.
+
+Both hold x(k|k-1) and P(k|k-1) of a :class:`~sysid.models.nonlinear.NonlinearModel`
+between samples, with process-noise covariance Q (through G) and measurement-noise
+covariance R; they differ only in how a step propagates the mean and covariance.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sysid.checks import as_matrix, as_vector, check_psd
+from sysid.models.nonlinear import NonlinearModel
+from sysid.sim.nonlinear import nonlinear_noise
+
+__all__ = ['GaussianFilter']
+
+Array = NDArray[np.float64]
+
+
+class GaussianFilter:
+    """
+    Base of the nonlinear Kalman filters: prior x(k|k-1), P(k|k-1), Q and R.
+
+    Parameters
+    ----------
+    model : NonlinearModel
+        The model.
+    Q : (g, g) array_like
+        Process-noise covariance, PSD.
+    R : (p, p) array_like
+        Measurement-noise covariance, positive definite.
+    x0 : (n,) array_like, optional
+        Prior estimate x(0|-1), default zeros.
+    P0 : (n, n) array_like, optional
+        Prior covariance P(0|-1), PSD, default identity.
+
+    """
+
+    def __init__(self, model: NonlinearModel, Q: Any, R: Any, x0: Any = None,
+                 P0: Any = None) -> None:
+        self.model = model
+        self._x = np.zeros(model.n) if x0 is None else as_vector('x0', x0, model.n)
+        self._P = np.eye(model.n) if P0 is None else \
+            check_psd('P0', as_matrix('P0', P0, rows=model.n, cols=model.n))
+        self.set_noise(Q, R)
+
+    @property
+    def x_prior(self) -> Array:
+        """Current prior estimate x(k|k-1), (n,)."""
+        return self._x.copy()
+
+    @property
+    def P_prior(self) -> Array:
+        """Current prior covariance P(k|k-1), (n, n)."""
+        return self._P.copy()
+
+    def set_noise(self, Q: Any, R: Any) -> None:
+        """Replace Q and R from the next step; the estimate is kept."""
+        self._Q, self._R = nonlinear_noise(self.model, Q, R, r_definite=True)
+
+    def set_model(self, model: NonlinearModel) -> None:
+        """Run on another model of the same size from the next step; the estimate is kept."""
+        nonlinear_noise(model, self._Q, self._R, r_definite=True)
+        self.model = model
