@@ -29,9 +29,10 @@ from estimation_nodes.params import declare_all, Spec
 from estimation_nodes.qos import DATA_QOS
 from sysid.errors import SysidError
 from sysid.estimators.base import Estimator
+from sysid.estimators.guard import check_start, GuardedEstimator
 from sysid.estimators.monitor import RateMeter
 from sysid.estimators.pairing import PairedSample, SamplePairer
-from sysid.io.config import model_from_params
+from sysid.io.config import guard_settings_from_params, model_from_params
 from sysid.timebase import sample_stamp_ns, to_seconds
 
 __all__ = ['EstimatorNode', 'WARN_EVERY_S']
@@ -59,10 +60,14 @@ class EstimatorNode(Node, Generic[EstimatorT]):
         super().__init__(name)
         self.params = declare_all(self, self.specs)
         self.model = model_from_params(self.params)
-        self.estimator: EstimatorT = self.build(self.params)
+        estimator = self.build(self.params)
+        check_start(estimator, name)
+        # Every step goes through the guard: nothing the data does can end a callback.
+        self.guard: GuardedEstimator[EstimatorT] = GuardedEstimator(
+            estimator, lambda: self.build(self.params), guard_settings_from_params(self.params))
         self.pairer = SamplePairer(self.model.require_discrete(name), inputs=self.model.m)
         self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
-                       'missing_input': 0, 'missing_measurement': 0}
+                       'missing_input': 0, 'missing_measurement': 0, 'callback_errors': 0}
         self.rate_meter = RateMeter()
         self._candidate: Any = None
         self.add_on_set_parameters_callback(self._check_update)
@@ -79,6 +84,11 @@ class EstimatorNode(Node, Generic[EstimatorT]):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(1.0, self._publish_diagnostics)
 
+    @property
+    def estimator(self) -> EstimatorT:
+        """The running sysid estimator (held by the guard)."""
+        return self.guard.estimator
+
     # -- to implement --------------------------------------------------------------------
     def build(self, params: dict[str, Any]) -> EstimatorT:
         """Return a new sysid estimator for these parameters (raises SysidError)."""
@@ -94,15 +104,19 @@ class EstimatorNode(Node, Generic[EstimatorT]):
 
     def step(self, index: int, stamp: int, u: Array, y: Array | None) -> None:
         """Run one estimator step; publish x(k|k), x(k+1|k) and, with a measurement, e_k."""
-        result = self.estimator.step(u, y)
+        guarded = self.guard.step(u, y)
+        if guarded.message:
+            self.get_logger().warn(f'sample {index}: {guarded.message}',
+                                   throttle_duration_sec=WARN_EVERY_S)
+        result, corrected = guarded.result, guarded.corrected
         names = self.model.state_names
         self.estimate_pub.publish(joint_state(names, result.x_post, stamp))
         self.prediction_pub.publish(joint_state(
             names, result.x_pred, sample_stamp_ns(index + 1, self.pairer.dt)))
-        if y is not None:
+        if corrected:
             self.innovation_pub.publish(joint_state(self.model.output_names,
                                                     result.innovation, stamp))
-        self.published(result, stamp, y is not None)
+        self.published(result, stamp, corrected)
 
     def published(self, result: Any, stamp: int, corrected: bool) -> None:
         """Publish what a subclass adds after each step (a hook; nothing by default)."""
@@ -122,7 +136,20 @@ class EstimatorNode(Node, Generic[EstimatorT]):
     def _on_part(self, part: str, msg: JointState, names: Sequence[str], counter: str,
                  topic: str) -> None:
         try:
+            self._take(part, msg, names, counter, topic)
+        except Exception as err:  # noqa: BLE001 - a callback must never end the node
+            self.counts['callback_errors'] += 1
+            self.get_logger().error(f'a message on {topic} could not be processed: '
+                                    f'{type(err).__name__}: {err}',
+                                    throttle_duration_sec=WARN_EVERY_S)
+
+    def _take(self, part: str, msg: JointState, names: Sequence[str], counter: str,
+              topic: str) -> None:
+        try:
             values = vector_from_joint_state(msg, names)
+            problem = self.guard.check_value(part, values)
+            if problem:
+                raise RejectedMessage(problem)
         except RejectedMessage as err:
             self.counts[counter] += 1
             self.get_logger().warn(f'dropped a message on {topic}: {err}',
@@ -135,7 +162,7 @@ class EstimatorNode(Node, Generic[EstimatorT]):
         if sample.restart:
             self.get_logger().warn('sample stamps jumped: restarting the estimator from the '
                                    'initial state')
-            self.estimator = self.build(self.params)
+            self.guard.reset()
         self.counts['missing_input'] += sample.u_held
         self.counts['missing_measurement'] += sample.y is None
         self.counts['samples'] += 1
@@ -173,10 +200,22 @@ class EstimatorNode(Node, Generic[EstimatorT]):
         values['sample_rate_hz'] = f'{rate:.4g}'
         values['late'] = self.pairer.late
         values['restarts'] = self.pairer.restarts
+        values.update(self.guard.counts)
+        values['gate_nis'] = f'{self.guard.threshold:.4g}'
         values.update(self.diagnostic_values())
         rejected = self.counts['rejected_input'] + self.counts['rejected_measurement']
-        level = DiagnosticStatus.WARN if rejected or self.pairer.late else DiagnosticStatus.OK
-        text = 'running' if level == DiagnosticStatus.OK else \
-            f'{rejected} messages rejected, {self.pairer.late} late'
+        guard = self.guard.counts
+        problems = [text for count, text in (
+            (rejected, f'{rejected} messages rejected'),
+            (self.pairer.late, f'{self.pairer.late} late'),
+            (guard['gated'], f'{guard["gated"]} measurements gated'),
+            (guard['numerical_failures'], f'{guard["numerical_failures"]} numerical failures'),
+            (guard['reinitializations'], f'{guard["reinitializations"]} re-initializations'),
+            (self.counts['callback_errors'], f'{self.counts["callback_errors"]} callback '
+                                             'errors'),
+            (values.get('nis_consistent') is False, 'NIS mean outside its 95 % interval'))
+            if count]
+        level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
+        text = ', '.join(problems) if problems else 'running'
         self.diagnostics_pub.publish(diagnostic_array(
             self.get_fully_qualified_name(), level, text, values, now))

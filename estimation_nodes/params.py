@@ -83,6 +83,11 @@ KALMAN = MODEL + NOISE + (
     Spec('mode', 'time_varying', 'time_varying (propagates P) | steady_state (fixed gain)'),
     Spec('x0', None, 'initial estimate x(0|-1) (default zeros)'),
     Spec('P0', None, 'initial covariance P(0|-1), n*n row-major (default identity)'),
+    Spec('gating.false_alarm', 1e-6, 'innovation gate: probability that a consistent '
+         "filter's measurement is gated (NIS above the chi-square quantile of 1 - this); "
+         '0: no gating'),
+    Spec('gating.reinit_after', 10, 'consecutive gated measurements after which the filter '
+         're-initializes from x0, P0'),
 )
 
 OBSERVER = MODEL + (

@@ -5,9 +5,11 @@ from pathlib import Path
 import sys
 from typing import Any, Callable, Sequence
 
+import numpy as np
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.utilities import ok, try_shutdown
 import yaml
@@ -86,10 +88,21 @@ def run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None = N
         except (SysidError, ParameterException) as err:
             print(f'{name}: error: {_one_line(err)}', file=sys.stderr)
             return EXIT_BAD_PARAMETERS
+        except (np.linalg.LinAlgError, FloatingPointError, OverflowError, MemoryError) as err:
+            # sysid checks values and sizes first; this is what slips past those checks.
+            print(f'{name}: error: the parameters give a numerically unusable model: '
+                  f'{type(err).__name__}: {_one_line(err)}', file=sys.stderr)
+            return EXIT_BAD_PARAMETERS
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while ok() and not getattr(node, 'finished', False):
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except _rclpy.RCLError:
+                # A SIGINT shuts the context down while the wait set is in use; that is a
+                # normal stop. An RCLError while the context is still valid is not.
+                if ok():
+                    raise
         return int(getattr(node, 'exit_code', 0))
     except (KeyboardInterrupt, ExternalShutdownException):
         return int(getattr(node, 'exit_code', 0))

@@ -80,7 +80,11 @@ def split_samples(duration: float, dt: float) -> tuple[int, float]:
         ``duration - d * dt`` [s], set to 0 when below 1e-9 dt.
 
     """
-    d = int(math.floor(duration / dt + SAMPLE_TOLERANCE))
+    ratio = duration / dt
+    if not math.isfinite(ratio):
+        raise ConfigError(f'a duration of {duration!r} s is not a finite number of samples at '
+                          f'dt = {dt!r} s')
+    d = int(math.floor(ratio + SAMPLE_TOLERANCE))
     fraction = max(duration - d * dt, 0.0)
     return d, 0.0 if fraction < SAMPLE_TOLERANCE * dt else fraction
 

@@ -67,7 +67,7 @@ def predictor_gain(model: LinearModel, Q: Any, R: Any) -> tuple[Array, Array]:
     """
     model.require_discrete('the discrete Kalman predictor')
     q, r = noise_covariances(model, Q, R, r_definite=True)
-    require_observable(model.A, model.C, 'Kalman filter')
+    require_observable(model.A, model.C, 'Kalman filter', delay_states=model.delay_states)
     L, P, _ = control.dlqe(model.A, model.G, model.C, q, r)
     return np.asarray(L, dtype=float), np.asarray(P, dtype=float)
 
@@ -101,7 +101,7 @@ def filter_gain(model: LinearModel, Q: Any, R: Any) -> tuple[Array, Array, Array
     """
     model.require_discrete('the discrete Kalman filter')
     q, r = noise_covariances(model, Q, R, r_definite=True)
-    require_observable(model.A, model.C, 'Kalman filter')
+    require_observable(model.A, model.C, 'Kalman filter', delay_states=model.delay_states)
     P = _solve_dare(model, q, r)
     M = measurement_gain(P, model.C, r)
     return M, P, joseph_update(P, M, model.C, r)

@@ -87,7 +87,7 @@ class KalmanFilter:
         model.require_discrete('the Kalman filter')
         if mode not in KALMAN_MODES:
             raise ConfigError(f'mode must be one of {", ".join(KALMAN_MODES)}; got {mode!r}')
-        require_observable(model.A, model.C, 'Kalman filter')
+        require_observable(model.A, model.C, 'Kalman filter', delay_states=model.delay_states)
         self._model, self._mode = model, mode
         self._x = np.zeros(model.n) if x0 is None else as_vector('x0', x0, model.n)
         self._P = np.eye(model.n) if P0 is None else \

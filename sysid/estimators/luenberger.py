@@ -69,7 +69,7 @@ class LuenbergerObserver:
 
     def __init__(self, model: LinearModel, poles: Any, x0: Any = None) -> None:
         model.require_discrete('the observer')
-        require_observable(model.A, model.C, 'observer')
+        require_observable(model.A, model.C, 'observer', delay_states=model.delay_states)
         self._model = model
         self._x = np.zeros(model.n) if x0 is None else as_vector('x0', x0, model.n)
         self.set_poles(poles)

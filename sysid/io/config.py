@@ -22,9 +22,10 @@ import numpy as np
 from numpy.typing import NDArray
 import yaml
 
-from sysid.checks import as_matrix, as_number, as_positive, as_vector
+from sysid.checks import as_count, as_matrix, as_number, as_positive, as_vector
 from sysid.design.poles import observer_poles
 from sysid.errors import ConfigError
+from sysid.estimators.guard import DEFAULT_GATE_FALSE_ALARM, DEFAULT_REINIT_AFTER, GuardSettings
 from sysid.estimators.kalman import KalmanFilter
 from sysid.estimators.luenberger import LuenbergerObserver
 from sysid.models.fopdt import first_order_plus_dead_time
@@ -33,8 +34,8 @@ from sysid.sim.excitation import Excitation, make_excitation
 from sysid.timebase import whole_samples
 
 __all__ = ['MODEL_TYPES', 'NoiseCovariances', 'excitation_from_params', 'flatten',
-           'initial_state', 'kalman_from_params', 'load_params', 'model_from_params',
-           'noise_from_params', 'observer_from_params', 'poles_from_params']
+           'guard_settings_from_params', 'initial_state', 'kalman_from_params', 'load_params',
+           'model_from_params', 'noise_from_params', 'observer_from_params', 'poles_from_params']
 
 Array = NDArray[np.float64]
 Params = Mapping[str, Any]
@@ -189,6 +190,21 @@ def kalman_from_params(params: Params) -> KalmanFilter:
     p0_matrix = None if p0 is None else as_matrix('P0', p0, rows=model.n, cols=model.n)
     return KalmanFilter(model, noise.Q, noise.R, x0=initial_state(params, model),
                         P0=p0_matrix, mode=str(_get(params, 'mode', 'time_varying')))
+
+
+def guard_settings_from_params(params: Params) -> GuardSettings:
+    """
+    Read the estimator guard's ``gating.false_alarm`` and ``gating.reinit_after``.
+
+    Defaults: 1e-6 (gate at NIS 23.9 for one output) and 10 consecutive gated samples.
+    See :mod:`sysid.estimators.guard`.
+
+    """
+    false_alarm = as_number('gating.false_alarm',
+                            _get(params, 'gating.false_alarm', DEFAULT_GATE_FALSE_ALARM))
+    reinit = as_count('gating.reinit_after',
+                      _get(params, 'gating.reinit_after', DEFAULT_REINIT_AFTER), low=1)
+    return GuardSettings(gate_false_alarm=false_alarm, reinit_after=reinit)
 
 
 def poles_from_params(params: Params, order: int, dt: float) -> NDArray[np.complex128]:

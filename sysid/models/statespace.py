@@ -17,13 +17,21 @@ from typing import Any, Sequence
 import control
 import numpy as np
 from numpy.typing import NDArray
+import scipy.linalg
 
 from sysid.checks import as_matrix, as_positive, check_pd, check_psd
 from sysid.errors import ConfigError
 
-__all__ = ['LinearModel', 'noise_covariances', 'observability_rank', 'require_observable']
+__all__ = ['MAX_STATES', 'LinearModel', 'noise_covariances', 'observability_rank',
+           'require_observable']
 
 Array = NDArray[np.float64]
+
+#: Largest state count a model may have: A alone takes n^2 * 8 bytes (200 MB at 5000), and
+#: a covariance-propagating estimator three such matrices per step.
+MAX_STATES = 5000
+#: Largest |entry| of a model matrix: beyond it, products such as A P A^T can overflow.
+MAX_ENTRY = 1e100
 
 
 _SIGNAL_KINDS = {'x': 'state', 'u': 'input', 'y': 'output'}
@@ -101,6 +109,11 @@ class LinearModel:
             as_matrix(prefix + 'D', D, rows=p, cols=m)
         g = np.eye(n) if G is None or np.size(G) == 0 else as_matrix(prefix + 'G', G, rows=n)
         period = None if dt is None else as_positive('dt', dt, 's (the sample period)')
+        for name, matrix in zip('ABCDG', (a, b, c, d, g)):
+            largest = float(np.max(np.abs(matrix), initial=0.0))
+            if largest > MAX_ENTRY:
+                raise ConfigError(f'{prefix}{name} has an entry of magnitude {largest:.3g}, '
+                                  f'beyond {MAX_ENTRY:.0e}; rescale the units of the model')
         return cls(a, b, c, d, g, period,
                    _names(state_names, 'x', n, prefix + 'state_names'),
                    _names(input_names, 'u', m, prefix + 'input_names'),
@@ -166,7 +179,11 @@ class LinearModel:
         if self.dt is not None:
             raise ConfigError('the model is already discrete; discretize a continuous model')
         dt = as_positive('dt', dt, 's (the sample period)')
-        sysd = control.c2d(control.ss(self.A, self.B, self.C, self.D), dt, method='zoh')
+        with np.errstate(all='ignore'):  # an overflow shows as non-finite entries, checked next
+            sysd = control.c2d(control.ss(self.A, self.B, self.C, self.D), dt, method='zoh')
+        if not all(np.all(np.isfinite(m)) for m in (sysd.A, sysd.B, sysd.C, sysd.D)):
+            raise ConfigError(f'the ZOH discretization at Ts = {dt:g} s overflows (exp(A Ts) '
+                              'is not finite); rescale the model or shorten Ts')
         return replace(self, A=np.array(sysd.A, dtype=float), B=np.array(sysd.B, dtype=float),
                        C=np.array(sysd.C, dtype=float), D=np.array(sysd.D, dtype=float),
                        G=self.G.copy(), dt=float(dt))
@@ -187,6 +204,12 @@ class LinearModel:
             return self
         n, m, p, d = self.n, self.m, self.p, samples
         nz = m * d
+        if n + nz > MAX_STATES:  # refuse before allocating (n + nz)^2 numbers
+            raise ConfigError(
+                f'an input delay of {d} samples (at Ts = {self.dt:g} s) gives {n + nz} states '
+                f'({nz} delay states); at most {MAX_STATES} are supported (the state matrix '
+                f'alone would take {8.0 * (n + nz) ** 2:.3g} bytes); shorten the delay or '
+                'raise Ts')
         a = np.zeros((n + nz, n + nz))
         a[:n, :n] = self.A
         a[:n, n + nz - m:] = self.B
@@ -207,18 +230,68 @@ class LinearModel:
         return np.array(control.obsv(self.A, self.C), dtype=float)
 
     def is_observable(self) -> bool:
-        """Return True if the observability matrix has full rank n."""
-        return observability_rank(self.A, self.C) == self.n
+        """
+        Return True if the plant states are observable (the staircase test).
+
+        Input-delay states hold known past inputs: they need no observation (their
+        error dies in d steps), so only the plant part is tested.
+
+        """
+        npl = self.plant_order
+        return observability_rank(self.A[:npl, :npl], self.C[:, :npl]) == npl
 
 
 def observability_rank(A: Array, C: Array) -> int:
-    """Rank of the observability matrix of (A, C) (python-control ``obsv``)."""
-    return int(np.linalg.matrix_rank(np.asarray(control.obsv(A, C), dtype=float)))
-
-
-def require_observable(A: Array, C: Array, what: str = 'estimator') -> None:
     """
-    Raise ConfigError unless (A, C) is observable.
+    Dimension of the observable subspace of (A, C), by the orthogonal staircase reduction.
+
+    The dual of the controllability staircase (Van Dooren; SLICOT AB01OD): an QR of C^T
+    splits off the directions C sees, the rest of A is transformed orthogonally and the
+    step repeats on the part those directions drive. Each rank decision uses the tolerance
+    n^2 eps max(||A||_F, ||C||_F), so it follows the scale of the model. Unlike the rank
+    of [C; C A; ...; C A^(n-1)], whose entries grow or shrink like the powers of A, it
+    finds observable long chains (200 states) and near-integer fractional delays
+    observable.
+
+    Parameters
+    ----------
+    A : (n, n) array_like
+        State matrix.
+    C : (p, n) array_like
+        Output matrix.
+
+    Returns
+    -------
+    int
+        n for an observable pair.
+
+    """
+    a = np.asarray(A, dtype=float).T
+    b = np.asarray(C, dtype=float).T
+    n = a.shape[0]
+    if n == 0:
+        return 0
+    scale = max(float(np.linalg.norm(a)), float(np.linalg.norm(b)), np.finfo(float).tiny)
+    tol = n * n * np.finfo(float).eps * scale
+    found = 0
+    while a.shape[0] and b.size:
+        # Householder QR with column pivoting: |diag R| decreasing, a rank-revealing split.
+        u, r_factor, _ = scipy.linalg.qr(b, pivoting=True)
+        rank = int(np.sum(np.abs(np.diag(r_factor)) > tol))
+        if rank == 0:
+            break
+        found += rank
+        if rank >= a.shape[0]:
+            break
+        a_t = u.T @ a @ u
+        a, b = a_t[rank:, rank:], a_t[rank:, :rank]
+    return found
+
+
+def require_observable(A: Array, C: Array, what: str = 'estimator', *,
+                       delay_states: int = 0) -> None:
+    """
+    Raise ConfigError unless the plant part of (A, C) is observable.
 
     Parameters
     ----------
@@ -228,14 +301,20 @@ def require_observable(A: Array, C: Array, what: str = 'estimator') -> None:
         Output matrix.
     what : str
         Name of the estimator for the message.
+    delay_states : int
+        Trailing input-delay states: they carry known past inputs, are nilpotent (their
+        error dies in d steps) and need no observation, so only the leading n -
+        delay_states states are tested (:func:`observability_rank`).
 
     """
-    n, rank = A.shape[0], observability_rank(A, C)
-    if rank < n:
+    npl = A.shape[0] - delay_states
+    rank = observability_rank(A[:npl, :npl], C[:, :npl])
+    if rank < npl:
+        states = f'{npl} plant states' if delay_states else f'n = {npl}'
         raise ConfigError(
-            f'(A, C) is not observable: the observability matrix has rank {rank} < n = {n}, '
-            f'so the {what} cannot reconstruct the state; measure more outputs or remove '
-            'the unobservable states')
+            f'(A, C) is not observable: the staircase test finds an observable subspace of '
+            f'rank {rank} < {states}, so the {what} cannot reconstruct the state; measure '
+            'more outputs or remove the unobservable states')
 
 
 def noise_covariances(model: LinearModel, Q: Any, R: Any, *,

@@ -1,0 +1,386 @@
+"""
+The numerical guard every estimator of the contract runs behind in the nodes.
+
+It keeps a running estimator alive whatever the data: values it cannot estimate with are
+refused before they reach the estimator, a step that fails numerically is undone, and a
+measurement far outside what the filter expects is gated. Everything refused is counted
+and comes with a one-line reason, so nothing is lost or wrong without a word.
+
+Rules, in the order they apply:
+
+- **Magnitude.** An input or measurement whose magnitude exceeds :func:`value_limit`
+  (1e100 divided by the model's scale, the largest |entry| of A, B, C, D, at least 1) is
+  rejected like NaN. Below that bound every product a linear estimator forms (A x, e e^T,
+  e^T S^-1 e) stays below the float limit of 1.8e308, so the step cannot overflow.
+- **At start** (:func:`check_start`): an estimate x0 beyond the same bound, a covariance
+  whose standard deviations exceed it, model entries above 1e100, and a model whose
+  step costs more than :data:`FLOP_BUDGET` floating-point operations per second of Ts are
+  refused with the numbers.
+- **Numerical failure.** A step that raises (``LinAlgError``, overflow, invalid
+  operations) or returns non-finite values or an estimate beyond the bound is undone
+  (the estimator's state before the step is restored) and the sample is predicted
+  through without its measurement; if that fails too, the estimator is re-initialized.
+  Counted as ``numerical_failures``.
+- **Innovation gating** (estimators that report a NIS, e.g. the Kalman filter): a
+  measurement whose NIS e^T S^-1 e exceeds the chi-square quantile of probability
+  ``1 - gate_false_alarm`` with p degrees of freedom is not used: the step is undone and
+  the sample predicted through. The default false-alarm rate 1e-6 puts the gate at
+  NIS 23.9 for p = 1 (4.9 sigma); a consistent filter gates one sample in a million,
+  while a measurement 1000 sigma off (NIS near 10^6) is refused. ``gate_false_alarm`` 0
+  turns gating off.
+- **A filter that gates everything** has lost track (a real jump of the plant, a wrong
+  model): after ``reinit_after`` consecutive gated samples the estimator is
+  re-initialized from its initial state and gating is suspended until ``reinit_after``
+  consecutive samples fall inside the gate again.
+
+The snapshot of a step is the estimator's attribute dictionary, copied shallowly: the
+estimators here (Kalman filter, observer) rebind their state arrays each step instead of
+writing into them, so the copy holds the state before the step. An estimator that
+updates its arrays in place provides ``snapshot() -> object`` and ``restore(object)``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any, Callable, Generic, TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import stats
+
+from sysid.checks import as_count, as_nonnegative
+from sysid.errors import ConfigError
+from sysid.estimators.base import Estimator
+from sysid.models.statespace import LinearModel, MAX_ENTRY
+
+__all__ = ['DEFAULT_GATE_FALSE_ALARM', 'DEFAULT_REINIT_AFTER', 'FLOP_BUDGET',
+           'GuardSettings', 'GuardedEstimator', 'GuardedStep', 'MAX_MODEL_ENTRY',
+           'VALUE_BOUND', 'check_start', 'gate_threshold', 'step_flops', 'value_limit']
+
+Array = NDArray[np.float64]
+EstimatorT = TypeVar('EstimatorT', bound=Estimator[Any])
+
+#: Bound on the magnitude of any value an estimator works with, before the model's scale.
+VALUE_BOUND = 1e100
+#: Largest |entry| accepted in the model matrices (checked by LinearModel.from_matrices).
+MAX_MODEL_ENTRY = MAX_ENTRY
+#: Floating-point operations per second of sample time an estimator step may need. One
+#: core of the 2-core test machine does about 4e9 flop/s in numpy's small matrix products;
+#: a quarter of that leaves room for messages, the other nodes and the Python overhead.
+FLOP_BUDGET = 1e9
+DEFAULT_GATE_FALSE_ALARM = 1e-6
+DEFAULT_REINIT_AFTER = 10
+
+_NUMERICAL_ERRORS = (np.linalg.LinAlgError, FloatingPointError, OverflowError,
+                     ZeroDivisionError, ValueError)
+
+
+def _model_scale(model: LinearModel) -> float:
+    entries = [float(np.max(np.abs(m))) for m in (model.A, model.B, model.C, model.D)
+               if m.size]
+    return max([1.0, *entries])
+
+
+def value_limit(model: LinearModel) -> float:
+    """
+    Largest magnitude of an input, measurement or estimate the guard lets through.
+
+    Parameters
+    ----------
+    model : LinearModel
+        The estimator's model.
+
+    Returns
+    -------
+    float
+        1e100 / max(1, largest |entry| of A, B, C, D).
+
+    """
+    return VALUE_BOUND / _model_scale(model)
+
+
+def gate_threshold(false_alarm: float, outputs: int) -> float:
+    """
+    NIS threshold of the innovation gate: chi2 quantile of 1 - false_alarm, p dof.
+
+    Parameters
+    ----------
+    false_alarm : float
+        Probability that a consistent filter's measurement is gated, 0 <= f < 1; 0
+        returns inf (no gating).
+    outputs : int
+        Number of outputs p (the NIS's degrees of freedom).
+
+    Returns
+    -------
+    float
+        The threshold; 23.93 for the default 1e-6 and p = 1.
+
+    """
+    if false_alarm <= 0.0:
+        return math.inf
+    return float(stats.chi2.isf(false_alarm, outputs))
+
+
+def step_flops(estimator: Any) -> float:
+    """
+    Floating-point operations of one step, as counted for the start-up cost check.
+
+    A covariance-propagating filter (``mode`` 'time_varying') forms A P A^T and the
+    Joseph update: about 6 n^3. A fixed-gain estimator forms A x and M e: about 4 n^2.
+
+    """
+    n = int(estimator.model.n)
+    return 6.0 * n ** 3 if getattr(estimator, 'mode', None) == 'time_varying' else 4.0 * n ** 2
+
+
+def check_start(estimator: Any, what: str = 'estimator') -> None:
+    """
+    Refuse an estimator that cannot run: extreme model, start values or per-step cost.
+
+    Parameters
+    ----------
+    estimator : Estimator
+        A freshly built estimator (``model``; optionally ``x_prior`` and ``P_prior``).
+    what : str
+        Its name in the messages.
+
+    Raises
+    ------
+    ConfigError
+        One line with the numbers.
+
+    """
+    model: LinearModel = estimator.model
+    for name in ('A', 'B', 'C', 'D', 'G'):
+        matrix = getattr(model, name)
+        largest = float(np.max(np.abs(matrix))) if matrix.size else 0.0
+        if largest > MAX_MODEL_ENTRY:
+            raise ConfigError(f'model.{name} has an entry of magnitude {largest:.3g}, beyond '
+                              f'{MAX_MODEL_ENTRY:.0e}; rescale the units of the model')
+    limit = value_limit(model)
+    x0 = getattr(estimator, 'x_prior', None)
+    if x0 is not None and float(np.max(np.abs(x0), initial=0.0)) > limit:
+        raise ConfigError(f'x0 has an entry of magnitude {float(np.max(np.abs(x0))):.3g}, '
+                          f'beyond {limit:.3g} (1e100 / the model scale); the {what} cannot '
+                          'estimate with such values')
+    P0 = getattr(estimator, 'P_prior', None)
+    if P0 is not None and P0.size:
+        std = math.sqrt(max(float(np.max(np.diag(P0))), 0.0))
+        if std > limit:
+            raise ConfigError(f'P0 has a standard deviation of {std:.3g}, beyond {limit:.3g} '
+                              f'(1e100 / the model scale); the {what} cannot estimate with '
+                              'such values')
+    dt = model.require_discrete(f'the {what}')
+    flops = step_flops(estimator)
+    if flops / dt > FLOP_BUDGET:
+        raise ConfigError(
+            f'the {what} on {model.n} states needs about {flops:.3g} floating-point '
+            f'operations per step, {flops / dt:.3g} per second at Ts = {dt:g} s, beyond the '
+            f'budget of {FLOP_BUDGET:.0e}/s; shorten the delay, raise Ts or use fewer states')
+
+
+@dataclass(frozen=True)
+class GuardSettings:
+    """
+    Settings of :class:`GuardedEstimator`.
+
+    Attributes
+    ----------
+    gate_false_alarm : float
+        Probability that a consistent filter's measurement is gated (0: no gating).
+    reinit_after : int
+        Consecutive gated samples after which the estimator is re-initialized (>= 1).
+
+    """
+
+    gate_false_alarm: float = DEFAULT_GATE_FALSE_ALARM
+    reinit_after: int = DEFAULT_REINIT_AFTER
+
+    def __post_init__(self) -> None:
+        false_alarm = as_nonnegative('gating.false_alarm', self.gate_false_alarm)
+        if false_alarm >= 1.0:
+            raise ConfigError(f'gating.false_alarm must be a probability in [0, 1); got '
+                              f'{self.gate_false_alarm!r}')
+        as_count('gating.reinit_after', self.reinit_after, low=1)
+
+
+@dataclass(frozen=True)
+class GuardedStep:
+    """
+    What one guarded step did.
+
+    Attributes
+    ----------
+    result : StepResult
+        The step result published for the sample (the prediction through it when the
+        measurement was not used).
+    corrected : bool
+        Whether the measurement was used.
+    event : str or None
+        None, 'gated', 'numerical_failure' or 'reinitialized'.
+    message : str or None
+        One line saying what happened, for a warning.
+
+    """
+
+    result: Any
+    corrected: bool
+    event: str | None = None
+    message: str | None = None
+
+
+class GuardedEstimator(Generic[EstimatorT]):
+    """
+    Run an estimator behind the guard described in the module docstring.
+
+    Parameters
+    ----------
+    estimator : Estimator
+        The estimator to run (checked with :func:`check_start` first).
+    rebuild : callable
+        Returns a fresh estimator in its initial state (for re-initialization).
+    settings : GuardSettings
+        Gate and re-initialization settings.
+
+    """
+
+    def __init__(self, estimator: EstimatorT, rebuild: Callable[[], EstimatorT],
+                 settings: GuardSettings | None = None) -> None:
+        self.estimator = estimator
+        self._rebuild = rebuild
+        self.settings = settings or GuardSettings()
+        self.limit = value_limit(estimator.model)
+        self.threshold = gate_threshold(self.settings.gate_false_alarm, estimator.model.p)
+        self.counts = {'numerical_failures': 0, 'gated': 0, 'reinitializations': 0,
+                       'rejected_magnitude': 0}
+        self._consecutive_gated = 0
+        self._suspended = 0  # > 0: gating suspended until this many samples pass the gate
+
+    def check_value(self, part: str, values: Array) -> str | None:
+        """
+        Return why an input ('u') or measurement ('y') cannot be used, or None.
+
+        Counts the rejection as ``rejected_magnitude``.
+
+        """
+        largest = float(np.max(np.abs(values), initial=0.0))
+        if largest <= self.limit:
+            return None
+        self.counts['rejected_magnitude'] += 1
+        what = 'input' if part == 'u' else 'measurement'
+        return (f'{what} magnitude {largest:.3g} beyond {self.limit:.3g} (1e100 / the model '
+                'scale): cannot be estimated with')
+
+    def reset(self) -> None:
+        """Re-initialize the estimator to its initial state; gating restarts."""
+        self.estimator = self._rebuild()
+        self._consecutive_gated = 0
+        self._suspended = 0
+
+    def step(self, u: Array, y: Array | None) -> GuardedStep:
+        """
+        Step the estimator on sample (u, y) under the guard.
+
+        Parameters
+        ----------
+        u : (m,) ndarray
+            Input of the sample (finite, within the limit).
+        y : (p,) ndarray or None
+            Measurement, None when missing.
+
+        Returns
+        -------
+        GuardedStep
+            Never raises for numerical reasons.
+
+        """
+        before = self._snapshot()
+        result, problem = self._try(u, y)
+        if problem is not None:
+            self.counts['numerical_failures'] += 1
+            self._restore(before)
+            return self._predict_through(u, 'numerical_failure',
+                                         f'numerical failure ({problem}); the sample was '
+                                         'predicted through without its measurement')
+        if y is None:
+            return GuardedStep(result, corrected=False)
+        nis = float(getattr(result, 'nis', math.nan))
+        if not math.isfinite(nis):
+            return GuardedStep(result, corrected=True)
+        inside = nis <= self.threshold
+        if self._suspended:
+            self._suspended = self._suspended - 1 if inside else self.settings.reinit_after
+            return GuardedStep(result, corrected=True)
+        if inside:
+            self._consecutive_gated = 0
+            return GuardedStep(result, corrected=True)
+        self._restore(before)
+        self._consecutive_gated += 1
+        if self._consecutive_gated >= self.settings.reinit_after:
+            return self._reinitialize_and_step(u, y, nis)
+        self.counts['gated'] += 1
+        return self._predict_through(u, 'gated',
+                                     f'measurement gated: NIS {nis:.4g} > {self.threshold:.4g} '
+                                     f'(false-alarm rate {self.settings.gate_false_alarm:g})')
+
+    # -- internals --------------------------------------------------------------------
+    def _try(self, u: Array, y: Array | None) -> tuple[Any, str | None]:
+        try:
+            with np.errstate(over='raise', invalid='raise', divide='raise'):
+                result = self.estimator.step(u, y)
+        except _NUMERICAL_ERRORS as err:
+            return None, f'{type(err).__name__}: {" ".join(str(err).split())}'
+        for name in ('x_post', 'x_pred'):
+            value = np.asarray(getattr(result, name))
+            if not np.all(np.isfinite(value)):
+                return None, f'{name} not finite'
+            if float(np.max(np.abs(value), initial=0.0)) > self.limit:
+                return None, f'{name} beyond {self.limit:.3g}'
+        return result, None
+
+    def _predict_through(self, u: Array, event: str, message: str) -> GuardedStep:
+        before = self._snapshot()
+        result, failure = self._try(u, None)
+        if failure is None:
+            return GuardedStep(result, corrected=False, event=event, message=message)
+        self._restore(before)
+        self.counts['numerical_failures'] += 1
+        self.counts['reinitializations'] += 1
+        self.reset()
+        result, problem = self._try(u, None)
+        if problem is not None:  # the initial state itself cannot be predicted
+            raise ConfigError(f'the estimator fails numerically from its initial state: '
+                              f'{problem}')
+        return GuardedStep(result, corrected=False, event='reinitialized',
+                           message=f'{message}; predicting failed too ({failure}): the '
+                                   'estimator was re-initialized from its initial state')
+
+    def _reinitialize_and_step(self, u: Array, y: Array, nis: float) -> GuardedStep:
+        count = self._consecutive_gated - 1  # this sample is used after the re-initialization
+        self.counts['reinitializations'] += 1
+        self.reset()
+        self._suspended = self.settings.reinit_after
+        before = self._snapshot()
+        result, problem = self._try(u, y)
+        message = (f'{count} consecutive measurements gated (last NIS {nis:.4g} > '
+                   f'{self.threshold:.4g}): the estimator was re-initialized from its initial '
+                   f'state; gating resumes after {self.settings.reinit_after} samples inside '
+                   'the gate')
+        if problem is not None:
+            self.counts['numerical_failures'] += 1
+            self._restore(before)
+            return self._predict_through(u, 'reinitialized', message)
+        return GuardedStep(result, corrected=True, event='reinitialized', message=message)
+
+    def _snapshot(self) -> Any:
+        snapshot = getattr(self.estimator, 'snapshot', None)
+        return snapshot() if callable(snapshot) else dict(vars(self.estimator))
+
+    def _restore(self, state: Any) -> None:
+        restore = getattr(self.estimator, 'restore', None)
+        if callable(restore):
+            restore(state)
+        else:
+            vars(self.estimator).clear()
+            vars(self.estimator).update(state)
