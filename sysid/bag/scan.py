@@ -61,7 +61,12 @@ def not_a_bag(path: Path) -> str:
 def _scan_rosbag2_folder(path: Path, wanted: Wanted) -> Scan:
     """Read a folder with metadata.yaml: MCAP files record by record, sqlite3 with rosbags."""
     meta = _read_metadata(path)
-    files = [path / Path(str(name)).name for name in meta.get('relative_file_paths') or []]
+    names = meta.get('relative_file_paths') or []
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise BagError(f'the metadata of bag {path} is corrupt: relative_file_paths must be a '
+                       f'list of file names; got {names!r}; restore it, or delete '
+                       'metadata.yaml to read the MCAP file alone')
+    files = [path / Path(name).name for name in names]
     if meta['storage_identifier'] == 'mcap' and files and all(f.suffix == '.mcap' for f in files):
         # rosbags' DirectoryReader matches the QoS of metadata.yaml against the QoS in the
         # MCAP channels and yields nothing when they differ (it does for rosbag2's own

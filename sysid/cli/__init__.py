@@ -1,19 +1,25 @@
 """
 The ``sysid`` command line: one module per subcommand, each with add_arguments and run.
 
-Errors a user can cause (SysidError) print one line ``sysid: error: ...`` and exit 1; any
-other exception is a bug and keeps its traceback.
+Errors a user can cause (SysidError, and OSError: a file that cannot be read or written)
+print one line ``sysid: error: ...`` and exit 1; a reader that closes the pipe early
+(``sysid info BAG | head -1``) ends the command quietly with exit code 141, as a program
+killed by SIGPIPE does. Any other exception is a bug and keeps its traceback.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from typing import Sequence
 
 from sysid.errors import SysidError
 
-__all__ = ['build_parser', 'main']
+__all__ = ['EXIT_BROKEN_PIPE', 'build_parser', 'main']
+
+#: Exit code after a broken pipe: 128 + SIGPIPE, what a shell reports for such a program.
+EXIT_BROKEN_PIPE = 141
 
 SUBCOMMANDS = ('info', 'fit')
 
@@ -40,10 +46,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the sysid command line; return the exit code."""
     args = build_parser().parse_args(argv)
     try:
-        return int(args.run(args))
+        code = int(args.run(args))
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+        return code
     except SysidError as err:
-        print(f'sysid: error: {err}', file=sys.stderr)
+        print(f'sysid: error: {_one_line(str(err))}', file=sys.stderr)
+        return 1
+    except BrokenPipeError:
+        # Python would report the pipe again when it flushes stdout at exit: point stdout
+        # at /dev/null so that the exit is quiet.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
+    except OSError as err:
+        where = f'{err.filename}: ' if err.filename else ''
+        print(f'sysid: error: {where}{err.strerror or err}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print('sysid: interrupted', file=sys.stderr)
         return 130
+
+
+def _one_line(text: str) -> str:
+    """Join a message onto one line: the error contract is one line per failure."""
+    return ' '.join(text.split())

@@ -23,12 +23,15 @@ nodes, --plot a PNG.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import sys
 
 from sysid.bag.signals import parse_topic_spec, read_signal
-from sysid.errors import ConfigError
+from sysid.errors import ConfigError, IdentificationError, OutputError
+from sysid.ident.acceptance import model_problems
 from sysid.ident.data import align_io, IOData
 from sysid.ident.fopdt import fit_fopdt, FOPDT_METHODS, FopdtFit
+from sysid.ident.segments import select_segment
 
 __all__ = ['add_arguments', 'run']
 
@@ -64,6 +67,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--out', metavar='YAML',
                         help='write a params file (plant and kalman sections) with the model')
     parser.add_argument('--plot', metavar='PNG', help='write a four-panel PNG of the fit')
+    parser.add_argument('--segment', type=int, metavar='N',
+                        help='a recording whose stamps start again holds several runs: fit '
+                             'run N, counting from 1 (default: the longest)')
+    parser.add_argument('--force', action='store_true',
+                        help='write --out even when the model is refused (a parameter not '
+                             'significant, or a validation fit not better than the mean)')
 
 
 def _progress(fraction: float, text: str) -> None:
@@ -81,13 +90,23 @@ def run(args: argparse.Namespace) -> int:
     """Read the bag, fit, print the results; write --out and --plot if asked."""
     u_topic, u_names = _topic(args.input, 'input')
     y_topic, y_names = _topic(args.output, 'output')
+    _check_outputs(args)
     u_sig = read_signal(args.bag, u_topic, u_names)
     y_sig = read_signal(args.bag, y_topic, y_names)
+    u_sig, y_sig, notes = select_segment(u_sig, y_sig, args.segment)
     data = align_io(u_sig, y_sig, args.dt)
     _print_data(args.bag, u_sig.topic, y_sig.topic, data)
+    for note in notes:
+        print(f'  warning: {note}')
     fit = fit_fopdt(data, method=args.method, max_delay=args.max_delay, tau=args.tau,
                     validation_fraction=args.validation_fraction, progress=_progress)
     _print_fit(fit)
+    problems = model_problems(fit)
+    for problem in problems:
+        print(f'  warning: {problem}')
+    if args.out and problems and not args.force:
+        raise IdentificationError(f'not writing {args.out}: {"; ".join(problems)} (--force '
+                                  'writes it anyway)')
     source = f'bag {args.bag}, input {u_sig.topic}:{data.input_name}, output ' \
              f'{y_sig.topic}:{data.output_name}'
     if args.out:
@@ -98,6 +117,23 @@ def run(args: argparse.Namespace) -> int:
         from sysid.plots import plot_fopdt_fit
         print(f'wrote {plot_fopdt_fit(fit, data, args.plot)}')
     return 0
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse a --plot that is not a .png, and outputs that would overwrite an input."""
+    if args.plot and Path(args.plot).suffix.lower() != '.png':
+        raise OutputError(f'--plot writes a PNG image: give a file name ending in .png; got '
+                          f'{args.plot!r}')
+    bag = Path(args.bag).resolve()
+    for option, value in (('--out', args.out), ('--plot', args.plot)):
+        if not value:
+            continue
+        target = Path(value).resolve()
+        if target == bag or bag in target.parents:
+            raise OutputError(f'{option} {value} would overwrite the input bag {args.bag}; '
+                              'write it somewhere else')
+    if args.out and args.plot and Path(args.out).resolve() == Path(args.plot).resolve():
+        raise OutputError(f'--out and --plot name the same file {args.out}')
 
 
 def _print_data(bag: str, u_topic: str, y_topic: str, data: IOData) -> None:

@@ -140,9 +140,11 @@ def _prepare(data: IOData, validation_fraction: float, max_delay: float | None,
         d_max = split_samples(tau, data.dt)[0] + 1
         what = f'a delay of {tau:g} s'
     elif max_delay is not None:
-        if not (math.isfinite(max_delay) and max_delay >= 0):
-            raise ConfigError(f'max_delay must be a non-negative number of seconds; got '
-                              f'{max_delay!r}')
+        if not (math.isfinite(max_delay) and max_delay >= data.dt):
+            # Below one sample the delay search has nothing to search (no delay: --tau 0).
+            raise ConfigError(f'max_delay must be at least one sample period (dt = '
+                              f'{data.dt:g} s) in seconds; got {max_delay!r} (for no delay '
+                              'give tau = 0)')
         d_max = split_samples(max_delay, data.dt)[0]
         what = f'delays up to {max_delay:g} s'
     else:
@@ -153,7 +155,7 @@ def _prepare(data: IOData, validation_fraction: float, max_delay: float | None,
         total = int(math.ceil(need / (1.0 - validation_fraction)))
         hint = 'or lower --max-delay' if tau is None else 'or check --tau'
         raise IdentificationError(
-            f'{data.N} samples cannot support {what}: record at least {total} samples '
+            f'{data.N} samples cannot support {what}: record at least {total:.6g} samples '
             f'({total * data.dt:g} s at dt = {data.dt:g} s) {hint}')
     _check_excitation(data.u[:n_est], data.input_name)
     return FitSplit(data, n_est, d_max, notes)

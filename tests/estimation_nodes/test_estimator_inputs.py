@@ -123,8 +123,12 @@ def _signals(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 @pytest.fixture
 def kalman_feed(ros_domain: int, tmp_path: Path):  # type: ignore[no-untyped-def]
+    # The random y here (std 0.3) is far from what R = 0.01 predicts, so the innovation gate
+    # would rightly refuse some of it; these tests are about pairing and rejection, the gate
+    # is tested in test_node_faults.py.
     feed = Feed(ros_domain, 'kalman', 'kalman/estimate', tmp_path / 'kalman.log',
-                '--params-file', str(config_file('kalman.yaml')))
+                '--params-file', str(config_file('kalman.yaml')),
+                '-p', 'gating.false_alarm:=0.0')
     yield feed
     feed.close()
 
