@@ -17,8 +17,10 @@ from pathlib import Path
 import sys
 from typing import Any, Sequence
 
+from rclpy.exceptions import NameValidationException
 from rclpy.node import Node
 
+from estimation_nodes.interfaces import check_registered
 from estimation_nodes.params import declare_all, RECORD
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import fail_start, run
@@ -49,10 +51,11 @@ def message_class(msgtype: str) -> Any:
     Raises
     ------
     ImportError
-        The package or type is not installed (AttributeError is turned into ImportError).
+        The type is malformed or not registered in the ament index (nothing else is ever
+        imported: :mod:`estimation_nodes.interfaces`), or not installed.
 
     """
-    package, kind, name = msgtype.split('/')
+    package, kind, name = check_registered(msgtype)
     module = importlib.import_module(f'{package}.{kind}')
     try:
         return getattr(module, name)
@@ -75,7 +78,10 @@ class RecordNode(Node):
         flush_period = as_positive('flush_period', params['flush_period'], 's')
         if not topics or not all(isinstance(t, str) and t for t in topics):
             raise ConfigError('topics must list at least one topic name, without empty names')
-        self.pending = list(dict.fromkeys(self.resolve_topic_name(t) for t in topics))
+        try:
+            self.pending = list(dict.fromkeys(self.resolve_topic_name(t) for t in topics))
+        except NameValidationException as err:
+            raise ConfigError(f'topics: {" ".join(str(err).split())}') from err
         self.subscribed: dict[str, Any] = {}
         self.path = Path(output or datetime.now().strftime('bag_%Y%m%d_%H%M%S'))
         if self.path.exists():
@@ -131,7 +137,11 @@ class RecordNode(Node):
         """Write one message with its receive time [ns] as log time."""
         if self.finished or self.writer is None:
             return
-        self.writer.write(topic, self.get_clock().now().nanoseconds, data)
+        try:
+            self.writer.write(topic, self.get_clock().now().nanoseconds, data)
+        except OSError as err:
+            self._fail_writing(err)
+            return
         if self.max_messages and self.writer.message_count >= self.max_messages:
             self._stop(f'max_messages {self.max_messages} reached')
 
@@ -153,7 +163,22 @@ class RecordNode(Node):
     def _flush(self) -> None:
         """Make what was received so far survive a kill."""
         if self.writer is not None and not self.finished:
-            self.writer.flush()
+            try:
+                self.writer.flush()
+            except OSError as err:
+                self._fail_writing(err)
+
+    def _fail_writing(self, err: OSError) -> None:
+        """Stop at a write error (a full disk): what was flushed before stays readable."""
+        if self.finished:
+            return
+        print(f'record: error: cannot write to {self.path}: {err.strerror or err}; '
+              'stopped; what was flushed before is readable (sysid info reports it)',
+              file=sys.stderr)
+        self.finished, self.exit_code = True, 1
+        writer, self.writer = self.writer, None
+        if writer is not None:
+            writer.abandon()
 
     def _stop(self, reason: str) -> None:
         """Stop by itself; the bag is closed in destroy_node."""

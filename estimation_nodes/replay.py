@@ -13,6 +13,7 @@ import time
 from typing import Any, Sequence
 
 from rclpy.duration import Duration
+from rclpy.exceptions import NameValidationException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
@@ -23,12 +24,14 @@ from estimation_nodes.runner import fail_start, run
 from sysid.bag.reading import read_raw_messages
 from sysid.bag.records import RawMessage
 from sysid.checks import as_count, as_nonnegative, as_positive
-from sysid.errors import BagError
+from sysid.errors import BagError, ConfigError
 from sysid.timebase import to_stamp
 
 __all__ = ['ReplayNode', 'main']
 
 WAIT_POLL_S = 0.05
+#: Longest playing time: a timer period is an int64 of nanoseconds (about 292 years).
+MAX_PLAY_NS = 2**62
 ACK_TIMEOUT_S = 5.0
 
 
@@ -55,6 +58,13 @@ class ReplayNode(Node):
         except BagError as err:
             fail_start(self, 'replay', str(err))
             return
+        span_ns = self.messages[-1].log_time_ns - self.messages[0].log_time_ns \
+            if self.messages else 0
+        if span_ns / self.rate > MAX_PLAY_NS:
+            raise ConfigError(f'rate {self.rate!r} would take {span_ns / self.rate / 1e9:.3g} s '
+                              f'to play the {span_ns / 1e9:.3g} s of the bag, beyond the '
+                              f'{MAX_PLAY_NS / 1e9 / 86400 / 365:.0f} years a ROS timer can wait;'
+                              ' raise rate')
         self.publishers_by_topic = self._make_publishers()
         self.messages = [m for m in self.messages if m.topic in self.publishers_by_topic]
         if not self.messages:
@@ -78,10 +88,10 @@ class ReplayNode(Node):
             try:
                 publishers[topic] = self.create_publisher(message_class(msgtype), topic,
                                                           DATA_QOS)
-            except (ImportError, ValueError):
-                skipped.append(f'{topic} ({msgtype})')
+            except (ImportError, ValueError, NameValidationException) as err:
+                skipped.append(f'{topic} ({msgtype}: {" ".join(str(err).split())})')
         if skipped:
-            self.get_logger().warning(f'skipping topics whose type is not installed: '
+            self.get_logger().warning(f'skipping topics that cannot be played: '
                                       f'{", ".join(skipped)}')
         return publishers
 

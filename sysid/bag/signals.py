@@ -91,8 +91,19 @@ def read_signal(path: str | Path, topic: str, names: Sequence[str] | None = None
                        f'numbers sysid can use; usable types: {", ".join(USABLE_TYPES)}')
     if not scan.messages:
         raise BagError(f'topic {recorded} of bag {path} has no messages')
-    samples = [_sample(scan.deserialize(msg), msgtype, msg.log_time_ns) for msg in scan.messages]
-    return _build_signal(recorded, msgtype, samples, names, scan.problems)
+    samples, failed, first = [], 0, ''
+    for msg in scan.messages:
+        try:
+            samples.append(_sample(scan.deserialize(msg), msgtype, msg.log_time_ns))
+        except BagError as err:  # a corrupt message: skip and count it, as NaN is
+            failed, first = failed + 1, first or str(err)
+    problems = list(scan.problems)
+    if failed:
+        problems.append(f'{failed} message(s) of {recorded} could not be decoded and were '
+                        f'skipped (first: {first})')
+    if not samples:
+        raise BagError(f'no message of topic {recorded} of bag {path} decodes ({first})')
+    return _build_signal(recorded, msgtype, samples, names, problems)
 
 
 def _missing_topic_message(path: Path, topic: str, scan: Scan) -> str:

@@ -104,14 +104,16 @@ def _scan_mcap_file(path: Path, wanted: Wanted, scan: Scan) -> None:
 def _mark_incomplete(scan: Scan, path: Path, error: str | None, recovered: int,
                      last_ns: int | None) -> None:
     """Record that an MCAP file was not closed cleanly, or fail if nothing was recoverable."""
+    corrupt = error is not None and error.startswith('a record is corrupt')
     if not scan.topics:
-        raise BagError(f'{path} was not closed cleanly and holds no complete chunk '
+        what = 'is corrupt' if corrupt else 'was not closed cleanly'
+        raise BagError(f'{path} {what} and holds no complete chunk '
                        f'({error or "no footer"}): nothing can be recovered')
     scan.complete = False
     upto = (f'up to t={to_seconds(last_ns):.3f} s ({iso_utc(to_seconds(last_ns))})'
             if last_ns is not None else 'before the first message')
-    scan.problems.append(f'the bag was not closed cleanly: recovered {recovered} messages '
-                         f'{upto}; later data is lost')
+    what = f'the bag is corrupt ({error})' if corrupt else 'the bag was not closed cleanly'
+    scan.problems.append(f'{what}: recovered {recovered} messages {upto}; later data is lost')
 
 
 def _register_schema(typestore: Typestore, schema: Schema) -> str | None:

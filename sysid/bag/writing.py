@@ -1,8 +1,11 @@
 """Write bags: :class:`BagWriter` (serialized messages) and :func:`write_joint_state_bag`."""
 from __future__ import annotations
 
+from binascii import crc32
 import math
+import os
 from pathlib import Path
+import struct
 from typing import Any, Mapping, Sequence, TYPE_CHECKING
 
 import numpy as np
@@ -65,6 +68,35 @@ class BagWriter:
             self._writer.open()
         except (WriterError, OSError) as err:
             raise BagError(f'cannot create bag {self.path}: {err}') from err
+        mcap = self._writer.storage
+        if isinstance(mcap, McapWriter):
+            mcap.close_chunk = self._closer_with_crc(mcap)  # type: ignore[method-assign]
+
+    @staticmethod
+    def _closer_with_crc(storage: McapWriter) -> Any:
+        """
+        Wrap rosbags' close_chunk so that each chunk record carries its CRC.
+
+        rosbags writes 0 in the chunk's uncompressed_crc field (MCAP: "not computed"), so a
+        bit flip inside a chunk passes unnoticed. The wrapper computes the CRC-32 of the
+        uncompressed chunk, lets rosbags write the chunk, then writes the CRC into the
+        field in place: the record starts at the chunk index's chunk_start_offset, its
+        opcode (1 byte) and length (8) are followed by message_start_time,
+        message_end_time and uncompressed_size (8 each), then the 4-byte CRC.
+        """
+        original = storage.close_chunk
+
+        def close_chunk() -> None:
+            crc = crc32(storage.chunk.bio.getvalue())
+            original()
+            index = storage.chunks[-1].getvalue()
+            chunk_start = struct.unpack_from('<Q', index, 16)[0]
+            end = storage.bio.tell()
+            storage.bio.seek(chunk_start + 1 + 8 + 24)
+            storage.bio.write(struct.pack('<I', crc))
+            storage.bio.seek(end, os.SEEK_SET)
+
+        return close_chunk
 
     def add_topic(self, topic: str, msgtype: str) -> None:
         """
@@ -120,6 +152,24 @@ class BagWriter:
         """Write the MCAP summary/footer and metadata.yaml; the bag is then complete."""
         if self._writer.storage is not None:
             self._writer.close()
+
+    def abandon(self) -> None:
+        """
+        Stop writing after a write error (a full disk) without trying to finish the file.
+
+        The file keeps what was written up to its last complete chunk, which
+        :func:`sysid.bag.reading.bag_info` recovers; the pending chunk is dropped and
+        nothing more is written (no summary, no metadata.yaml).
+
+        """
+        storage = self._writer.storage
+        bio = getattr(storage, 'bio', None)
+        if bio is not None:
+            try:
+                bio.close()
+            except OSError:
+                pass  # the buffered tail cannot be written either; the file ends earlier
+        self._writer.storage = None
 
 
 def write_joint_state_bag(path: str | Path,

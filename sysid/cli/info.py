@@ -4,6 +4,9 @@ Show what a bag holds: storage, clean close, times, and a table of topics with r
 BAG is a rosbag2 folder (MCAP or sqlite3 storage), a single .mcap file, or the folder of
 a recorder that was killed (its complete chunks are recovered and a warning says so).
 Times are log times: ISO 8601 UTC and seconds since the epoch.
+
+--verify also checks every chunk's CRC where the file has one and decodes every message;
+it exits 1 when something is wrong.
 """
 from __future__ import annotations
 
@@ -11,6 +14,8 @@ import argparse
 
 from sysid.bag.reading import bag_info
 from sysid.bag.records import BagInfo
+from sysid.bag.verify import verify_bag
+from sysid.errors import BagError
 from sysid.timebase import iso_utc
 
 __all__ = ['add_arguments', 'format_info', 'run']
@@ -19,11 +24,21 @@ __all__ = ['add_arguments', 'format_info', 'run']
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the BAG argument."""
     parser.add_argument('bag', metavar='BAG', help='rosbag2 folder or .mcap/.db3 file')
+    parser.add_argument('--verify', action='store_true',
+                        help='check chunk CRCs (where present) and decode every message')
 
 
 def run(args: argparse.Namespace) -> int:
     """Print the summary of args.bag; return 0 (a bag that was not closed cleanly included)."""
     print(format_info(bag_info(args.bag)))
+    if args.verify:
+        report = verify_bag(args.bag)
+        print('\nverify:')
+        for line in report.lines:
+            print(f'  {line}')
+        if report.problems:
+            raise BagError(f'bag {args.bag} failed verification: {"; ".join(report.problems)}')
+        print('  verified: every CRC present matches and every message decodes')
     return 0
 
 

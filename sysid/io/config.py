@@ -86,6 +86,9 @@ def _names_param(params: Params, name: str) -> list[str] | None:
     names = _get(params, name)
     if names is None:
         return None
+    if not isinstance(names, (list, tuple)) or \
+            not all(isinstance(n, (str, bool, int, float)) for n in names):
+        raise ConfigError(f'{name} must be a list of names, e.g. ["level"]; got {names!r}')
     if any(isinstance(n, bool) for n in names):
         raise ConfigError(f'{name} has a true/false entry {list(names)!r}: YAML reads unquoted '
                           'y, n, yes, no, on, off as booleans; quote the names, e.g. ["y"]')

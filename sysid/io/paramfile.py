@@ -1,31 +1,47 @@
-"""
+r"""
 ROS 2 parameter files for the ``plant`` and ``kalman`` nodes, written from identified models.
 
 One YAML file holds a ``plant`` and a ``kalman`` section with the same ``Ts``, ``model.*``
 and ``noise.*`` keys; each node reads its own section (``--params-file``), so one file
 serves both. Numbers are written with repr precision (they read back bit for bit); the
-text is written by hand rather than by a YAML dumper to keep the comments and the flow
-lists of the shipped config files.
+layout is written by hand to keep the comments and the flow lists of the shipped config
+files, but every string that comes from a bag (signal names) is written by the YAML
+emitter, double-quoted, and the comment header has every line break and control
+character replaced by a space (YAML breaks lines at \n, \r, \x85, \u2028 and \u2029):
+a hostile topic or signal name cannot add keys.
 """
 from __future__ import annotations
 
 from datetime import datetime, timezone
+import math
 from pathlib import Path
-import re
 from typing import Iterable, TYPE_CHECKING
+import unicodedata
+
+import yaml
 
 from sysid.errors import OutputError
 
 if TYPE_CHECKING:
     from sysid.ident.fopdt import FopdtFit
 
-__all__ = ['NODE_SECTIONS', 'format_float', 'write_fopdt_params']
+__all__ = ['NODE_SECTIONS', 'comment_text', 'format_float', 'quoted', 'write_fopdt_params']
 
 #: The node sections written, in this order.
 NODE_SECTIONS = ('plant', 'kalman')
 
-_PLAIN = re.compile(r'[A-Za-z_][A-Za-z0-9_./-]*')
-_YAML_WORDS = {'y', 'n', 'yes', 'no', 'on', 'off', 'true', 'false', 'null', '~'}
+
+def quoted(value: str) -> str:
+    """Return value as one double-quoted YAML scalar (the emitter escapes everything)."""
+    text: str = yaml.safe_dump(str(value), default_style='"', width=math.inf,
+                               allow_unicode=False)
+    return text.strip()
+
+
+def comment_text(value: str) -> str:
+    """Return value fit for a ``#`` comment: line breaks and control characters as spaces."""
+    return ''.join(' ' if unicodedata.category(c) in ('Cc', 'Cf', 'Zl', 'Zp') or c == '\x85'
+                   else c for c in str(value))
 
 
 def format_float(value: float) -> str:
@@ -44,12 +60,6 @@ def format_float(value: float) -> str:
     return mantissa + sep + exponent
 
 
-def _name(value: str) -> str:
-    if _PLAIN.fullmatch(value) and value.lower() not in _YAML_WORDS:
-        return value
-    return '"' + value.replace('\\', '\\\\').replace('"', '\\"') + '"'
-
-
 def _section(node: str, fit: FopdtFit, dt: float, input_name: str, output_name: str) -> list[str]:
     return [
         f'{node}:',
@@ -60,8 +70,8 @@ def _section(node: str, fit: FopdtFit, dt: float, input_name: str, output_name: 
         f'      T: {format_float(fit.T)}',
         f'      K: {format_float(fit.K)}',
         f'      tau: {format_float(fit.tau)}',
-        f'      input_names: [{_name(input_name)}]',
-        f'      output_names: [{_name(output_name)}]',
+        f'      input_names: [{quoted(input_name)}]',
+        f'      output_names: [{quoted(output_name)}]',
         '    noise:',
         f'      Q: [{format_float(fit.Q)}]    # process-noise covariance (1x1, on x), '
         'flat row-major',
@@ -91,7 +101,7 @@ def _header(fit: FopdtFit, source: str) -> list[str]:
         'noise.Q and noise.R: maximum likelihood from the output-error residuals.',
         'Load with: --ros-args --params-file THIS_FILE (sections plant and kalman).',
     ]
-    return ['# ' + line.replace('\n', ' ') for line in lines]
+    return ['# ' + comment_text(line) for line in lines]
 
 
 def write_fopdt_params(path: str | Path, fit: FopdtFit, dt: float | None = None,
