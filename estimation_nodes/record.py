@@ -18,6 +18,7 @@ import sys
 from typing import Any, Sequence
 
 from rclpy.exceptions import NameValidationException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from estimation_nodes.interfaces import check_registered
@@ -80,7 +81,7 @@ class RecordNode(Node):
             raise ConfigError('topics must list at least one topic name, without empty names')
         try:
             self.pending = list(dict.fromkeys(self.resolve_topic_name(t) for t in topics))
-        except NameValidationException as err:
+        except (NameValidationException, _rclpy.RCLError) as err:
             raise ConfigError(f'topics: {" ".join(str(err).split())}') from err
         self.subscribed: dict[str, Any] = {}
         self.path = Path(output or datetime.now().strftime('bag_%Y%m%d_%H%M%S'))

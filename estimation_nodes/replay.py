@@ -68,8 +68,9 @@ class ReplayNode(Node):
         self.publishers_by_topic = self._make_publishers()
         self.messages = [m for m in self.messages if m.topic in self.publishers_by_topic]
         if not self.messages:
+            why = f' (skipped: {", ".join(self.skipped)})' if self.skipped else ''
             fail_start(self, 'replay', f'bag {bag} has no message to play on a topic with an '
-                       'importable type')
+                       f'importable type{why}')
             return
         self.clock_pub = self.create_publisher(Clock, '/clock', 100) if clock else None
         self.index = 0
@@ -90,7 +91,8 @@ class ReplayNode(Node):
                                                           DATA_QOS)
             except (ImportError, ValueError, NameValidationException) as err:
                 skipped.append(f'{topic} ({msgtype}: {" ".join(str(err).split())})')
-        if skipped:
+        self.skipped = skipped
+        if skipped and publishers:
             self.get_logger().warning(f'skipping topics that cannot be played: '
                                       f'{", ".join(skipped)}')
         return publishers

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+import signal
 import sys
 from typing import Any, Callable, Sequence
 
@@ -71,6 +72,15 @@ def run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None = N
     ``finished = True`` to stop by itself and ``exit_code`` to report a result.
 
     """
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # see estimation_nodes
+    try:
+        return _run(name, make_node, args)
+    except KeyboardInterrupt:  # before rclpy handles SIGINT (during its init)
+        return 0
+
+
+def _run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None) -> int:
     argv = list(args) if args is not None else sys.argv
     problem = _unreadable_params_file(argv)
     if problem:
@@ -86,6 +96,11 @@ def run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None = N
         try:
             node = make_node()
         except (SysidError, ParameterException) as err:
+            print(f'{name}: error: {_one_line(err)}', file=sys.stderr)
+            return EXIT_BAD_PARAMETERS
+        except _rclpy.RCLError as err:
+            if not ok():  # SIGINT during construction: the context is shut down
+                return 0
             print(f'{name}: error: {_one_line(err)}', file=sys.stderr)
             return EXIT_BAD_PARAMETERS
         except (np.linalg.LinAlgError, FloatingPointError, OverflowError, MemoryError) as err:
