@@ -31,7 +31,9 @@ Rules, in the order they apply:
 - **A filter that gates everything** has lost track (a real jump of the plant, a wrong
   model): after ``reinit_after`` consecutive gated samples the estimator is
   re-initialized from its initial state and gating is suspended until ``reinit_after``
-  consecutive samples fall inside the gate again.
+  consecutive samples fall inside the gate again. Gating starts suspended in the same
+  way: from its initial state a filter may be far off (a steady-state filter's S knows
+  nothing of P0), and gating that transient would refuse the very data it needs.
 
 The snapshot of a step is the estimator's attribute dictionary, copied shallowly: the
 estimators here (Kalman filter, observer) rebind their state arrays each step instead of
@@ -255,7 +257,10 @@ class GuardedEstimator(Generic[EstimatorT]):
         self.counts = {'numerical_failures': 0, 'gated': 0, 'reinitializations': 0,
                        'rejected_magnitude': 0}
         self._consecutive_gated = 0
-        self._suspended = 0  # > 0: gating suspended until this many samples pass the gate
+        # > 0: gating suspended until this many samples in a row pass the gate. It starts
+        # suspended: from its initial state a filter may be far off (a steady-state gain's S
+        # knows nothing of P0), and gating that transient would refuse the data it needs.
+        self._suspended = self.settings.reinit_after
 
     def check_value(self, part: str, values: Array) -> str | None:
         """
@@ -276,7 +281,7 @@ class GuardedEstimator(Generic[EstimatorT]):
         """Re-initialize the estimator to its initial state; gating restarts."""
         self.estimator = self._rebuild()
         self._consecutive_gated = 0
-        self._suspended = 0
+        self._suspended = self.settings.reinit_after
 
     def step(self, u: Array, y: Array | None) -> GuardedStep:
         """
@@ -360,7 +365,6 @@ class GuardedEstimator(Generic[EstimatorT]):
         count = self._consecutive_gated - 1  # this sample is used after the re-initialization
         self.counts['reinitializations'] += 1
         self.reset()
-        self._suspended = self.settings.reinit_after
         before = self._snapshot()
         result, problem = self._try(u, y)
         message = (f'{count} consecutive measurements gated (last NIS {nis:.4g} > '
