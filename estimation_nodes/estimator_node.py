@@ -109,6 +109,8 @@ class EstimatorNode(Node, Generic[EstimatorT]):
             self.get_logger().warn(f'sample {index}: {guarded.message}',
                                    throttle_duration_sec=WARN_EVERY_S)
         result, corrected = guarded.result, guarded.corrected
+        if result is None:  # counted by the guard; there is no estimate to publish
+            return
         names = self.model.state_names
         self.estimate_pub.publish(joint_state(names, result.x_post, stamp))
         self.prediction_pub.publish(joint_state(

@@ -53,7 +53,7 @@ from scipy import stats
 from sysid.checks import as_count, as_nonnegative
 from sysid.errors import ConfigError
 from sysid.estimators.base import Estimator
-from sysid.models.statespace import LinearModel, MAX_ENTRY
+from sysid.models.statespace import MAX_ENTRY
 
 __all__ = ['DEFAULT_GATE_FALSE_ALARM', 'DEFAULT_REINIT_AFTER', 'FLOP_BUDGET',
            'GuardSettings', 'GuardedEstimator', 'GuardedStep', 'MAX_MODEL_ENTRY',
@@ -77,20 +77,26 @@ _NUMERICAL_ERRORS = (np.linalg.LinAlgError, FloatingPointError, OverflowError,
                      ZeroDivisionError, ValueError)
 
 
-def _model_scale(model: LinearModel) -> float:
-    entries = [float(np.max(np.abs(m))) for m in (model.A, model.B, model.C, model.D)
-               if m.size]
+def _matrices(model: Any, names: str) -> list[tuple[str, Array]]:
+    """Return the model's matrices of those names that it has (a nonlinear model has none)."""
+    found = [(name, getattr(model, name, None)) for name in names]
+    return [(name, np.asarray(m, dtype=float)) for name, m in found
+            if isinstance(m, np.ndarray) and m.size]
+
+
+def _model_scale(model: Any) -> float:
+    entries = [float(np.max(np.abs(m))) for _, m in _matrices(model, 'ABCD')]
     return max([1.0, *entries])
 
 
-def value_limit(model: LinearModel) -> float:
+def value_limit(model: Any) -> float:
     """
     Largest magnitude of an input, measurement or estimate the guard lets through.
 
     Parameters
     ----------
     model : LinearModel
-        The estimator's model.
+        The estimator's model (one without matrices, e.g. a nonlinear model, has scale 1).
 
     Returns
     -------
@@ -132,7 +138,7 @@ def step_flops(estimator: Any) -> float:
     Joseph update: about 6 n^3. A fixed-gain estimator forms A x and M e: about 4 n^2.
 
     """
-    n = int(estimator.model.n)
+    n = int(getattr(estimator.model, 'n', 0))
     return 6.0 * n ** 3 if getattr(estimator, 'mode', None) == 'time_varying' else 4.0 * n ** 2
 
 
@@ -153,29 +159,28 @@ def check_start(estimator: Any, what: str = 'estimator') -> None:
         One line with the numbers.
 
     """
-    model: LinearModel = estimator.model
-    for name in ('A', 'B', 'C', 'D', 'G'):
-        matrix = getattr(model, name)
-        largest = float(np.max(np.abs(matrix))) if matrix.size else 0.0
+    model = estimator.model
+    for name, matrix in _matrices(model, 'ABCDG'):
+        largest = float(np.max(np.abs(matrix)))
         if largest > MAX_MODEL_ENTRY:
             raise ConfigError(f'model.{name} has an entry of magnitude {largest:.3g}, beyond '
                               f'{MAX_MODEL_ENTRY:.0e}; rescale the units of the model')
     limit = value_limit(model)
     x0 = getattr(estimator, 'x_prior', None)
-    if x0 is not None and float(np.max(np.abs(x0), initial=0.0)) > limit:
+    if isinstance(x0, np.ndarray) and float(np.max(np.abs(x0), initial=0.0)) > limit:
         raise ConfigError(f'x0 has an entry of magnitude {float(np.max(np.abs(x0))):.3g}, '
                           f'beyond {limit:.3g} (1e100 / the model scale); the {what} cannot '
                           'estimate with such values')
     P0 = getattr(estimator, 'P_prior', None)
-    if P0 is not None and P0.size:
+    if isinstance(P0, np.ndarray) and P0.ndim == 2 and P0.size:
         std = math.sqrt(max(float(np.max(np.diag(P0))), 0.0))
         if std > limit:
             raise ConfigError(f'P0 has a standard deviation of {std:.3g}, beyond {limit:.3g} '
                               f'(1e100 / the model scale); the {what} cannot estimate with '
                               'such values')
-    dt = model.require_discrete(f'the {what}')
+    dt = getattr(model, 'dt', None)
     flops = step_flops(estimator)
-    if flops / dt > FLOP_BUDGET:
+    if dt and flops / dt > FLOP_BUDGET:
         raise ConfigError(
             f'the {what} on {model.n} states needs about {flops:.3g} floating-point '
             f'operations per step, {flops / dt:.3g} per second at Ts = {dt:g} s, beyond the '
@@ -214,9 +219,10 @@ class GuardedStep:
 
     Attributes
     ----------
-    result : StepResult
+    result : StepResult or None
         The step result published for the sample (the prediction through it when the
-        measurement was not used).
+        measurement was not used); None when not even the re-initialized estimator could
+        step (nothing to publish).
     corrected : bool
         Whether the measurement was used.
     event : str or None
@@ -253,7 +259,8 @@ class GuardedEstimator(Generic[EstimatorT]):
         self._rebuild = rebuild
         self.settings = settings or GuardSettings()
         self.limit = value_limit(estimator.model)
-        self.threshold = gate_threshold(self.settings.gate_false_alarm, estimator.model.p)
+        outputs = int(getattr(estimator.model, 'p', 1))
+        self.threshold = gate_threshold(self.settings.gate_false_alarm, outputs)
         self.counts = {'numerical_failures': 0, 'gated': 0, 'reinitializations': 0,
                        'rejected_magnitude': 0}
         self._consecutive_gated = 0
@@ -337,7 +344,9 @@ class GuardedEstimator(Generic[EstimatorT]):
         except _NUMERICAL_ERRORS as err:
             return None, f'{type(err).__name__}: {" ".join(str(err).split())}'
         for name in ('x_post', 'x_pred'):
-            value = np.asarray(getattr(result, name))
+            if getattr(result, name, None) is None:
+                continue
+            value = np.asarray(getattr(result, name), dtype=float)
             if not np.all(np.isfinite(value)):
                 return None, f'{name} not finite'
             if float(np.max(np.abs(value), initial=0.0)) > self.limit:
@@ -354,9 +363,13 @@ class GuardedEstimator(Generic[EstimatorT]):
         self.counts['reinitializations'] += 1
         self.reset()
         result, problem = self._try(u, None)
-        if problem is not None:  # the initial state itself cannot be predicted
-            raise ConfigError(f'the estimator fails numerically from its initial state: '
-                              f'{problem}')
+        if problem is not None:  # not even the initial state can be predicted with this u
+            self.reset()
+            return GuardedStep(None, corrected=False, event='reinitialized',
+                               message=f'{message}; predicting failed too ({failure}), and '
+                                       f'from the initial state ({problem}): the estimator '
+                                       'was re-initialized and nothing is published for the '
+                                       'sample')
         return GuardedStep(result, corrected=False, event='reinitialized',
                            message=f'{message}; predicting failed too ({failure}): the '
                                    'estimator was re-initialized from its initial state')

@@ -157,3 +157,36 @@ def test_observability_accepts_observable_models() -> None:
     assert observability_rank(chain, first) == 1
     with pytest.raises(ConfigError, match=r'rank 1 < n = 200'):
         require_observable(chain, first, 'Kalman filter')
+
+
+class _Scalar:
+    """An estimator of the contract whose model has no matrices (as a nonlinear one)."""
+
+    class _Model:
+        n, p, dt = 1, 1, 0.1
+
+    model = _Model()
+
+    def __init__(self) -> None:
+        self.x = np.zeros(1)
+
+    @property
+    def x_prior(self) -> np.ndarray:
+        return self.x.copy()
+
+    def step(self, u: Any, y: Any) -> Any:
+        from types import SimpleNamespace  # noqa: PLC0415 - this helper only
+        x_post = self.x if y is None else 0.5 * (self.x + np.asarray(y, dtype=float))
+        self.x = x_post * np.exp(float(np.asarray(u)[0]))  # overflows for large u
+        return SimpleNamespace(x_post=x_post, x_pred=self.x.copy(), innovation=np.zeros(1))
+
+
+def test_the_guard_needs_only_the_contract() -> None:
+    """Estimators whose model is not linear (EKF, UKF, RLS) go through the same guard."""
+    check_start(_Scalar(), 'ekf')
+    guarded = GuardedEstimator(_Scalar(), _Scalar)
+    assert guarded.limit == 1e100 and guarded.threshold == pytest.approx(23.928, abs=1e-3)
+    assert guarded.step(np.zeros(1), np.array([2.0])).corrected
+    failed = guarded.step(np.array([1e3]), np.array([2.0]))  # exp(1000) overflows
+    assert failed.event in ('numerical_failure', 'reinitialized')
+    assert np.all(np.isfinite(guarded.estimator.x)) and guarded.counts['numerical_failures'] >= 1
