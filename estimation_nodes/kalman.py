@@ -64,8 +64,8 @@ class KalmanNode(EstimatorNode[Any]):
         noise, model_changed = candidate
         if model_changed:
             # A new model: rebuild on it from the running estimate and covariance.
-            self.estimator = estimator_from_params(self.params, x0=self.estimator.x_prior,
-                                                   P0=self.estimator.P_prior)
+            self.guard.estimator = estimator_from_params(
+                self.params, x0=self.estimator.x_prior, P0=self.estimator.P_prior)
         else:
             self.estimator.set_noise(noise.Q, noise.R)
 

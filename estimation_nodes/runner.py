@@ -2,12 +2,15 @@
 from __future__ import annotations
 
 from pathlib import Path
+import signal
 import sys
 from typing import Any, Callable, Sequence
 
+import numpy as np
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.utilities import ok, try_shutdown
 import yaml
@@ -69,6 +72,15 @@ def run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None = N
     ``finished = True`` to stop by itself and ``exit_code`` to report a result.
 
     """
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # see estimation_nodes
+    try:
+        return _run(name, make_node, args)
+    except KeyboardInterrupt:  # before rclpy handles SIGINT (during its init)
+        return 0
+
+
+def _run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None) -> int:
     argv = list(args) if args is not None else sys.argv
     problem = _unreadable_params_file(argv)
     if problem:
@@ -86,10 +98,26 @@ def run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None = N
         except (SysidError, ParameterException) as err:
             print(f'{name}: error: {_one_line(err)}', file=sys.stderr)
             return EXIT_BAD_PARAMETERS
+        except _rclpy.RCLError as err:
+            if not ok():  # SIGINT during construction: the context is shut down
+                return 0
+            print(f'{name}: error: {_one_line(err)}', file=sys.stderr)
+            return EXIT_BAD_PARAMETERS
+        except (np.linalg.LinAlgError, FloatingPointError, OverflowError, MemoryError) as err:
+            # sysid checks values and sizes first; this is what slips past those checks.
+            print(f'{name}: error: the parameters give a numerically unusable model: '
+                  f'{type(err).__name__}: {_one_line(err)}', file=sys.stderr)
+            return EXIT_BAD_PARAMETERS
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while ok() and not getattr(node, 'finished', False):
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except _rclpy.RCLError:
+                # A SIGINT shuts the context down while the wait set is in use; that is a
+                # normal stop. An RCLError while the context is still valid is not.
+                if ok():
+                    raise
         return int(getattr(node, 'exit_code', 0))
     except (KeyboardInterrupt, ExternalShutdownException):
         return int(getattr(node, 'exit_code', 0))

@@ -28,13 +28,16 @@ nodes, --plot a PNG.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import sys
 
 from sysid.bag.signals import parse_topic_spec, read_signal
 from sysid.cli.datafile import add_file_arguments, file_options, is_file_input
-from sysid.errors import ConfigError
+from sysid.errors import ConfigError, IdentificationError, OutputError
+from sysid.ident.acceptance import model_problems
 from sysid.ident.data import align_io, IOData
 from sysid.ident.fopdt import fit_fopdt, FOPDT_METHODS, FopdtFit
+from sysid.ident.segments import select_segment
 from sysid.ident.subspace import SUBSPACE_METHODS
 
 __all__ = ['add_arguments', 'run']
@@ -78,6 +81,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--out', metavar='YAML',
                         help='write a params file (plant and kalman sections) with the model')
     parser.add_argument('--plot', metavar='PNG', help='write a four-panel PNG of the fit')
+    parser.add_argument('--segment', type=int, metavar='N',
+                        help='a recording whose stamps start again holds several runs: fit '
+                             'run N, counting from 1 (default: the longest)')
+    parser.add_argument('--force', action='store_true',
+                        help='write --out even when the model is refused (a parameter not '
+                             'significant, or a validation fit not better than the mean)')
     add_file_arguments(parser, dt=False)
     from sysid.cli._linear_fit import add_linear_arguments
     from sysid.cli.greybox import add_greybox_arguments
@@ -100,33 +109,40 @@ def run(args: argparse.Namespace) -> int:
     """Read the bag, fit, print the results; write --out and --plot if asked."""
     u_topic, u_names = _topic(args.input, 'input')
     y_topic, y_names = _topic(args.output, 'output')
+    _check_outputs(args)
     options = file_options(args) if is_file_input(args.bag, args) else None
     u_sig = read_signal(args.bag, u_topic, u_names, options)
     y_sig = read_signal(args.bag, y_topic, y_names, options)
+    u_sig, y_sig, notes = select_segment(u_sig, y_sig, args.segment)
     data = align_io(u_sig, y_sig, args.dt)
     source = f'bag {args.bag}, input {u_sig.topic}:{data.input_name}, output ' \
              f'{y_sig.topic}:{data.output_name}'
+    if not args.json:
+        _print_data(args.bag, u_sig.topic, y_sig.topic, data)
+        for note in notes:
+            print(f'  warning: {note}')
     if args.model in LINEAR_MODELS:
         from sysid.cli._linear_fit import run_linear
-        if not args.json:
-            _print_data(args.bag, u_sig.topic, y_sig.topic, data)
         return run_linear(args, data.longest_stretch() if data.gaps else data, source)
     if args.model != 'fopdt':
-        _print_data(args.bag, u_sig.topic, y_sig.topic, data)
         return _run_greybox(args, data, source)
     if args.method not in (None, *FOPDT_METHODS):
         raise ConfigError(f'--model fopdt takes --method oe or euler-ls; got {args.method!r}')
     from sysid.cli._linear_fit import check_no_linear_options, fopdt_json
     check_no_linear_options(args)
-    if not args.json:
-        _print_data(args.bag, u_sig.topic, y_sig.topic, data)
     fit = fit_fopdt(data, method=args.method or 'oe', max_delay=args.max_delay, tau=args.tau,
                     validation_fraction=args.validation_fraction, progress=_progress)
+    problems = model_problems(fit)
     if args.json:
         from sysid.cli._common import dump_json
         print(dump_json(fopdt_json(fit)))
     else:
         _print_fit(fit)
+        for problem in problems:
+            print(f'  warning: {problem}')
+    if args.out and problems and not args.force:
+        raise IdentificationError(f'not writing {args.out}: {"; ".join(problems)} (--force '
+                                  'writes it anyway)')
     if args.out:
         from sysid.io.paramfile import write_fopdt_params
         written = write_fopdt_params(args.out, fit, source=source)
@@ -150,6 +166,23 @@ def _run_greybox(args: argparse.Namespace, data: IOData, source: str) -> int:
         path = write_greybox_params(args.out, fit, data.dt, n, source=source, entry_point=entry)
         print(f'wrote {path} (sections plant, kalman with mode ekf)')
     return 0
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse a --plot that is not a .png, and outputs that would overwrite an input."""
+    if args.plot and Path(args.plot).suffix.lower() != '.png':
+        raise OutputError(f'--plot writes a PNG image: give a file name ending in .png; got '
+                          f'{args.plot!r}')
+    bag = Path(args.bag).resolve()
+    for option, value in (('--out', args.out), ('--plot', args.plot)):
+        if not value:
+            continue
+        target = Path(value).resolve()
+        if target == bag or bag in target.parents:
+            raise OutputError(f'{option} {value} would overwrite the input bag {args.bag}; '
+                              'write it somewhere else')
+    if args.out and args.plot and Path(args.out).resolve() == Path(args.plot).resolve():
+        raise OutputError(f'--out and --plot name the same file {args.out}')
 
 
 def _print_data(bag: str, u_topic: str, y_topic: str, data: IOData) -> None:

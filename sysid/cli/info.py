@@ -7,6 +7,9 @@ Times are log times: ISO 8601 UTC and seconds since the epoch.
 
 A data file (LVM, TDMS, CSV, MAT) shows its channels with units, counts, times from the
 file's origin and rates, its start time, segments and the problems found.
+
+--verify also checks every chunk's CRC where the file has one and decodes every message;
+it exits 1 when something is wrong.
 """
 from __future__ import annotations
 
@@ -14,8 +17,10 @@ import argparse
 
 from sysid.bag.reading import bag_info
 from sysid.bag.records import BagInfo
+from sysid.bag.verify import verify_bag
 from sysid.cli.datafile import add_file_arguments, file_options, format_file_info, is_file_input
 from sysid.datafiles import file_info
+from sysid.errors import BagError
 from sysid.timebase import iso_utc
 
 __all__ = ['add_arguments', 'format_info', 'run']
@@ -25,6 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the BAG argument."""
     parser.add_argument('bag', metavar='BAG', help='rosbag2 folder or .mcap/.db3 file, or an '
                         '.lvm, .tdms, .csv or .mat data file')
+    parser.add_argument('--verify', action='store_true',
+                        help='bags: check chunk CRCs (where present) and decode every message')
     add_file_arguments(parser)
 
 
@@ -34,6 +41,14 @@ def run(args: argparse.Namespace) -> int:
         print(format_file_info(file_info(args.bag, file_options(args))))
         return 0
     print(format_info(bag_info(args.bag)))
+    if args.verify:
+        report = verify_bag(args.bag)
+        print('\nverify:')
+        for line in report.lines:
+            print(f'  {line}')
+        if report.problems:
+            raise BagError(f'bag {args.bag} failed verification: {"; ".join(report.problems)}')
+        print('  verified: every CRC present matches and every message decodes')
     return 0
 
 
