@@ -23,11 +23,14 @@ import scipy.linalg
 from sysid.checks import as_matrix, as_vector, check_pd, check_psd
 from sysid.errors import ConfigError
 from sysid.models import LinearModel, noise_covariances, require_observable
-from sysid.pairing import hold_missing_inputs
+from sysid.fastfilter import (CONVERGED_RTOL, filter_record, FROZEN, hold_missing_rows,
+                              KalmanSchedule, MISSING, normalized_innovations,
+                              steady_cholesky_nis)
 from sysid.simulate import input_array
 
 __all__ = ['KALMAN_MODES', 'KalmanFilter', 'KalmanRun', 'KalmanStep',
-           'continuous_kalman_gain', 'filter_gain', 'predictor_gain', 'run_kalman']
+           'continuous_kalman_gain', 'filter_gain', 'kalman_schedule', 'predictor_gain',
+           'run_kalman', 'run_kalman_stepping']
 
 Array = NDArray[np.float64]
 
@@ -267,10 +270,14 @@ class KalmanFilter:
 
         """
         q, r = noise_covariances(self._model, Q, R, r_definite=True)
+        mdl = self._model
         if self._mode == 'steady_state':
-            M, P_prior, P_post = filter_gain(self._model, q, r)
+            M, P_prior, P_post = filter_gain(mdl, q, r)
+            S = mdl.C @ P_prior @ mdl.C.T + r
             self._M, self._P, self._P_post_ss = M, P_prior, P_post
-        self._Q, self._R = q, r
+            self._S_ss = 0.5 * (S + S.T)
+        # Computed once here, not per step: G Q G^T only changes with Q.
+        self._Q, self._R, self._GQG = q, r, mdl.G @ q @ mdl.G.T
 
     def step(self, u: Any, y: Any) -> KalmanStep:
         """
@@ -293,29 +300,56 @@ class KalmanFilter:
         mdl = self._model
         u_k = as_vector('u', u, mdl.m)
         P = self._P
-        S = mdl.C @ P @ mdl.C.T + self._R
-        S = 0.5 * (S + S.T)
+        if self._mode == 'steady_state':
+            M, P_post, P_pred, S = self._M, self._P_post_ss, P, self._S_ss
+            if y is None:
+                P_post = P
+        else:
+            M, P_post, P_pred, S = self.covariance_step(P, y is not None)
         if y is None:
-            return self._predict(u_k, self._x, P, np.full(mdl.p, np.nan), S, np.nan, P)
+            return self._predict(u_k, self._x, P_post, np.full(mdl.p, np.nan), S, np.nan,
+                                 P_pred)
         y_k = as_vector('y', y, mdl.p)
         e = y_k - mdl.C @ self._x - mdl.D @ u_k
-        if self._mode == 'steady_state':
-            M, P_post = self._M, self._P_post_ss
-        else:
+        nis = float(e @ scipy.linalg.solve(S, e, assume_a='pos'))
+        return self._predict(u_k, self._x + M @ e, P_post, e, S, nis, P_pred)
+
+    def covariance_step(self, P: Array, corrected: bool) -> tuple[Array, Array, Array, Array]:
+        """
+        One time-varying covariance step from P(k|k-1); the data do not enter.
+
+        The one definition used by :meth:`step` and by the offline schedule of
+        :func:`run_kalman`.
+
+        Parameters
+        ----------
+        P : (n, n) ndarray
+            P(k|k-1).
+        corrected : bool
+            Whether the measurement of sample k is there (else no correction).
+
+        Returns
+        -------
+        M, P_post, P_pred, S : (n, p), (n, n), (n, n), (p, p) ndarray
+            Filter gain (zeros without a measurement), P(k|k), P(k+1|k) and the
+            innovation covariance C P C^T + R.
+
+        """
+        mdl = self._model
+        S = mdl.C @ P @ mdl.C.T + self._R
+        S = 0.5 * (S + S.T)
+        if corrected:
             M = _measurement_gain(P, mdl.C, self._R)
             P_post = _joseph(P, M, mdl.C, self._R)
-        nis = float(e @ scipy.linalg.solve(S, e, assume_a='pos'))
-        return self._predict(u_k, self._x + M @ e, P_post, e, S, nis, P)
+        else:
+            M, P_post = np.zeros((mdl.n, mdl.p)), P
+        P_pred = mdl.A @ P_post @ mdl.A.T + self._GQG
+        return M, P_post, 0.5 * (P_pred + P_pred.T), S
 
     def _predict(self, u_k: Array, x_post: Array, P_post: Array, e: Array, S: Array,
-                 nis: float, P_prior: Array) -> KalmanStep:
+                 nis: float, P_pred: Array) -> KalmanStep:
         mdl = self._model
         x_pred = mdl.A @ x_post + mdl.B @ u_k
-        if self._mode == 'steady_state':
-            P_pred = P_prior
-        else:
-            P_pred = mdl.A @ P_post @ mdl.A.T + mdl.G @ self._Q @ mdl.G.T
-            P_pred = 0.5 * (P_pred + P_pred.T)
         self._x, self._P = x_pred, P_pred
         return KalmanStep(x_post=x_post, P_post=P_post.copy(), x_pred=x_pred.copy(),
                           P_pred=P_pred.copy(), innovation=e, S=S, nis=nis)
@@ -354,7 +388,11 @@ class KalmanRun:
 def run_kalman(model: LinearModel, Q: Any, R: Any, u: Any, y: Any, x0: Any = None,
                P0: Any = None, mode: str = 'time_varying') -> KalmanRun:
     """
-    Run :class:`KalmanFilter` over recorded arrays (same numbers as stepping it by hand).
+    Run :class:`KalmanFilter` over recorded arrays (the numbers of stepping it by hand).
+
+    The covariances and gains are computed first (:func:`kalman_schedule`), then the data
+    are filtered in one vectorized pass (:mod:`sysid.fastfilter`): the same numbers as
+    stepping the filter to 1e-9 relative (round-off of a different summation order).
 
     Parameters
     ----------
@@ -380,13 +418,46 @@ def run_kalman(model: LinearModel, Q: Any, R: Any, u: Any, y: Any, x0: Any = Non
 
     """
     kf = KalmanFilter(model, Q, R, x0=x0, P0=P0, mode=mode)
-    us = hold_missing_inputs(input_array(u, model.m, 'u', missing_rows=True))
+    us = hold_missing_rows(input_array(u, model.m, 'u', missing_rows=True))
     ys = input_array(y, model.p, 'y', missing_rows=True)
     if len(us) != len(ys):
         raise ConfigError(f'u and y must have the same number of samples; got {len(us)} '
                           f'and {len(ys)}')
+    present = ~np.isnan(ys).all(axis=1)
+    schedule = kalman_schedule(kf, present)
+    if uses_stable_gain(model, schedule.label, schedule.gains[0]):
+        return _run_scheduled(kf, schedule, us, ys)
+    return _run_stepping(kf, us, ys)
+
+
+def uses_stable_gain(model: LinearModel, label: NDArray[np.int64], gain: Array) -> bool:
+    """Whether the fast path applies: the LTI stretches' F = A - A M C is stable (or unused)."""
+    if not np.any(label == FROZEN):
+        return True
+    F = model.A - model.A @ gain @ model.C
+    return bool(np.max(np.abs(np.linalg.eigvals(F))) < 1.0 - 1e-9)
+
+
+def run_kalman_stepping(model: LinearModel, Q: Any, R: Any, u: Any, y: Any, x0: Any = None,
+                        P0: Any = None, mode: str = 'time_varying') -> KalmanRun:
+    """
+    Run :class:`KalmanFilter` step by step: the reference that :func:`run_kalman` equals.
+
+    Parameters and result as for :func:`run_kalman`.
+
+    """
+    kf = KalmanFilter(model, Q, R, x0=x0, P0=P0, mode=mode)
+    us = hold_missing_rows(input_array(u, model.m, 'u', missing_rows=True))
+    ys = input_array(y, model.p, 'y', missing_rows=True)
+    if len(us) != len(ys):
+        raise ConfigError(f'u and y must have the same number of samples; got {len(us)} '
+                          f'and {len(ys)}')
+    return _run_stepping(kf, us, ys)
+
+
+def _run_stepping(kf: KalmanFilter, us: Array, ys: Array) -> KalmanRun:
+    n, p = kf._model.n, kf._model.p
     steps = [kf.step(u_k, None if np.isnan(y_k).all() else y_k) for u_k, y_k in zip(us, ys)]
-    n, p = model.n, model.p
     return KalmanRun(
         x_post=np.array([s.x_post for s in steps]).reshape(-1, n),
         P_post=np.array([s.P_post for s in steps]).reshape(-1, n, n),
@@ -394,3 +465,78 @@ def run_kalman(model: LinearModel, Q: Any, R: Any, u: Any, y: Any, x0: Any = Non
         innovation=np.array([s.innovation for s in steps]).reshape(-1, p),
         nis=np.array([s.nis for s in steps], dtype=float),
         P_pred=np.array([s.P_pred for s in steps]).reshape(-1, n, n))
+
+
+def _run_scheduled(kf: KalmanFilter, schedule: KalmanSchedule, us: Array,
+                   ys: Array) -> KalmanRun:
+    mdl = kf._model
+    x_prior, x_post, innovation = filter_record(mdl.A, mdl.B, mdl.C, mdl.D, schedule.label,
+                                                schedule.gains, us, ys, kf._x)
+    frozen = schedule.label == FROZEN
+    nis = np.full(len(us), np.nan)
+    if frozen.any():
+        nis[frozen] = steady_cholesky_nis(innovation[frozen], schedule.S[np.argmax(frozen)])
+    rest = ~frozen & (schedule.label != MISSING)
+    if rest.any():
+        nis[rest] = normalized_innovations(innovation[rest], schedule.S[rest])
+    return KalmanRun(x_post=x_post, P_post=schedule.P_post, x_pred=x_prior[1:],
+                     innovation=innovation, nis=nis, P_pred=schedule.P_pred)
+
+
+def kalman_schedule(kf: KalmanFilter, present: NDArray[np.bool_]) -> KalmanSchedule:
+    """
+    Gains and covariances of ``kf`` over a record with these measurements present.
+
+    The covariance recursion does not depend on the data, so it is run here alone, with
+    :meth:`KalmanFilter.covariance_step` (the filter's own step). Once P(k+1|k) has
+    converged (max|P(k+1|k) - P(k|k-1)| <= :data:`sysid.fastfilter.CONVERGED_RTOL` times
+    max|P(k|k-1)|) the gain is frozen until the next missing measurement, from which the
+    recursion runs again. Steady-state mode uses its fixed gain throughout.
+
+    Parameters
+    ----------
+    kf : KalmanFilter
+        The filter, at its prior state (not stepped).
+    present : (N,) ndarray of bool
+        Whether the measurement of each sample is there.
+
+    Returns
+    -------
+    KalmanSchedule
+        Per-sample gain labels, the gains and the covariances.
+
+    """
+    mdl = kf._model
+    N, n, p = present.size, mdl.n, mdl.p
+    label = np.where(present, FROZEN, MISSING).astype(np.int64)
+    P_prior, P_post = np.empty((N, n, n)), np.empty((N, n, n))
+    P_pred, S = np.empty((N, n, n)), np.empty((N, p, p))
+    if kf.mode == 'steady_state':
+        P_prior[:], P_pred[:], S[:] = kf._P, kf._P, kf._S_ss
+        P_post[:] = kf._P_post_ss
+        P_post[~present] = kf._P
+        return KalmanSchedule(label, kf._M[None].copy(), P_prior, P_post, P_pred, S)
+    gains = [np.zeros((n, p))]
+    missing_at = np.flatnonzero(~present)
+    P, k = kf._P, 0
+    while k < N:
+        M, P_k_post, P_k_pred, S_k = kf.covariance_step(P, bool(present[k]))
+        P_prior[k], P_post[k], P_pred[k], S[k] = P, P_k_post, P_k_pred, S_k
+        if present[k]:
+            gains.append(M)
+            label[k] = len(gains) - 1
+        k += 1
+        if present[k - 1] and np.max(np.abs(P_k_pred - P)) <= \
+                CONVERGED_RTOL * np.max(np.abs(P)):
+            # Frozen from sample k to the next missing measurement.
+            M_inf, post_inf, pred_inf, S_inf = kf.covariance_step(P_k_pred, True)
+            gains[0] = M_inf
+            stop = int(missing_at[np.searchsorted(missing_at, k)]) \
+                if np.searchsorted(missing_at, k) < missing_at.size else N
+            P_prior[k:stop], P_post[k:stop] = P_k_pred, post_inf
+            P_pred[k:stop], S[k:stop] = pred_inf, S_inf
+            label[k:stop] = FROZEN
+            P, k = (pred_inf if stop > k else P_k_pred), stop
+        else:
+            P = P_k_pred
+    return KalmanSchedule(label, np.array(gains), P_prior, P_post, P_pred, S)

@@ -19,12 +19,12 @@ import scipy.signal
 from sysid.checks import as_matrix, as_number, as_vector
 from sysid.errors import ConfigError
 from sysid.models import LinearModel, require_observable
-from sysid.pairing import hold_missing_inputs
+from sysid.fastfilter import filter_record, FROZEN, hold_missing_rows, MISSING
 from sysid.simulate import input_array
 
 __all__ = ['LuenbergerObserver', 'OBSERVER_DESIGNS', 'ObserverRun', 'ObserverStep',
            'butterworth_poles', 'butterworth_polynomial', 'discrete_poles',
-           'gain_from_polynomial', 'luenberger_gain', 'observer_poles', 'run_observer']
+           'gain_from_polynomial', 'luenberger_gain', 'observer_poles', 'run_observer', 'run_observer_stepping']
 
 Array = NDArray[np.float64]
 CArray = NDArray[np.complex128]
@@ -420,7 +420,11 @@ class ObserverRun:
 
 def run_observer(model: LinearModel, poles: Any, u: Any, y: Any, x0: Any = None) -> ObserverRun:
     """
-    Run :class:`LuenbergerObserver` over recorded arrays.
+    Run :class:`LuenbergerObserver` over recorded arrays, in one vectorized pass.
+
+    The fixed-gain observer is LTI between missing measurements, so the record is filtered
+    at once (:mod:`sysid.fastfilter`); the numbers equal stepping the observer to 1e-9
+    relative. An unstable A - L C (not reachable with stable poles) is stepped instead.
 
     Parameters
     ----------
@@ -444,13 +448,41 @@ def run_observer(model: LinearModel, poles: Any, u: Any, y: Any, x0: Any = None)
 
     """
     obs = LuenbergerObserver(model, poles, x0=x0)
-    us = hold_missing_inputs(input_array(u, model.m, 'u', missing_rows=True))
+    us = hold_missing_rows(input_array(u, model.m, 'u', missing_rows=True))
     ys = input_array(y, model.p, 'y', missing_rows=True)
     if len(us) != len(ys):
         raise ConfigError(f'u and y must have the same number of samples; got {len(us)} '
                           f'and {len(ys)}')
+    label = np.where(np.isnan(ys).all(axis=1), MISSING, FROZEN).astype(np.int64)
+    F = model.A - obs._L @ model.C
+    if np.max(np.abs(np.linalg.eigvals(F))) < 1.0 - 1e-9:
+        # The fixed-gain observer is LTI between missing measurements: one vectorized pass.
+        x_prior, x_post, innovation = filter_record(model.A, model.B, model.C, model.D, label,
+                                                    obs._M[None], us, ys, obs._x)
+        return ObserverRun(x_post=x_post, x_pred=x_prior[1:], innovation=innovation)
+    return _run_stepping(obs, us, ys)
+
+
+def run_observer_stepping(model: LinearModel, poles: Any, u: Any, y: Any,
+                          x0: Any = None) -> ObserverRun:
+    """
+    Run :class:`LuenbergerObserver` step by step: the reference :func:`run_observer` equals.
+
+    Parameters and result as for :func:`run_observer`.
+
+    """
+    obs = LuenbergerObserver(model, poles, x0=x0)
+    us = hold_missing_rows(input_array(u, model.m, 'u', missing_rows=True))
+    ys = input_array(y, model.p, 'y', missing_rows=True)
+    if len(us) != len(ys):
+        raise ConfigError(f'u and y must have the same number of samples; got {len(us)} '
+                          f'and {len(ys)}')
+    return _run_stepping(obs, us, ys)
+
+
+def _run_stepping(obs: LuenbergerObserver, us: Array, ys: Array) -> ObserverRun:
+    n, p = obs._model.n, obs._model.p
     steps = [obs.step(u_k, None if np.isnan(y_k).all() else y_k) for u_k, y_k in zip(us, ys)]
-    n, p = model.n, model.p
     return ObserverRun(x_post=np.array([s.x_post for s in steps]).reshape(-1, n),
                        x_pred=np.array([s.x_pred for s in steps]).reshape(-1, n),
                        innovation=np.array([s.innovation for s in steps]).reshape(-1, p))

@@ -147,13 +147,17 @@ def test_fopdt_run_kalman_equals_stepping_by_hand(mode: str) -> None:
     y = truth.y
     run = run_kalman(model, Q, R, u, y, mode=mode)
     kf = KalmanFilter(model, Q, R, mode=mode)
+    # run_kalman computes the covariances first and filters the record in one vectorized
+    # pass (sysid.fastfilter): the same numbers up to round-off, 1e-9 of the signal scale.
+    scale = float(np.max(np.abs(run.x_post)))
     for k in range(len(u)):
         step = kf.step(u[k], y[k])
-        np.testing.assert_array_equal(step.x_post, run.x_post[k])
-        np.testing.assert_array_equal(step.P_post, run.P_post[k])
-        np.testing.assert_array_equal(step.x_pred, run.x_pred[k])
-        np.testing.assert_array_equal(step.innovation, run.innovation[k])
-        assert step.nis == run.nis[k]
+        np.testing.assert_allclose(step.x_post, run.x_post[k], rtol=1e-9, atol=1e-9 * scale)
+        np.testing.assert_allclose(step.P_post, run.P_post[k], rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(step.x_pred, run.x_pred[k], rtol=1e-9, atol=1e-9 * scale)
+        np.testing.assert_allclose(step.innovation, run.innovation[k], rtol=1e-9,
+                                   atol=1e-9 * scale)
+        assert step.nis == pytest.approx(run.nis[k], rel=1e-9, abs=1e-9)
     assert run.x_post.shape == (600, 31) and run.P_post.shape == (600, 31, 31)
     # The estimate tracks the plant state through the 3 s delay: over the last 300 samples
     # its RMS error is close to the steady sqrt(P(k|k)); 1.3 leaves room for the ~10 %

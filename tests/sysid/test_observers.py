@@ -135,11 +135,15 @@ def test_run_observer_equals_stepping_by_hand_on_fopdt() -> None:
     y = simulate(model, u, [[1e-3]], [[1e-2]], seed=2).y
     run = run_observer(model, z, u, y)
     obs = LuenbergerObserver(model, z)
+    # run_observer filters the record in one vectorized pass (sysid.fastfilter): the same
+    # numbers up to round-off of a different summation order, 1e-9 of the signal scale.
+    scale = float(np.max(np.abs(run.x_post)))
     for k in range(len(u)):
         step = obs.step(u[k], y[k])
-        np.testing.assert_array_equal(step.x_post, run.x_post[k])
-        np.testing.assert_array_equal(step.x_pred, run.x_pred[k])
-        np.testing.assert_array_equal(step.innovation, run.innovation[k])
+        np.testing.assert_allclose(step.x_post, run.x_post[k], rtol=1e-9, atol=1e-9 * scale)
+        np.testing.assert_allclose(step.x_pred, run.x_pred[k], rtol=1e-9, atol=1e-9 * scale)
+        np.testing.assert_allclose(step.innovation, run.innovation[k], rtol=1e-9,
+                                   atol=1e-9 * scale)
     assert run.x_post.shape == (300, 31)
 
 

@@ -1,0 +1,85 @@
+"""Nodes: start-up, RSS, latency p50/p99 at 100/500/1000 Hz, highest sustained rate."""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from common import figure, save_results
+import ros_driver as rd
+
+REPS = 2
+RATES = (100, 500, 1000)
+SECONDS = 3.0             # per latency phase
+SUSTAIN_RATES = (500, 1000, 2000)
+SUSTAIN_SECONDS = 10.0
+
+
+def sustained(node: rd.NodeUnderTest) -> tuple[float, list[dict[str, Any]]]:
+    """Highest rate of SUSTAIN_RATES with every estimate back and no backlog at the end."""
+    best, log = 0.0, []
+    for rate in SUSTAIN_RATES:
+        count = int(rate * SUSTAIN_SECONDS)
+        phase = node.driver.run(rate, count, grace_s=3.0)
+        lat = rd.latency_ms(phase)
+        # Kept up: nothing lost, and the last tenth of the run was not queued behind
+        # (median latency under 20 ms there; a node that falls behind grows without bound).
+        tail = lat[-max(1, count // 10):] if lat.size else lat
+        ok = len(phase.received) >= count and tail.size > 0 and float(np.median(tail)) < 20.0
+        log.append({'rate': rate, 'received': len(phase.received), 'sent': count,
+                    'tail_p50_ms': float(np.median(tail)) if tail.size else None, 'ok': ok})
+        if not ok:
+            break
+        best = float(rate)
+    return best, log
+
+
+def main() -> int:
+    names = sys.argv[1:] or list(rd.NODES)
+    rd.init()
+    res: dict[str, Any] = {}
+    try:
+        for name in names:
+            entry: dict[str, Any] = {'startup_s': [], 'rss_mb': []}
+            lat: dict[int, dict[str, list[float]]] = {r: {'p50': [], 'p99': [], 'lost': []}
+                                                      for r in RATES}
+            for rep in range(REPS):
+                node = rd.NodeUnderTest(name)
+                try:
+                    entry['startup_s'].append(node.startup_s)
+                    entry['rss_mb'].append(node.rss_mb)
+                    node.driver.run(100, 200)  # warm-up
+                    for rate in RATES:
+                        count = int(rate * SECONDS)
+                        phase = node.driver.run(rate, count)
+                        stats = rd.describe(rd.latency_ms(phase))
+                        lat[rate]['p50'].append(stats['p50'])
+                        lat[rate]['p99'].append(stats['p99'])
+                        lat[rate]['lost'].append(count - len(phase.received))
+                        time.sleep(0.5)
+                    if rep == 0:
+                        entry['sustained_hz'], entry['sustain_log'] = sustained(node)
+                finally:
+                    node.stop()
+            out = {'startup_s': figure(entry['startup_s'], 's'),
+                   'rss_mb': figure(entry['rss_mb'], 'MB'),
+                   'sustained_hz': entry['sustained_hz'], 'sustain_log': entry['sustain_log']}
+            for rate in RATES:
+                out[f'p50_{rate}'] = figure(lat[rate]['p50'], 'ms')
+                out[f'p99_{rate}'] = figure(lat[rate]['p99'], 'ms')
+                out[f'lost_{rate}'] = lat[rate]['lost']
+            res[name] = out
+            print(name, json.dumps({k: (v['median'] if isinstance(v, dict) else v)
+                                    for k, v in out.items() if k != 'sustain_log'}),
+                  file=sys.stderr)
+    finally:
+        rd.shutdown()
+    save_results('nodes', res)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,41 @@
+"""The baseline: a bare rclpy relay node (subscribe plant/measurement, republish it)."""
+from __future__ import annotations
+
+import os
+import sys
+
+import rclpy
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000,
+                 reliability=ReliabilityPolicy.RELIABLE)
+
+
+def main() -> int:
+    rclpy.init(args=sys.argv)
+    node = Node('relay')
+    pub = node.create_publisher(JointState, 'relay/estimate', QOS)
+    node.create_subscription(JointState, 'plant/measurement', pub.publish, QOS)
+    # RELAY_EXECUTOR=events picks rclpy.experimental.EventsExecutor; it is not the default
+    # because in rclpy 7.1.6 it spins at 100 % CPU when idle (bench_executors.py).
+    if os.environ.get('RELAY_EXECUTOR') == 'events':
+        from rclpy.experimental import EventsExecutor
+        executor: Executor = EventsExecutor()
+    else:
+        executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
