@@ -22,6 +22,7 @@ from scipy import optimize, signal as sps, stats
 
 from sysid.checks import as_positive, as_vector
 from sysid.errors import ConfigError, IdentificationError
+from sysid.fastident import arx_delay_costs, fopdt_oe_jacobian
 from sysid.lsq import euler_fopdt_ls
 from sysid.models import first_order_plus_dead_time, fopdt_coefficients, LinearModel
 from sysid.validation import nrmse_fit, whiteness_test, WhitenessResult
@@ -252,12 +253,15 @@ def simulate_fopdt(T: float, K: float, tau: float, x0: float, u: ArrayLike, dt: 
     inp = np.asarray(u, dtype=float).reshape(-1)
     a, b1, b2, d = fopdt_coefficients(T, K, tau, dt)
     padded = np.concatenate([np.zeros(d + 1), inp])
-    k = np.arange(start, inp.size - 1)
-    forcing = b1 * padded[k + 1] + b2 * padded[k]  # u[k-d], u[k-d-1] in padded indices
-    steps = np.arange(inp.size - start)
-    free = x0 * a ** steps
-    forced = sps.lfilter([1.0], [1.0, -a], forcing) if forcing.size else forcing
-    return np.asarray(free + np.concatenate([[0.0], forced]), dtype=float)
+    # u[k-d], u[k-d-1] for k = start..N-2, as slices of the padded input (no gather).
+    forcing = b1 * padded[start + 1:inp.size] + b2 * padded[start:inp.size - 1]
+    # a^s as exp(s log a): the vectorized exp, ~20x faster than a float power over 10^6
+    # samples, equal to round-off.
+    out = np.exp(np.arange(inp.size - start) * math.log(a))
+    out *= x0
+    if forcing.size:
+        out[1:] += sps.lfilter([1.0], [1.0, -a], forcing)
+    return out
 
 
 def _innovations(r: Array, a: float, ratio: float) -> tuple[Array, float]:
@@ -461,13 +465,22 @@ def _arx_scan(u: Array, y: Array, n_est: int, d_max: int,
               progress: Progress | None) -> tuple[int, dict[int, tuple[float, float]]]:
     """ARX y[k+1] = a y[k] + b u[k-d] for d = 0..d_max on one common sample set."""
     k = np.arange(d_max, n_est - 1)
-    costs, coeffs = np.empty(d_max + 1), {}
-    for d in range(d_max + 1):
-        a, b, costs[d] = _arx(u, y, k, d)
+    # All delays from sufficient statistics (sysid.fastident); the few best are refitted by
+    # least squares so that round-off in the normal equations cannot change the pick.
+    costs, theta = arx_delay_costs(u, y, n_est, d_max)
+    coeffs = {d: (float(theta[d, 0]), float(theta[d, 1])) for d in range(d_max + 1)}
+    exact = {}
+    for d in np.argsort(costs, kind='stable')[:3].tolist():
+        a, b, exact[d] = _arx(u, y, k, d)
         coeffs[d] = (a, b)
-        if progress is not None and d % 25 == 0:
-            progress(0.3 * d / max(d_max, 1), f'delay search: d = {d} of {d_max} samples')
-    return int(np.argmin(costs)), coeffs
+    if progress is not None:
+        progress(0.3, f'delay search: d = 0..{d_max} samples')
+    d_best = min(exact, key=lambda d: (exact[d], d))
+    for d in (d_best - 1, d_best + 1):  # the other refinement starts, exact as well
+        if 0 <= d <= d_max and d not in exact:
+            a, b, _ = _arx(u, y, k, d)
+            coeffs[d] = (a, b)
+    return d_best, coeffs
 
 
 def _start_from_arx(a: float, b: float, dt: float) -> tuple[float, float]:
@@ -494,9 +507,18 @@ def _solve_oe(u: Array, y: Array, dt: float, start: int, stop: int, p0: Array,
         keep = [0, 1, 3]
         p0, scale, lo, hi = p0[keep], scale[keep], lo[keep], hi[keep]
     p0 = np.clip(p0, lo, hi)
-    return optimize.least_squares(_oe_residuals, p0, bounds=(lo, hi), x_scale=scale,
-                                  ftol=1e-10, xtol=1e-10, gtol=1e-10, max_nfev=2000,
-                                  args=(u, y, dt, start, stop, tau_fixed))
+    return optimize.least_squares(_oe_residuals, p0, jac=_oe_jacobian, bounds=(lo, hi),
+                                  x_scale=scale, ftol=1e-10, xtol=1e-10, gtol=1e-10,
+                                  max_nfev=2000, args=(u, y, dt, start, stop, tau_fixed))
+
+
+def _oe_jacobian(p: Array, u: Array, y: Array, dt: float, start: int, stop: int,
+                 tau_fixed: float | None) -> Array:
+    """Analytic Jacobian of :func:`_oe_residuals` by recursive filtering (fastident)."""
+    T, K, tau, x0 = (p[0], p[1], p[2], p[3]) if tau_fixed is None else \
+        (p[0], p[1], tau_fixed, p[2])
+    return fopdt_oe_jacobian(float(T), float(K), float(tau), float(x0), u[:stop], dt, start,
+                             tau_fixed is not None)
 
 
 def _fit_oe(split: _Split, tau: float | None, progress: Progress | None
