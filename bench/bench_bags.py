@@ -9,11 +9,11 @@ import sys
 import time
 from typing import Any
 
+from common import figure, OUT_DIR, save_results
 import numpy as np
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import get_typestore, Stores
 
-from common import OUT_DIR, figure, save_results
 from sysid import read_signal, simulate_fopdt
 
 REPS = 3

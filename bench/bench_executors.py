@@ -4,7 +4,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from common import save_results, ros_env
+from common import ros_env, save_results
 
 CHILD = r'''
 import os, threading, time

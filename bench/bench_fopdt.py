@@ -3,11 +3,11 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
 import sys
 from typing import Any
 
-from common import ROOT, figure, save_results
-import subprocess
+from common import figure, ROOT, save_results
 
 SIZES = (10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6)
 

@@ -6,9 +6,8 @@ import sys
 import time
 from typing import Any
 
-import numpy as np
-
 from common import figure, save_results
+import numpy as np
 import ros_driver as rd
 
 REPS = 2

@@ -5,13 +5,22 @@ import sys
 import time
 from typing import Any, Callable
 
+from common import figure, save_results
 from filterpy.kalman import KalmanFilter as FilterpyKF
 import numpy as np
 
-from common import figure, save_results
-from sysid import (KalmanFilter, LinearModel, LuenbergerObserver, discrete_poles,
-                   butterworth_poles, first_order_plus_dead_time, make_excitation, run_kalman,
-                   run_observer, simulate)
+from sysid import (
+    butterworth_poles,
+    discrete_poles,
+    first_order_plus_dead_time,
+    KalmanFilter,
+    LinearModel,
+    LuenbergerObserver,
+    make_excitation,
+    run_kalman,
+    run_observer,
+    simulate,
+)
 
 REPS = 3
 TANK_Q = np.diag([1e-4, 1e-7])

@@ -11,14 +11,13 @@ import threading
 import time
 from typing import Any
 
+from common import BENCH_DIR, ROOT, ros_env
 import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-
-from common import BENCH_DIR, ROOT, ros_env
 
 QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000,
                  reliability=ReliabilityPolicy.RELIABLE)

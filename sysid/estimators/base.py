@@ -66,7 +66,8 @@ class Estimator(Protocol[StepT_co]):
         """
 
 
-def run_estimator(estimator: Estimator[Any], u: Any, y: Any, run_type: type[RunT]) -> RunT:
+def run_estimator(estimator: Estimator[Any], u: Any, y: Any, run_type: type[RunT], *,
+                  fast: bool = True) -> RunT:
     """
     Step an estimator over recorded arrays, exactly as a node steps it sample by sample.
 
@@ -83,6 +84,11 @@ def run_estimator(estimator: Estimator[Any], u: Any, y: Any, run_type: type[RunT
     run_type : dataclass type
         The result type; each of its fields is the step results' field of the same name,
         stacked time-major (N first).
+    fast : bool
+        Let an estimator that has one run its vectorized offline pass,
+        ``estimator.run_record(u, y, run_type)`` (inputs already held; it returns None
+        when it does not apply). Such a pass gives the numbers of the steps to 1e-9
+        relative; ``fast=False`` always steps (the reference the tests compare with).
 
     Returns
     -------
@@ -96,6 +102,11 @@ def run_estimator(estimator: Estimator[Any], u: Any, y: Any, run_type: type[RunT
     if len(us) != len(ys):
         raise DimensionError(f'u and y must have the same number of samples; got {len(us)} '
                              f'and {len(ys)}')
+    run_record = getattr(estimator, 'run_record', None) if fast else None
+    if run_record is not None:
+        run = run_record(us, ys, run_type)
+        if run is not None:
+            return run  # type: ignore[no-any-return]
     steps = [estimator.step(u_k, None if np.isnan(y_k).all() else y_k)
              for u_k, y_k in zip(us, ys)]
     shapes = {'x': (model.n,), 'P': (model.n, model.n), 'innovation': (model.p,), 'nis': ()}

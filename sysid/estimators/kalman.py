@@ -18,9 +18,19 @@ from sysid.checks import as_matrix, as_vector, check_psd
 from sysid.design.kalman_gains import filter_gain, joseph_update, measurement_gain
 from sysid.errors import ConfigError
 from sysid.estimators.base import run_estimator
+from sysid.estimators.fast import (
+    CONVERGED_RTOL,
+    filter_record,
+    FROZEN,
+    KalmanSchedule,
+    MISSING,
+    normalized_innovations,
+    steady_cholesky_nis,
+)
 from sysid.models.statespace import LinearModel, noise_covariances, require_observable
 
-__all__ = ['KALMAN_MODES', 'KalmanFilter', 'KalmanRun', 'KalmanStep', 'run_kalman']
+__all__ = ['KALMAN_MODES', 'KalmanFilter', 'KalmanRun', 'KalmanStep', 'kalman_schedule',
+           'run_kalman']
 
 Array = NDArray[np.float64]
 
@@ -129,10 +139,14 @@ class KalmanFilter:
 
         """
         q, r = noise_covariances(self._model, Q, R, r_definite=True)
+        mdl = self._model
         if self._mode == 'steady_state':
-            M, P_prior, P_post = filter_gain(self._model, q, r)
+            M, P_prior, P_post = filter_gain(mdl, q, r)
+            S = mdl.C @ P_prior @ mdl.C.T + r
             self._M, self._P, self._P_post_ss = M, P_prior, P_post
-        self._Q, self._R = q, r
+            self._S_ss = 0.5 * (S + S.T)
+        # Computed once here, not per step: G Q G^T only changes with Q.
+        self._Q, self._R, self._GQG = q, r, mdl.G @ q @ mdl.G.T
 
     def step(self, u: Any, y: Any) -> KalmanStep:
         """
@@ -155,32 +169,107 @@ class KalmanFilter:
         mdl = self._model
         u_k = as_vector('u', u, mdl.m)
         P = self._P
-        S = mdl.C @ P @ mdl.C.T + self._R
-        S = 0.5 * (S + S.T)
+        if self._mode == 'steady_state':
+            M, P_post, P_pred, S = self._M, self._P_post_ss, P, self._S_ss
+            if y is None:
+                P_post = P
+        else:
+            M, P_post, P_pred, S = self.covariance_step(P, y is not None)
         if y is None:
-            return self._predict(u_k, self._x, P, np.full(mdl.p, np.nan), S, np.nan, P)
+            return self._predict(u_k, self._x, P_post, np.full(mdl.p, np.nan), S, np.nan,
+                                 P_pred)
         y_k = as_vector('y', y, mdl.p)
         e = y_k - mdl.C @ self._x - mdl.D @ u_k
-        if self._mode == 'steady_state':
-            M, P_post = self._M, self._P_post_ss
-        else:
+        nis = float(e @ scipy.linalg.solve(S, e, assume_a='pos'))
+        return self._predict(u_k, self._x + M @ e, P_post, e, S, nis, P_pred)
+
+    def covariance_step(self, P: Array, corrected: bool) -> tuple[Array, Array, Array, Array]:
+        """
+        One time-varying covariance step from P(k|k-1); the data do not enter.
+
+        The one definition used by :meth:`step` and by the offline schedule of
+        :func:`run_kalman`.
+
+        Parameters
+        ----------
+        P : (n, n) ndarray
+            P(k|k-1).
+        corrected : bool
+            Whether the measurement of sample k is there (else no correction).
+
+        Returns
+        -------
+        M, P_post, P_pred, S : (n, p), (n, n), (n, n), (p, p) ndarray
+            Filter gain (zeros without a measurement), P(k|k), P(k+1|k) and the
+            innovation covariance C P C^T + R.
+
+        """
+        mdl = self._model
+        S = mdl.C @ P @ mdl.C.T + self._R
+        S = 0.5 * (S + S.T)
+        if corrected:
             M = measurement_gain(P, mdl.C, self._R)
             P_post = joseph_update(P, M, mdl.C, self._R)
-        nis = float(e @ scipy.linalg.solve(S, e, assume_a='pos'))
-        return self._predict(u_k, self._x + M @ e, P_post, e, S, nis, P)
+        else:
+            M, P_post = np.zeros((mdl.n, mdl.p)), P
+        P_pred = mdl.A @ P_post @ mdl.A.T + self._GQG
+        return M, P_post, 0.5 * (P_pred + P_pred.T), S
 
     def _predict(self, u_k: Array, x_post: Array, P_post: Array, e: Array, S: Array,
-                 nis: float, P_prior: Array) -> KalmanStep:
+                 nis: float, P_pred: Array) -> KalmanStep:
         mdl = self._model
         x_pred = mdl.A @ x_post + mdl.B @ u_k
-        if self._mode == 'steady_state':
-            P_pred = P_prior
-        else:
-            P_pred = mdl.A @ P_post @ mdl.A.T + mdl.G @ self._Q @ mdl.G.T
-            P_pred = 0.5 * (P_pred + P_pred.T)
         self._x, self._P = x_pred, P_pred
         return KalmanStep(x_post=x_post, P_post=P_post.copy(), x_pred=x_pred.copy(),
                           P_pred=P_pred.copy(), innovation=e, S=S, nis=nis)
+
+    def run_record(self, u: Array, y: Array, run_type: type[Any]) -> Any:
+        """
+        Filter a whole record at once (the fast path of :func:`run_estimator`).
+
+        The covariances and gains come first (:func:`kalman_schedule`), then the data pass
+        is vectorized (:func:`sysid.estimators.fast.filter_record`). The filter's state is
+        left where stepping would leave it.
+
+        Parameters
+        ----------
+        u : (N, m) ndarray
+            Inputs, missing ones already held.
+        y : (N, p) ndarray
+            Measurements, all-NaN rows missing.
+        run_type : type
+            :class:`KalmanRun` (anything else: None, and the runner steps).
+
+        Returns
+        -------
+        KalmanRun or None
+            None when the fast path does not apply (an LTI stretch with an unstable
+            A - A M C, which a Kalman gain never gives).
+
+        """
+        if run_type is not KalmanRun:
+            return None
+        mdl = self._model
+        schedule = kalman_schedule(self, np.asarray(~np.isnan(y).all(axis=1), dtype=bool))
+        frozen = schedule.label == FROZEN
+        if frozen.any():
+            F = mdl.A - mdl.A @ schedule.gains[0] @ mdl.C
+            if np.max(np.abs(np.linalg.eigvals(F))) >= 1.0 - 1e-9:
+                return None
+        x_prior, x_post, innovation = filter_record(mdl.A, mdl.B, mdl.C, mdl.D,
+                                                    schedule.label, schedule.gains, u, y,
+                                                    self._x)
+        nis = np.full(len(u), np.nan)
+        if frozen.any():
+            nis[frozen] = steady_cholesky_nis(innovation[frozen],
+                                              schedule.S[int(np.argmax(frozen))])
+        rest = ~frozen & (schedule.label != MISSING)
+        if rest.any():
+            nis[rest] = normalized_innovations(innovation[rest], schedule.S[rest])
+        if len(u):
+            self._x, self._P = x_prior[-1].copy(), schedule.P_pred[-1].copy()
+        return KalmanRun(x_post=x_post, P_post=schedule.P_post, x_pred=x_prior[1:],
+                         innovation=innovation, nis=nis, P_pred=schedule.P_pred)
 
 
 @dataclass(frozen=True)
@@ -216,7 +305,11 @@ class KalmanRun:
 def run_kalman(model: LinearModel, Q: Any, R: Any, u: Any, y: Any, x0: Any = None,
                P0: Any = None, mode: str = 'time_varying') -> KalmanRun:
     """
-    Run :class:`KalmanFilter` over recorded arrays (same numbers as stepping it by hand).
+    Run :class:`KalmanFilter` over recorded arrays (the numbers of stepping it by hand).
+
+    The covariances and gains are computed first (:func:`kalman_schedule`), then the data
+    are filtered in one vectorized pass (:meth:`KalmanFilter.run_record`): the numbers of
+    stepping the filter to 1e-9 relative (round-off of another summation order).
 
     Parameters
     ----------
@@ -242,3 +335,62 @@ def run_kalman(model: LinearModel, Q: Any, R: Any, u: Any, y: Any, x0: Any = Non
 
     """
     return run_estimator(KalmanFilter(model, Q, R, x0=x0, P0=P0, mode=mode), u, y, KalmanRun)
+
+
+def kalman_schedule(kf: KalmanFilter, present: NDArray[np.bool_]) -> KalmanSchedule:
+    """
+    Gains and covariances of ``kf`` over a record with these measurements present.
+
+    The covariance recursion does not depend on the data, so it is run here alone, with
+    :meth:`KalmanFilter.covariance_step` (the filter's own step). Once P(k+1|k) has
+    converged (max|P(k+1|k) - P(k|k-1)| <= :data:`sysid.estimators.fast.CONVERGED_RTOL` times
+    max|P(k|k-1)|) the gain is frozen until the next missing measurement, from which the
+    recursion runs again. Steady-state mode uses its fixed gain throughout.
+
+    Parameters
+    ----------
+    kf : KalmanFilter
+        The filter, at its prior state (not stepped).
+    present : (N,) ndarray of bool
+        Whether the measurement of each sample is there.
+
+    Returns
+    -------
+    KalmanSchedule
+        Per-sample gain labels, the gains and the covariances.
+
+    """
+    mdl = kf._model
+    N, n, p = present.size, mdl.n, mdl.p
+    label = np.where(present, FROZEN, MISSING).astype(np.int64)
+    P_prior, P_post = np.empty((N, n, n)), np.empty((N, n, n))
+    P_pred, S = np.empty((N, n, n)), np.empty((N, p, p))
+    if kf.mode == 'steady_state':
+        P_prior[:], P_pred[:], S[:] = kf._P, kf._P, kf._S_ss
+        P_post[:] = kf._P_post_ss
+        P_post[~present] = kf._P
+        return KalmanSchedule(label, kf._M[None].copy(), P_prior, P_post, P_pred, S)
+    gains = [np.zeros((n, p))]
+    missing_at = np.flatnonzero(~present)
+    P, k = kf._P, 0
+    while k < N:
+        M, P_k_post, P_k_pred, S_k = kf.covariance_step(P, bool(present[k]))
+        P_prior[k], P_post[k], P_pred[k], S[k] = P, P_k_post, P_k_pred, S_k
+        if present[k]:
+            gains.append(M)
+            label[k] = len(gains) - 1
+        k += 1
+        if present[k - 1] and np.max(np.abs(P_k_pred - P)) <= \
+                CONVERGED_RTOL * np.max(np.abs(P)):
+            # Frozen from sample k to the next missing measurement.
+            M_inf, post_inf, pred_inf, S_inf = kf.covariance_step(P_k_pred, True)
+            gains[0] = M_inf
+            stop = int(missing_at[np.searchsorted(missing_at, k)]) \
+                if np.searchsorted(missing_at, k) < missing_at.size else N
+            P_prior[k:stop], P_post[k:stop] = P_k_pred, post_inf
+            P_pred[k:stop], S[k:stop] = pred_inf, S_inf
+            label[k:stop] = FROZEN
+            P, k = (pred_inf if stop > k else P_k_pred), stop
+        else:
+            P = P_k_pred
+    return KalmanSchedule(label, np.array(gains), P_prior, P_post, P_pred, S)

@@ -18,6 +18,7 @@ from sysid.design.placement import luenberger_gain
 from sysid.design.poles import as_poles, check_stable
 from sysid.errors import ConfigError
 from sysid.estimators.base import run_estimator
+from sysid.estimators.fast import filter_record, FROZEN, MISSING
 from sysid.models.statespace import LinearModel, require_observable
 
 __all__ = ['LuenbergerObserver', 'ObserverRun', 'ObserverStep', 'run_observer']
@@ -155,6 +156,42 @@ class LuenbergerObserver:
         return ObserverStep(x_post=x_post, x_pred=x_pred.copy(), innovation=e)
 
 
+    def run_record(self, u: Array, y: Array, run_type: type[Any]) -> Any:
+        """
+        Run the observer over a whole record at once (the fast path of run_estimator).
+
+        With its fixed gain the observer is LTI between missing measurements, so the record
+        is filtered in one vectorized pass (:func:`sysid.estimators.fast.filter_record`);
+        the numbers equal the steps to 1e-9 relative. The state is left where stepping
+        would leave it.
+
+        Parameters
+        ----------
+        u : (N, m) ndarray
+            Inputs, missing ones already held.
+        y : (N, p) ndarray
+            Measurements, all-NaN rows missing.
+        run_type : type
+            :class:`ObserverRun` (anything else: None, and the runner steps).
+
+        Returns
+        -------
+        ObserverRun or None
+            None when A - L C is not stable (not reachable with stable poles).
+
+        """
+        mdl = self._model
+        if run_type is not ObserverRun:
+            return None
+        if np.max(np.abs(np.linalg.eigvals(mdl.A - self._L @ mdl.C))) >= 1.0 - 1e-9:
+            return None
+        label = np.where(np.isnan(y).all(axis=1), MISSING, FROZEN).astype(np.int64)
+        x_prior, x_post, innovation = filter_record(mdl.A, mdl.B, mdl.C, mdl.D, label,
+                                                    self._M[None], u, y, self._x)
+        self._x = x_prior[-1].copy()
+        return ObserverRun(x_post=x_post, x_pred=x_prior[1:], innovation=innovation)
+
+
 @dataclass(frozen=True)
 class ObserverRun:
     """
@@ -178,7 +215,10 @@ class ObserverRun:
 
 def run_observer(model: LinearModel, poles: Any, u: Any, y: Any, x0: Any = None) -> ObserverRun:
     """
-    Run :class:`LuenbergerObserver` over recorded arrays.
+    Run :class:`LuenbergerObserver` over recorded arrays, in one vectorized pass.
+
+    The fixed-gain observer is LTI between missing measurements
+    (:meth:`LuenbergerObserver.run_record`); the numbers equal stepping it to 1e-9.
 
     Parameters
     ----------

@@ -48,12 +48,15 @@ def hold_missing_inputs(u: Array) -> Array:
 
     """
     held = np.array(u, dtype=float)
-    previous = np.zeros(held.shape[1])
-    for row in held:
-        if np.isnan(row).all():
-            row[:] = previous
-        previous = row
-    return held
+    missing = np.isnan(held).all(axis=1)
+    if not missing.any():
+        return held
+    # Vectorized forward fill: each row takes the last present row at or before it (index
+    # -1, a row of zeros, before the first one).
+    source = np.where(missing, -1, np.arange(len(held)))
+    np.maximum.accumulate(source, out=source)
+    return np.asarray(np.vstack([np.zeros((1, held.shape[1])), held])[source + 1],
+                      dtype=float)
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,8 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from sysid.ident.fastfit import arx_delay_costs
+
 __all__ = ['arx_delay_scan', 'first_order_arx', 'first_order_regressor']
 
 Array = NDArray[np.float64]
@@ -56,7 +58,7 @@ def arx_delay_scan(u: Array, y: Array, n_est: int, d_max: int, progress: Progres
     d_max : int
         Largest delay [samples].
     progress : callable or None
-        ``progress(fraction, text)``, called every 25 delays.
+        ``progress(fraction, text)``, called once the delays are scanned.
 
     Returns
     -------
@@ -67,10 +69,21 @@ def arx_delay_scan(u: Array, y: Array, n_est: int, d_max: int, progress: Progres
 
     """
     k = np.arange(d_max, n_est - 1)
-    costs, coeffs = np.empty(d_max + 1), {}
-    for d in range(d_max + 1):
-        a, b, costs[d] = first_order_arx(u, y, k, d)
+    # Every delay from sufficient statistics (sysid.ident.fastfit): no N x 2 least squares
+    # per delay. The three best, and the neighbours of the pick (the other start values of
+    # the output-error fit), are refitted by least squares, so that round-off of the normal
+    # equations can change neither the pick nor the start values.
+    costs, theta = arx_delay_costs(u, y, n_est, d_max)
+    coeffs = {d: (float(theta[d, 0]), float(theta[d, 1])) for d in range(d_max + 1)}
+    exact: dict[int, float] = {}
+    for d in np.argsort(costs, kind='stable')[:3].tolist():
+        a, b, exact[d] = first_order_arx(u, y, k, d)
         coeffs[d] = (a, b)
-        if progress is not None and d % 25 == 0:
-            progress(0.3 * d / max(d_max, 1), f'delay search: d = {d} of {d_max} samples')
-    return int(np.argmin(costs)), coeffs
+    d_best = min(exact, key=lambda d: (exact[d], d))
+    for d in (d_best - 1, d_best + 1):
+        if 0 <= d <= d_max and d not in exact:
+            a, b, _ = first_order_arx(u, y, k, d)
+            coeffs[d] = (a, b)
+    if progress is not None:
+        progress(0.3, f'delay search: d = 0..{d_max} samples')
+    return d_best, coeffs

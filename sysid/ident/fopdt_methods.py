@@ -20,6 +20,7 @@ from sysid.errors import IdentificationError
 from sysid.ident.arx import arx_delay_scan, first_order_arx
 from sysid.ident.data import IOData
 from sysid.ident.euler import euler_fopdt_ls
+from sysid.ident.fastfit import fopdt_oe_jacobian
 from sysid.ident.uncertainty import euler_covariance
 from sysid.models.fopdt import simulate_fopdt
 from sysid.timebase import split_samples
@@ -64,9 +65,18 @@ def _solve_oe(u: Array, y: Array, dt: float, start: int, stop: int, p0: Array,
         keep = [0, 1, 3]
         p0, scale, lo, hi = p0[keep], scale[keep], lo[keep], hi[keep]
     p0 = np.clip(p0, lo, hi)
-    return optimize.least_squares(_oe_residuals, p0, bounds=(lo, hi), x_scale=scale,
-                                  ftol=1e-10, xtol=1e-10, gtol=1e-10, max_nfev=2000,
-                                  args=(u, y, dt, start, stop, tau_fixed))
+    return optimize.least_squares(_oe_residuals, p0, jac=_oe_jacobian, bounds=(lo, hi),
+                                  x_scale=scale, ftol=1e-10, xtol=1e-10, gtol=1e-10,
+                                  max_nfev=2000, args=(u, y, dt, start, stop, tau_fixed))
+
+
+def _oe_jacobian(p: Array, u: Array, y: Array, dt: float, start: int, stop: int,
+                 tau_fixed: float | None) -> Array:
+    """Analytic Jacobian of :func:`_oe_residuals` by recursive filtering (fastfit)."""
+    T, K, tau, x0 = (p[0], p[1], p[2], p[3]) if tau_fixed is None else \
+        (p[0], p[1], tau_fixed, p[2])
+    return fopdt_oe_jacobian(float(T), float(K), float(tau), float(x0), u[:stop], dt, start,
+                             tau_fixed is not None)
 
 
 def fit_oe(split: FitSplit, tau: float | None, progress: Progress | None

@@ -8,6 +8,7 @@ x[k+1] = a x[k] + b1 u[k-d] + b2 u[k-d-1].
 from __future__ import annotations
 
 from dataclasses import replace
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -124,9 +125,12 @@ def simulate_fopdt(T: float, K: float, tau: float, x0: float, u: ArrayLike, dt: 
     inp = np.asarray(u, dtype=float).reshape(-1)
     a, b1, b2, d = fopdt_coefficients(T, K, tau, dt)
     padded = np.concatenate([np.zeros(d + 1), inp])
-    k = np.arange(start, inp.size - 1)
-    forcing = b1 * padded[k + 1] + b2 * padded[k]  # u[k-d], u[k-d-1] in padded indices
-    steps = np.arange(inp.size - start)
-    free = x0 * a ** steps
-    forced = sps.lfilter([1.0], [1.0, -a], forcing) if forcing.size else forcing
-    return np.asarray(free + np.concatenate([[0.0], forced]), dtype=float)
+    # u[k-d], u[k-d-1] for k = start..N-2, as slices of the padded input (no gather).
+    forcing = b1 * padded[start + 1:inp.size] + b2 * padded[start:inp.size - 1]
+    # a^s as exp(s log a): the vectorized exp, far faster than a float power over 10^6
+    # samples, equal to round-off.
+    out = np.exp(np.arange(inp.size - start) * math.log(a))
+    out *= x0
+    if forcing.size:
+        out[1:] += sps.lfilter([1.0], [1.0, -a], forcing)
+    return np.asarray(out, dtype=float)

@@ -48,12 +48,15 @@ def test_the_runners_are_run_estimator_and_equal_stepping_by_hand() -> None:
             run_observer(model, [0.5, 0.6], u, y)]
     held = u.copy()
     held[10:12] = u[9]
+    # The runners take the estimators' vectorized pass (run_record): the numbers of the
+    # steps up to round-off of another summation order, 1e-9 of the signal scale.
     for run, est in zip(runs, _estimators(model)):
+        scale = float(np.max(np.abs(run.x_post)))
         for k in range(len(u)):
             step = est.step(held[k], None if np.isnan(y[k]).all() else y[k])
-            np.testing.assert_array_equal(run.x_post[k], step.x_post)
-            np.testing.assert_array_equal(run.x_pred[k], step.x_pred)
-            np.testing.assert_array_equal(run.innovation[k], step.innovation)
+            for got, want in ((run.x_post[k], step.x_post), (run.x_pred[k], step.x_pred),
+                              (run.innovation[k], step.innovation)):
+                np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * scale)
     assert isinstance(runs[0], KalmanRun) and runs[0].P_post.shape == (len(u), 2, 2)
     assert isinstance(runs[2], ObserverRun)
 

@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sysid import align_io, fit_fopdt, IOData, read_signal, simulate_fopdt
-from sysid.fastident import arx_delay_costs, fopdt_oe_jacobian
+from sysid import align_io, fit_fopdt, IOData, make_excitation, read_signal, simulate_fopdt
+from sysid.ident.fastfit import arx_delay_costs, fopdt_oe_jacobian
 
 HERE = Path(__file__).resolve().parent
 BAGS = HERE.parents[1] / 'bags'
@@ -24,7 +24,6 @@ RTOL = 1e-6
 
 
 def montecarlo_record(seed: int) -> tuple[np.ndarray, np.ndarray]:
-    from sysid.excitation import make_excitation
     u = make_excitation('prbs', dt=0.1, period=1.5, seed=seed).signal(1000)[:, 0]
     clean = simulate_fopdt(5.0, 2.0, 3.0, 0.0, u, 0.1)
     noise = np.random.default_rng(seed).normal(0.0, np.std(clean) / 10.0, 1000)

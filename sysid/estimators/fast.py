@@ -9,8 +9,9 @@ gain M this is the innovation form, a linear time-invariant system driven by [u;
 
 and a missing measurement makes that sample x_{k+1} = A x_k + B u_k. The gains and
 covariances of the time-varying Kalman filter do not depend on the data, only on which
-measurements are missing, so they are computed first (:func:`kalman_schedule`) with the
-same covariance step as :class:`sysid.kalman.KalmanFilter`; once P(k+1|k) stops changing
+measurements are missing, so they are computed first
+(:func:`sysid.estimators.kalman.kalman_schedule`) with the covariance step of
+:class:`sysid.estimators.kalman.KalmanFilter`; once P(k+1|k) stops changing
 (:data:`CONVERGED_RTOL`) the steady gain of the recursion is used until the next missing
 measurement, from which the recursion runs again.
 
@@ -30,7 +31,7 @@ from numpy.typing import NDArray
 import scipy.linalg
 
 __all__ = ['CONVERGED_RTOL', 'FROZEN', 'KalmanSchedule', 'MISSING', 'filter_record',
-           'hold_missing_rows', 'lti_states', 'normalized_innovations', 'steady_cholesky_nis']
+           'lti_states', 'normalized_innovations', 'steady_cholesky_nis']
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -41,32 +42,6 @@ IntArray = NDArray[np.int64]
 CONVERGED_RTOL = 1e-14
 # Stretches shorter than this many blocks are stepped directly (the set-up costs more).
 _MIN_BLOCKS = 2
-
-
-def hold_missing_rows(u: Array) -> Array:
-    """
-    Replace rows of NaN by the previous row, zeros before the first one (vectorized).
-
-    Same numbers as :func:`sysid.pairing.hold_missing_inputs`.
-
-    Parameters
-    ----------
-    u : (N, m) ndarray
-        Inputs, time-major; an all-NaN row is an input that never arrived.
-
-    Returns
-    -------
-    (N, m) ndarray
-        A new array with the held inputs.
-
-    """
-    missing = np.isnan(u).all(axis=1)
-    if not missing.any():
-        return np.array(u, dtype=float)
-    index = np.where(missing, -1, np.arange(len(u)))
-    np.maximum.accumulate(index, out=index)
-    padded = np.vstack([np.zeros((1, u.shape[1])), u])
-    return np.asarray(padded[index + 1], dtype=float)
 
 
 def _block_size(n: int) -> int:

@@ -6,12 +6,30 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sysid import (butterworth_poles, discrete_poles, first_order_plus_dead_time, LinearModel,
-                   make_excitation, observer_poles, run_kalman, run_observer, simulate)
-from sysid.fastfilter import hold_missing_rows, lti_states
-from sysid.kalman import run_kalman_stepping
-from sysid.observers import run_observer_stepping
-from sysid.pairing import hold_missing_inputs
+from sysid import (
+    butterworth_poles,
+    discrete_poles,
+    first_order_plus_dead_time,
+    LinearModel,
+    observer_poles,
+    run_kalman,
+    run_observer,
+    simulate,
+)
+from sysid.estimators.base import run_estimator
+from sysid.estimators.fast import lti_states
+from sysid.estimators.kalman import KalmanFilter, KalmanRun
+from sysid.estimators.luenberger import LuenbergerObserver, ObserverRun
+from sysid.estimators.pairing import hold_missing_inputs
+
+
+def run_kalman_stepping(model: LinearModel, Q: Any, R: Any, u: Any, y: Any,
+                        **kw: Any) -> KalmanRun:
+    return run_estimator(KalmanFilter(model, Q, R, **kw), u, y, KalmanRun, fast=False)
+
+
+def run_observer_stepping(model: LinearModel, poles: Any, u: Any, y: Any) -> ObserverRun:
+    return run_estimator(LuenbergerObserver(model, poles), u, y, ObserverRun, fast=False)
 
 # Round-off only: the vectorized pass sums in another order than the steps. 1e-9 of each
 # field's largest magnitude is far above that (seen: ~1e-12) and far below any real error.
@@ -116,7 +134,19 @@ def test_lti_states_equals_the_recursion() -> None:
     np.testing.assert_allclose(states, np.array(expect), rtol=0, atol=1e-12)
 
 
-def test_hold_missing_rows_equals_the_node_rule() -> None:
+def test_hold_missing_inputs_vectorized_keeps_the_node_rule() -> None:
     u = np.array([[np.nan, np.nan], [1.0, 2.0], [np.nan, np.nan], [np.nan, np.nan],
                   [3.0, 4.0], [np.nan, np.nan]])
-    np.testing.assert_array_equal(hold_missing_rows(u), hold_missing_inputs(u))
+    expect = [[0.0, 0.0], [1.0, 2.0], [1.0, 2.0], [1.0, 2.0], [3.0, 4.0], [3.0, 4.0]]
+    np.testing.assert_array_equal(hold_missing_inputs(u), expect)
+
+
+def test_fast_run_leaves_the_state_where_stepping_does() -> None:
+    model = tank()
+    Q, R = np.diag([1e-4, 1e-7]), [[0.01]]
+    u, y = record(model, 300, Q, R, seed=9)
+    fast, slow = KalmanFilter(model, Q, R), KalmanFilter(model, Q, R)
+    run_estimator(fast, u, y, KalmanRun)
+    run_estimator(slow, u, y, KalmanRun, fast=False)
+    np.testing.assert_allclose(fast.x_prior, slow.x_prior, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(fast.P_prior, slow.P_prior, rtol=1e-9, atol=1e-18)

@@ -1,15 +1,16 @@
 """
-The array-speed parts of :func:`sysid.ident.fit_fopdt`: the delay search and the Jacobian.
+The array-speed parts of :func:`sysid.ident.fopdt.fit_fopdt`: the delay search and the Jacobian.
 
 Delay search: the ARX fits y[k+1] = a y[k] + b u[k-d], d = 0..d_max, on one common sample
 set differ only in the lagged input column, so their normal equations come from a few
 sums: y[k] y[k], y[k] y[k+1], y[k+1] y[k+1] once, and for every d the lagged products
 y[k] u[k-d], y[k+1] u[k-d] (one BLAS pass per delay) and u[k-d]^2 (a cumulative sum),
-instead of building and solving an N x 2 least squares per delay. The few best delays are then refitted exactly, so the pick and the starting values
-are those of the per-delay least squares.
+instead of building and solving an N x 2 least squares per delay. The few best delays
+are then refitted exactly, so the pick and the starting values are those of the per-delay
+least squares.
 
 Output error: the simulated output y_sim = x0 a^s + F_s, F_s = a F_(s-1) + f_(s-1) with
-f = b1 u[k-d] + b2 u[k-d-1] (:func:`sysid.ident.simulate_fopdt`). Its derivatives are
+f = b1 u[k-d] + b2 u[k-d-1] (:func:`sysid.models.fopdt.simulate_fopdt`). Its derivatives are
 recursive filters of the same kind (``scipy.signal.lfilter``): dF/da = a dF/da + F shifted
 by one sample, dF/dbi the filtered input columns; the chain rule through
 a = exp(-dt/T), b1 = K T (1 - g), b2 = K T (g - a), g = exp(-(dt - frac)/T) gives the
@@ -24,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import signal as sps
 
-from sysid.models import fopdt_coefficients
+from sysid.models.fopdt import fopdt_coefficients
 
 __all__ = ['arx_delay_costs', 'fopdt_oe_jacobian']
 
@@ -64,8 +65,8 @@ def arx_delay_costs(u: Array, y: Array, n_est: int, d_max: int) -> tuple[Array, 
         prods[d] = both @ lagged[d_max - d:d_max - d + L]
     yu, y1u = prods[:, 0], prods[:, 1]
     sq = np.concatenate([[0.0], np.cumsum(lagged * lagged)])
-    d = np.arange(d_max + 1)
-    uu = sq[n_est - 1 - d] - sq[d_max - d]
+    lags = np.arange(d_max + 1)
+    uu = sq[n_est - 1 - lags] - sq[d_max - lags]
     yy, yy1, y1y1 = float(y0 @ y0), float(y0 @ y1), float(y1 @ y1)
     det = yy * uu - yu * yu
     with np.errstate(divide='ignore', invalid='ignore'):
@@ -84,7 +85,7 @@ def fopdt_oe_jacobian(T: float, K: float, tau: float, x0: float, u: Array, dt: f
     Parameters
     ----------
     T, K, tau, x0 : float
-        Parameters, as for :func:`sysid.ident.simulate_fopdt`.
+        Parameters, as for :func:`sysid.models.fopdt.simulate_fopdt`.
     u : (N,) ndarray
         Input.
     dt : float
