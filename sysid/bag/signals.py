@@ -8,9 +8,16 @@ from typing import Any, Sequence, TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from sysid.bag.cdr import (
+    decode_joint_state,
+    decode_joint_states,
+    decode_numbers,
+    JointStateColumns,
+)
 from sysid.bag.records import (
     absolute_topic,
     JOINT_STATE,
+    RawMessage,
     SCALAR_TYPES,
     Scan,
     Signal,
@@ -106,8 +113,57 @@ def read_signal(path: str | Path, topic: str, names: Sequence[str] | None = None
                        f'numbers sysid can use; usable types: {", ".join(USABLE_TYPES)}')
     if not scan.messages:
         raise BagError(f'topic {recorded} of bag {path} has no messages')
-    samples = [_sample(scan.deserialize(msg), msgtype, msg.log_time_ns) for msg in scan.messages]
+    if msgtype == JOINT_STATE:
+        # One byte layout for the whole topic: decoded as columns (sysid.bag.cdr).
+        columns = decode_joint_states([msg.data for msg in scan.messages])
+        if columns is not None:
+            return _signal_from_columns(recorded, msgtype, columns,
+                                        [msg.log_time_ns for msg in scan.messages], names,
+                                        scan.problems)
+    samples = [_raw_sample(msg, msgtype) or _sample(scan.deserialize(msg), msgtype,
+                                                    msg.log_time_ns)
+               for msg in scan.messages]
     return _build_signal(recorded, msgtype, samples, names, scan.problems)
+
+
+def _raw_sample(msg: RawMessage, msgtype: str) -> _Sample | None:
+    """Decode one message from its CDR bytes (sysid.bag.cdr); None: use rosbags."""
+    if msgtype == JOINT_STATE:
+        decoded = decode_joint_state(msg.data)
+        if decoded is None:
+            return None
+        return _Sample(decoded[0], decoded[1], decoded[2], msg.log_time_ns)
+    values = decode_numbers(msg.data, msgtype)
+    if values is None:
+        return None
+    label = ('data',) if msgtype in SCALAR_TYPES else \
+        tuple(f'data{i}' for i in range(values.size))
+    return _Sample(label, values, None, msg.log_time_ns)
+
+
+def _signal_from_columns(topic: str, msgtype: str, columns: JointStateColumns,
+                         log_ns: list[int], names: Sequence[str] | None,
+                         bag_problems: list[str]) -> Signal:
+    """:func:`_build_signal` for messages that all carry the same names and lengths."""
+    problems = list(bag_problems)
+    available = list(dict.fromkeys(columns.names))
+    chosen = tuple(names) if names is not None else columns.names
+    if unknown := [name for name in chosen if name not in available]:
+        raise BagError(f'topic {topic} has no name(s) {", ".join(unknown)}; available names: '
+                       f'{", ".join(available) or "none"}')
+    rows = columns.position.shape[0]
+    values = np.full((rows, len(chosen)), np.nan)
+    short = 0
+    for col, name in enumerate(chosen):
+        i = _index(columns.names, name)
+        if 0 <= i < columns.position.shape[1]:
+            values[:, col] = columns.position[:, i]
+        else:
+            short += rows
+    if short:
+        problems.append(f'topic {topic}: {short} value(s) missing in the messages are NaN')
+    t, source = _times_from(list(columns.stamp_ns), log_ns, topic, problems)
+    return Signal(topic, msgtype, chosen, t, values, source, tuple(problems))
 
 
 def _missing_topic_message(path: Path, topic: str, scan: Scan) -> str:
@@ -174,14 +230,19 @@ def _index(names: tuple[str, ...], name: str) -> int:
 def _times(samples: list[_Sample], topic: str,
            problems: list[str]) -> tuple[NDArray[np.float64], str]:
     """Return sample times [s] from header stamps if there are any, else log times."""
-    stamps = [s.stamp_ns for s in samples]
+    return _times_from([s.stamp_ns for s in samples], [s.log_ns for s in samples], topic,
+                       problems)
+
+
+def _times_from(stamps: Sequence[int | None], logs: Sequence[int], topic: str,
+                problems: list[str]) -> tuple[NDArray[np.float64], str]:
     source = 'header'
     if any(stamp is None for stamp in stamps):
         source = 'log'
     elif not any(stamps):
         source = 'log'
         problems.append(f'topic {topic}: all header stamps are zero; using the log time')
-    ns = [s.log_ns for s in samples] if source == 'log' else stamps
+    ns = logs if source == 'log' else stamps
     t = np.array([to_seconds(int(x)) for x in ns], dtype=np.float64)  # type: ignore[arg-type]
     if (backwards := int(np.count_nonzero(np.diff(t) < 0))):
         problems.append(f'topic {topic}: time goes backwards {backwards} time(s)')

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 import struct
-from typing import BinaryIO, Sequence, TYPE_CHECKING
+from typing import BinaryIO, Iterable, Sequence, TYPE_CHECKING
 
 from mcap.exceptions import McapError
 from mcap.records import Channel, Footer, Message, Schema
@@ -17,6 +17,7 @@ from mcap.stream_reader import StreamReader
 from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
 from rosbags.typesys.base import TypesysError
 
+from sysid.bag.mcap_indexed import scan_indexed
 from sysid.bag.records import Scan, TopicStats, Wanted
 from sysid.errors import BagError
 from sysid.timebase import iso_utc, to_seconds
@@ -24,7 +25,7 @@ from sysid.timebase import iso_utc, to_seconds
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
-__all__ = ['scan_mcap_files']
+__all__ = ['register_schemas', 'scan_mcap_files']
 
 _MCAP_MAGIC = b'\x89MCAP0\r\n'
 
@@ -55,8 +56,18 @@ def scan_mcap_files(paths: Sequence[Path], wanted: Wanted) -> Scan:
     """Read MCAP files record by record, keeping everything up to the first bad record."""
     scan = Scan('mcap', get_typestore(Stores.ROS2_JAZZY))
     for path in paths:
-        _scan_mcap_file(path, wanted, scan)
+        # A cleanly closed file is read from its indexes (sysid.bag.mcap_indexed): only
+        # the wanted channels' messages are cut out; anything else is streamed.
+        if not scan_indexed(path, wanted, scan):
+            _scan_mcap_file(path, wanted, scan)
     return scan
+
+
+def register_schemas(scan: Scan, schemas: Iterable[Schema]) -> None:
+    """Register the schemas of a file in the scan's typestore; note the ones that fail."""
+    for schema in schemas:
+        if problem := _register_schema(scan.typestore, schema):
+            scan.problems.append(problem)
 
 
 def _scan_mcap_file(path: Path, wanted: Wanted, scan: Scan) -> None:

@@ -1,0 +1,224 @@
+"""
+Decode the CDR bytes of the message types sysid reads, straight from the raw bytes.
+
+rosbags' ``deserialize_cdr`` builds a Python message object per message; for the usable
+types (JointState, std_msgs scalars, Float32/Float64MultiArray, ROS 2 Jazzy definitions)
+the numbers sit at offsets that follow from the CDR rules (little-endian payload after a
+4-byte encapsulation header, each primitive aligned to its size relative to the payload,
+sequences as a uint32 count, strings as a uint32 length with the terminating NUL, no
+alignment for the elements of an empty sequence). When every message of a topic has the
+same byte layout (same names, same array lengths: a recorder's usual output), the whole
+topic is one (N, L) byte matrix and its stamps and positions are numpy views of columns.
+Big-endian payloads and anything that does not parse return None, and the caller falls
+back to rosbags.
+"""
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ['JointStateColumns', 'decode_joint_state', 'decode_joint_states', 'decode_numbers']
+
+Array = NDArray[np.float64]
+_LE = b'\x00\x01'
+_SCALARS = {
+    'std_msgs/msg/Float64': ('<d', 8), 'std_msgs/msg/Float32': ('<f', 4),
+    'std_msgs/msg/Int8': ('<b', 1), 'std_msgs/msg/UInt8': ('<B', 1),
+    'std_msgs/msg/Int16': ('<h', 2), 'std_msgs/msg/UInt16': ('<H', 2),
+    'std_msgs/msg/Int32': ('<i', 4), 'std_msgs/msg/UInt32': ('<I', 4),
+    'std_msgs/msg/Int64': ('<q', 8), 'std_msgs/msg/UInt64': ('<Q', 8),
+}
+_ARRAYS = {'std_msgs/msg/Float64MultiArray': ('<f8', 8),
+           'std_msgs/msg/Float32MultiArray': ('<f4', 4)}
+_U32 = struct.Struct('<I')
+
+
+class _Reader:
+    """Position in a CDR payload; offsets and alignment relative to the payload start."""
+
+    def __init__(self, data: bytes) -> None:
+        self.data, self.pos = data, 4
+
+    def align(self, size: int) -> None:
+        self.pos += -(self.pos - 4) % size
+
+    def u32(self) -> int:
+        self.align(4)
+        (value,) = _U32.unpack_from(self.data, self.pos)
+        self.pos += 4
+        return int(value)
+
+    def string(self) -> str:
+        length = self.u32()
+        if length == 0 or self.pos + length > len(self.data):
+            raise ValueError('bad string')
+        text = self.data[self.pos:self.pos + length - 1].decode()
+        self.pos += length
+        return text
+
+    def doubles(self) -> tuple[int, int]:
+        """Skip a float64 sequence; return its (offset, count)."""
+        count = self.u32()
+        if count:
+            self.align(8)
+        start = self.pos
+        self.pos += 8 * count
+        if self.pos > len(self.data):
+            raise ValueError('sequence past the end')
+        return start, count
+
+
+def _joint_state_layout(data: bytes) -> tuple[tuple[str, ...], int, int, int] | None:
+    """Parse one JointState: names, position offset and count, end of the payload."""
+    if len(data) < 12 or data[:2] != _LE:
+        return None
+    try:
+        reader = _Reader(data)
+        reader.pos = 12  # stamp: int32 sec, uint32 nanosec
+        reader.string()  # frame_id
+        names = tuple(reader.string() for _ in range(reader.u32()))
+        position, count = reader.doubles()
+        reader.doubles()  # velocity
+        reader.doubles()  # effort
+    except (ValueError, struct.error, UnicodeDecodeError):
+        return None
+    return names, position, count, reader.pos
+
+
+def decode_joint_state(data: bytes) -> tuple[tuple[str, ...], Array, int] | None:
+    """
+    Names, positions and header stamp [ns] of one CDR JointState; None if it does not parse.
+
+    Parameters
+    ----------
+    data : bytes
+        The serialized message (with its 4-byte encapsulation header).
+
+    Returns
+    -------
+    tuple or None
+        ``(names, position (k,), stamp_ns)``.
+
+    """
+    layout = _joint_state_layout(data)
+    if layout is None:
+        return None
+    names, offset, count, _ = layout
+    sec, nanosec = struct.unpack_from('<iI', data, 4)
+    position = np.frombuffer(data, '<f8', count, offset).astype(np.float64)
+    return names, position, sec * 1_000_000_000 + nanosec
+
+
+class JointStateColumns:
+    """
+    A topic of JointState messages with one byte layout, decoded as arrays.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The names every message carries.
+    position : (N, k) ndarray
+        Positions, one row per message.
+    stamp_ns : list of int
+        Header stamps [ns].
+
+    """
+
+    def __init__(self, names: tuple[str, ...], position: Array, stamp_ns: list[int]) -> None:
+        self.names, self.position, self.stamp_ns = names, position, stamp_ns
+
+
+def decode_joint_states(datas: list[bytes]) -> JointStateColumns | None:
+    """
+    Decode a topic of JointState messages at once when they share one byte layout.
+
+    The layout of the first message is parsed; every message must have its length and the
+    same bytes outside the stamp and the float64 payloads (so the same names, frame id
+    and array lengths). Then the stamps and positions are read as columns of the (N, L)
+    byte matrix.
+
+    Parameters
+    ----------
+    datas : list of bytes
+        The serialized messages.
+
+    Returns
+    -------
+    JointStateColumns or None
+        None when the messages differ in layout (decode them one by one then).
+
+    """
+    if not datas:
+        return None
+    first = datas[0]
+    layout = _joint_state_layout(first)
+    if layout is None or layout[3] != len(first):
+        return None
+    names, offset, count, _ = layout
+    size = len(first)
+    if any(len(d) != size for d in datas):
+        return None
+    rows = np.frombuffer(b''.join(datas), np.uint8).reshape(len(datas), size)
+    fixed = np.ones(size, dtype=bool)
+    fixed[4:12] = False  # the stamp
+    reader = _Reader(first)
+    reader.pos = 12
+    reader.string()
+    for _ in range(reader.u32()):
+        reader.string()
+    for _ in range(3):  # position, velocity, effort values may differ per message
+        start, n = reader.doubles()
+        fixed[start:start + 8 * n] = False
+    if not np.array_equal(rows[:, fixed], np.broadcast_to(rows[0, fixed],
+                                                          (len(datas), int(fixed.sum())))):
+        return None
+    stamps = rows[:, 4:12].copy().view(np.dtype([('sec', '<i4'), ('nanosec', '<u4')]))[:, 0]
+    stamp_ns = [s * 1_000_000_000 + n for s, n in zip(stamps['sec'].tolist(),
+                                                      stamps['nanosec'].tolist())]
+    position = np.ascontiguousarray(rows[:, offset:offset + 8 * count]).view('<f8')
+    return JointStateColumns(names, position.astype(np.float64), stamp_ns)
+
+
+def decode_numbers(data: bytes, msgtype: str) -> Array | None:
+    """
+    Return the numbers of a std_msgs scalar or multi-array message; None if unknown.
+
+    Parameters
+    ----------
+    data : bytes
+        The serialized message.
+    msgtype : str
+        Its type name.
+
+    Returns
+    -------
+    (k,) ndarray or None
+        ``[data]`` for a scalar, the data array for a multi-array.
+
+    """
+    if len(data) < 4 or data[:2] != _LE:
+        return None
+    try:
+        if msgtype in _SCALARS:
+            fmt, _ = _SCALARS[msgtype]
+            (value,) = struct.unpack_from(fmt, data, 4)
+            return np.array([float(value)])
+        if msgtype in _ARRAYS:
+            dtype, size = _ARRAYS[msgtype]
+            reader = _Reader(data)
+            for _ in range(reader.u32()):  # layout.dim: label, size, stride
+                reader.string()
+                reader.u32()
+                reader.u32()
+            reader.u32()  # layout.data_offset
+            count = reader.u32()
+            if count:
+                reader.align(size)
+            if reader.pos + size * count > len(data):
+                return None
+            return np.frombuffer(data, dtype, count, reader.pos).astype(np.float64)
+    except (ValueError, struct.error, UnicodeDecodeError):
+        return None
+    return None
