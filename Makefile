@@ -13,7 +13,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 ROS_DOMAIN_ID ?= $(shell $(PYTHON) -c 'import os; print(os.getpid() % 90 + 5)')
 export ROS_DOMAIN_ID
 
-.PHONY: setup install lint test test-unit demo bags clean
+.PHONY: setup install lint test test-unit demo bags clean bench
 
 setup: $(VENV)/.deps-installed
 
@@ -68,3 +68,13 @@ bags: install
 	    -p excitation.type:=step \
 	    -p excitation.level:=0.0 -p excitation.amplitude:=10.0 -p excitation.step_time:=5.0 \
 	    && wait
+
+# Benchmarks against their baselines (bench/; not part of `make test`): about 15 minutes on
+# two cores, every DDS run on loopback in domain BENCH_DOMAIN; writes BENCHMARKS.md.
+BENCH_DOMAIN ?= 71
+$(VENV)/.bench-installed: requirements-bench.txt constraints.txt
+	$(PY) -m pip install --quiet -r requirements-bench.txt -c constraints.txt
+	touch $@
+
+bench: install $(VENV)/.bench-installed
+	cd bench && ROS_DOMAIN_ID=$(BENCH_DOMAIN) $(abspath $(PY)) run_all.py

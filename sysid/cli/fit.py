@@ -23,11 +23,13 @@ nodes, --plot a PNG.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from sysid.bag.signals import parse_topic_spec, read_signal
 from sysid.cli.datafile import add_file_arguments, file_options, is_file_input
 from sysid.errors import ConfigError
+from sysid.ident.batch import bags_in, BatchJob, fit_many, format_summary, write_table
 from sysid.ident.data import align_io, IOData
 from sysid.ident.fopdt import fit_fopdt, FOPDT_METHODS, FopdtFit
 
@@ -39,9 +41,11 @@ DEFAULT_OUTPUT = 'plant/measurement'
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``sysid fit``."""
-    parser.add_argument('bag', metavar='BAG', help='rosbag2 folder, .mcap or .db3 file, or an '
-                        '.lvm, .tdms, .csv or .mat data file (then --input/--output are '
-                        'FILE:CHANNEL or CHANNEL)')
+    parser.add_argument('bag', metavar='BAG', nargs='+',
+                        help='rosbag2 folder, .mcap or .db3 file, or an .lvm, .tdms, .csv or '
+                        '.mat data file (then --input/--output are FILE:CHANNEL or CHANNEL); '
+                        'several bags, or a folder of bags, are fitted in parallel into one '
+                        'table')
     parser.add_argument('--model', choices=('fopdt',), default='fopdt',
                         help='model structure: fopdt, dx/dt = -x/T + K u(t - tau) '
                              '(default: %(default)s)')
@@ -68,6 +72,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='write a params file (plant and kalman sections) with the model')
     parser.add_argument('--plot', metavar='PNG', help='write a four-panel PNG of the fit')
     add_file_arguments(parser, dt=False)
+    batch = parser.add_argument_group('many bags (more than one BAG, or a folder of bags)')
+    batch.add_argument('--jobs', type=int, metavar='N',
+                       help='worker processes (default: the number of CPUs)')
+    batch.add_argument('--scheduler', metavar='ADDRESS',
+                       help='run the fits on a Dask distributed cluster, e.g. '
+                            'tcp://host:8786 (its workers must see the bags at these paths)')
+    batch.add_argument('--table', metavar='CSV', default='fopdt_fits.csv',
+                       help='CSV table of the results (default: %(default)s)')
 
 
 def _progress(fraction: float, text: str) -> None:
@@ -85,6 +97,10 @@ def run(args: argparse.Namespace) -> int:
     """Read the bag, fit, print the results; write --out and --plot if asked."""
     u_topic, u_names = _topic(args.input, 'input')
     y_topic, y_names = _topic(args.output, 'output')
+    bags = bags_in(args.bag)
+    if len(bags) != 1 or bags != list(args.bag) or args.scheduler is not None:
+        return _run_many(args, bags)
+    args.bag = bags[0]
     options = file_options(args) if is_file_input(args.bag, args) else None
     u_sig = read_signal(args.bag, u_topic, u_names, options)
     y_sig = read_signal(args.bag, y_topic, y_names, options)
@@ -103,6 +119,24 @@ def run(args: argparse.Namespace) -> int:
         from sysid.plots import plot_fopdt_fit
         print(f'wrote {plot_fopdt_fit(fit, data, args.plot)}')
     return 0
+
+
+def _run_many(args: argparse.Namespace, bags: list[str]) -> int:
+    """Fit every bag in worker processes (or on --scheduler); one table, exit 1 if any failed."""
+    if args.out or args.plot:
+        raise ConfigError('--out and --plot write one model; give one BAG with them')
+    if not bags:
+        raise ConfigError(f'no bags in {", ".join(args.bag)}: give bag folders, .mcap, .db3 or '
+                          'data files, or folders holding them')
+    jobs = [BatchJob(bag, args.input, args.output, args.method, args.tau, args.max_delay,
+                     args.validation_fraction, args.dt) for bag in bags]
+    where = f'Dask scheduler {args.scheduler}' if args.scheduler else \
+        f'{args.jobs or os.cpu_count() or 1} worker process(es)'
+    print(f'fitting {len(jobs)} bags on {where}', file=sys.stderr, flush=True)
+    rows = fit_many(jobs, workers=args.jobs, scheduler=args.scheduler)
+    print(format_summary(rows))
+    print(f'wrote {write_table(rows, args.table)}')
+    return 1 if any(row.error is not None for row in rows) else 0
 
 
 def _print_data(bag: str, u_topic: str, y_topic: str, data: IOData) -> None:
