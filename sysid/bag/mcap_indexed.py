@@ -14,13 +14,13 @@ from __future__ import annotations
 from io import BytesIO
 from pathlib import Path
 import struct
-from typing import BinaryIO
+from typing import BinaryIO, Callable, Iterable
 import zlib
 
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Chunk, ChunkIndex
+from mcap.records import Chunk, ChunkIndex, Schema
 from mcap.stream_reader import get_chunk_data_stream
 import numpy as np
 from numpy.typing import NDArray
@@ -64,7 +64,8 @@ def _chunk_records(file: BinaryIO, index: ChunkIndex) -> bytes | None:
     return data
 
 
-def scan_indexed(path: Path, wanted: Wanted, scan: Scan) -> bool:
+def scan_indexed(path: Path, wanted: Wanted, scan: Scan,
+                 register: Callable[[Scan, Iterable[Schema]], None]) -> bool:
     """
     Add one MCAP file to ``scan`` from its indexes; False (scan untouched) if it cannot.
 
@@ -76,6 +77,8 @@ def scan_indexed(path: Path, wanted: Wanted, scan: Scan) -> bool:
         ``wanted(topic)``: keep the data of this topic's messages.
     scan : Scan
         Collects topics, counts, times and the wanted messages (file order).
+    register : callable
+        ``register(scan, schemas)`` puts the file's schemas in the scan's typestore.
 
     Returns
     -------
@@ -118,8 +121,7 @@ def scan_indexed(path: Path, wanted: Wanted, scan: Scan) -> bool:
     expected = summary.statistics.channel_message_counts
     if any(expected.get(cid, 0) != t.size for cid, t in counted.items()):
         return False  # indexes disagree with the statistics: let the stream reader count
-    from sysid.bag.storage_mcap import register_schemas
-    register_schemas(scan, summary.schemas.values())
+    register(scan, summary.schemas.values())
     for cid, (topic, msgtype) in channels.items():
         stats = scan.topics.setdefault(topic, TopicStats(msgtype))
         t = counted[cid]

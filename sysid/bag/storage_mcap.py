@@ -58,7 +58,7 @@ def scan_mcap_files(paths: Sequence[Path], wanted: Wanted) -> Scan:
     for path in paths:
         # A cleanly closed file is read from its indexes (sysid.bag.mcap_indexed): only
         # the wanted channels' messages are cut out; anything else is streamed.
-        if not scan_indexed(path, wanted, scan):
+        if not scan_indexed(path, wanted, scan, register_schemas):
             _scan_mcap_file(path, wanted, scan)
     return scan
 

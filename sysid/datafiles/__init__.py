@@ -9,23 +9,46 @@ gives channels as the :class:`sysid.bag.Signal` that bags give, so ``align_io`` 
 fits take files unchanged. :mod:`~sysid.datafiles.convert` writes files into rosbag2
 bags and bags into CSV or MAT files.
 """
-from sysid.datafiles.formats import (
-                                     file_info,
-                                     Format,
-                                     FORMATS,
-                                     is_data_file,
-                                     read_file,
-                                     read_file_signal,
-                                     sniff,
-)
-from sysid.datafiles.records import (
-                                     Channel,
-                                     ChannelInfo,
-                                     DataFile,
-                                     FileInfo,
-                                     ReadOptions,
-                                     to_signal,
-)
+from typing import TYPE_CHECKING
+
+from sysid._lazy import lazy_getattr
+
+if TYPE_CHECKING:
+    from sysid.datafiles.formats import (
+                                         file_info,
+                                         Format,
+                                         FORMATS,
+                                         is_data_file,
+                                         read_file,
+                                         read_file_signal,
+                                         sniff,
+    )
+    from sysid.datafiles.records import (
+                                         Channel,
+                                         ChannelInfo,
+                                         DataFile,
+                                         FileInfo,
+                                         ReadOptions,
+                                         to_signal,
+    )
+
+# Loaded on first use (sysid._lazy): importing one subpackage does not import all.
+_EXPORTS = {
+    'Channel': 'sysid.datafiles.records',
+    'ChannelInfo': 'sysid.datafiles.records',
+    'DataFile': 'sysid.datafiles.records',
+    'file_info': 'sysid.datafiles.formats',
+    'FileInfo': 'sysid.datafiles.records',
+    'Format': 'sysid.datafiles.formats',
+    'FORMATS': 'sysid.datafiles.formats',
+    'is_data_file': 'sysid.datafiles.formats',
+    'read_file': 'sysid.datafiles.formats',
+    'read_file_signal': 'sysid.datafiles.formats',
+    'ReadOptions': 'sysid.datafiles.records',
+    'sniff': 'sysid.datafiles.formats',
+    'to_signal': 'sysid.datafiles.records',
+}
+__getattr__ = lazy_getattr(__name__, _EXPORTS, globals())
 
 __all__ = [
     'FORMATS',

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import control
 import numpy as np
 from numpy.typing import NDArray
 import scipy.linalg
@@ -68,6 +67,7 @@ def predictor_gain(model: LinearModel, Q: Any, R: Any) -> tuple[Array, Array]:
     model.require_discrete('the discrete Kalman predictor')
     q, r = noise_covariances(model, Q, R, r_definite=True)
     require_observable(model.A, model.C, 'Kalman filter')
+    import control  # here, not at the top: a node needs only filter_gain (start-up)
     L, P, _ = control.dlqe(model.A, model.G, model.C, q, r)
     return np.asarray(L, dtype=float), np.asarray(P, dtype=float)
 
@@ -143,6 +143,7 @@ def continuous_kalman_gain(A: Any, G: Any, C: Any, Q: Any, R: Any) -> tuple[Arra
     q = check_psd('noise.Q', as_matrix('noise.Q', Q, rows=g.shape[1], cols=g.shape[1]))
     r = check_pd('noise.R', as_matrix('noise.R', R, rows=c.shape[0], cols=c.shape[0]))
     require_observable(a, c, 'Kalman filter')
+    import control
     L, P, _ = control.lqe(a, g, c, q, r)
     return np.asarray(L, dtype=float), np.asarray(P, dtype=float)
 
@@ -150,7 +151,9 @@ def continuous_kalman_gain(A: Any, G: Any, C: Any, Q: Any, R: Any) -> tuple[Arra
 def measurement_gain(P: Array, C: Array, R: Array) -> Array:
     """Filter gain M = P C^T (C P C^T + R)^-1 for the a-priori covariance P."""
     S = C @ P @ C.T + R
-    return np.asarray(scipy.linalg.solve(S, C @ P, assume_a='pos').T, dtype=float)
+    # numpy's solve: for the few-state models here scipy's checks and LAPACK set-up cost
+    # ten times the solve itself, once per sample in a node.
+    return np.asarray(np.linalg.solve(S, C @ P).T, dtype=float)
 
 
 def joseph_update(P: Array, M: Array, C: Array, R: Array) -> Array:

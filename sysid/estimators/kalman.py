@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-import scipy.linalg
 
 from sysid.checks import as_matrix, as_vector, check_psd
 from sysid.design.kalman_gains import filter_gain, joseph_update, measurement_gain
@@ -180,7 +179,7 @@ class KalmanFilter:
                                  P_pred)
         y_k = as_vector('y', y, mdl.p)
         e = y_k - mdl.C @ self._x - mdl.D @ u_k
-        nis = float(e @ scipy.linalg.solve(S, e, assume_a='pos'))
+        nis = float(e @ np.linalg.solve(S, e))  # numpy: cheaper per sample than scipy's
         return self._predict(u_k, self._x + M @ e, P_post, e, S, nis, P_pred)
 
     def covariance_step(self, P: Array, corrected: bool) -> tuple[Array, Array, Array, Array]:

@@ -16,21 +16,24 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 import yaml
 
 from sysid.checks import as_matrix, as_number, as_positive, as_vector
-from sysid.design.poles import observer_poles
 from sysid.errors import ConfigError
 from sysid.estimators.kalman import KalmanFilter
-from sysid.estimators.luenberger import LuenbergerObserver
 from sysid.models.fopdt import first_order_plus_dead_time
 from sysid.models.statespace import LinearModel, noise_covariances
-from sysid.sim.excitation import Excitation, make_excitation
 from sysid.timebase import whole_samples
+
+if TYPE_CHECKING:
+    # Imported where used: the kalman node then starts without python-control and
+    # scipy.signal (pole design, excitation signals).
+    from sysid.estimators.luenberger import LuenbergerObserver
+    from sysid.sim.excitation import Excitation
 
 __all__ = ['MODEL_TYPES', 'NoiseCovariances', 'excitation_from_params', 'flatten',
            'initial_state', 'kalman_from_params', 'load_params', 'model_from_params',
@@ -193,6 +196,7 @@ def kalman_from_params(params: Params) -> KalmanFilter:
 
 def poles_from_params(params: Params, order: int, dt: float) -> NDArray[np.complex128]:
     """Discrete observer poles of ``order`` plant states at sample period dt [s]."""
+    from sysid.design.poles import observer_poles
     return observer_poles(design=str(_get(params, 'design', 'butterworth')), dt=dt,
                           order=order, Tr=_get(params, 'Tr'),
                           poles_real=_get(params, 'poles_real', ()),
@@ -203,6 +207,7 @@ def observer_from_params(params: Params) -> LuenbergerObserver:
     """Build the Luenberger observer of the ``observer`` node from its parameters."""
     model = model_from_params(params)
     poles = poles_from_params(params, model.plant_order, model.require_discrete('the observer'))
+    from sysid.estimators.luenberger import LuenbergerObserver
     return LuenbergerObserver(model, poles, x0=initial_state(params, model))
 
 
@@ -222,4 +227,5 @@ def excitation_from_params(params: Params, dt: float, inputs: int) -> Excitation
         return None
     options = {key: params[f'excitation.{key}'] for key in _EXCITATION_OPTIONS
                if _get(params, f'excitation.{key}') is not None}
+    from sysid.sim.excitation import make_excitation
     return make_excitation(kind, dt=dt, inputs=inputs, **options)

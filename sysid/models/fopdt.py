@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal as sps
 
 from sysid.checks import as_number, as_positive
 from sysid.errors import ConfigError
@@ -132,5 +131,6 @@ def simulate_fopdt(T: float, K: float, tau: float, x0: float, u: ArrayLike, dt: 
     out = np.exp(np.arange(inp.size - start) * math.log(a))
     out *= x0
     if forcing.size:
+        from scipy import signal as sps  # here: building a model needs no scipy.signal
         out[1:] += sps.lfilter([1.0], [1.0, -a], forcing)
     return np.asarray(out, dtype=float)

@@ -12,14 +12,17 @@ with w ~ N(0, Q) and v ~ N(0, R). G is always the discrete-time noise input matr
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any, Sequence
+from typing import Any, Sequence, TYPE_CHECKING
 
-import control
 import numpy as np
 from numpy.typing import NDArray
+import scipy.linalg
 
 from sysid.checks import as_matrix, as_positive, check_pd, check_psd
 from sysid.errors import ConfigError
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ['LinearModel', 'noise_covariances', 'observability_rank', 'require_observable']
 
@@ -152,6 +155,7 @@ class LinearModel:
 
     def to_control(self) -> control.StateSpace:
         """Return the python-control StateSpace (dt=0 for continuous time)."""
+        import control
         return control.ss(self.A, self.B, self.C, self.D, 0 if self.dt is None else self.dt,
                           states=list(self.state_names), inputs=list(self.input_names),
                           outputs=list(self.output_names))
@@ -166,10 +170,15 @@ class LinearModel:
         if self.dt is not None:
             raise ConfigError('the model is already discrete; discretize a continuous model')
         dt = as_positive('dt', dt, 's (the sample period)')
-        sysd = control.c2d(control.ss(self.A, self.B, self.C, self.D), dt, method='zoh')
-        return replace(self, A=np.array(sysd.A, dtype=float), B=np.array(sysd.B, dtype=float),
-                       C=np.array(sysd.C, dtype=float), D=np.array(sysd.D, dtype=float),
-                       G=self.G.copy(), dt=float(dt))
+        # The ZOH of control.c2d (scipy.signal.cont2discrete): expm of [[A, B], [0, 0]] dt,
+        # written out with scipy.linalg so that a node need not import python-control and
+        # scipy.signal at start-up; the same operations, so the same numbers.
+        n, m = self.A.shape[0], self.B.shape[1]
+        block = np.vstack((np.hstack((self.A, self.B)), np.zeros((m, n + m))))
+        ms = scipy.linalg.expm(dt * block)[:n, :]
+        return replace(self, A=np.array(ms[:, :n], dtype=float),
+                       B=np.array(ms[:, n:], dtype=float), C=np.array(self.C, dtype=float),
+                       D=np.array(self.D, dtype=float), G=self.G.copy(), dt=float(dt))
 
     def with_input_delay(self, samples: int) -> LinearModel:
         """
@@ -204,7 +213,7 @@ class LinearModel:
 
     def observability_matrix(self) -> Array:
         """Return [C; C A; ...; C A^(n-1)] (python-control ``obsv``)."""
-        return np.array(control.obsv(self.A, self.C), dtype=float)
+        return _obsv(self.A, self.C)
 
     def is_observable(self) -> bool:
         """Return True if the observability matrix has full rank n."""
@@ -213,7 +222,7 @@ class LinearModel:
 
 def observability_rank(A: Array, C: Array) -> int:
     """Rank of the observability matrix of (A, C) (python-control ``obsv``)."""
-    return int(np.linalg.matrix_rank(np.asarray(control.obsv(A, C), dtype=float)))
+    return int(np.linalg.matrix_rank(_obsv(A, C)))
 
 
 def require_observable(A: Array, C: Array, what: str = 'estimator') -> None:
@@ -267,3 +276,12 @@ def noise_covariances(model: LinearModel, Q: Any, R: Any, *,
     r = as_matrix('noise.R', R, rows=p, cols=p)
     return q, (check_pd if r_definite else check_psd)('noise.R', r)
 
+
+def _obsv(A: Array, C: Array) -> Array:
+    """[C; C A; ...; C A^(n-1)], as ``control.obsv`` builds it (without importing control)."""
+    n, p = A.shape[0], C.shape[0]
+    out = np.zeros((n * p, n))
+    out[:p, :] = C
+    for k in range(1, n):
+        out[k * p:(k + 1) * p, :] = np.dot(out[(k - 1) * p:k * p, :], A)
+    return out
