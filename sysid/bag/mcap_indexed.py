@@ -25,6 +25,7 @@ from mcap.stream_reader import get_chunk_data_stream
 import numpy as np
 from numpy.typing import NDArray
 
+from sysid.bag.progress import ReadProgress
 from sysid.bag.records import RawMessage, Scan, TopicStats, Wanted
 
 __all__ = ['scan_indexed']
@@ -99,6 +100,7 @@ def scan_indexed(path: Path, wanted: Wanted, scan: Scan,
             keep = {cid for cid, (topic, _) in channels.items() if wanted(topic)}
             times: dict[int, list[NDArray[np.uint64]]] = {cid: [] for cid in channels}
             messages: list[RawMessage] = []
+            progress = ReadProgress(path)
             for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
                 file.seek(index.chunk_start_offset + index.chunk_length)
                 block = file.read(index.message_index_length)
@@ -114,6 +116,8 @@ def scan_indexed(path: Path, wanted: Wanted, scan: Scan,
                 if data is None:
                     return False
                 messages += _cut_messages(data, per_channel, wanted_here, channels)
+                progress.add(sum(per_channel[cid].size for cid in wanted_here))
+            progress.done()
     except (McapError, OSError, ValueError, struct.error, KeyError, IndexError, EOFError):
         return False
     counted = {cid: np.concatenate(t) if t else np.zeros(0, np.uint64)

@@ -18,6 +18,7 @@ from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestor
 from rosbags.typesys.base import TypesysError
 
 from sysid.bag.mcap_indexed import scan_indexed
+from sysid.bag.progress import ReadProgress
 from sysid.bag.records import Scan, TopicStats, Wanted
 from sysid.errors import BagError
 from sysid.timebase import iso_utc, to_seconds
@@ -87,6 +88,7 @@ def _scan_mcap_file(path: Path, wanted: Wanted, scan: Scan) -> None:
         error: str | None = None
         try:
             reader = StreamReader(_ExactFile(file), validate_crcs=True)  # type: ignore[arg-type]
+            progress = ReadProgress(path)
             for record in reader.records:
                 if isinstance(record, Schema):
                     schemas[record.id] = record
@@ -101,7 +103,9 @@ def _scan_mcap_file(path: Path, wanted: Wanted, scan: Scan) -> None:
                     scan.add(topic, msgtype, record.log_time,
                              record.data if wanted(topic) else None)
                     last_ns = record.log_time if last_ns is None else max(last_ns, record.log_time)
+                    progress.add()
                 elif isinstance(record, Footer):
+                    progress.done()
                     return
         except _Truncated:
             error = 'the file ends inside a record'

@@ -9,6 +9,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import get_typestore, Stores
 from rosbags.typesys.base import TypesysError
 
+from sysid.bag.progress import ReadProgress
 from sysid.bag.records import Scan, TopicStats, Wanted
 from sysid.errors import BagError
 
@@ -20,8 +21,11 @@ def scan_rosbags(path: Path, wanted: Wanted, storage: str) -> Scan:
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
             scan = Scan(storage, reader.typestore)
+            progress = ReadProgress(path)
             for conn, log_ns, data in reader.messages():
                 scan.add(conn.topic, conn.msgtype, log_ns, data if wanted(conn.topic) else None)
+                progress.add()
+            progress.done()
             for conn in reader.connections:
                 scan.topics.setdefault(conn.topic, TopicStats(conn.msgtype))
             return scan

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 from typing import Sequence
 
@@ -40,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the sysid command line; return the exit code."""
     args = build_parser().parse_args(argv)
+    _show_read_progress()
     try:
         return int(args.run(args))
     except SysidError as err:
@@ -48,3 +50,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print('sysid: interrupted', file=sys.stderr)
         return 130
+
+
+def _show_read_progress() -> None:
+    """Print the bag readers' progress lines (reads over 2 s) on stderr, once."""
+    log = logging.getLogger('sysid.bag.progress')
+    if not log.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter('sysid: %(message)s'))
+        log.addHandler(handler)
+        log.setLevel(logging.INFO)
+        log.propagate = False
