@@ -83,10 +83,11 @@ def main() -> int:
         res[f'step_{mode}'] = figure(
             rate(lambda: step_loop(model, u[:n_step], y[:n_step], mode), n_step, 2),
             'samples/s', samples=n_step)
-        # run_kalman at 10^6 when it is fast; today's step-by-step path is timed on 2*10^4.
+        # run_kalman at 10^6 when it is fast (the schedule of a time-varying filter is a fixed
+        # cost that 2*10^4 samples do not amortize); a step-by-step path is timed on 2*10^4.
         t0 = time.perf_counter()
         run_kalman(model, TANK_Q, TANK_R, u[:n_step], y[:n_step], mode=mode)
-        n_run = n_big if time.perf_counter() - t0 < 0.04 else n_step
+        n_run = n_big if time.perf_counter() - t0 < 0.2 else n_step  # > 10^5 samples/s
         res[f'run_kalman_{mode}'] = figure(
             rate(lambda: run_kalman(model, TANK_Q, TANK_R, u[:n_run], y[:n_run], mode=mode),
                  n_run), 'samples/s', samples=n_run)
@@ -95,7 +96,7 @@ def main() -> int:
                                   'samples/s', samples=n_step)
     t0 = time.perf_counter()
     run_observer(model, poles, u[:n_step], y[:n_step])
-    n_run = n_big if time.perf_counter() - t0 < 0.04 else n_step
+    n_run = n_big if time.perf_counter() - t0 < 0.2 else n_step
     res['run_observer'] = figure(rate(lambda: run_observer(model, poles, u[:n_run],
                                                            y[:n_run]), n_run),
                                  'samples/s', samples=n_run)

@@ -45,8 +45,9 @@ _MIN_BLOCKS = 2
 
 
 def _block_size(n: int) -> int:
-    # Work per sample grows with block * n; the stepped boundaries with N / block.
-    return 32 if n <= 4 else 16 if n <= 12 else 8
+    # Work per sample grows with block * n; the stepped boundaries (a Python loop) with
+    # N / block. Measured on the tank (n = 2) and the 31-state FOPDT model.
+    return 64 if n <= 2 else 32 if n <= 4 else 16 if n <= 12 else 8
 
 
 def lti_states(F: Array, H: Array, w: Array, x0: Array) -> Array:
@@ -191,7 +192,9 @@ def filter_record(A: Array, B: Array, C: Array, D: Array, label: IntArray, gains
                 x = A @ (x + M @ (y[k] - C @ x - D @ u[k])) + B @ u[k]
             x_prior[k + 1] = x
     prior = x_prior[:-1]
-    innovation = y - prior @ C.T - u @ D.T
+    innovation = y - prior @ C.T
+    if np.any(D):
+        innovation -= u @ D.T
     innovation[label == MISSING] = np.nan
     x_post = prior.copy()
     present = label != MISSING

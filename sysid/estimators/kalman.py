@@ -356,19 +356,25 @@ def kalman_schedule(kf: KalmanFilter, present: NDArray[np.bool_]) -> KalmanSched
     Returns
     -------
     KalmanSchedule
-        Per-sample gain labels, the gains and the covariances.
+        Per-sample gain labels, the gains and the covariances (in steady-state mode
+        read-only views of the constant matrices).
 
     """
     mdl = kf._model
     N, n, p = present.size, mdl.n, mdl.p
     label = np.where(present, FROZEN, MISSING).astype(np.int64)
+    if kf.mode == 'steady_state':
+        # Constant covariances: read-only broadcast views, not N copies (32 MB each for
+        # 10^6 samples of the tank, 7.7 GB for the 31-state model).
+        prior = np.broadcast_to(kf._P, (N, n, n))
+        post = np.broadcast_to(kf._P_post_ss, (N, n, n))
+        if not present.all():
+            post = np.array(post)
+            post[~present] = kf._P
+        return KalmanSchedule(label, kf._M[None].copy(), prior, post, prior,
+                              np.broadcast_to(kf._S_ss, (N, p, p)))
     P_prior, P_post = np.empty((N, n, n)), np.empty((N, n, n))
     P_pred, S = np.empty((N, n, n)), np.empty((N, p, p))
-    if kf.mode == 'steady_state':
-        P_prior[:], P_pred[:], S[:] = kf._P, kf._P, kf._S_ss
-        P_post[:] = kf._P_post_ss
-        P_post[~present] = kf._P
-        return KalmanSchedule(label, kf._M[None].copy(), P_prior, P_post, P_pred, S)
     gains = [np.zeros((n, p))]
     missing_at = np.flatnonzero(~present)
     P, k = kf._P, 0
