@@ -144,14 +144,21 @@ def _cut_messages(data: bytes, per_channel: dict[int, NDArray[np.void]], wanted:
     offsets = np.concatenate([per_channel[cid]['offset'] for cid in wanted]).astype(np.int64)
     owners = np.concatenate([np.full(per_channel[cid].size, cid) for cid in wanted])
     order = np.argsort(offsets, kind='stable')
-    view = memoryview(data)
-    out = []
-    unpack = struct.Struct('<BQHIQ').unpack_from
-    for off, cid in zip(offsets[order].tolist(), owners[order].tolist()):
-        opcode, length, channel, _, log_time = unpack(data, off)
-        if opcode != 0x05 or channel != cid:
-            raise ValueError('message index points at another record')
-        topic, msgtype = channels[cid]
-        out.append(RawMessage(topic, msgtype, log_time,
-                              bytes(view[off + _MESSAGE_HEADER:off + 9 + length])))
-    return out
+    offsets, owners = offsets[order], owners[order]
+    # The record headers of all of them at once: opcode, length, channel id, log time.
+    raw = np.frombuffer(data, np.uint8)
+    if offsets.size and int(offsets.max()) + _MESSAGE_HEADER > raw.size:
+        raise ValueError('message index points past the chunk')
+
+    def field(at: int, size: int, dtype: str) -> NDArray[np.generic]:
+        picked = raw[offsets[:, None] + np.arange(at, at + size)]
+        return np.ascontiguousarray(picked).view(dtype)[:, 0]
+
+    length, channel = field(1, 8, '<u8').astype(np.int64), field(9, 2, '<u2')
+    if np.any(raw[offsets] != 0x05) or np.any(channel != owners):
+        raise ValueError('message index points at another record')
+    log_times = field(15, 8, '<u8').tolist()
+    starts, stops = (offsets + _MESSAGE_HEADER).tolist(), (offsets + 9 + length).tolist()
+    names = [channels[cid] for cid in owners.tolist()]
+    return [RawMessage(topic, msgtype, t, data[a:b])
+            for (topic, msgtype), t, a, b in zip(names, log_times, starts, stops)]
