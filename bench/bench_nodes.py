@@ -27,8 +27,10 @@ def sustained(node: rd.NodeUnderTest) -> tuple[float, list[dict[str, Any]]]:
         # Kept up: nothing lost, and the last tenth of the run was not queued behind
         # (median latency under 20 ms there; a node that falls behind grows without bound).
         tail = lat[-max(1, count // 10):] if lat.size else lat
-        ok = len(phase.received) >= count and tail.size > 0 and float(np.median(tail)) < 20.0
-        log.append({'rate': rate, 'received': len(phase.received), 'sent': count,
+        ok = not phase.refused and len(phase.received) >= count and tail.size > 0 and \
+            float(np.median(tail)) < 20.0
+        log.append({'rate': rate, 'received': len(phase.received), 'sent': len(phase.sent),
+                    'refused': phase.refused,
                     'tail_p50_ms': float(np.median(tail)) if tail.size else None, 'ok': ok})
         if not ok:
             break
@@ -58,6 +60,8 @@ def main() -> int:
                         lat[rate]['p50'].append(stats['p50'])
                         lat[rate]['p99'].append(stats['p99'])
                         lat[rate]['lost'].append(count - len(phase.received))
+                        if phase.refused:
+                            break  # the node fell behind; it would refuse faster rates too
                         time.sleep(0.5)
                     if rep == 0:
                         entry['sustained_hz'], entry['sustain_log'] = sustained(node)
@@ -67,8 +71,10 @@ def main() -> int:
                    'rss_mb': figure(entry['rss_mb'], 'MB'),
                    'sustained_hz': entry['sustained_hz'], 'sustain_log': entry['sustain_log']}
             for rate in RATES:
-                out[f'p50_{rate}'] = figure(lat[rate]['p50'], 'ms')
-                out[f'p99_{rate}'] = figure(lat[rate]['p99'], 'ms')
+                for q in ('p50', 'p99'):
+                    # No figure where every repetition stopped earlier (refused at a lower
+                    # rate: the node cannot keep up).
+                    out[f'{q}_{rate}'] = figure(lat[rate][q], 'ms') if lat[rate][q] else None
                 out[f'lost_{rate}'] = lat[rate]['lost']
             res[name] = out
             print(name, json.dumps({k: (v['median'] if isinstance(v, dict) else v)

@@ -44,6 +44,9 @@ class Phase:
 
     sent: dict[int, float] = field(default_factory=dict)
     received: dict[int, float] = field(default_factory=dict)
+    # A reliable keep-all publisher whose reader falls behind fills its history and then
+    # refuses to publish: the node did not keep up.
+    refused: bool = False
 
 
 class Driver:
@@ -93,7 +96,11 @@ class Driver:
             delay = start + i * period - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
-            self.send(self.k)
+            try:
+                self.send(self.k)
+            except Exception:  # rclpy's RCLError: the history is full
+                phase.refused = True
+                break
             self.k += 1
         deadline = time.perf_counter() + grace_s
         while len(phase.received) < count and time.perf_counter() < deadline:

@@ -20,11 +20,11 @@ from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import (
     diagnostic_array,
-    joint_state,
     RejectedMessage,
     stamp_ns,
     vector_from_joint_state,
 )
+from estimation_nodes.fast_messages import JointStateOut
 from estimation_nodes.params import declare_all, Spec
 from estimation_nodes.qos import DATA_QOS
 from sysid.errors import SysidError
@@ -96,13 +96,27 @@ class EstimatorNode(Node, Generic[EstimatorT]):
         """Run one estimator step; publish x(k|k), x(k+1|k) and, with a measurement, e_k."""
         result = self.estimator.step(u, y)
         names = self.model.state_names
-        self.estimate_pub.publish(joint_state(names, result.x_post, stamp))
-        self.prediction_pub.publish(joint_state(
-            names, result.x_pred, sample_stamp_ns(index + 1, self.pairer.dt)))
+        self.estimate_pub.publish(self.outgoing('estimate', names).fill(result.x_post, stamp))
+        self.prediction_pub.publish(self.outgoing('prediction', names).fill(
+            result.x_pred, sample_stamp_ns(index + 1, self.pairer.dt)))
         if y is not None:
-            self.innovation_pub.publish(joint_state(self.model.output_names,
-                                                    result.innovation, stamp))
+            self.innovation_pub.publish(self.outgoing('innovation', self.model.output_names)
+                                        .fill(result.innovation, stamp))
         self.published(result, stamp, y is not None)
+
+    def outgoing(self, key: str, names: Sequence[str]) -> JointStateOut:
+        """
+        Return the reusable outgoing message of one output, built on its first use.
+
+        The names are taken then: the model (and so every name) is fixed for the node's
+        lifetime; runtime parameter changes touch noise and poles only.
+
+        """
+        outs: dict[str, JointStateOut] = self.__dict__.setdefault('_outgoing', {})
+        out = outs.get(key)
+        if out is None:
+            out = outs[key] = JointStateOut(names)
+        return out
 
     def published(self, result: Any, stamp: int, corrected: bool) -> None:
         """Publish what a subclass adds after each step (a hook; nothing by default)."""

@@ -12,7 +12,7 @@ from typing import Any, Sequence
 
 from sensor_msgs.msg import JointState
 
-from estimation_nodes.conversions import covariance_message
+from estimation_nodes.conversions import covariance_names
 from estimation_nodes.estimator_node import EstimatorNode
 from estimation_nodes.params import KALMAN
 from estimation_nodes.qos import DATA_QOS
@@ -51,8 +51,9 @@ class KalmanNode(EstimatorNode[KalmanFilter]):
 
     def published(self, result: Any, stamp: int, corrected: bool) -> None:
         step: KalmanStep = result
-        self.covariance_pub.publish(covariance_message(self.model.state_names, step.P_post,
-                                                       stamp))
+        out = self.__dict__.get('_outgoing', {}).get('covariance') or \
+            self.outgoing('covariance', covariance_names(self.model.state_names))
+        self.covariance_pub.publish(out.fill(step.P_post, stamp))
         if corrected:
             self.nis.add(step.nis)
 
