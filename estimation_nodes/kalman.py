@@ -3,8 +3,11 @@ kalman node: discrete Kalman filter over plant/input and plant/measurement.
 
 Publishes kalman/estimate x(k|k) and kalman/covariance P(k|k) stamped with sample k,
 kalman/prediction x(k+1|k) stamped with sample k+1, kalman/innovation e_k, and NIS with the
-message counts on /diagnostics at 1 Hz. Numbers come from sysid.estimators.kalman.KalmanFilter,
-built by sysid.io.config.kalman_from_params.
+message counts on /diagnostics at 1 Hz. Numbers come from sysid.estimators.kalman.KalmanFilter
+(mode time_varying | steady_state) or sysid.estimators.ekf / ukf (mode ekf | ukf, on the
+tank, tanks2, entry or linear models), built by sysid.io.nonlinear.estimator_from_params.
+Model parameters in RUNTIME_MODEL may change at run time: the filter is rebuilt on the new
+model and keeps its estimate and covariance (the adaptive loop of the rls node uses this).
 """
 from __future__ import annotations
 
@@ -14,17 +17,23 @@ from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import covariance_names
 from estimation_nodes.estimator_node import EstimatorNode
-from estimation_nodes.params import KALMAN
+from estimation_nodes.params import KALMAN, RUNTIME_MODEL
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
+from sysid.estimators.ekf import ExtendedKalmanFilter
 from sysid.estimators.kalman import KalmanFilter, KalmanStep
 from sysid.estimators.monitor import NisMonitor
-from sysid.io.config import kalman_from_params, noise_from_params, NoiseCovariances
+from sysid.estimators.ukf import UnscentedKalmanFilter
+from sysid.io.config import noise_from_params, NoiseCovariances
+from sysid.io.nonlinear import estimator_from_params, plant_model_from_params
+
+AnyFilter = KalmanFilter | ExtendedKalmanFilter | UnscentedKalmanFilter
 
 __all__ = ['KalmanNode', 'main']
 
 
-class KalmanNode(EstimatorNode[KalmanFilter]):
+# Any: the contract's Estimator.model is a LinearModel, the EKF's and UKF's a NonlinearModel.
+class KalmanNode(EstimatorNode[Any]):
     """The kalman node."""
 
     specs = KALMAN
@@ -34,20 +43,31 @@ class KalmanNode(EstimatorNode[KalmanFilter]):
         self.nis = NisMonitor(self.model.p)
         self.covariance_pub = self.create_publisher(JointState, 'kalman/covariance', DATA_QOS)
         self.get_logger().info(
-            f'{self.params["mode"]} Kalman filter on {self.model.n} states '
+            f'{self.params["mode"]} Kalman filter ({self.params["model.type"]} model) on '
+            f'{self.model.n} states '
             f'({", ".join(self.model.state_names[:4])}{", ..." if self.model.n > 4 else ""}), '
             f'Ts = {self.model.dt} s')
 
-    def build(self, params: dict[str, Any]) -> KalmanFilter:
-        return kalman_from_params(params)
+    def model_for(self, params: dict[str, Any]) -> Any:
+        return plant_model_from_params(params)
 
-    def candidate_for(self, params: dict[str, Any]) -> NoiseCovariances:
+    def build(self, params: dict[str, Any]) -> AnyFilter:
+        return estimator_from_params(params)
+
+    def candidate_for(self, params: dict[str, Any]) -> tuple[NoiseCovariances, bool]:
         noise = noise_from_params(params, self.model, require_r_definite=True)
-        kalman_from_params(params)  # the whole filter must build with the new values
-        return noise
+        estimator_from_params(params)  # the whole filter must build with the new values
+        model_changed = any(params.get(name) != self.params.get(name) for name in RUNTIME_MODEL)
+        return noise, model_changed
 
     def apply(self, candidate: Any) -> None:
-        self.estimator.set_noise(candidate.Q, candidate.R)
+        noise, model_changed = candidate
+        if model_changed:
+            # A new model: rebuild on it from the running estimate and covariance.
+            self.estimator = estimator_from_params(self.params, x0=self.estimator.x_prior,
+                                                   P0=self.estimator.P_prior)
+        else:
+            self.estimator.set_noise(noise.Q, noise.R)
 
     def published(self, result: Any, stamp: int, corrected: bool) -> None:
         step: KalmanStep = result

@@ -46,9 +46,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         '.mat data file (then --input/--output are FILE:CHANNEL or CHANNEL); '
                         'several bags, or a folder of bags, are fitted in parallel into one '
                         'table')
-    parser.add_argument('--model', choices=('fopdt',), default='fopdt',
-                        help='model structure: fopdt, dx/dt = -x/T + K u(t - tau) '
-                             '(default: %(default)s)')
+    parser.add_argument('--model', default='fopdt', metavar='MODEL',
+                        help='fopdt: dx/dt = -x/T + K u(t - tau) (default); tank, tanks2: '
+                             'grey-box one tank / two cascaded tanks with square-root '
+                             'outflow; entry:module:function: a user model (with --free)')
     parser.add_argument('--input', default=DEFAULT_INPUT, metavar='TOPIC[:NAME]',
                         help='input topic and signal name (default: %(default)s)')
     parser.add_argument('--output', default=DEFAULT_OUTPUT, metavar='TOPIC[:NAME]',
@@ -80,6 +81,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                             'tcp://host:8786 (its workers must see the bags at these paths)')
     batch.add_argument('--table', metavar='CSV', default='fopdt_fits.csv',
                        help='CSV table of the results (default: %(default)s)')
+    from sysid.cli.greybox import add_greybox_arguments
+    add_greybox_arguments(parser)
 
 
 def _progress(fraction: float, text: str) -> None:
@@ -106,6 +109,9 @@ def run(args: argparse.Namespace) -> int:
     y_sig = read_signal(args.bag, y_topic, y_names, options)
     data = align_io(u_sig, y_sig, args.dt)
     _print_data(args.bag, u_sig.topic, y_sig.topic, data)
+    if args.model != 'fopdt':
+        return _run_greybox(args, data, f'bag {args.bag}, input {u_sig.topic}:'
+                            f'{data.input_name}, output {y_sig.topic}:{data.output_name}')
     fit = fit_fopdt(data, method=args.method, max_delay=args.max_delay, tau=args.tau,
                     validation_fraction=args.validation_fraction, progress=_progress)
     _print_fit(fit)
@@ -125,6 +131,9 @@ def _run_many(args: argparse.Namespace, bags: list[str]) -> int:
     """Fit every bag in worker processes (or on --scheduler); one table, exit 1 if any failed."""
     if args.out or args.plot:
         raise ConfigError('--out and --plot write one model; give one BAG with them')
+    if args.model != 'fopdt':
+        raise ConfigError(f'many bags are fitted with --model fopdt only; got {args.model!r} '
+                          '(fit grey-box models one bag at a time)')
     if not bags:
         raise ConfigError(f'no bags in {", ".join(args.bag)}: give bag folders, .mcap, .db3 or '
                           'data files, or folders holding them')
@@ -137,6 +146,18 @@ def _run_many(args: argparse.Namespace, bags: list[str]) -> int:
     print(format_summary(rows))
     print(f'wrote {write_table(rows, args.table)}')
     return 1 if any(row.error is not None for row in rows) else 0
+
+
+def _run_greybox(args: argparse.Namespace, data: IOData, source: str) -> int:
+    from sysid.cli.greybox import print_greybox, run_greybox
+    from sysid.io.greybox_params import write_greybox_params
+    fit, n = run_greybox(args, data.longest_stretch())
+    print_greybox(fit)
+    if args.out:
+        entry = args.model[len('entry:'):] if args.model.startswith('entry:') else None
+        path = write_greybox_params(args.out, fit, data.dt, n, source=source, entry_point=entry)
+        print(f'wrote {path} (sections plant, kalman with mode ekf)')
+    return 0
 
 
 def _print_data(bag: str, u_topic: str, y_topic: str, data: IOData) -> None:
