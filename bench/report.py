@@ -30,6 +30,13 @@ def fmt(fig: dict[str, Any] | None, digits: str = '.3g') -> str:
     return f'{med:{digits}} ({lo:{digits}}-{hi:{digits}}) {unit}'.strip()
 
 
+def hz(value: float | None) -> str:
+    """A sustained rate; 0 means not even the lowest rate tried (500 Hz)."""
+    if value is None:
+        return 'not measured'
+    return f'{value:.0f} Hz' if value else 'below 500 Hz'
+
+
 def ratio(num: dict[str, Any] | None, den: dict[str, Any] | None) -> float:
     if not num or not den or not den['median']:
         return float('nan')
@@ -96,10 +103,10 @@ def main() -> int:
         node = nodes.get(key, {})
         r = (node.get('sustained_hz', float('nan')) / relay['sustained_hz']
              if relay.get('sustained_hz') else float('nan'))
-        lines.append(f'| highest rate sustained 10 s, nothing lost, {label} | relay '
-                     f'{relay.get("sustained_hz", "?")} Hz | {node.get("sustained_hz", "?")} Hz '
+        lines.append(f'| highest rate sustained 10 s, nothing lost, no backlog, {label} | '
+                     f'relay {hz(relay.get("sustained_hz"))} | {hz(node.get("sustained_hz"))} '
                      f'| {r:.2f}x | >= 0.9x: {verdict(r, 0.9, True)} | '
-                     f'{b_nodes.get(key, {}).get("sustained_hz", "?")} Hz |')
+                     f'{hz(b_nodes.get(key, {}).get("sustained_hz"))} |')
     fp = off.get('filterpy')
     for key, label, goal in (('run_kalman_time_varying', 'offline time-varying Kalman, tank', 10),
                              ('run_kalman_steady_state', 'offline steady-state Kalman, tank',
