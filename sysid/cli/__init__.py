@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import os
 import sys
 from typing import Sequence
@@ -46,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the sysid command line; return the exit code."""
     args = build_parser().parse_args(argv)
+    _show_read_progress()
     try:
         code = int(args.run(args))
         sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
@@ -71,3 +73,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _one_line(text: str) -> str:
     """Join a message onto one line: the error contract is one line per failure."""
     return ' '.join(text.split())
+def _show_read_progress() -> None:
+    """Print the bag readers' progress lines (reads over 2 s) on stderr, once."""
+    log = logging.getLogger('sysid.bag.progress')
+    if not log.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter('sysid: %(message)s'))
+        log.addHandler(handler)
+        log.setLevel(logging.INFO)
+        log.propagate = False

@@ -28,6 +28,7 @@ nodes, --plot a PNG.
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 import sys
 
@@ -35,6 +36,7 @@ from sysid.bag.signals import parse_topic_spec, read_signal
 from sysid.cli.datafile import add_file_arguments, file_options, is_file_input
 from sysid.errors import ConfigError, IdentificationError, OutputError
 from sysid.ident.acceptance import model_problems
+from sysid.ident.batch import bags_in, BatchJob, fit_many, format_summary, write_table
 from sysid.ident.data import align_io, IOData
 from sysid.ident.fopdt import fit_fopdt, FOPDT_METHODS, FopdtFit
 from sysid.ident.segments import select_segment
@@ -50,9 +52,11 @@ LINEAR_MODELS = ('arx', 'armax', 'oe', 'bj', 'ss')
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``sysid fit``."""
-    parser.add_argument('bag', metavar='BAG', help='rosbag2 folder, .mcap or .db3 file, or an '
-                        '.lvm, .tdms, .csv or .mat data file (then --input/--output are '
-                        'FILE:CHANNEL or CHANNEL)')
+    parser.add_argument('bag', metavar='BAG', nargs='+',
+                        help='rosbag2 folder, .mcap or .db3 file, or an .lvm, .tdms, .csv or '
+                        '.mat data file (then --input/--output are FILE:CHANNEL or CHANNEL); '
+                        'several bags, or a folder of bags, are fitted in parallel into one '
+                        'table')
     parser.add_argument('--model', default='fopdt', metavar='MODEL',
                         help='fopdt: dx/dt = -x/T + K u(t - tau) (default); arx, armax, oe, bj: '
                              'polynomial models; ss: subspace state space; tank, tanks2: '
@@ -88,6 +92,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='write --out even when the model is refused (a parameter not '
                              'significant, or a validation fit not better than the mean)')
     add_file_arguments(parser, dt=False)
+    batch = parser.add_argument_group('many bags (more than one BAG, or a folder of bags)')
+    batch.add_argument('--jobs', type=int, metavar='N',
+                       help='worker processes (default: the number of CPUs)')
+    batch.add_argument('--scheduler', metavar='ADDRESS',
+                       help='run the fits on a Dask distributed cluster, e.g. '
+                            'tcp://host:8786 (its workers must see the bags at these paths)')
+    batch.add_argument('--table', metavar='CSV', default='fopdt_fits.csv',
+                       help='CSV table of the results (default: %(default)s)')
     from sysid.cli._linear_fit import add_linear_arguments
     from sysid.cli.greybox import add_greybox_arguments
     add_linear_arguments(parser)
@@ -109,6 +121,10 @@ def run(args: argparse.Namespace) -> int:
     """Read the bag, fit, print the results; write --out and --plot if asked."""
     u_topic, u_names = _topic(args.input, 'input')
     y_topic, y_names = _topic(args.output, 'output')
+    bags = bags_in(args.bag)
+    if len(bags) != 1 or bags != list(args.bag) or args.scheduler is not None:
+        return _run_many(args, bags)
+    args.bag = bags[0]
     _check_outputs(args)
     options = file_options(args) if is_file_input(args.bag, args) else None
     u_sig = read_signal(args.bag, u_topic, u_names, options)
@@ -154,6 +170,28 @@ def run(args: argparse.Namespace) -> int:
         if not args.json:
             print(f'wrote {plotted}')
     return 0
+
+
+def _run_many(args: argparse.Namespace, bags: list[str]) -> int:
+    """Fit every bag in worker processes (or on --scheduler); one table, exit 1 if any failed."""
+    if args.out or args.plot:
+        raise ConfigError('--out and --plot write one model; give one BAG with them')
+    if args.model != 'fopdt':
+        raise ConfigError(f'many bags are fitted with --model fopdt only; got {args.model!r} '
+                          '(fit grey-box models one bag at a time)')
+    if not bags:
+        raise ConfigError(f'no bags in {", ".join(args.bag)}: give bag folders, .mcap, .db3 or '
+                          'data files, or folders holding them')
+    method = args.method or 'oe'
+    jobs = [BatchJob(bag, args.input, args.output, method, args.tau, args.max_delay,
+                     args.validation_fraction, args.dt) for bag in bags]
+    where = f'Dask scheduler {args.scheduler}' if args.scheduler else \
+        f'{args.jobs or os.cpu_count() or 1} worker process(es)'
+    print(f'fitting {len(jobs)} bags on {where}', file=sys.stderr, flush=True)
+    rows = fit_many(jobs, workers=args.jobs, scheduler=args.scheduler)
+    print(format_summary(rows))
+    print(f'wrote {write_table(rows, args.table)}')
+    return 1 if any(row.error is not None for row in rows) else 0
 
 
 def _run_greybox(args: argparse.Namespace, data: IOData, source: str) -> int:

@@ -3,43 +3,107 @@ Identification: aligned IO data, least squares, FOPDT, polynomial and subspace m
 
 Also nonparametric estimates, preprocessing steps and validation (compare, residuals).
 """
-from sysid.ident.compare import (
-                                 compare_model,
-                                 Comparison,
-                                 estimate_initial_state,
-                                 predict_k_step,
-                                 residual_analysis,
-                                 ResidualAnalysis,
-)
-from sysid.ident.data import align_io, IOData
-from sysid.ident.euler import euler_fopdt_ls, EulerFit
-from sysid.ident.fopdt import fit_fopdt, FOPDT_METHODS, FopdtFit
-from sysid.ident.lsq import least_squares, LeastSquaresResult
-from sysid.ident.noise import fopdt_noise_from_residuals
-from sysid.ident.nonparametric import (
-                                 etfe,
-                                 FrequencyResponse,
-                                 impulse_correlation,
-                                 ImpulseResponse,
-                                 welch_tf,
-)
-from sysid.ident.order_selection import arx_delay, OrderCandidate, OrderSelection, select_order
-from sysid.ident.polymodel import POLYNOMIAL_STRUCTURES, PolynomialModel
-from sysid.ident.polynomial import fit_armax, fit_arx, fit_bj, fit_oe, fit_polynomial
-from sysid.ident.preprocess import (
-                                 bandpass,
-                                 clip_outliers,
-                                 detrend,
-                                 downsample,
-                                 lowpass,
-                                 prepare,
-                                 Prepared,
-                                 remove_delay,
-                                 resample,
-                                 split,
-)
-from sysid.ident.subspace import fit_subspace, SUBSPACE_METHODS, SubspaceModel
-from sysid.ident.validation import input_correlation, nrmse_fit, whiteness_test, WhitenessResult
+from typing import TYPE_CHECKING
+
+from sysid._lazy import lazy_getattr
+
+if TYPE_CHECKING:
+    from sysid.ident.compare import (
+        compare_model,
+        Comparison,
+        estimate_initial_state,
+        predict_k_step,
+        residual_analysis,
+        ResidualAnalysis,
+    )
+    from sysid.ident.data import align_io, IOData
+    from sysid.ident.euler import euler_fopdt_ls, EulerFit
+    from sysid.ident.fopdt import fit_fopdt, FOPDT_METHODS, FopdtFit
+    from sysid.ident.lsq import least_squares, LeastSquaresResult
+    from sysid.ident.noise import fopdt_noise_from_residuals
+    from sysid.ident.nonparametric import (
+        etfe,
+        FrequencyResponse,
+        impulse_correlation,
+        ImpulseResponse,
+        welch_tf,
+    )
+    from sysid.ident.order_selection import arx_delay, OrderCandidate, OrderSelection, select_order
+    from sysid.ident.polymodel import POLYNOMIAL_STRUCTURES, PolynomialModel
+    from sysid.ident.polynomial import fit_armax, fit_arx, fit_bj, fit_oe, fit_polynomial
+    from sysid.ident.preprocess import (
+        bandpass,
+        clip_outliers,
+        detrend,
+        downsample,
+        lowpass,
+        prepare,
+        Prepared,
+        remove_delay,
+        resample,
+        split,
+    )
+    from sysid.ident.subspace import fit_subspace, SUBSPACE_METHODS, SubspaceModel
+    from sysid.ident.validation import (
+        input_correlation,
+        nrmse_fit,
+        whiteness_test,
+        WhitenessResult,
+    )
+
+# Loaded on first use (sysid._lazy): importing one subpackage does not import all.
+_EXPORTS = {
+    'align_io': 'sysid.ident.data',
+    'arx_delay': 'sysid.ident.order_selection',
+    'bandpass': 'sysid.ident.preprocess',
+    'clip_outliers': 'sysid.ident.preprocess',
+    'compare_model': 'sysid.ident.compare',
+    'Comparison': 'sysid.ident.compare',
+    'detrend': 'sysid.ident.preprocess',
+    'downsample': 'sysid.ident.preprocess',
+    'estimate_initial_state': 'sysid.ident.compare',
+    'etfe': 'sysid.ident.nonparametric',
+    'euler_fopdt_ls': 'sysid.ident.euler',
+    'EulerFit': 'sysid.ident.euler',
+    'fit_armax': 'sysid.ident.polynomial',
+    'fit_arx': 'sysid.ident.polynomial',
+    'fit_bj': 'sysid.ident.polynomial',
+    'fit_fopdt': 'sysid.ident.fopdt',
+    'fit_oe': 'sysid.ident.polynomial',
+    'fit_polynomial': 'sysid.ident.polynomial',
+    'fit_subspace': 'sysid.ident.subspace',
+    'FOPDT_METHODS': 'sysid.ident.fopdt',
+    'fopdt_noise_from_residuals': 'sysid.ident.noise',
+    'FopdtFit': 'sysid.ident.fopdt',
+    'FrequencyResponse': 'sysid.ident.nonparametric',
+    'impulse_correlation': 'sysid.ident.nonparametric',
+    'ImpulseResponse': 'sysid.ident.nonparametric',
+    'input_correlation': 'sysid.ident.validation',
+    'IOData': 'sysid.ident.data',
+    'least_squares': 'sysid.ident.lsq',
+    'LeastSquaresResult': 'sysid.ident.lsq',
+    'lowpass': 'sysid.ident.preprocess',
+    'nrmse_fit': 'sysid.ident.validation',
+    'OrderCandidate': 'sysid.ident.order_selection',
+    'OrderSelection': 'sysid.ident.order_selection',
+    'POLYNOMIAL_STRUCTURES': 'sysid.ident.polymodel',
+    'PolynomialModel': 'sysid.ident.polymodel',
+    'predict_k_step': 'sysid.ident.compare',
+    'prepare': 'sysid.ident.preprocess',
+    'Prepared': 'sysid.ident.preprocess',
+    'remove_delay': 'sysid.ident.preprocess',
+    'resample': 'sysid.ident.preprocess',
+    'residual_analysis': 'sysid.ident.compare',
+    'ResidualAnalysis': 'sysid.ident.compare',
+    'select_order': 'sysid.ident.order_selection',
+    'split': 'sysid.ident.preprocess',
+    'SUBSPACE_METHODS': 'sysid.ident.subspace',
+    'SubspaceModel': 'sysid.ident.subspace',
+    'welch_tf': 'sysid.ident.nonparametric',
+    'whiteness_test': 'sysid.ident.validation',
+    'WhitenessResult': 'sysid.ident.validation',
+}
+__getattr__ = lazy_getattr(__name__, _EXPORTS, globals())
 
 __all__ = [
     'Comparison',
