@@ -252,6 +252,32 @@ class KalmanFilter:
         """Current prior covariance P(k|k-1), (n, n)."""
         return self._P.copy()
 
+    @property
+    def model(self) -> LinearModel:
+        """The discrete model the filter runs on."""
+        return self._model
+
+    @property
+    def Q(self) -> Array:
+        """Process-noise covariance in use, (g, g)."""
+        return self._Q.copy()
+
+    def set_prior(self, x: Any, P: Any = None) -> None:
+        """
+        Replace the prior x(k|k-1) (and P(k|k-1)) used by the next step.
+
+        Parameters
+        ----------
+        x : (n,) array_like
+            New prior estimate.
+        P : (n, n) array_like, optional
+            New prior covariance, PSD; ignored in steady-state mode (fixed gain).
+
+        """
+        self._x = as_vector('x', x, self._model.n)
+        if P is not None and self._mode == 'time_varying':
+            self._P = check_psd('P', as_matrix('P', P, rows=self._model.n, cols=self._model.n))
+
     def set_noise(self, Q: Any, R: Any) -> None:
         """
         Replace Q and R from the next step on; the estimate is kept.

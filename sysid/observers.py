@@ -347,6 +347,25 @@ class LuenbergerObserver:
         self._poles, self._M, self._L = pl, M, mdl.A @ M
 
     @property
+    def model(self) -> LinearModel:
+        """The discrete model the observer runs on."""
+        return self._model
+
+    def set_prior(self, x: Any, P: Any = None) -> None:
+        """
+        Replace the prior x(k|k-1) used by the next step.
+
+        Parameters
+        ----------
+        x : (n,) array_like
+            New prior estimate.
+        P : None
+            Unused (an observer has no covariance); accepted for the common interface.
+
+        """
+        self._x = as_vector('x', x, self._model.n)
+
+    @property
     def poles(self) -> CArray:
         """Discrete poles of the plant part."""
         return self._poles.copy()
