@@ -70,9 +70,11 @@ def covariance_names(state_names: Sequence[str]) -> list[str]:
     return [f'P[{a},{b}]' for a in state_names for b in state_names]
 
 
-def covariance_message(state_names: Sequence[str], cov: Array, ns: int) -> JointState:
+def covariance_message(state_names: Sequence[str], cov: Array, ns: int,
+                       frame_id: str = '') -> JointState:
     """A covariance as a JointState: names 'P[a,b]', positions row-major."""
-    return joint_state(covariance_names(state_names), np.asarray(cov).reshape(-1), ns)
+    return joint_state(covariance_names(state_names), np.asarray(cov).reshape(-1), ns,
+                       frame_id)
 
 
 def diagnostic_array(node_name: str, level: bytes, message: str,

@@ -1,10 +1,24 @@
 """
-What the kalman and observer nodes share: inputs, pairing, rejection, diagnostics, updates.
+What the kalman and observer nodes share: inputs, pairing, services, lifecycle, diagnostics.
 
 A subclass says which parameters it has, builds its sysid estimator from them, and turns
-one estimator step into messages. Runtime parameter changes are checked by building a
-candidate from the current plus the new values; a failure refuses the change with the
-reason and leaves the running estimator as it was.
+one estimator step into messages. The timing (which input goes with which measurement,
+prediction over the real interval or on the Ts grid) is :mod:`sysid.stamps`; the node only
+converts messages and holds state.
+
+Outputs are private names (``~/estimate``, ``~/prediction``, ``~/innovation``, and
+``~/covariance`` for kalman), so a renamed or namespaced node publishes under its own name.
+Services: ``~/reset`` (std_srvs/Trigger: back to x0 and P0, the next measurement starts a
+new run) and ``~/enable`` (std_srvs/SetBool: false keeps pairing and estimating but
+publishes nothing). The node is a lifecycle node: with ``lifecycle: false`` (default) it
+configures and activates itself at start; with ``lifecycle: true`` it waits for
+``ros2 lifecycle set``: configure checks the parameters and builds the estimator, activate
+starts using and publishing samples, deactivate stops, cleanup drops the estimator,
+shutdown ends the process with exit code 0.
+
+Runtime parameter changes are checked by building a candidate from the current plus the
+new values; a failure refuses the change with the reason and leaves the running estimator
+as it was.
 """
 from __future__ import annotations
 
@@ -14,18 +28,23 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from numpy.typing import NDArray
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
 
 from estimation_nodes.conversions import (diagnostic_array, joint_state, RejectedMessage,
                                           stamp_ns, vector_from_joint_state)
-from estimation_nodes.params import declare_all, Spec
-from estimation_nodes.qos import DATA_QOS
+from estimation_nodes.params import (check_overrides, declare_all, parameter_values,
+                                     params_files_from_args, Spec)
+from estimation_nodes.qos import DATA_QOS, IncompatibleQosLog, INPUT_QOS, overriding
 from sysid.config import model_from_params
 from sysid.errors import SysidError
+from sysid.models import LinearModel
 from sysid.monitor import RateMeter
-from sysid.pairing import PairedSample, sample_stamp_ns, SamplePairer
+from sysid.stamps import (continuous_model_from_params, StampedEstimator, StampedSample,
+                          StampPairer, timing_from_params)
 
 __all__ = ['EstimatorNode', 'WARN_EVERY_S']
 
@@ -34,40 +53,60 @@ Array = NDArray[np.float64]
 WARN_EVERY_S = 5.0
 
 
-class EstimatorNode(Node):
+class EstimatorNode(LifecycleNode):
     """
     Base of the estimator nodes; subclasses implement build, candidate_for and apply.
 
-    The node named NAME publishes NAME/estimate, NAME/prediction and NAME/innovation.
+    The node publishes ~/estimate, ~/prediction, ~/innovation and the subclass's extra
+    ``outputs``.
 
     """
 
     specs: Sequence[Spec] = ()
-    runtime_names: Sequence[str] = ()
+    outputs: Sequence[str] = ('estimate', 'prediction', 'innovation')
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, argv: Sequence[str] = ()) -> None:
         super().__init__(name)
+        files = params_files_from_args(argv, self.get_fully_qualified_name())
         self.params = declare_all(self, self.specs)
-        self.model = model_from_params(self.params)
-        self.estimator = self.build(self.params)
-        self.pairer = SamplePairer(self.model.dt or 0.0, inputs=self.model.m)
+        self.managed = bool(self.params['lifecycle'])
+        self.qos_log = IncompatibleQosLog(self.get_logger().warning)
+        self.model: LinearModel | None = None
+        self.runner: StampedEstimator | None = None
+        self.pairer: StampPairer | None = None
+        self.active = False
+        self.enabled = True
+        self.finished = False
         self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
                        'missing_input': 0, 'missing_measurement': 0}
         self.rate_meter = RateMeter()
         self._candidate: Any = None
         self.add_on_set_parameters_callback(self._check_update)
         self.add_post_set_parameters_callback(self._apply_update)
-        prefix = name
-        self.estimate_pub = self.create_publisher(JointState, f'{prefix}/estimate', DATA_QOS)
-        self.prediction_pub = self.create_publisher(JointState, f'{prefix}/prediction',
-                                                    DATA_QOS)
-        self.innovation_pub = self.create_publisher(JointState, f'{prefix}/innovation',
-                                                    DATA_QOS)
-        self.create_subscription(JointState, 'plant/input', self._on_input, DATA_QOS)
-        self.create_subscription(JointState, 'plant/measurement', self._on_measurement,
-                                 DATA_QOS)
+        self.pubs = {topic: self._publisher(f'~/{topic}') for topic in self.outputs}
+        for topic, callback in (('plant/input', self._on_input),
+                                ('plant/measurement', self._on_measurement)):
+            resolved = self.resolve_topic_name(topic)
+            self.create_subscription(
+                JointState, topic, callback, INPUT_QOS, qos_overriding_options=overriding(),
+                event_callbacks=SubscriptionEventCallbacks(
+                    incompatible_qos=self.qos_log.callback(resolved, 'requests')))
+        check_overrides(self, self.specs, files)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(SetBool, '~/enable', self._on_enable)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(1.0, self._publish_diagnostics)
+        if not self.managed:
+            self._configure()  # bad parameters raise here: exit code 2, one line
+            self.trigger_configure()
+            self.trigger_activate()
+
+    def _publisher(self, topic: str) -> Any:
+        resolved = self.resolve_topic_name(topic)
+        return self.create_publisher(
+            JointState, topic, DATA_QOS, qos_overriding_options=overriding(),
+            event_callbacks=PublisherEventCallbacks(
+                incompatible_qos=self.qos_log.callback(resolved, 'offers')))
 
     # -- to implement --------------------------------------------------------------------
     def build(self, params: dict[str, Any]) -> Any:
@@ -82,35 +121,91 @@ class EstimatorNode(Node):
         """Check a runtime change; return what apply needs (raises SysidError)."""
         raise NotImplementedError
 
-    def step(self, index: int, stamp: int, u: Array, y: Array | None) -> None:
-        """Run one estimator step; publish x(k|k), x(k+1|k) and, with a measurement, e_k."""
-        result = self.estimator.step(u, y)
-        names = self.model.state_names
-        self.estimate_pub.publish(joint_state(names, result.x_post, stamp))
-        self.prediction_pub.publish(joint_state(
-            names, result.x_pred, sample_stamp_ns(index + 1, self.model.dt or 0.0)))
-        if y is not None:
-            self.innovation_pub.publish(joint_state(self.model.output_names,
-                                                    result.innovation, stamp))
-        self.published(result, stamp, y is not None)
+    def configured(self) -> None:
+        """Hook after the estimator was built (configure)."""
 
-    def published(self, result: Any, stamp: int, corrected: bool) -> None:
-        """Hook after each step, for what a subclass publishes besides."""
+    def published(self, result: Any, sample: StampedSample) -> None:
+        """Hook after each published step, for what a subclass publishes besides."""
 
     def diagnostic_values(self) -> dict[str, object]:
         """Extra key/values for /diagnostics."""
         return {}
 
+    # -- lifecycle -----------------------------------------------------------------------
+    def _configure(self) -> None:
+        """Check the parameters and build model, estimator and pairer (raises SysidError)."""
+        if self.runner is not None:
+            return
+        self.params = parameter_values(self, (spec.name for spec in self.specs))
+        model = model_from_params(self.params)
+        timing = timing_from_params(self.params, model)
+        runner = StampedEstimator(lambda: self.build(self.params), timing,
+                                  continuous_model_from_params(self.params))
+        self.model, self.runner = model, runner
+        self.pairer = StampPairer(timing, model.m)
+        self.configured()
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Configure: check the parameters and build the estimator."""
+        try:
+            self._configure()
+        except SysidError as err:
+            self.get_logger().error(f'configure failed: {err}')
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Activate: use and publish samples."""
+        self.active = True
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Deactivate: ignore samples, publish nothing."""
+        self.active = False
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Clean up: drop the estimator (configure builds it again from x0, P0)."""
+        self.runner = self.pairer = self.model = None
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Shut down: stop; the process exits with code 0."""
+        self.active = False
+        self.finished = True
+        return TransitionCallbackReturn.SUCCESS
+
+    # -- services ------------------------------------------------------------------------
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        if self.runner is None or self.pairer is None:
+            response.success, response.message = False, 'not configured'
+            return response
+        self.runner.reset()
+        self.pairer.reset()
+        response.success = True
+        response.message = 'estimator back to x0 (and P0); the next measurement starts a new run'
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> Any:
+        self.enabled = bool(request.data)
+        response.success = True
+        response.message = 'publishing' if self.enabled else \
+            'paused: pairing and estimating, publishing nothing'
+        self.get_logger().info(response.message)
+        return response
+
     # -- inputs --------------------------------------------------------------------------
     def _on_input(self, msg: JointState) -> None:
-        self._on_part('u', msg, self.model.input_names, 'rejected_input', 'plant/input')
+        self._on_part('u', msg, 'rejected_input', 'plant/input')
 
     def _on_measurement(self, msg: JointState) -> None:
-        self._on_part('y', msg, self.model.output_names, 'rejected_measurement',
-                      'plant/measurement')
+        self._on_part('y', msg, 'rejected_measurement', 'plant/measurement')
 
-    def _on_part(self, part: str, msg: JointState, names: Sequence[str], counter: str,
-                 topic: str) -> None:
+    def _on_part(self, part: str, msg: JointState, counter: str, topic: str) -> None:
+        if not self.active or self.pairer is None or self.model is None:
+            return
+        names = self.model.input_names if part == 'u' else self.model.output_names
         try:
             values = vector_from_joint_state(msg, names)
         except RejectedMessage as err:
@@ -118,18 +213,34 @@ class EstimatorNode(Node):
             self.get_logger().warn(f'dropped a message on {topic}: {err}',
                                    throttle_duration_sec=WARN_EVERY_S)
             return
-        for sample in self.pairer.add(part, stamp_ns(msg.header.stamp), values):  # type: ignore
+        stamp = stamp_ns(msg.header.stamp)  # type: ignore[arg-type]
+        ready = self.pairer.add_input(stamp, values) if part == 'u' else \
+            self.pairer.add_measurement(stamp, values)
+        for sample in ready:
             self._process(sample)
 
-    def _process(self, sample: PairedSample) -> None:
+    def _process(self, sample: StampedSample) -> None:
+        assert self.runner is not None and self.model is not None
         if sample.restart:
             self.get_logger().warn('sample stamps jumped: restarting the estimator from the '
                                    'initial state')
-            self.estimator = self.build(self.params)
         self.counts['missing_input'] += sample.u_held
         self.counts['missing_measurement'] += sample.y is None
         self.counts['samples'] += 1
-        self.step(sample.index, sample.stamp_ns, sample.u, sample.y)
+        result = self.runner.step(sample)
+        if not self.enabled:
+            return
+        frame = str(self.params.get('frame_id') or '')
+        names = self.model.state_names
+        self.pubs['estimate'].publish(joint_state(names, result.x_post, sample.stamp_ns,
+                                                  frame))
+        self.pubs['prediction'].publish(joint_state(names, result.x_pred,
+                                                    sample.prediction_ns, frame))
+        if sample.y is not None:
+            self.pubs['innovation'].publish(joint_state(self.model.output_names,
+                                                        result.innovation, sample.stamp_ns,
+                                                        frame))
+        self.published(result, sample)
 
     # -- runtime changes -----------------------------------------------------------------
     def _check_update(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -138,6 +249,9 @@ class EstimatorNode(Node):
             if param.name not in self.params:
                 continue
             merged[param.name] = None if param.type_ == Parameter.Type.NOT_SET else param.value
+        if self.runner is None:  # not configured: configure checks everything
+            self._candidate = (merged, None)
+            return SetParametersResult(successful=True)
         try:
             self._candidate = (merged, self.candidate_for(merged))
         except SysidError as err:
@@ -151,9 +265,12 @@ class EstimatorNode(Node):
         merged, candidate = self._candidate
         self._candidate = None
         self.params = merged
+        if candidate is None or self.runner is None:
+            return
         self.apply(candidate)
         changed = ', '.join(p.name for p in parameters)
-        self.get_logger().info(f'{changed} changed; in effect from the next sample')
+        self.get_logger().info(f'{changed} changed; in effect from the next sample '
+                               '(x0, P0: from the next ~/reset)')
 
     # -- diagnostics ---------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
@@ -161,12 +278,29 @@ class EstimatorNode(Node):
         now = self.get_clock().now().nanoseconds
         rate = self.rate_meter.rate(self.counts['samples'], now * 1e-9)
         values['sample_rate_hz'] = f'{rate:.4g}'
-        values['late'] = self.pairer.late
-        values['restarts'] = self.pairer.restarts
+        pairer = self.pairer
+        late = 0 if pairer is None else pairer.late
+        values['late'] = late
+        values['late_input'] = 0 if pairer is None else pairer.late_input
+        values['off_grid'] = 0 if pairer is None else pairer.off_grid
+        values['restarts'] = 0 if pairer is None else pairer.restarts
+        values['timing'] = '-' if pairer is None else \
+            ('Ts grid' if pairer.timing.grid else 'measurement stamps')
+        values['enabled'] = self.enabled
+        values['state'] = 'active' if self.active else \
+            ('inactive' if self.runner is not None else 'unconfigured')
+        values['incompatible_qos'] = self.qos_log.text or 'none'
         values.update(self.diagnostic_values())
         rejected = self.counts['rejected_input'] + self.counts['rejected_measurement']
-        level = DiagnosticStatus.WARN if rejected or self.pairer.late else DiagnosticStatus.OK
-        text = 'running' if level == DiagnosticStatus.OK else \
-            f'{rejected} messages rejected, {self.pairer.late} late'
+        problems = []
+        if rejected or late:
+            problems.append(f'{rejected} messages rejected, {late} late')
+        if self.qos_log.seen:
+            problems.append(f'incompatible QoS: {self.qos_log.text}')
+        level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
+        notes = [] if self.enabled else ['paused (~/enable false): publishing nothing']
+        if not self.active:
+            notes.append(f'{values["state"]}: not using samples')
+        text = '; '.join(problems + notes) or 'running'
         self.diagnostics_pub.publish(diagnostic_array(
             self.get_fully_qualified_name(), level, text, values, now))

@@ -1,26 +1,26 @@
 """
 kalman node: discrete Kalman filter over plant/input and plant/measurement.
 
-Publishes kalman/estimate x(k|k) and kalman/covariance P(k|k) stamped with sample k,
-kalman/prediction x(k+1|k) stamped with sample k+1, kalman/innovation e_k, and NIS with the
-message counts on /diagnostics at 1 Hz. Numbers come from sysid.kalman.KalmanFilter.
+Publishes ~/estimate x(k|k) and ~/covariance P(k|k) stamped with the measurement,
+~/prediction x(k+1|k) stamped one Ts later, ~/innovation e_k, and NIS with the message counts
+on /diagnostics at 1 Hz (default names /kalman/...). Numbers come from
+sysid.kalman.KalmanFilter run by sysid.stamps.StampedEstimator.
 """
 from __future__ import annotations
 
 from typing import Any, Sequence
 
 import numpy as np
-from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import covariance_message
 from estimation_nodes.estimator_node import EstimatorNode
 from estimation_nodes.params import KALMAN
-from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
 from sysid.checks import as_matrix
 from sysid.config import initial_state, model_from_params, noise_from_params
 from sysid.kalman import KalmanFilter
 from sysid.monitor import NisMonitor
+from sysid.stamps import StampedSample
 
 __all__ = ['KalmanNode', 'main']
 
@@ -40,11 +40,15 @@ class KalmanNode(EstimatorNode):
     """The kalman node."""
 
     specs = KALMAN
+    outputs = ('estimate', 'prediction', 'innovation', 'covariance')
 
-    def __init__(self) -> None:
-        super().__init__('kalman')
+    def __init__(self, argv: Sequence[str] = ()) -> None:
+        self.nis: NisMonitor | None = None
+        super().__init__('kalman', argv)
+
+    def configured(self) -> None:
+        assert self.model is not None
         self.nis = NisMonitor(self.model.p)
-        self.covariance_pub = self.create_publisher(JointState, 'kalman/covariance', DATA_QOS)
         self.get_logger().info(
             f'{self.params["mode"]} Kalman filter on {self.model.n} states '
             f'({", ".join(self.model.state_names[:4])}{", ..." if self.model.n > 4 else ""}), '
@@ -59,16 +63,19 @@ class KalmanNode(EstimatorNode):
         return noise
 
     def apply(self, candidate: Any) -> None:
-        self.estimator.set_noise(candidate.Q, candidate.R)
+        assert self.runner is not None
+        self.runner.estimator.set_noise(candidate.Q, candidate.R)
 
-    def published(self, result: Any, stamp: int, corrected: bool) -> None:
-        self.covariance_pub.publish(covariance_message(self.model.state_names, result.P_post,
-                                                       stamp))
-        if corrected:
+    def published(self, result: Any, sample: StampedSample) -> None:
+        assert self.model is not None and self.nis is not None
+        self.pubs['covariance'].publish(covariance_message(
+            self.model.state_names, result.P_post, sample.stamp_ns,
+            str(self.params.get('frame_id') or '')))
+        if sample.y is not None:
             self.nis.add(result.nis)
 
     def diagnostic_values(self) -> dict[str, object]:
-        return self.nis.summary()
+        return {} if self.nis is None else self.nis.summary()
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -3,8 +3,9 @@ observer node: Luenberger observer over plant/input and plant/measurement.
 
 Poles from a Butterworth polynomial of the plant order with response time Tr (T = Tr/n), or
 given explicitly as continuous-time poles; both are mapped to z = exp(s Ts). Publishes
-observer/estimate x(k|k) stamped with sample k, observer/prediction x(k+1|k) stamped with
-sample k+1 and observer/innovation. Numbers come from sysid.observers.LuenbergerObserver.
+~/estimate x(k|k) stamped with the measurement, ~/prediction x(k+1|k) stamped one Ts later
+and ~/innovation (default names /observer/...). Numbers come from
+sysid.observers.LuenbergerObserver run by sysid.stamps.StampedEstimator.
 """
 from __future__ import annotations
 
@@ -41,8 +42,11 @@ class ObserverNode(EstimatorNode):
 
     specs = OBSERVER
 
-    def __init__(self) -> None:
-        super().__init__('observer')
+    def __init__(self, argv: Sequence[str] = ()) -> None:
+        super().__init__('observer', argv)
+
+    def configured(self) -> None:
+        assert self.model is not None
         poles = ', '.join(f'{z:.4g}' for z in poles_from_params(
             self.params, self.model.plant_order, self.model.dt or 0.0))
         self.get_logger().info(f'Luenberger observer on {self.model.n} states, '
@@ -53,10 +57,12 @@ class ObserverNode(EstimatorNode):
 
     def candidate_for(self, params: dict[str, Any]) -> Any:
         observer_from_params(params)  # the whole design must succeed with the new values
+        assert self.model is not None
         return poles_from_params(params, self.model.plant_order, self.model.dt or 0.0)
 
     def apply(self, candidate: Any) -> None:
-        self.estimator.set_poles(candidate)
+        assert self.runner is not None
+        self.runner.estimator.set_poles(candidate)
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -1,58 +1,115 @@
 """
-Parameter tables of the nodes: each parameter declared once, with its description.
+Parameter tables of the nodes: each parameter declared once, with its type and description.
 
-Numbers are declared with dynamic typing, so that ``Ts: 1`` and ``Ts: 1.0`` both work; the
-checks live in ``sysid.config`` and the sysid constructors, which name the parameter in
-their one-line errors. Parameters that cannot change at run time are read-only.
+Types are fixed (no dynamic typing): ``ros2 param set /kalman noise.R 0.02`` (a number where
+a list is declared) is refused with rclpy's reason. One conversion is made, because YAML
+and the command line cannot tell 1 from 1.0: an integer (or a list of integers) given for
+a double (or a list of doubles) parameter is taken as that double, at start and at run
+time, so ``Ts: 1`` works. Bounds that a range can say are in the descriptor
+(FloatingPointRange / IntegerRange) and rclpy enforces them; the checks that need more
+(shapes, definiteness) live in sysid, which names the parameter in its one-line errors.
+Parameters that cannot change at run time are read-only. Unset optional parameters stay
+NOT_SET; ``null`` or ``~`` for them in a params file (what ``ros2 param dump`` writes for
+an unset parameter) leaves them unset.
+
+Params files: a section that names this node (``kalman:``, ``/kalman:``) may only hold the
+node's parameters; keys of wildcard sections (``/**:``) that the node does not use are
+ignored with one info line, so one shared file serves plant, kalman and observer. A params
+file of which no section applies to the node is an error naming the node and the sections.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Iterable
+import math
+from pathlib import Path
+import re
+from typing import Any, Iterable, Sequence
 
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+import yaml
 
+from sysid.config import flatten
 from sysid.errors import ConfigError
 
-__all__ = ['EXCITATION', 'KALMAN', 'MODEL', 'NOISE', 'OBSERVER', 'PLANT', 'RECORD', 'REPLAY',
-           'Spec', 'declare_all', 'parameter_values']
+__all__ = ['COMMON_ESTIMATOR', 'EXCITATION', 'KALMAN', 'MODEL', 'NOISE', 'OBSERVER', 'PLANT',
+           'ParamsFiles', 'RECORD', 'REPLAY', 'Spec', 'check_overrides', 'declare_all',
+           'parameter_values', 'params_files_from_args', 'widen_integers']
+
+INF = math.inf
+INT_MAX = 2**31 - 1
+T = Parameter.Type
 
 
 @dataclass(frozen=True)
 class Spec:
-    """One parameter: name, default (None: unset), description with units, read-only."""
+    """
+    One parameter: name, default, description with units, read-only, type and range.
+
+    ``kind`` is the type when the default is None (unset); ``low``/``high`` give a range
+    (FloatingPointRange or IntegerRange) for a number.
+
+    """
 
     name: str
     default: Any
     description: str
     read_only: bool = True
+    kind: Parameter.Type | None = None
+    low: float | None = None
+    high: float | None = None
+
+    @property
+    def type(self) -> Parameter.Type:
+        """The declared type."""
+        return self.kind or Parameter.Type.from_parameter_value(self.default)
+
+    def descriptor(self) -> ParameterDescriptor:
+        """The descriptor: type, description, read-only and range."""
+        descriptor = ParameterDescriptor(description=self.description,
+                                         read_only=self.read_only, type=self.type.value)
+        if self.low is not None and self.type == T.DOUBLE:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(self.low), to_value=float(INF if self.high is None
+                                                           else self.high), step=0.0)]
+        elif self.low is not None and self.type == T.INTEGER:
+            descriptor.integer_range = [IntegerRange(
+                from_value=int(self.low), to_value=int(INT_MAX if self.high is None
+                                                       else self.high), step=1)]
+        return descriptor
 
 
 MODEL = (
-    Spec('Ts', 0.1, 'sample period [s], > 0'),
+    Spec('Ts', 0.1, 'sample period [s], > 0', low=0.0),
     Spec('model.type', 'state_space', 'state_space | fopdt'),
     Spec('model.continuous', True, 'true: A, B, C, D are continuous-time and are '
          'ZOH-discretized at Ts; false: they are already discrete at Ts'),
-    Spec('model.A', None, 'state matrix, n*n numbers row-major'),
-    Spec('model.B', None, 'input matrix, n*m numbers row-major'),
-    Spec('model.C', None, 'output matrix, p*n numbers row-major'),
-    Spec('model.D', None, 'feed-through matrix, p*m numbers row-major (default zeros)'),
+    Spec('model.A', None, 'state matrix, n*n numbers row-major', kind=T.DOUBLE_ARRAY),
+    Spec('model.B', None, 'input matrix, n*m numbers row-major', kind=T.DOUBLE_ARRAY),
+    Spec('model.C', None, 'output matrix, p*n numbers row-major', kind=T.DOUBLE_ARRAY),
+    Spec('model.D', None, 'feed-through matrix, p*m numbers row-major (default zeros)',
+         kind=T.DOUBLE_ARRAY),
     Spec('model.G', None, 'discrete process-noise input matrix, n*g row-major '
-         '(default identity)'),
-    Spec('model.input_delay', 0.0, 'input delay [s], a multiple of Ts; becomes delay states'),
-    Spec('model.T', None, 'fopdt: time constant T [s] of dx/dt = -x/T + K u(t - tau)'),
-    Spec('model.K', None, 'fopdt: input gain K (DC gain is K*T)'),
-    Spec('model.tau', None, 'fopdt: input delay tau [s]'),
-    Spec('model.state_names', None, 'names of the n states (JointState names)'),
-    Spec('model.input_names', None, 'names of the m inputs'),
-    Spec('model.output_names', None, 'names of the p outputs'),
+         '(default identity)', kind=T.DOUBLE_ARRAY),
+    Spec('model.input_delay', 0.0, 'input delay [s], a multiple of Ts; becomes delay states',
+         low=0.0),
+    Spec('model.T', None, 'fopdt: time constant T [s] of dx/dt = -x/T + K u(t - tau)',
+         kind=T.DOUBLE, low=0.0),
+    Spec('model.K', None, 'fopdt: input gain K (DC gain is K*T)', kind=T.DOUBLE),
+    Spec('model.tau', None, 'fopdt: input delay tau [s]', kind=T.DOUBLE, low=0.0),
+    Spec('model.state_names', None, 'names of the n states (JointState names)',
+         kind=T.STRING_ARRAY),
+    Spec('model.input_names', None, 'names of the m inputs', kind=T.STRING_ARRAY),
+    Spec('model.output_names', None, 'names of the p outputs', kind=T.STRING_ARRAY),
 )
 
 NOISE = (
-    Spec('noise.Q', None, 'process-noise covariance (through G), g*g row-major, PSD', False),
-    Spec('noise.R', None, 'measurement-noise covariance, p*p row-major', False),
+    Spec('noise.Q', None, 'process-noise covariance (through G), g*g row-major, PSD', False,
+         kind=T.DOUBLE_ARRAY),
+    Spec('noise.R', None, 'measurement-noise covariance, p*p row-major', False,
+         kind=T.DOUBLE_ARRAY),
 )
 
 EXCITATION = (
@@ -60,39 +117,59 @@ EXCITATION = (
          '(topic: follow plant/command)'),
     Spec('excitation.level', 0.0, 'base input level [input units]'),
     Spec('excitation.amplitude', 1.0, 'step height, PRBS/up-down swing or chirp amplitude'),
-    Spec('excitation.step_time', 0.0, 'step: time of the step [s]'),
-    Spec('excitation.period', 1.0, 'prbs: bit hold time [s]; updown: time at each level [s]'),
-    Spec('excitation.f0', 0.01, 'chirp: start frequency [Hz]'),
-    Spec('excitation.f1', 1.0, 'chirp: end frequency [Hz]'),
-    Spec('excitation.sweep_time', 100.0, 'chirp: sweep duration [s]'),
-    Spec('excitation.seed', 0, 'prbs: seed of the bit sequence'),
+    Spec('excitation.step_time', 0.0, 'step: time of the step [s]', low=0.0),
+    Spec('excitation.period', 1.0, 'prbs: bit hold time [s]; updown: time at each level [s]',
+         low=0.0),
+    Spec('excitation.f0', 0.01, 'chirp: start frequency [Hz]', low=0.0),
+    Spec('excitation.f1', 1.0, 'chirp: end frequency [Hz]', low=0.0),
+    Spec('excitation.sweep_time', 100.0, 'chirp: sweep duration [s]', low=0.0),
+    Spec('excitation.seed', 0, 'prbs: seed of the bit sequence', low=0),
 )
 
 PLANT = MODEL + NOISE + EXCITATION + (
-    Spec('x0', None, 'initial state (n numbers, or the plant states only)'),
-    Spec('seed', 0, 'seed of the process and measurement noise'),
-    Spec('real_time_factor', 1.0, 'simulated seconds per wall-clock second, > 0'),
-    Spec('samples', 0, 'stop after this many samples (0: run until stopped)'),
+    Spec('x0', None, 'initial state (n numbers, or the plant states only)',
+         kind=T.DOUBLE_ARRAY),
+    Spec('seed', 0, 'seed of the process and measurement noise', low=0),
+    Spec('real_time_factor', 1.0, 'simulated seconds per wall-clock second, > 0', low=0.0),
+    Spec('samples', 0, 'stop after this many samples (0: run until stopped)', low=0),
     Spec('wait_for_subscribers', 0, 'start only when plant/input and plant/measurement '
-         'have at least this many subscribers each'),
+         'have at least this many subscribers each', low=0),
     Spec('wait_for_state_subscribers', 0, 'start only when plant/state has at least this '
-         'many subscribers (a recorder, an evaluation)'),
+         'many subscribers (a recorder, an evaluation)', low=0),
+    Spec('frame_id', '', 'header.frame_id of the published messages'),
 )
 
-KALMAN = MODEL + NOISE + (
+COMMON_ESTIMATOR = (
+    Spec('frame_id', '', 'header.frame_id of the published estimates (empty: that of the '
+         'measurement)'),
+    Spec('input_tolerance', 0.1, 'an input stamped up to this fraction of Ts after a '
+         'measurement still applies to it (u and y from different clocks)', low=0.0,
+         high=0.49),
+    Spec('grid_tolerance', 0.5, 'models on the Ts grid (discrete, delay states): how far off '
+         'the grid [fraction of Ts] a measurement may lie before it is dropped', low=0.0,
+         high=0.5),
+    Spec('lifecycle', False, 'true: a managed node, waiting for configure and activate '
+         '(ros2 lifecycle set); false: configures and activates itself'),
+)
+
+KALMAN = MODEL + NOISE + COMMON_ESTIMATOR + (
     Spec('mode', 'time_varying', 'time_varying (propagates P) | steady_state (fixed gain)'),
-    Spec('x0', None, 'initial estimate x(0|-1) (default zeros)'),
-    Spec('P0', None, 'initial covariance P(0|-1), n*n row-major (default identity)'),
+    Spec('x0', None, 'initial estimate x(0|-1) (default zeros); a change applies at the next '
+         '~/reset', False, kind=T.DOUBLE_ARRAY),
+    Spec('P0', None, 'initial covariance P(0|-1), n*n row-major (default identity); a change '
+         'applies at the next ~/reset', False, kind=T.DOUBLE_ARRAY),
 )
 
-OBSERVER = MODEL + (
+OBSERVER = MODEL + COMMON_ESTIMATOR + (
     Spec('design', 'butterworth', 'butterworth (order = plant order, response time Tr) | '
          'poles (poles_real, poles_imag)'),
-    Spec('Tr', 2.0, 'butterworth: response time [s]; T = Tr/n', False),
+    Spec('Tr', 2.0, 'butterworth: response time [s]; T = Tr/n', False, low=0.0),
     Spec('poles_real', None, 'poles design: real parts of the continuous-time poles [1/s]',
-         False),
-    Spec('poles_imag', None, 'poles design: imaginary parts (empty: all real) [rad/s]', False),
-    Spec('x0', None, 'initial estimate (default zeros)'),
+         False, kind=T.DOUBLE_ARRAY),
+    Spec('poles_imag', None, 'poles design: imaginary parts (empty: all real) [rad/s]', False,
+         kind=T.DOUBLE_ARRAY),
+    Spec('x0', None, 'initial estimate (default zeros); a change applies at the next '
+         '~/reset', False, kind=T.DOUBLE_ARRAY),
 )
 
 RECORD = (
@@ -101,52 +178,183 @@ RECORD = (
     Spec('output', '', 'bag folder to create (empty: bag_YYYYmmdd_HHMMSS in the current '
          'directory); never overwritten'),
     Spec('max_duration', 0.0, 'stop after this many seconds of recording [s], counted from '
-         'the first subscription; 0: no limit'),
+         'the first subscription; 0: no limit', low=0.0),
     Spec('max_messages', 0, 'stop after this many messages (all topics together); 0: no '
-         'limit'),
+         'limit', low=0),
     Spec('flush_period', 1.0, 'how often the open MCAP chunk is closed and flushed to disk '
-         '[s]; a SIGKILL loses at most this much'),
+         '[s]; a SIGKILL loses at most this much', low=0.0),
 )
 
 REPLAY = (
     Spec('bag', '', 'bag to play: rosbag2 folder or .mcap file (required)'),
     Spec('topics', None, 'topics to play (recorded names); unset: every topic whose type is '
-         'importable in this ROS install'),
-    Spec('rate', 1.0, 'timing factor: 2.0 plays twice as fast'),
-    Spec('clock', False, 'also publish rosgraph_msgs/Clock on /clock with the recorded log '
-         'time'),
+         'importable in this ROS install', kind=T.STRING_ARRAY),
+    Spec('rate', 1.0, 'timing factor: 2.0 plays twice as fast', low=0.0),
+    Spec('clock', False, 'also publish rosgraph_msgs/Clock on /clock, consistent with the '
+         'recorded header stamps'),
     Spec('wait_for_subscribers', 0, 'before playing, wait until every played topic has at '
-         'least this many subscriptions'),
-    Spec('wait_timeout', 30.0, 'how long to wait for the subscribers [s]'),
+         'least this many subscriptions', low=0),
+    Spec('wait_timeout', 30.0, 'how long to wait for the subscribers [s]', low=0.0),
 )
+
+_WHAT = {T.DOUBLE: 'a number', T.INTEGER: 'an integer', T.BOOL: 'true or false',
+         T.STRING: 'a string', T.DOUBLE_ARRAY: 'a list of numbers',
+         T.INTEGER_ARRAY: 'a list of integers', T.STRING_ARRAY: 'a list of strings',
+         T.BOOL_ARRAY: 'a list of true/false'}
+_UNSET_WORDS = ('null', '~', 'Null', 'NULL')
+
+
+def widen_integers(param: Parameter, declared: Parameter.Type) -> Parameter:
+    """
+    Return ``param`` as a double (list) when it is an integer (list) and a double is declared.
+
+    YAML and ``-p`` read ``1`` as an integer; for a double parameter it means 1.0. Any other
+    type is returned unchanged (rclpy then refuses it with the reason).
+
+    """
+    if declared == T.DOUBLE and param.type_ == T.INTEGER:
+        return Parameter(param.name, T.DOUBLE, float(param.value))
+    if declared == T.DOUBLE_ARRAY and param.type_ == T.INTEGER_ARRAY:
+        return Parameter(param.name, T.DOUBLE_ARRAY, [float(v) for v in param.value])
+    return param
+
+
+def _type_error(spec: Spec, param: Parameter) -> ConfigError:
+    hint = ''
+    if spec.type == T.STRING_ARRAY and param.type_ == T.BOOL_ARRAY:
+        hint = ('; YAML reads unquoted y, n, yes, no, on, off as booleans: quote the names, '
+                'e.g. ["y"]')
+    return ConfigError(f'{spec.name} must be {_WHAT.get(spec.type, spec.type.name)}; got '
+                       f'{param.value!r} ({_WHAT.get(param.type_, param.type_.name)}){hint}')
 
 
 def declare_all(node: Node, specs: Iterable[Spec]) -> dict[str, Any]:
     """
-    Declare every parameter of the table and return the values by name.
+    Declare every parameter of the table with its fixed type; return the values by name.
 
-    Raises ConfigError for a parameter the params file sets that the node does not have
-    (a typo would otherwise be ignored silently).
+    Overrides from params files and ``-p`` are checked first: integers widened for doubles,
+    ``null`` for an unset parameter dropped, any other type mismatch a ConfigError naming
+    the parameter. Undeclared overrides are checked by :func:`check_overrides` once every
+    publisher and subscription (and so every ``qos_overrides.*`` parameter) exists.
 
     """
     specs = tuple(specs)
+    overrides = node._parameter_overrides  # noqa: SLF001 (rclpy keeps them only here)
     for spec in specs:
-        descriptor = ParameterDescriptor(description=spec.description,
-                                         read_only=spec.read_only, dynamic_typing=True)
-        node.declare_parameter(spec.name, spec.default, descriptor)
-    known = {spec.name for spec in specs} | {'use_sim_time'}
-    # rclpy keeps overrides for undeclared names without a word; only this private map has them.
-    unknown = sorted(set(node._parameter_overrides) - known)  # noqa: SLF001
-    if unknown:
-        raise ConfigError(f'unknown parameter {unknown[0]!r} for node {node.get_name()!r} '
-                          f'(misspelled?); its parameters are: {", ".join(sorted(known))}')
+        given = overrides.get(spec.name)
+        if given is None:
+            continue
+        if given.type_ == T.NOT_SET or (given.type_ == T.STRING and spec.type != T.STRING
+                                        and given.value in _UNSET_WORDS):
+            del overrides[spec.name]
+            continue
+        given = widen_integers(given, spec.type)
+        if given.type_ != spec.type:
+            raise _type_error(spec, given)
+        overrides[spec.name] = given
+    for spec in specs:
+        try:
+            node.declare_parameter(spec.name, spec.type if spec.default is None
+                                   else spec.default, spec.descriptor())
+        except InvalidParameterValueException as err:  # the descriptor's range
+            reason = str(err.args[0]).split('Reason: ', 1)[-1]
+            raise ConfigError(f'{spec.name}: {reason} (the range of its descriptor)') from err
+    node.add_pre_set_parameters_callback(
+        lambda params: [widen_integers(p, _declared_type(node, p.name)) for p in params])
     return parameter_values(node, (spec.name for spec in specs))
+
+
+def _declared_type(node: Node, name: str) -> Parameter.Type:
+    if not node.has_parameter(name):
+        return T.NOT_SET
+    return Parameter.Type(node.describe_parameter(name).type)
 
 
 def parameter_values(node: Node, names: Iterable[str]) -> dict[str, Any]:
     """Return the current values of the named parameters (None for unset ones)."""
     values = {}
     for name in names:
-        param = node.get_parameter(name)
+        param = node.get_parameter_or(name)
         values[name] = None if param.type_ == Parameter.Type.NOT_SET else param.value
     return values
+
+
+@dataclass(frozen=True)
+class ParamsFiles:
+    """What the params files of a command line say about one node."""
+
+    wildcard_keys: frozenset[str]
+    specific_keys: frozenset[str]
+    wildcard_sections: tuple[str, ...]
+
+
+def _pattern(key: str) -> str:
+    return key if key.startswith('/') else '/' + key
+
+
+def _section_matches(key: str, fqn: str) -> bool:
+    """rcl's node-name matching of a params-file section: ``*`` one token, ``**`` any."""
+    parts = []
+    for token in _pattern(key).strip('/').split('/'):
+        parts.append('.*' if token == '**' else '[^/]*' if token == '*' else re.escape(token))
+    regex = '/' + '/'.join(parts)
+    regex = regex.replace('/.*', '(/.*)?') if '**' in key else regex
+    return re.fullmatch(regex, fqn) is not None or (key.strip('/') == '**')
+
+
+def params_files_from_args(args: Sequence[str], fqn: str) -> ParamsFiles:
+    """
+    Read the ``--params-file`` files of a command line as they apply to node ``fqn``.
+
+    Raises ConfigError for a file of which no section applies to the node (its sections
+    are named), since rcl would ignore the whole file without a word.
+
+    """
+    wildcard: set[str] = set()
+    specific: set[str] = set()
+    sections: list[str] = []
+    for flag, path in zip(args, args[1:]):
+        if flag != '--params-file':
+            continue
+        document = yaml.safe_load(Path(path).read_text()) or {}
+        keys = [str(k) for k in document] if isinstance(document, dict) else []
+        applying = [k for k in keys if _section_matches(k, fqn)]
+        if not applying:
+            raise ConfigError(f'no section of params file {path} applies to node {fqn} '
+                              f'(sections: {", ".join(keys) or "none"}); name a section '
+                              f'after the node ({fqn}:) or use /**:')
+        for key in applying:
+            flat = flatten((document[key] or {}).get('ros__parameters', {}) or {})
+            if '*' in key:
+                wildcard.update(flat)
+                sections.append(key)
+            else:
+                specific.update(flat)
+    for flag, value in zip(args, args[1:]):
+        if flag in ('-p', '--param') and ':=' in value:
+            specific.add(value.split(':=', 1)[0].split(':')[-1])
+    return ParamsFiles(frozenset(wildcard), frozenset(specific), tuple(sections))
+
+
+def check_overrides(node: Node, specs: Iterable[Spec], files: ParamsFiles) -> None:
+    """
+    Refuse overrides of parameters the node did not declare; ignore unused wildcard keys.
+
+    Call it once the node has declared everything (its table, rclpy's own parameters and
+    the ``qos_overrides.*`` of its publishers and subscriptions). Logs one info line for
+    wildcard keys the node does not use; raises ConfigError for any other unknown name.
+
+    """
+    declared = set(node._parameters)  # noqa: SLF001 (every declared name)
+    unknown = sorted(set(node._parameter_overrides) - declared)  # noqa: SLF001
+    shared = [n for n in unknown if n in files.wildcard_keys and n not in files.specific_keys]
+    wrong = [n for n in unknown if n not in shared]
+    if wrong:
+        names = sorted({spec.name for spec in specs} | {'use_sim_time'})
+        raise ConfigError(f'unknown parameter {wrong[0]!r} for node {node.get_name()!r} '
+                          f'(misspelled?); its parameters are: {", ".join(names)} '
+                          '(and qos_overrides.<topic>.<publisher|subscription>.<policy>)')
+    if shared:
+        node.get_logger().info(f'ignoring {len(shared)} parameter(s) of the shared section(s) '
+                               f'{", ".join(files.wildcard_sections)} that this node does not '
+                               f'use: {", ".join(shared)}')

@@ -31,11 +31,19 @@ from estimation_nodes.conversions import stamp_ns
 from estimation_nodes.qos import DATA_QOS
 from sysid.config import load_params
 
-__all__ = ['Collector', 'NodeSpec', 'Series', 'config_path', 'executable', 'package_prefix',
-           'params_file_for', 'run_pipeline']
+__all__ = ['Collector', 'LOSSLESS_INPUTS', 'NodeSpec', 'Series', 'config_path', 'executable',
+           'package_prefix', 'params_file_for', 'run_pipeline']
 
 Array = NDArray[np.float64]
 PLANT_TOPICS = ('plant/input', 'plant/measurement', 'plant/state')
+ESTIMATORS = ('kalman', 'observer')
+
+#: The estimators' subscriptions default to best-effort (to hear sensor drivers); a run
+#: faster than real time that must not lose a sample asks for reliable, keep-all delivery
+#: through the standard QoS override parameters.
+LOSSLESS_INPUTS = {f'qos_overrides./{topic}.subscription.{policy}': value
+                   for topic in ('plant/input', 'plant/measurement')
+                   for policy, value in (('reliability', 'reliable'), ('history', 'keep_all'))}
 
 
 def package_prefix() -> Path:
@@ -92,7 +100,9 @@ class NodeSpec:
         cmd = [str(executable(self.executable)), '--ros-args']
         for path in self.params_files:
             cmd += ['--params-file', str(path)]
-        for name, value in self.params.items():
+        params = {**LOSSLESS_INPUTS, **self.params} if self.executable in ESTIMATORS \
+            else self.params
+        for name, value in params.items():
             cmd += ['-p', f'{name}:={value}']
         for old, new in self.remaps.items():
             cmd += ['-r', f'{old}:={new}']

@@ -1,8 +1,10 @@
 """
 plant node: simulates the configured discrete model and publishes its signals.
 
-Each sample k (stamp k*Ts from the start) publishes plant/input u_k, plant/measurement
-y_k = C x_k + D u_k + v_k and plant/state x_k, then advances the state. The input comes from
+Each sample k, stamped with the start time plus k*Ts (ROS time of the node's clock, so sim
+time under use_sim_time; the start is the first sample's clock time), publishes plant/input
+u_k, plant/measurement y_k = C x_k + D u_k + v_k and plant/state x_k, then advances the
+state. Runs stay reproducible relative to their start. The input comes from
 the built-in excitation or, with excitation.type = topic, from the last plant/command.
 Numbers come from sysid.simulate.PlantSimulator and sysid.excitation.
 """
@@ -20,8 +22,9 @@ from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import joint_state, RejectedMessage, vector_from_joint_state
 from estimation_nodes.estimator_node import WARN_EVERY_S
-from estimation_nodes.params import declare_all, PLANT
-from estimation_nodes.qos import DATA_QOS
+from estimation_nodes.params import (check_overrides, declare_all, params_files_from_args,
+                                     PLANT)
+from estimation_nodes.qos import DATA_QOS, INPUT_QOS, overriding
 from estimation_nodes.runner import run
 from sysid.checks import as_count, as_positive
 from sysid.config import initial_state, model_from_params, noise_from_params
@@ -49,8 +52,9 @@ def excitation_from_params(params: dict[str, Any], dt: float, inputs: int) -> An
 class PlantNode(Node):
     """The plant node."""
 
-    def __init__(self) -> None:
+    def __init__(self, argv: Sequence[str] = ()) -> None:
         super().__init__('plant')
+        files = params_files_from_args(argv, self.get_fully_qualified_name())
         self.params = declare_all(self, PLANT)
         self.model = model_from_params(self.params)
         noise = noise_from_params(self.params, self.model, require_r_definite=False)
@@ -67,11 +71,16 @@ class PlantNode(Node):
         self.index = 0
         self.finished = False
         self.started_at: float | None = None
-        self.input_pub = self.create_publisher(JointState, 'plant/input', DATA_QOS)
-        self.measurement_pub = self.create_publisher(JointState, 'plant/measurement', DATA_QOS)
-        self.state_pub = self.create_publisher(JointState, 'plant/state', DATA_QOS)
+        self.start_ns = 0
+        self.frame_id = str(self.params.get('frame_id') or '')
+        self.input_pub, self.measurement_pub, self.state_pub = (
+            self.create_publisher(JointState, topic, DATA_QOS,
+                                  qos_overriding_options=overriding())
+            for topic in ('plant/input', 'plant/measurement', 'plant/state'))
         if self.excitation is None:
-            self.create_subscription(JointState, 'plant/command', self._on_command, DATA_QOS)
+            self.create_subscription(JointState, 'plant/command', self._on_command, INPUT_QOS,
+                                     qos_overriding_options=overriding())
+        check_overrides(self, PLANT, files)
         self.add_on_set_parameters_callback(self._check_noise)
         period = (self.model.dt or 0.0) / self.rate
         self.timer = self.create_timer(min(period, 0.1), self._tick)
@@ -108,9 +117,11 @@ class PlantNode(Node):
 
     def _tick(self) -> None:
         if self.started_at is None:
-            if not self._subscribers_ready():
+            now = self.get_clock().now().nanoseconds
+            if not self._subscribers_ready() or now == 0:  # 0: no /clock yet (use_sim_time)
                 return
             self.started_at = time.monotonic()
+            self.start_ns = now
         due = int((time.monotonic() - self.started_at) * self.rate / (self.model.dt or 1.0)) + 1
         for _ in range(min(due - self.index, MAX_SAMPLES_PER_TICK)):
             if self.samples and self.index >= self.samples:
@@ -121,10 +132,11 @@ class PlantNode(Node):
     def _publish_sample(self) -> None:
         u = self.command if self.excitation is None else self.excitation.value(self.index)
         x, y = self.simulator.step(u)
-        stamp = sample_stamp_ns(self.index, self.model.dt or 0.0)
-        self.input_pub.publish(joint_state(self.model.input_names, u, stamp))
-        self.measurement_pub.publish(joint_state(self.model.output_names, y, stamp))
-        self.state_pub.publish(joint_state(self.model.state_names, x, stamp))
+        stamp = self.start_ns + sample_stamp_ns(self.index, self.model.dt or 0.0)
+        frame = self.frame_id
+        self.input_pub.publish(joint_state(self.model.input_names, u, stamp, frame))
+        self.measurement_pub.publish(joint_state(self.model.output_names, y, stamp, frame))
+        self.state_pub.publish(joint_state(self.model.state_names, x, stamp, frame))
         self.index += 1
 
     def _finish(self) -> None:

@@ -19,7 +19,8 @@ from typing import Any, Sequence
 
 from rclpy.node import Node
 
-from estimation_nodes.params import declare_all, RECORD
+from estimation_nodes.params import (check_overrides, declare_all,
+                                     params_files_from_args, RECORD)
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import fail_start, run
 from sysid.bagio import BagWriter
@@ -62,12 +63,14 @@ def message_class(msgtype: str) -> Any:
 class RecordNode(Node):
     """Subscribe raw to the configured topics and write them to one MCAP bag."""
 
-    def __init__(self) -> None:
+    def __init__(self, argv: Sequence[str] = ()) -> None:
         super().__init__('record')
+        files = params_files_from_args(argv, self.get_fully_qualified_name())
         self.finished = False
         self.exit_code = 0
         self.writer: BagWriter | None = None
         params = declare_all(self, RECORD)
+        check_overrides(self, RECORD, files)
         topics, output = params['topics'], str(params['output'] or '')
         self.max_duration = as_nonnegative('max_duration', params['max_duration'], 's')
         self.max_messages = as_count('max_messages', params['max_messages'])

@@ -16,7 +16,8 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from estimation_nodes.params import declare_all, REPLAY
+from estimation_nodes.params import (check_overrides, declare_all,
+                                     params_files_from_args, REPLAY)
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.record import message_class
 from estimation_nodes.runner import fail_start, run
@@ -34,11 +35,13 @@ _NS_PER_S = 1_000_000_000
 class ReplayNode(Node):
     """Publish the messages of one bag in log-time order, scaled in time by 1/rate."""
 
-    def __init__(self) -> None:
+    def __init__(self, argv: Sequence[str] = ()) -> None:
         super().__init__('replay')
+        files = params_files_from_args(argv, self.get_fully_qualified_name())
         self.finished = False
         self.exit_code = 0
         params = declare_all(self, REPLAY)
+        check_overrides(self, REPLAY, files)
         bag, topics = str(params['bag'] or ''), params['topics']
         self.rate = as_positive('rate', params['rate'])
         clock = bool(params['clock'])

@@ -9,6 +9,7 @@ import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos_overriding_options import InvalidQosOverridesError
 import yaml
 
 from sysid.errors import SysidError
@@ -59,12 +60,14 @@ def fail_start(node: Node, name: str, message: str) -> None:
     node.exit_code = 1  # type: ignore[attr-defined]
 
 
-def run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+def run(name: str, make_node: Callable[[Sequence[str]], Node],
+        args: Sequence[str] | None = None) -> int:
     """
     Init rclpy, build the node, spin until it is finished or stopped, and clean up.
 
-    A node whose parameters are bad is not started: one line ``NAME: error: ...`` on stderr
-    and exit code 2. SIGINT and SIGTERM end the spin normally. A node may set
+    ``make_node`` gets the command line (for the params files it names). A node whose
+    parameters are bad is not started: one line ``NAME: error: ...`` on stderr and exit
+    code 2. SIGINT and SIGTERM end the spin normally. A node may set
     ``finished = True`` to stop by itself and ``exit_code`` to report a result.
 
     """
@@ -81,8 +84,13 @@ def run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None = N
     node = None
     try:
         try:
-            node = make_node()
-        except (SysidError, ParameterException) as err:
+            node = make_node(argv)
+        except (SysidError, ParameterException, InvalidQosOverridesError) as err:
+            print(f'{name}: error: {_one_line(err)}', file=sys.stderr)
+            return EXIT_BAD_PARAMETERS
+        except RuntimeError as err:  # rclpy's message for a qos_overrides value it cannot read
+            if 'QoS override' not in str(err):
+                raise
             print(f'{name}: error: {_one_line(err)}', file=sys.stderr)
             return EXIT_BAD_PARAMETERS
         executor = SingleThreadedExecutor()

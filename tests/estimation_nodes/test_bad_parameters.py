@@ -42,12 +42,12 @@ BAD_MODEL = [
     ('model.A:=[0.0, .nan, 0.0, 0.0]', 'model.A has non-finite entries'),
     ('model.B:=[.inf, 0.0]', 'model.B has non-finite entries'),
     ('Ts:=0.0', 'Ts must be > 0 s'),
-    ('Ts:=-0.1', 'Ts must be > 0 s'),
+    ('Ts:=-0.1', 'Parameter Ts out of range'),
     ('model.state_names:=[level]', 'model.state_names must list 2 names'),
     ('model.type:=spline', 'model.type must be one of state_space, fopdt'),
     ('typo_param:=1.0', "unknown parameter 'typo_param'"),
     ('model.output_names:=[y]', 'quote the names'),
-    ('model.input_delay:=.nan', 'model.input_delay must be a finite number'),
+    ('model.input_delay:=.nan', 'Parameter model.input_delay out of range'),
     ('model.A:=abc', 'model.A must be a list of numbers'),
 ]
 
@@ -61,7 +61,7 @@ BAD_KALMAN = [
     ('mode:=adaptive', 'mode must be'),
     ('P0:=[1.0, 0.0, 0.0]', 'P0 must have shape (2, 2)'),
     ('x0:=[1.0, 2.0, 3.0]', 'x0 must have 2 entries'),
-    ('P0:=5.0', 'P0 must have shape (2, 2)'),
+    ('P0:=5.0', 'P0 must be a list of numbers; got 5.0'),
 ]
 
 BAD_OBSERVER = [
@@ -71,7 +71,7 @@ BAD_OBSERVER = [
      'conjugate'),
     (('Tr:=0.0',), 'Tr must be'),
     (('Tr:=abc',), 'Tr must be a number'),
-    (('design:=poles', 'poles_real:=-2.0'), 'poles must list exactly 2 poles'),
+    (('design:=poles', 'poles_real:=-2.0'), 'poles_real must be a list of numbers'),
     (('model.C:=[0.0, 1.0]',), 'not observable'),
 ]
 
@@ -112,7 +112,7 @@ def test_bad_observer_parameter(ros_domain: int, in_process, overrides: tuple[st
 @pytest.mark.parametrize(('node', 'override', 'expected'), [
     ('kalman', 'noise.R:=[0.0]', 'noise.R must be positive definite'),
     ('observer', 'model.A:=[0.0, 1.0, 2.0]', 'model.A must be square'),
-    ('plant', 'Ts:=-0.1', 'Ts must be > 0 s'),
+    ('plant', 'Ts:=0.0', 'Ts must be > 0 s'),
 ])
 def test_installed_executables_refuse_bad_parameters(ros_domain: int, node: str, override: str,
                                                      expected: str) -> None:
@@ -133,13 +133,13 @@ def test_bad_fopdt_parameter(ros_domain: int, in_process, override: str, expecte
 
 @pytest.mark.parametrize(('node', 'override', 'expected'), [
     ('record', 'flush_period:=0.0', 'flush_period must be > 0 s'),
-    ('record', 'max_messages:=-1', 'max_messages must be an integer >= 0'),
+    ('record', 'max_messages:=-1', 'Parameter max_messages out of range'),
     ('record', 'max_duration:=abc', 'max_duration must be a number'),
-    ('record', 'topics:=[1, 2]', 'topics must list at least one topic name'),
+    ('record', 'topics:=[1, 2]', 'topics must be a list of strings'),
     ('record', 'typo:=1.0', "unknown parameter 'typo' for node 'record'"),
     ('replay', 'rate:=0.0', 'rate must be > 0'),
     ('replay', 'wait_for_subscribers:=1.5', 'wait_for_subscribers must be an integer'),
-    ('replay', 'wait_timeout:=-1.0', 'wait_timeout must be >= 0 s'),
+    ('replay', 'wait_timeout:=-1.0', 'Parameter wait_timeout out of range'),
 ])
 def test_bad_record_and_replay_parameters(ros_domain: int, in_process, tmp_path: Path,
                                           node: str, override: str, expected: str) -> None:

@@ -185,12 +185,17 @@ def test_observer_runtime_tr_change(ros_domain: int, tmp_path: Path) -> None:
         expected = []
         for k in range(40):
             if k == 20:
-                for bad in (0.0, 'abc', [1.0, 2.0]):
+                refused = feed.set(Tr=0.0)
+                assert not refused[0].successful and 'Tr must be' in refused[0].reason
+                for bad in ('abc', [1.0, 2.0]):  # fixed types: refused by rclpy, with the reason
                     refused = feed.set(Tr=bad)
-                    assert not refused[0].successful and 'Tr must be' in refused[0].reason
+                    assert not refused[0].successful
+                    assert "Wrong parameter type, expected 'Type.DOUBLE'" in refused[0].reason
+                refused = feed.set(Tr=-1.0)  # the descriptor's range
+                assert not refused[0].successful and 'out of range' in refused[0].reason
                 refused = feed.set(design='poles')  # read-only
                 assert not refused[0].successful
-                assert feed.set(Tr=1.0)[0].successful
+                assert feed.set(Tr=1)[0].successful  # an integer for a double: taken as 1.0
                 offline.set_poles(poles_from_params({**params, 'Tr': 1.0}, 2, DT))
             feed.publish(k, list(u[k]), list(y[k]), ('pump',), ('level',))
             feed.wait_estimates(k + 1)

@@ -25,8 +25,7 @@ FAST = {'real_time_factor': '100.0'}
 
 def _kalman(name: str, params_file: Path) -> NodeSpec:
     topics = ('estimate', 'prediction', 'covariance', 'innovation')
-    remaps = {} if name == 'kalman' else {'__node': name, **{f'kalman/{t}': f'{name}/{t}'
-                                                             for t in topics}}
+    remaps = {} if name == 'kalman' else {'__node': name}  # outputs are ~/...: renamed too
     return NodeSpec('kalman', [params_file], remaps=remaps,
                     outputs=[f'{name}/{t}' for t in topics])
 
@@ -86,7 +85,11 @@ def _assert_plant_matches(series: dict[str, Series], params_file: Path) -> None:
                        seed=params['seed'])
     np.testing.assert_array_equal(series['plant/state'].values(), offline.x)
     np.testing.assert_array_equal(series['plant/measurement'].values(), offline.y)
-    assert series['plant/state'].stamps == [sample_stamp_ns(k, model.dt) for k in range(len(u))]
+    # ROS time: the start time plus k * Ts.
+    start = series['plant/state'].stamps[0]
+    assert start > 1_500_000_000 * 10**9
+    assert series['plant/state'].stamps == [start + sample_stamp_ns(k, model.dt)
+                                            for k in range(len(u))]
 
 
 def test_tank_kalman_both_modes_and_observer_equal_offline(ros_domain: int,
