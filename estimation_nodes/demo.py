@@ -62,14 +62,13 @@ def _on_truth(series: dict[str, Series], topic: str) -> np.ndarray:
 
 
 def _estimators(out: Path) -> list[NodeSpec]:
-    kalman = config_path('kalman.yaml')
-    steady = params_file_for(out, kalman, 'kalman', 'kalman_steady', mode='steady_state')
+    tank = config_path('tank.yaml')
+    steady = params_file_for(out, tank, 'kalman', 'kalman_steady', mode='steady_state')
     return [
-        NodeSpec('kalman', [kalman], outputs=['kalman/estimate']),
-        NodeSpec('kalman', [steady], remaps={'__node': 'kalman_steady',
-                                             'kalman/estimate': 'kalman_steady/estimate'},
+        NodeSpec('kalman', [tank], outputs=['kalman/estimate']),
+        NodeSpec('kalman', [steady], remaps={'__node': 'kalman_steady'},
                  outputs=['kalman_steady/estimate']),
-        NodeSpec('observer', [config_path('observer.yaml')], outputs=['observer/estimate']),
+        NodeSpec('observer', [tank], outputs=['observer/estimate']),
     ]
 
 
@@ -83,11 +82,11 @@ def _rmse_table(truth: np.ndarray, measured: np.ndarray, estimates: dict[str, np
 
 def tank(out: Path, domain: int, duration: float, rate: float) -> dict[str, np.ndarray]:
     """Stage 1: run the tank with both Kalman modes and the observer; table and plot."""
-    dt = float(load_params(config_path('plant.yaml'), 'plant')['Ts'])
+    dt = float(load_params(config_path('tank.yaml'), 'plant')['Ts'])
     samples = int(round(duration / dt))
     _say(f'[1/3] water tank: plant, kalman (time-varying, steady-state), observer; '
          f'{duration:g} s simulated at {rate:g}x real time')
-    series = run_pipeline(domain, NodeSpec('plant', [config_path('plant.yaml')],
+    series = run_pipeline(domain, NodeSpec('plant', [config_path('tank.yaml')],
                                            {'real_time_factor': str(rate)}),
                           _estimators(out), samples, out / 'logs' / 'tank',
                           progress=_progress('tank'))
@@ -155,9 +154,7 @@ def compare(out: Path, domain: int, model_file: Path, samples: int,
     identified = params_file_for(out, model_file, 'kalman', 'kalman_identified')
     nodes = [NodeSpec('kalman', [config_path('kalman_fopdt.yaml')],
                       outputs=['kalman/estimate']),
-             NodeSpec('kalman', [identified], remaps={
-                 '__node': 'kalman_identified',
-                 'kalman/estimate': 'kalman_identified/estimate'},
+             NodeSpec('kalman', [identified], remaps={'__node': 'kalman_identified'},
                  outputs=['kalman_identified/estimate'])]
     plant = NodeSpec('plant', [config_path('plant_fopdt.yaml')],
                      {'real_time_factor': str(rate), 'seed': '11', 'excitation.seed': '5'})

@@ -25,7 +25,8 @@ from pathlib import Path
 import re
 from typing import Any, Iterable, Sequence
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -35,7 +36,8 @@ from sysid.config import flatten
 from sysid.errors import ConfigError
 
 __all__ = ['COMMON_ESTIMATOR', 'EXCITATION', 'KALMAN', 'MODEL', 'NOISE', 'OBSERVER', 'PLANT',
-           'ParamsFiles', 'RECORD', 'REPLAY', 'Spec', 'check_overrides', 'declare_all',
+           'ParamsFiles', 'RECORD', 'REPLAY', 'Spec', 'check_overrides', 'check_types',
+           'declare_all',
            'parameter_values', 'params_files_from_args', 'widen_integers']
 
 INF = math.inf
@@ -70,6 +72,12 @@ class Spec:
         """The descriptor: type, description, read-only and range."""
         descriptor = ParameterDescriptor(description=self.description,
                                          read_only=self.read_only, type=self.type.value)
+        if self.default is None:
+            # rclpy answers get_parameters for no name at all once one statically typed
+            # parameter is unset (so `ros2 param dump` would print nothing); an unset
+            # parameter is declared with dynamic typing and its type kept by check_types.
+            descriptor.type = T.NOT_SET.value
+            descriptor.dynamic_typing = True
         if self.low is not None and self.type == T.DOUBLE:
             descriptor.floating_point_range = [FloatingPointRange(
                 from_value=float(self.low), to_value=float(INF if self.high is None
@@ -254,20 +262,25 @@ def declare_all(node: Node, specs: Iterable[Spec]) -> dict[str, Any]:
         overrides[spec.name] = given
     for spec in specs:
         try:
-            node.declare_parameter(spec.name, spec.type if spec.default is None
-                                   else spec.default, spec.descriptor())
+            node.declare_parameter(spec.name, spec.default, spec.descriptor())
         except InvalidParameterValueException as err:  # the descriptor's range
             reason = str(err.args[0]).split('Reason: ', 1)[-1]
             raise ConfigError(f'{spec.name}: {reason} (the range of its descriptor)') from err
+    types = {spec.name: spec.type for spec in specs}
     node.add_pre_set_parameters_callback(
-        lambda params: [widen_integers(p, _declared_type(node, p.name)) for p in params])
+        lambda params: [widen_integers(p, types.get(p.name, T.NOT_SET)) for p in params])
+    node.add_on_set_parameters_callback(lambda params: check_types(params, types))
     return parameter_values(node, (spec.name for spec in specs))
 
 
-def _declared_type(node: Node, name: str) -> Parameter.Type:
-    if not node.has_parameter(name):
-        return T.NOT_SET
-    return Parameter.Type(node.describe_parameter(name).type)
+def check_types(params: Iterable[Parameter], types: dict[str, Parameter.Type]) -> Any:
+    """Refuse a value of another type than the table's (rclpy's words, for every parameter)."""
+    for param in params:
+        declared = types.get(param.name)
+        if declared is not None and param.type_ != declared:
+            return SetParametersResult(successful=False, reason=(
+                f"Wrong parameter type, expected '{declared}' got '{param.type_}'"))
+    return SetParametersResult(successful=True)
 
 
 def parameter_values(node: Node, names: Iterable[str]) -> dict[str, Any]:

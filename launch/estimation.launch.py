@@ -11,7 +11,9 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-PRESETS = {'tank': '', 'fopdt': '_fopdt'}
+# Params files of plant, kalman and observer: the tank shares one file (/** + sections).
+PRESETS = {'tank': ('tank.yaml', 'tank.yaml', 'tank.yaml'),
+           'fopdt': ('plant_fopdt.yaml', 'kalman_fopdt.yaml', 'observer_fopdt.yaml')}
 
 
 def _nodes(context, *args, **kwargs):
@@ -19,16 +21,16 @@ def _nodes(context, *args, **kwargs):
     if preset not in PRESETS:
         raise RuntimeError(f'preset must be one of {", ".join(PRESETS)}; got {preset!r}')
     config = os.path.join(get_package_share_directory('estimation_nodes'), 'config')
-    suffix = PRESETS[preset]
+    plant, kalman, observer = (os.path.join(config, name) for name in PRESETS[preset])
     rate = LaunchConfiguration('real_time_factor')
     return [
         Node(package='estimation_nodes', executable='plant', name='plant', output='screen',
-             parameters=[os.path.join(config, f'plant{suffix}.yaml'),
+             parameters=[plant,
                          {'real_time_factor': rate}]),
         Node(package='estimation_nodes', executable='kalman', name='kalman', output='screen',
-             parameters=[os.path.join(config, f'kalman{suffix}.yaml')]),
+             parameters=[kalman]),
         Node(package='estimation_nodes', executable='observer', name='observer',
-             output='screen', parameters=[os.path.join(config, f'observer{suffix}.yaml')]),
+             output='screen', parameters=[observer]),
     ]
 
 

@@ -52,16 +52,31 @@ def flatten(section: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
 
 
 def load_params(path: str | Path, node: str) -> dict[str, Any]:
-    """Read the flat parameters of ``node`` from a params file (``node: ros__parameters``)."""
+    """
+    Read the flat parameters of ``node`` from a params file, merging sections as rcl does.
+
+    Every section that applies to the node is merged in file order (a later one wins):
+    ``/**`` (and other wildcard sections such as ``/**/node``), ``node`` and ``/node``.
+
+    """
     try:
         document = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as err:
         raise ConfigError(f'cannot read params file {path}: {err}') from err
-    for key in (node, f'/{node}', '/**'):
-        section = (document or {}).get(key, {})
-        if isinstance(section, Mapping) and 'ros__parameters' in section:
-            return flatten(section['ros__parameters'])
-    raise ConfigError(f'params file {path} has no section "{node}: ros__parameters:"')
+    fqn = '/' + node.lstrip('/')
+    merged: dict[str, Any] = {}
+    found = False
+    for key, section in (document or {}).items():
+        name = '/' + str(key).lstrip('/')
+        applies = name in ('/**', fqn) or (name.startswith('/**/') and
+                                           fqn.endswith(name[3:]))
+        if applies and isinstance(section, Mapping) and 'ros__parameters' in section:
+            merged.update(flatten(section['ros__parameters'] or {}))
+            found = True
+    if not found:
+        raise ConfigError(f'params file {path} has no section "{node}: ros__parameters:" '
+                          '(nor /**)')
+    return merged
 
 
 def _get(params: Params, name: str, default: Any = None) -> Any:

@@ -94,18 +94,21 @@ def _assert_plant_matches(series: dict[str, Series], params_file: Path) -> None:
 
 def test_tank_kalman_both_modes_and_observer_equal_offline(ros_domain: int,
                                                            tmp_path: Path) -> None:
-    kalman_yaml = config_file('kalman.yaml')
-    steady_yaml = params_file_for(tmp_path, kalman_yaml, 'kalman', 'kalman_ss',
-                                  mode='steady_state')
-    series = run_pipeline(ros_domain, NodeSpec('plant', [config_file('plant.yaml')], FAST),
-                          [_kalman('kalman', kalman_yaml), _kalman('kalman_ss', steady_yaml),
-                           _observer(config_file('observer.yaml'))], SAMPLES, tmp_path)
+    # One shared params file (/** + node sections) for plant, kalman and observer; a second
+    # kalman renamed by -r __node:=kalman_ss publishes its own stream beside the first.
+    tank = config_file('tank.yaml')
+    steady_yaml = params_file_for(tmp_path, tank, 'kalman', 'kalman_ss', mode='steady_state')
+    series = run_pipeline(ros_domain, NodeSpec('plant', [tank], FAST),
+                          [_kalman('kalman', tank), _kalman('kalman_ss', steady_yaml),
+                           _observer(tank)], SAMPLES, tmp_path)
     assert len(series['plant/input'].stamps) == SAMPLES
     _check_same_stamps(series, ['kalman/estimate', 'kalman_ss/estimate', 'observer/estimate'])
-    _assert_plant_matches(series, config_file('plant.yaml'))
-    _assert_kalman_matches(series, 'kalman', kalman_yaml)
+    _assert_plant_matches(series, tank)
+    _assert_kalman_matches(series, 'kalman', tank)
     _assert_kalman_matches(series, 'kalman_ss', steady_yaml)
-    _assert_observer_matches(series, config_file('observer.yaml'))
+    _assert_observer_matches(series, tank)
+    assert np.max(np.abs(series['kalman/covariance'].values()[:50] -
+                         series['kalman_ss/covariance'].values()[:50])) > 1e-3  # two filters
     assert series['kalman/estimate'].names == ('level', 'disturbance')
 
 

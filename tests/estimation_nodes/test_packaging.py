@@ -51,7 +51,7 @@ def test_ament_index_finds_the_installed_package() -> None:
     from ament_index_python.packages import get_package_prefix, get_package_share_directory
     assert Path(get_package_prefix('estimation_nodes')) == Path(sys.prefix)
     share = Path(get_package_share_directory('estimation_nodes'))
-    assert (share / 'config' / 'kalman.yaml').is_file()
+    assert (share / 'config' / 'tank.yaml').is_file()
 
 
 def test_package_xml_is_format_3_ament_python() -> None:
@@ -65,11 +65,15 @@ def test_package_xml_is_format_3_ament_python() -> None:
 
 @pytest.mark.parametrize('config', sorted(p.name for p in (REPO / 'config').glob('*.yaml')))
 def test_every_key_of_the_shipped_configs_is_declared_by_its_node(config: str) -> None:
-    document = yaml.safe_load((REPO / 'config' / config).read_text())
-    (node, section), = document.items()
     from sysid.config import flatten
-    declared = {spec.name for spec in NODE_TABLES[node]}
-    assert set(flatten(section['ros__parameters'])) <= declared
+    document = yaml.safe_load((REPO / 'config' / config).read_text())
+    for node, section in document.items():
+        keys = set(flatten(section['ros__parameters']))
+        if node == '/**':  # shared: every key is some node's (the others ignore it)
+            declared = {spec.name for table in NODE_TABLES.values() for spec in table}
+        else:
+            declared = {spec.name for spec in NODE_TABLES[node]}
+        assert keys <= declared, (node, keys - declared)
 
 
 def test_launch_file_describes_the_three_nodes() -> None:
