@@ -51,8 +51,10 @@ def test_plant_follows_plant_command_and_drops_bad_commands(ros_domain: int,
             refused.reason
         values = set(inputs.values()[:, 0])
         assert values <= {1.5, 3.0, 7.0}, values
-        k = np.array(inputs.stamps) / 1e8
-        np.testing.assert_allclose(k, np.arange(len(k)), atol=1e-6)  # stamps k * Ts
+        stamps = np.array(inputs.stamps)
+        k = (stamps - stamps[0]) / 1e8  # ROS time: the start time plus k * Ts
+        np.testing.assert_array_equal(k, np.arange(len(k)))
+        assert stamps[0] > 1_500_000_000 * 10**9
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=10)
