@@ -213,7 +213,7 @@ class EstimatorNode(LifecycleNode):
             self.get_logger().warn(f'dropped a message on {topic}: {err}',
                                    throttle_duration_sec=WARN_EVERY_S)
             return
-        stamp = stamp_ns(msg.header.stamp)  # type: ignore[arg-type]
+        stamp = stamp_ns(msg.header.stamp)
         ready = self.pairer.add_input(stamp, values) if part == 'u' else \
             self.pairer.add_measurement(stamp, values)
         for sample in ready:

@@ -306,7 +306,7 @@ def _pattern(key: str) -> str:
 
 
 def _section_matches(key: str, fqn: str) -> bool:
-    """rcl's node-name matching of a params-file section: ``*`` one token, ``**`` any."""
+    """Match a params-file section to a node as rcl does: ``*`` one token, ``**`` any."""
     parts = []
     for token in _pattern(key).strip('/').split('/'):
         parts.append('.*' if token == '**' else '[^/]*' if token == '*' else re.escape(token))

@@ -3,8 +3,10 @@ replay node: publish a bag's messages with their recorded timing, then exit.
 
 Each topic is published under its recorded name (so ``--ros-args -r old:=new`` remaps it)
 with its recorded type, as the raw CDR bytes from the bag (nothing is re-serialized). The
-gap between two messages is their log-time gap divided by ``rate``. With ``clock`` the
-recorded log time is also published on /clock. Bag reading is :mod:`sysid.bagio`.
+gap between two messages is their log-time gap divided by ``rate``. With ``clock`` a /clock
+consistent with the recorded header stamps is published before each message (the latest
+stamp so far, :func:`sysid.stamps.clock_for_replay`), so nodes with use_sim_time see the
+time the messages are stamped with. Bag reading is :mod:`sysid.bagio`.
 """
 from __future__ import annotations
 
@@ -24,6 +26,7 @@ from estimation_nodes.runner import fail_start, run
 from sysid.bagio import RawMessage, read_raw_messages
 from sysid.checks import as_count, as_nonnegative, as_positive
 from sysid.errors import BagError
+from sysid.stamps import clock_for_replay, header_stamp_ns
 
 __all__ = ['ReplayNode', 'main']
 
@@ -64,6 +67,8 @@ class ReplayNode(Node):
                        'importable type')
             return
         self.clock_pub = self.create_publisher(Clock, '/clock', 100) if clock else None
+        self.clocks = clock_for_replay([self._stamp(m) for m in self.messages],
+                                       [m.log_time_ns for m in self.messages]) if clock else []
         self.index = 0
         self.start_ns = 0
         self.wait_until = time.monotonic() + self.wait_timeout
@@ -86,6 +91,12 @@ class ReplayNode(Node):
             self.get_logger().warning(f'skipping topics whose type is not installed: '
                                       f'{", ".join(skipped)}')
         return publishers
+
+    def _stamp(self, message: RawMessage) -> int | None:
+        """The header stamp of a message whose type starts with a std_msgs/Header, else None."""
+        fields = message_class(message.msgtype).get_fields_and_field_types()
+        first = next(iter(fields.values()), '')
+        return header_stamp_ns(message.data) if first == 'std_msgs/Header' else None
 
     def _wait_then_start(self) -> None:
         """Start once every publisher (/clock too) has wait_for_subscribers subscriptions."""
@@ -114,7 +125,7 @@ class ReplayNode(Node):
         """Publish every message that is due, then sleep (timer period) until the next one."""
         now = time.monotonic_ns()
         while self.index < len(self.messages) and self._due_ns(self.messages[self.index]) <= now:
-            self._publish(self.messages[self.index])
+            self._publish(self.index)
             self.index += 1
         if self.index == len(self.messages):
             self.timer.cancel()
@@ -123,10 +134,11 @@ class ReplayNode(Node):
         self.timer.timer_period_ns = max(self._due_ns(self.messages[self.index]) - now, 1)
         self.timer.reset()
 
-    def _publish(self, message: RawMessage) -> None:
+    def _publish(self, index: int) -> None:
         """Publish /clock (if asked) and the message's CDR bytes unchanged."""
+        message = self.messages[index]
         if self.clock_pub is not None:
-            sec, nanosec = divmod(message.log_time_ns, _NS_PER_S)
+            sec, nanosec = divmod(self.clocks[index], _NS_PER_S)
             clock = Clock()
             clock.clock.sec, clock.clock.nanosec = sec, nanosec
             self.clock_pub.publish(clock)

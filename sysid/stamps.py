@@ -31,6 +31,7 @@ from __future__ import annotations
 import bisect
 from collections import OrderedDict
 from dataclasses import dataclass, fields
+import struct
 from typing import Any, Callable, Mapping, Protocol, Sequence
 
 import numpy as np
@@ -41,8 +42,8 @@ from sysid.errors import ConfigError
 from sysid.models import LinearModel
 
 __all__ = ['IntervalModels', 'SNAP_NS', 'StampPairer', 'StampedEstimator', 'StampedRun',
-           'StampedSample', 'Timing', 'continuous_model_from_params', 'ns_to_s', 'run_stamped',
-           's_to_ns', 'timing_from_params']
+           'StampedSample', 'Timing', 'clock_for_replay', 'continuous_model_from_params',
+           'header_stamp_ns', 'ns_to_s', 'run_stamped', 's_to_ns', 'timing_from_params']
 
 Array = NDArray[np.float64]
 NS_PER_S = 1_000_000_000
@@ -59,6 +60,49 @@ def s_to_ns(seconds: float) -> int:
 def ns_to_s(ns: int) -> float:
     """Return integer nanoseconds as float seconds."""
     return ns / NS_PER_S
+
+
+def header_stamp_ns(cdr: bytes) -> int:
+    """
+    Return header.stamp [ns] of a CDR-serialized message whose first field is a Header.
+
+    The stamp (int32 sec, uint32 nanosec) follows the 4-byte encapsulation header, in the
+    byte order that header gives (0x00 0x01: little-endian CDR, 0x00 0x00: big-endian).
+
+    """
+    if len(cdr) < 12:
+        raise ConfigError(f'a serialized message with a header has at least 12 bytes; got '
+                          f'{len(cdr)}')
+    sec, nanosec = struct.unpack_from('<iI' if cdr[1] & 1 else '>iI', cdr, 4)
+    return int(sec) * NS_PER_S + int(nanosec)
+
+
+def clock_for_replay(stamps_ns: Sequence[int | None], log_times_ns: Sequence[int]) -> list[int]:
+    """
+    The /clock to publish before each replayed message, consistent with the header stamps.
+
+    The clock is the latest header stamp played so far (it never goes back); a message
+    without a header keeps the clock where it is; before the first stamped message it is
+    that message's stamp. A bag without any stamped message gets its log times.
+
+    Parameters
+    ----------
+    stamps_ns : sequence of int or None
+        Header stamp of each message [ns], None for messages without a header.
+    log_times_ns : sequence of int
+        Log (receive) time of each message [ns].
+
+    """
+    known = [s for s in stamps_ns if s is not None]
+    if not known:
+        return [int(t) for t in log_times_ns]
+    clock = known[0]
+    out = []
+    for stamp in stamps_ns:
+        if stamp is not None:
+            clock = max(clock, stamp)
+        out.append(clock)
+    return out
 
 
 @dataclass(frozen=True)

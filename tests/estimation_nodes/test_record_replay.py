@@ -28,6 +28,7 @@ from estimation_nodes.qos import DATA_QOS
 from support import node_executable
 from sysid.bagio import bag_info, read_raw_messages, read_signal, write_joint_state_bag
 from sysid.cli import main as sysid_main
+from sysid.stamps import header_stamp_ns
 
 START_TIMEOUT_S = 30.0  # discovery plus the interpreter re-exec of the wheels, on a busy machine
 EXIT_TIMEOUT_S = 30.0
@@ -268,7 +269,11 @@ def test_replay_publishes_everything_in_order_with_timing_and_clock(
     span = got['/plant/input'][-1][0] - got['/plant/input'][0][0]
     # 2 s at rate 4 is 0.5 s; loose bounds because two processes share two busy cores
     assert 0.35 < span < 1.5, span
-    assert clocks[-1] == recorded[-1].log_time_ns and clocks[0] == recorded[0].log_time_ns
+    # /clock is consistent with the header stamps (1000 s + t here, not the log times of
+    # writing the bag): before each message, the latest stamp played so far.
+    stamps = [header_stamp_ns(m.data) for m in recorded]
+    assert clocks == list(np.maximum.accumulate(stamps))
+    assert clocks[0] == 1000 * 10**9 and clocks[-1] == 1002 * 10**9
     assert len(clocks) == len(recorded)
 
 

@@ -7,6 +7,7 @@ pairing or in the interval models shows up as a difference well above round-off 
 """
 from __future__ import annotations
 
+import struct
 from typing import Any
 
 import numpy as np
@@ -16,8 +17,8 @@ import scipy.linalg
 from sysid.config import load_params
 from sysid.kalman import KalmanFilter
 from sysid.models import LinearModel
-from sysid.stamps import (continuous_model_from_params, run_stamped, s_to_ns, StampPairer,
-                          Timing)
+from sysid.stamps import (clock_for_replay, continuous_model_from_params, header_stamp_ns,
+                          run_stamped, s_to_ns, StampPairer, Timing)
 
 TS = 0.1
 START = 1_765_000_000_123_456_789  # a ROS time [ns]
@@ -155,3 +156,35 @@ def test_config_model_is_the_same_as_the_nodes(tmp_path: Any) -> None:
 def test_bad_tolerance_is_refused() -> None:
     with pytest.raises(ValueError, match='input_tolerance must be in'):
         Timing(TS, grid=False, input_tolerance=0.7)
+
+
+def test_replay_clock_follows_header_stamps_and_never_goes_back() -> None:
+    assert clock_for_replay([5, None, 4, 9], [100, 101, 102, 103]) == [5, 5, 5, 9]
+    assert clock_for_replay([None, None], [100, 101]) == [100, 101]  # no headers: log time
+    cdr = bytes([0, 1, 0, 0]) + struct.pack('<iI', 1765, 5) + b'\0' * 8
+    assert header_stamp_ns(cdr) == 1765 * 10**9 + 5
+    big = bytes([0, 0, 0, 0]) + struct.pack('>iI', 7, 9)
+    assert header_stamp_ns(big) == 7 * 10**9 + 9
+
+
+def test_fit_is_the_same_for_sample_index_and_ros_time_stamps(tmp_path: Any) -> None:
+    """Offline: bags from before ROS-time stamps (k*Ts from 0) and after give one fit."""
+    from sysid.bagio import read_signal, write_joint_state_bag
+    from sysid.ident import align_io, fit_fopdt, simulate_fopdt
+    rng = np.random.default_rng(5)
+    n = 1500
+    u = np.repeat(rng.choice([-1.0, 1.0], n // 20), 20)[:, None]
+    y = simulate_fopdt(5.0, 2.0, 1.0, 0.0, u[:, 0], TS) + rng.normal(0, 0.1, n)
+    fits = []
+    for offset in (0.0, 1_765_432_100.0):
+        t = offset + np.arange(n) * TS
+        bag = write_joint_state_bag(tmp_path / f'bag{int(offset)}', {
+            'plant/input': (t, ['u'], u), 'plant/measurement': (t, ['y'], y[:, None])})
+        fits.append(fit_fopdt(align_io(read_signal(bag, 'plant/input'),
+                                       read_signal(bag, 'plant/measurement'))))
+    # Bag times are float seconds: at 1.8e9 s they resolve 2.4e-7 s, 2.4e-6 of Ts, so the
+    # median dt differs in the 6th digit; the fits agree to 1e-5 relative, against a
+    # standard error of about 0.4 % of T (the statistical spread is 400 times larger).
+    for key in ('T', 'K', 'tau'):
+        a, b = getattr(fits[0], key), getattr(fits[1], key)
+        assert abs(a - b) <= 1e-5 * abs(a), (key, a, b)
