@@ -3,7 +3,7 @@ What the kalman and observer nodes share: inputs, pairing, services, lifecycle, 
 
 A subclass says which parameters it has, builds its sysid estimator from them, and turns
 one estimator step into messages. The timing (which input goes with which measurement,
-prediction over the real interval or on the Ts grid) is :mod:`sysid.stamps`; the node only
+prediction over the real interval or on the Ts grid) is :mod:`sysid.estimators.pairing`; the node only
 converts messages and holds state.
 
 Outputs are private names (``~/estimate``, ``~/prediction``, ``~/innovation``, and
@@ -34,17 +34,31 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
-from estimation_nodes.conversions import (diagnostic_array, joint_state, RejectedMessage,
-                                          stamp_ns, vector_from_joint_state)
-from estimation_nodes.params import (check_overrides, declare_all, parameter_values,
-                                     params_files_from_args, Spec)
+from estimation_nodes.conversions import (
+    diagnostic_array,
+    joint_state,
+    RejectedMessage,
+    stamp_ns,
+    vector_from_joint_state,
+)
+from estimation_nodes.params import (
+    check_overrides,
+    declare_all,
+    parameter_values,
+    params_files_from_args,
+    Spec,
+)
 from estimation_nodes.qos import DATA_QOS, IncompatibleQosLog, INPUT_QOS, overriding
-from sysid.config import model_from_params
 from sysid.errors import SysidError
-from sysid.models import LinearModel
-from sysid.monitor import RateMeter
-from sysid.stamps import (continuous_model_from_params, StampedEstimator, StampedSample,
-                          StampPairer, timing_from_params)
+from sysid.estimators.monitor import RateMeter
+from sysid.estimators.pairing import StampedEstimator, StampedSample, StampPairer
+from sysid.io.config import (
+    continuous_model_from_params,
+    model_from_params,
+    timing_from_params,
+)
+from sysid.models.statespace import LinearModel
+from sysid.timebase import to_seconds
 
 __all__ = ['EstimatorNode', 'WARN_EVERY_S']
 
@@ -276,7 +290,7 @@ class EstimatorNode(LifecycleNode):
     def _publish_diagnostics(self) -> None:
         values: dict[str, object] = dict(self.counts)
         now = self.get_clock().now().nanoseconds
-        rate = self.rate_meter.rate(self.counts['samples'], now * 1e-9)
+        rate = self.rate_meter.rate(self.counts['samples'], to_seconds(now))
         values['sample_rate_hz'] = f'{rate:.4g}'
         pairer = self.pairer
         late = 0 if pairer is None else pairer.late

@@ -4,7 +4,8 @@ kalman node: discrete Kalman filter over plant/input and plant/measurement.
 Publishes ~/estimate x(k|k) and ~/covariance P(k|k) stamped with the measurement,
 ~/prediction x(k+1|k) stamped one Ts later, ~/innovation e_k, and NIS with the message counts
 on /diagnostics at 1 Hz (default names /kalman/...). Numbers come from
-sysid.kalman.KalmanFilter run by sysid.stamps.StampedEstimator.
+sysid.estimators.kalman.KalmanFilter (built by sysid.io.config.kalman_from_params), run
+by sysid.estimators.pairing.StampedEstimator.
 """
 from __future__ import annotations
 
@@ -16,24 +17,12 @@ from estimation_nodes.conversions import covariance_message
 from estimation_nodes.estimator_node import EstimatorNode
 from estimation_nodes.params import KALMAN
 from estimation_nodes.runner import run
-from sysid.checks import as_matrix
-from sysid.config import initial_state, model_from_params, noise_from_params
-from sysid.kalman import KalmanFilter
-from sysid.monitor import NisMonitor
-from sysid.stamps import StampedSample
+from sysid.estimators.kalman import KalmanFilter, KalmanStep
+from sysid.estimators.monitor import NisMonitor
+from sysid.estimators.pairing import StampedSample
+from sysid.io.config import kalman_from_params, noise_from_params, NoiseCovariances
 
 __all__ = ['KalmanNode', 'main']
-
-
-def kalman_from_params(params: dict[str, Any]) -> KalmanFilter:
-    """Build the filter the node runs from its parameters (also used by the tests)."""
-    model = model_from_params(params)
-    noise = noise_from_params(params, model, require_r_definite=True)
-    p0 = params.get('P0')
-    p0_matrix = None if p0 is None or np.size(p0) == 0 else \
-        as_matrix('P0', p0, rows=model.n, cols=model.n)
-    return KalmanFilter(model, noise.Q, noise.R, x0=initial_state(params, model),
-                        P0=p0_matrix, mode=str(params.get('mode') or 'time_varying'))
 
 
 class KalmanNode(EstimatorNode):
@@ -57,7 +46,8 @@ class KalmanNode(EstimatorNode):
     def build(self, params: dict[str, Any]) -> KalmanFilter:
         return kalman_from_params(params)
 
-    def candidate_for(self, params: dict[str, Any]) -> Any:
+    def candidate_for(self, params: dict[str, Any]) -> NoiseCovariances:
+        assert self.model is not None
         noise = noise_from_params(params, self.model, require_r_definite=True)
         kalman_from_params(params)  # the whole filter must build with the new values
         return noise
@@ -68,11 +58,12 @@ class KalmanNode(EstimatorNode):
 
     def published(self, result: Any, sample: StampedSample) -> None:
         assert self.model is not None and self.nis is not None
+        step: KalmanStep = result
         self.pubs['covariance'].publish(covariance_message(
-            self.model.state_names, result.P_post, sample.stamp_ns,
+            self.model.state_names, step.P_post, sample.stamp_ns,
             str(self.params.get('frame_id') or '')))
         if sample.y is not None:
-            self.nis.add(result.nis)
+            self.nis.add(step.nis)
 
     def diagnostic_values(self) -> dict[str, object]:
         return {} if self.nis is None else self.nis.summary()

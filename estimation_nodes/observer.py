@@ -5,7 +5,8 @@ Poles from a Butterworth polynomial of the plant order with response time Tr (T 
 given explicitly as continuous-time poles; both are mapped to z = exp(s Ts). Publishes
 ~/estimate x(k|k) stamped with the measurement, ~/prediction x(k+1|k) stamped one Ts later
 and ~/innovation (default names /observer/...). Numbers come from
-sysid.observers.LuenbergerObserver run by sysid.stamps.StampedEstimator.
+sysid.estimators.luenberger.LuenbergerObserver (built by sysid.io.config.observer_from_params),
+run by sysid.estimators.pairing.StampedEstimator.
 """
 from __future__ import annotations
 
@@ -16,25 +17,10 @@ from numpy.typing import NDArray
 from estimation_nodes.estimator_node import EstimatorNode
 from estimation_nodes.params import OBSERVER
 from estimation_nodes.runner import run
-from sysid.config import initial_state, model_from_params
-from sysid.observers import LuenbergerObserver, observer_poles
+from sysid.estimators.luenberger import LuenbergerObserver
+from sysid.io.config import observer_from_params, poles_from_params
 
-__all__ = ['ObserverNode', 'main', 'observer_from_params', 'poles_from_params']
-
-
-def poles_from_params(params: dict[str, Any], order: int, dt: float) -> NDArray[Any]:
-    """Discrete observer poles from the design parameters."""
-    return observer_poles(design=str(params.get('design') or 'butterworth'), dt=dt,
-                          order=order, Tr=params.get('Tr'),
-                          poles_real=params.get('poles_real') or (),
-                          poles_imag=params.get('poles_imag') or ())
-
-
-def observer_from_params(params: dict[str, Any]) -> LuenbergerObserver:
-    """Build the observer the node runs from its parameters (also used by the tests)."""
-    model = model_from_params(params)
-    poles = poles_from_params(params, model.plant_order, model.dt or 0.0)
-    return LuenbergerObserver(model, poles, x0=initial_state(params, model))
+__all__ = ['ObserverNode', 'main']
 
 
 class ObserverNode(EstimatorNode):

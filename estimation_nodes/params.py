@@ -32,7 +32,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 import yaml
 
-from sysid.config import flatten
+from sysid.io.config import flatten
 from sysid.errors import ConfigError
 
 __all__ = ['COMMON_ESTIMATOR', 'EXCITATION', 'KALMAN', 'MODEL', 'NOISE', 'OBSERVER', 'PLANT',

@@ -6,12 +6,12 @@ time under use_sim_time; the start is the first sample's clock time), publishes 
 u_k, plant/measurement y_k = C x_k + D u_k + v_k and plant/state x_k, then advances the
 state. Runs stay reproducible relative to their start. The input comes from
 the built-in excitation or, with excitation.type = topic, from the last plant/command.
-Numbers come from sysid.simulate.PlantSimulator and sysid.excitation.
+Numbers come from sysid.sim.plant.PlantSimulator and sysid.sim.excitation.
 """
 from __future__ import annotations
 
 import time
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -27,26 +27,19 @@ from estimation_nodes.params import (check_overrides, declare_all, params_files_
 from estimation_nodes.qos import DATA_QOS, INPUT_QOS, overriding
 from estimation_nodes.runner import run
 from sysid.checks import as_count, as_positive
-from sysid.config import initial_state, model_from_params, noise_from_params
 from sysid.errors import SysidError
-from sysid.excitation import make_excitation
-from sysid.pairing import sample_stamp_ns
-from sysid.simulate import PlantSimulator
+from sysid.io.config import (
+    excitation_from_params,
+    initial_state,
+    model_from_params,
+    noise_from_params,
+)
+from sysid.sim.plant import PlantSimulator
+from sysid.timebase import sample_stamp_ns
 
 __all__ = ['PlantNode', 'main']
 
 MAX_SAMPLES_PER_TICK = 50
-
-
-def excitation_from_params(params: dict[str, Any], dt: float, inputs: int) -> Any:
-    """The built-in excitation, or None when the input follows plant/command."""
-    kind = str(params.get('excitation.type') or 'constant')
-    if kind == 'topic':
-        return None
-    options = {key: params[f'excitation.{key}'] for key in
-               ('level', 'amplitude', 'step_time', 'period', 'f0', 'f1', 'sweep_time', 'seed')
-               if params.get(f'excitation.{key}') is not None}
-    return make_excitation(kind, dt=dt, inputs=inputs, **options)
 
 
 class PlantNode(Node):
@@ -61,8 +54,8 @@ class PlantNode(Node):
         self.simulator = PlantSimulator(self.model, noise.Q, noise.R,
                                         x0=initial_state(self.params, self.model),
                                         seed=self._count('seed'))
-        self.excitation = excitation_from_params(self.params, self.model.dt or 0.0,
-                                                 self.model.m)
+        self.dt = self.model.require_discrete('the plant')
+        self.excitation = excitation_from_params(self.params, self.dt, self.model.m)
         self.rate = as_positive('real_time_factor', self.params.get('real_time_factor'))
         self.samples = self._count('samples')
         self.wait_for = self._count('wait_for_subscribers')
@@ -82,7 +75,7 @@ class PlantNode(Node):
                                      qos_overriding_options=overriding())
         check_overrides(self, PLANT, files)
         self.add_on_set_parameters_callback(self._check_noise)
-        period = (self.model.dt or 0.0) / self.rate
+        period = self.dt / self.rate
         self.timer = self.create_timer(min(period, 0.1), self._tick)
         self.get_logger().info(
             f'simulating {self.model.n} states at Ts = {self.model.dt} s, '
@@ -122,7 +115,7 @@ class PlantNode(Node):
                 return
             self.started_at = time.monotonic()
             self.start_ns = now
-        due = int((time.monotonic() - self.started_at) * self.rate / (self.model.dt or 1.0)) + 1
+        due = int((time.monotonic() - self.started_at) * self.rate / self.dt) + 1
         for _ in range(min(due - self.index, MAX_SAMPLES_PER_TICK)):
             if self.samples and self.index >= self.samples:
                 self._finish()
@@ -132,7 +125,7 @@ class PlantNode(Node):
     def _publish_sample(self) -> None:
         u = self.command if self.excitation is None else self.excitation.value(self.index)
         x, y = self.simulator.step(u)
-        stamp = self.start_ns + sample_stamp_ns(self.index, self.model.dt or 0.0)
+        stamp = self.start_ns + sample_stamp_ns(self.index, self.dt)
         frame = self.frame_id
         self.input_pub.publish(joint_state(self.model.input_names, u, stamp, frame))
         self.measurement_pub.publish(joint_state(self.model.output_names, y, stamp, frame))

@@ -5,8 +5,8 @@ Each topic is published under its recorded name (so ``--ros-args -r old:=new`` r
 with its recorded type, as the raw CDR bytes from the bag (nothing is re-serialized). The
 gap between two messages is their log-time gap divided by ``rate``. With ``clock`` a /clock
 consistent with the recorded header stamps is published before each message (the latest
-stamp so far, :func:`sysid.stamps.clock_for_replay`), so nodes with use_sim_time see the
-time the messages are stamped with. Bag reading is :mod:`sysid.bagio`.
+stamp so far, :func:`sysid.timebase.clock_for_replay`), so nodes with use_sim_time see the
+time the messages are stamped with. Bag reading is :mod:`sysid.bag`.
 """
 from __future__ import annotations
 
@@ -23,16 +23,16 @@ from estimation_nodes.params import (check_overrides, declare_all,
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.record import message_class
 from estimation_nodes.runner import fail_start, run
-from sysid.bagio import RawMessage, read_raw_messages
+from sysid.bag.reading import read_raw_messages
+from sysid.bag.records import RawMessage
 from sysid.checks import as_count, as_nonnegative, as_positive
 from sysid.errors import BagError
-from sysid.stamps import clock_for_replay, header_stamp_ns
+from sysid.timebase import clock_for_replay, header_stamp_ns, to_stamp
 
 __all__ = ['ReplayNode', 'main']
 
 WAIT_POLL_S = 0.05
 ACK_TIMEOUT_S = 5.0
-_NS_PER_S = 1_000_000_000
 
 
 class ReplayNode(Node):
@@ -138,7 +138,7 @@ class ReplayNode(Node):
         """Publish /clock (if asked) and the message's CDR bytes unchanged."""
         message = self.messages[index]
         if self.clock_pub is not None:
-            sec, nanosec = divmod(self.clocks[index], _NS_PER_S)
+            sec, nanosec = to_stamp(self.clocks[index])
             clock = Clock()
             clock.clock.sec, clock.clock.nanosec = sec, nanosec
             self.clock_pub.publish(clock)

@@ -10,6 +10,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos_overriding_options import InvalidQosOverridesError
+from rclpy.utilities import ok, try_shutdown
 import yaml
 
 from sysid.errors import SysidError
@@ -95,7 +96,7 @@ def run(name: str, make_node: Callable[[Sequence[str]], Node],
             return EXIT_BAD_PARAMETERS
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not getattr(node, 'finished', False):
+        while ok() and not getattr(node, 'finished', False):
             executor.spin_once(timeout_sec=0.1)
         return int(getattr(node, 'exit_code', 0))
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -103,4 +104,4 @@ def run(name: str, make_node: Callable[[Sequence[str]], Node],
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()

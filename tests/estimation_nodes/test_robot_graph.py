@@ -5,7 +5,7 @@ A sensor driver's best-effort publisher, stamps in ROS time with jitter, gaps an
 published only on change; a renamed node; the shared params file, a wrong-section file,
 `ros2 param dump` output loaded back, fixed parameter types; the ~/reset and ~/enable
 services and the lifecycle transitions, called through the services `ros2 service call`
-and `ros2 lifecycle set` use. Estimates are compared with sysid.stamps.run_stamped (the
+and `ros2 lifecycle set` use. Estimates are compared with sysid.run_stamped (the
 offline equivalent) to 1e-9: same code on the same float64 numbers, so any difference is a
 pairing or timing bug, not round-off.
 """
@@ -33,13 +33,12 @@ from std_srvs.srv import SetBool, Trigger
 import yaml
 
 from estimation_nodes.conversions import joint_state
-from estimation_nodes.kalman import kalman_from_params
-from estimation_nodes.observer import observer_from_params
 from estimation_nodes.pipeline import Collector, Series
 from estimation_nodes.qos import DATA_QOS
-from support import config_file, node_executable, run_node
-from sysid.config import load_params, model_from_params
-from sysid.stamps import continuous_model_from_params, run_stamped, s_to_ns, timing_from_params
+from node_support import config_file, node_executable, run_node
+from sysid import (continuous_model_from_params, kalman_from_params, load_params,
+                   model_from_params, observer_from_params, run_stamped, timing_from_params)
+from sysid.timebase import to_ns as s_to_ns
 
 TANK = config_file('tank.yaml')
 TS = 0.1
