@@ -3,8 +3,8 @@ What the kalman and observer nodes share: inputs, pairing, services, lifecycle, 
 
 A subclass says which parameters it has, builds its sysid estimator from them, and turns
 one estimator step into messages. The timing (which input goes with which measurement,
-prediction over the real interval or on the Ts grid) is :mod:`sysid.estimators.pairing`; the node only
-converts messages and holds state.
+prediction over the real interval or on the Ts grid) is :mod:`sysid.estimators.pairing`;
+the node only converts messages and holds state.
 
 Outputs are private names (``~/estimate``, ``~/prediction``, ``~/innovation``, and
 ``~/covariance`` for kalman), so a renamed or namespaced node publishes under its own name.
@@ -136,10 +136,10 @@ class EstimatorNode(LifecycleNode):
         raise NotImplementedError
 
     def configured(self) -> None:
-        """Hook after the estimator was built (configure)."""
+        """Run after the estimator was built by configure (a hook; nothing by default)."""
 
     def published(self, result: Any, sample: StampedSample) -> None:
-        """Hook after each published step, for what a subclass publishes besides."""
+        """Publish what a subclass adds after each step (a hook; nothing by default)."""
 
     def diagnostic_values(self) -> dict[str, object]:
         """Extra key/values for /diagnostics."""

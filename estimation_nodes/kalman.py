@@ -11,8 +11,6 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
-import numpy as np
-
 from estimation_nodes.conversions import covariance_message
 from estimation_nodes.estimator_node import EstimatorNode
 from estimation_nodes.params import KALMAN

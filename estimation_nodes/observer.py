@@ -12,8 +12,6 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
-from numpy.typing import NDArray
-
 from estimation_nodes.estimator_node import EstimatorNode
 from estimation_nodes.params import OBSERVER
 from estimation_nodes.runner import run

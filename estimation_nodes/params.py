@@ -25,15 +25,19 @@ from pathlib import Path
 import re
 from typing import Any, Iterable, Sequence
 
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 import yaml
 
-from sysid.io.config import flatten
 from sysid.errors import ConfigError
+from sysid.io.config import flatten
 
 __all__ = ['COMMON_ESTIMATOR', 'EXCITATION', 'KALMAN', 'MODEL', 'NOISE', 'OBSERVER', 'PLANT',
            'ParamsFiles', 'RECORD', 'REPLAY', 'Spec', 'check_overrides', 'check_types',
@@ -69,7 +73,7 @@ class Spec:
         return self.kind or Parameter.Type.from_parameter_value(self.default)
 
     def descriptor(self) -> ParameterDescriptor:
-        """The descriptor: type, description, read-only and range."""
+        """Build the descriptor: type, description, read-only and range."""
         descriptor = ParameterDescriptor(description=self.description,
                                          read_only=self.read_only, type=self.type.value)
         if self.default is None:

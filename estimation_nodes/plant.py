@@ -22,8 +22,7 @@ from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import joint_state, RejectedMessage, vector_from_joint_state
 from estimation_nodes.estimator_node import WARN_EVERY_S
-from estimation_nodes.params import (check_overrides, declare_all, params_files_from_args,
-                                     PLANT)
+from estimation_nodes.params import check_overrides, declare_all, params_files_from_args, PLANT
 from estimation_nodes.qos import DATA_QOS, INPUT_QOS, overriding
 from estimation_nodes.runner import run
 from sysid.checks import as_count, as_positive

@@ -22,8 +22,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile,
-                       ReliabilityPolicy)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
 __all__ = ['DATA_QOS', 'INPUT_QOS', 'IncompatibleQosLog', 'overriding']
@@ -58,7 +57,7 @@ class IncompatibleQosLog:
         self.seen: set[tuple[str, str]] = set()
 
     def callback(self, topic: str, side: str) -> Callable[[object], None]:
-        """The event callback for one publisher ('offers') or subscription ('requests')."""
+        """Return the event callback of one publisher ('offers') or subscription ('requests')."""
         def on_event(event: object) -> None:
             policy = _policy_name(getattr(event, 'last_policy_kind', None))
             if (topic, policy) in self.seen:

@@ -19,8 +19,7 @@ from typing import Any, Sequence
 
 from rclpy.node import Node
 
-from estimation_nodes.params import (check_overrides, declare_all,
-                                     params_files_from_args, RECORD)
+from estimation_nodes.params import check_overrides, declare_all, params_files_from_args, RECORD
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import fail_start, run
 from sysid.bag.writing import BagWriter

@@ -18,8 +18,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from estimation_nodes.params import (check_overrides, declare_all,
-                                     params_files_from_args, REPLAY)
+from estimation_nodes.params import check_overrides, declare_all, params_files_from_args, REPLAY
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.record import message_class
 from estimation_nodes.runner import fail_start, run
@@ -93,7 +92,7 @@ class ReplayNode(Node):
         return publishers
 
     def _stamp(self, message: RawMessage) -> int | None:
-        """The header stamp of a message whose type starts with a std_msgs/Header, else None."""
+        """Return the header stamp of a message whose type starts with a Header, else None."""
         fields = message_class(message.msgtype).get_fields_and_field_types()
         first = next(iter(fields.values()), '')
         return header_stamp_ns(message.data) if first == 'std_msgs/Header' else None

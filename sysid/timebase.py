@@ -133,7 +133,7 @@ def header_stamp_ns(cdr: bytes) -> int:
 
 def clock_for_replay(stamps_ns: Sequence[int | None], log_times_ns: Sequence[int]) -> list[int]:
     """
-    The /clock to publish before each replayed message, consistent with the header stamps.
+    Return the /clock to publish before each replayed message, consistent with the stamps.
 
     The clock is the latest header stamp played so far (it never goes back); a message
     without a header keeps the clock where it is; before the first stamped message it is

@@ -377,7 +377,7 @@ class StampPairer:
         return (self._anchor_ns or 0) + to_ns(index * self.timing.dt)
 
     def _restart_from(self, stamp_ns: int) -> None:
-        """The source restarted: drop what waits and the inputs stamped after ``stamp_ns``."""
+        """Restart (the source did): drop what waits and the inputs stamped after ``stamp_ns``."""
         keep = bisect.bisect_right(self._u_stamps, stamp_ns + self._tol_ns())
         u_stamps, u_values = self._u_stamps[:keep], self._u_values[:keep]
         self.reset()
@@ -433,7 +433,7 @@ class StampPairer:
         return out
 
     def _restart_keeping(self, stamp: int) -> None:
-        """A gap too long to predict through: start again at ``stamp`` (inputs kept)."""
+        """Start again at ``stamp`` after a gap too long to predict through (inputs kept)."""
         self._last_ns = None
         self._anchor_ns = stamp
         self._restart_next = True
@@ -462,7 +462,7 @@ class IntervalModels:
         self._cache: OrderedDict[int, LinearModel] = OrderedDict()
 
     def at(self, interval_ns: int) -> LinearModel:
-        """The model discretized at ``interval_ns`` nanoseconds."""
+        """Return the model discretized at ``interval_ns`` nanoseconds."""
         model = self._cache.get(interval_ns)
         if model is None:
             model = self.continuous.discretize(to_seconds(interval_ns))
@@ -609,9 +609,9 @@ def run_stamped(make: Callable[[], Any], timing: Timing, continuous: LinearModel
     results = [runner.step(s) for s in samples]
     stacked: dict[str, Array] = {}
     if results:
-        for field in fields(results[0]):
-            values = [getattr(r, field.name) for r in results]
+        for item in fields(results[0]):
+            values = [getattr(r, item.name) for r in results]
             if isinstance(values[0], np.ndarray) or np.isscalar(values[0]):
-                stacked[field.name] = np.array(values, dtype=float)
+                stacked[item.name] = np.array(values, dtype=float)
     return StampedRun(np.array([s.stamp_ns for s in samples], dtype=np.int64),
                       np.array([s.prediction_ns for s in samples], dtype=np.int64), stacked)

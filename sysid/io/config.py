@@ -265,7 +265,7 @@ def continuous_model_from_params(params: Mapping[str, Any]) -> LinearModel | Non
 
 
 def timing_from_params(params: Mapping[str, Any], model: LinearModel) -> Timing:
-    """The timing of an estimator node from its parameters (``input_tolerance``, ...)."""
+    """Build the timing of an estimator node from its parameters (``input_tolerance``, ...)."""
     def fraction(name: str, default: float) -> float:
         value = params.get(name)
         return default if value is None else as_number(name, value)

@@ -26,7 +26,7 @@ import pytest
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
@@ -35,10 +35,18 @@ import yaml
 from estimation_nodes.conversions import joint_state
 from estimation_nodes.pipeline import Collector, Series
 from estimation_nodes.qos import DATA_QOS
-from node_support import config_file, node_executable, run_node
-from sysid import (continuous_model_from_params, kalman_from_params, load_params,
-                   model_from_params, observer_from_params, run_stamped, timing_from_params)
+from sysid import (
+    continuous_model_from_params,
+    kalman_from_params,
+    load_params,
+    model_from_params,
+    observer_from_params,
+    run_stamped,
+    timing_from_params,
+)
 from sysid.timebase import to_ns as s_to_ns
+
+from node_support import config_file, node_executable, run_node
 
 TANK = config_file('tank.yaml')
 TS = 0.1
@@ -246,6 +254,11 @@ def test_renamed_node_publishes_under_its_own_name(graph: Graph) -> None:
     names = dict(graph.node.get_topic_names_and_types())
     assert {'/kalman_ss/prediction', '/kalman_ss/covariance', '/kalman_ss/innovation'} <= \
         set(names)
+    graph.collector.subscribe(['/robot1/kalman/estimate'])
+    graph.start('robot1', 'kalman', '--params-file', str(TANK), '-r', '__ns:=/robot1')
+    graph.collector.wait_matched(['/robot1/kalman/estimate'], WAIT_S)
+    graph.spin_until(lambda: graph.node.count_subscribers('/robot1/plant/measurement'),
+                     'the namespaced kalman to subscribe /robot1/plant/measurement')
 
 
 def test_params_file_of_which_no_section_applies_gives_one_line(tmp_path: Path) -> None:

@@ -1,5 +1,5 @@
 """
-Estimators on real stamps (sysid.estimators.pairing, sysid.timebase) on arrays (jitter, gaps, event-driven inputs).
+Estimators on real stamps, on arrays: jitter, gaps, event-driven inputs, the replay clock.
 
 The references are written out independently (scipy.linalg.expm of the augmented matrix
 for the exact ZOH at each interval, the Kalman equations by hand), so a mistake in the
@@ -14,9 +14,17 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from sysid import (continuous_model_from_params, KalmanFilter, LinearModel, load_params,
-                   run_stamped, StampPairer, Timing)
-from sysid.timebase import clock_for_replay, header_stamp_ns, to_ns as s_to_ns
+from sysid import (
+    continuous_model_from_params,
+    KalmanFilter,
+    LinearModel,
+    load_params,
+    run_stamped,
+    StampPairer,
+    Timing,
+)
+from sysid.timebase import clock_for_replay, header_stamp_ns
+from sysid.timebase import to_ns as s_to_ns
 
 TS = 0.1
 START = 1_765_000_000_123_456_789  # a ROS time [ns]
