@@ -174,7 +174,7 @@ class EstimatorNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Deactivate: ignore samples, publish nothing."""
+        """Deactivate: ignore measurements (inputs are kept), publish nothing."""
         self.active = False
         return TransitionCallbackReturn.SUCCESS
 
@@ -195,7 +195,7 @@ class EstimatorNode(LifecycleNode):
             response.success, response.message = False, 'not configured'
             return response
         self.runner.reset()
-        self.pairer.reset()
+        self.pairer.reset(keep_inputs=True)  # an input published only on change still holds
         response.success = True
         response.message = 'estimator back to x0 (and P0); the next measurement starts a new run'
         self.get_logger().info(response.message)
@@ -217,7 +217,9 @@ class EstimatorNode(LifecycleNode):
         self._on_part('y', msg, 'rejected_measurement', 'plant/measurement')
 
     def _on_part(self, part: str, msg: JointState, counter: str, topic: str) -> None:
-        if not self.active or self.pairer is None or self.model is None:
+        # Inactive (lifecycle): measurements are ignored, inputs still kept, so that one
+        # published only on change applies once the node is active again.
+        if self.pairer is None or self.model is None or (not self.active and part == 'y'):
             return
         names = self.model.input_names if part == 'u' else self.model.output_names
         try:
@@ -242,7 +244,7 @@ class EstimatorNode(LifecycleNode):
         self.counts['missing_measurement'] += sample.y is None
         self.counts['samples'] += 1
         result = self.runner.step(sample)
-        if not self.enabled:
+        if not self.enabled or not self.active:
             return
         frame = str(self.params.get('frame_id') or '')
         names = self.model.state_names

@@ -308,10 +308,20 @@ class StampPairer:
         self.restarts = 0
         self.reset()
 
-    def reset(self) -> None:
-        """Forget everything: the next measurement starts a new run (counters are kept)."""
-        self._u_stamps: list[int] = []
-        self._u_values: list[Array] = []
+    def reset(self, keep_inputs: bool = False) -> None:
+        """
+        Forget the measurements: the next one starts a new run (counters are kept).
+
+        Parameters
+        ----------
+        keep_inputs : bool
+            Keep the inputs received so far: an input published only on change still
+            applies after the reset.
+
+        """
+        if not keep_inputs or not hasattr(self, '_u_stamps'):
+            self._u_stamps: list[int] = []
+            self._u_values: list[Array] = []
         self._pending: list[tuple[int, Array]] = []
         self._last_ns: int | None = None
         self._last_index = 0

@@ -193,3 +193,17 @@ def test_fit_is_the_same_for_sample_index_and_ros_time_stamps(tmp_path: Any) -> 
     for key in ('T', 'K', 'tau'):
         a, b = getattr(fits[0], key), getattr(fits[1], key)
         assert abs(a - b) <= 1e-5 * abs(a), (key, a, b)
+
+
+def test_reset_keeping_inputs_holds_an_input_published_only_on_change() -> None:
+    pairer = StampPairer(Timing(TS, grid=False), inputs=1)
+    pairer.add_input(START, np.array([4.0]))
+    pairer.add_measurement(START, np.array([1.0]))
+    pairer.reset(keep_inputs=True)
+    pairer.add_measurement(START + s_to_ns(TS), np.array([1.0]))
+    ready = pairer.add_measurement(START + s_to_ns(2 * TS), np.array([1.0]))
+    assert ready[0].u.tolist() == [4.0] and ready[0].interval_ns is None
+    pairer.reset()
+    pairer.add_measurement(START + s_to_ns(3 * TS), np.array([1.0]))
+    ready = pairer.add_measurement(START + s_to_ns(4 * TS), np.array([1.0]))
+    assert ready[0].u.tolist() == [0.0]  # inputs forgotten: zeros
