@@ -115,6 +115,11 @@ class EstimatorNode(LifecycleNode):
             self.trigger_configure()
             self.trigger_activate()
 
+    @property
+    def estimator(self) -> Any:
+        """The sysid estimator running now (None before configure)."""
+        return None if self.runner is None else self.runner.estimator
+
     def _publisher(self, topic: str) -> Any:
         resolved = self.resolve_topic_name(topic)
         return self.create_publisher(
