@@ -222,6 +222,44 @@ def test_best_effort_sensor_with_jitter_gap_and_event_driven_input_equals_offlin
     assert graph.status('/kalman').level == DiagnosticStatus.OK
 
 
+def test_delay_model_on_the_ts_grid_with_jitter_and_a_gap_equals_offline(graph: Graph) -> None:
+    """FOPDT (30 delay states): the Ts grid anchored at the first measurement."""
+    fopdt = config_file('kalman_fopdt.yaml')
+    outputs = ['kalman/estimate', 'kalman/prediction']
+    graph.collector.subscribe(outputs)
+    graph.start('kalman', 'kalman', '--params-file', str(fopdt))
+    u_pub = graph.node.create_publisher(JointState, 'plant/input', qos_profile_sensor_data)
+    y_pub = graph.node.create_publisher(JointState, 'plant/measurement',
+                                        qos_profile_sensor_data)
+    graph.collector.wait_matched(outputs, WAIT_S)
+    graph.spin_until(lambda: u_pub.get_subscription_count() and y_pub.get_subscription_count(),
+                     'kalman to subscribe')
+    graph.spin_until(lambda: graph.status('/kalman'), 'diagnostics of /kalman')
+    y_stamps, y, u_stamps, u = _sensor_data(60, seed=12)
+    events = sorted([(t, 0, k) for k, t in enumerate(u_stamps)] +
+                    [(t, 1, k) for k, t in enumerate(y_stamps)])
+    for stamp, kind, k in events:
+        if kind == 0:
+            u_pub.publish(joint_state(['u'], u[k], stamp))
+        else:
+            y_pub.publish(joint_state(['y'], y[k], stamp))
+        graph.spin(0.004)
+    params = load_params(fopdt, 'kalman')
+    offline = _offline(lambda: kalman_from_params(params), params, y_stamps, y, u_stamps, u)
+    count = len(offline.stamp_ns)  # the 3 grid times of the gap are predicted through
+    assert count == len(y_stamps) - 1 + 3
+    series = graph.collector.series
+    graph.spin_until(lambda: all(len(series[t].stamps) >= count for t in outputs),
+                     f'{count} estimates')
+    graph.spin(0.3)
+    assert series['kalman/estimate'].stamps == list(offline.stamp_ns)
+    assert series['kalman/prediction'].stamps == list(offline.prediction_ns)
+    _assert_equal(series['kalman/estimate'], offline, 'x_post')
+    _assert_equal(series['kalman/prediction'], offline, 'x_pred')
+    graph.wait_diagnostics('/kalman', 'missing_measurement', '3')
+    assert graph.value('/kalman', 'timing') == 'Ts grid'
+
+
 def test_plant_stamps_are_ros_time_and_follow_sim_time(graph: Graph) -> None:
     clock_pub = graph.node.create_publisher(Clock, '/clock', 10)
     sim_start_ns = 1000 * 10**9
