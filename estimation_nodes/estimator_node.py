@@ -22,7 +22,7 @@ as it was.
 """
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any, Generic, Sequence, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
@@ -57,17 +57,18 @@ from sysid.io.config import (
     model_from_params,
     timing_from_params,
 )
-from sysid.models.statespace import LinearModel
 from sysid.timebase import to_seconds
 
 __all__ = ['EstimatorNode', 'WARN_EVERY_S']
 
 Array = NDArray[np.float64]
+#: The sysid estimator a node runs (the contract of :mod:`sysid.estimators.base`).
+EstimatorT = TypeVar('EstimatorT')
 
 WARN_EVERY_S = 5.0
 
 
-class EstimatorNode(LifecycleNode):
+class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
     """
     Base of the estimator nodes; subclasses implement build, candidate_for and apply.
 
@@ -83,9 +84,9 @@ class EstimatorNode(LifecycleNode):
         super().__init__(name)
         files = params_files_from_args(argv, self.get_fully_qualified_name())
         self.params = declare_all(self, self.specs)
-        self.managed = bool(self.params['lifecycle'])
+        self.managed = bool(self.params.get('lifecycle'))
         self.qos_log = IncompatibleQosLog(self.get_logger().warning)
-        self.model: LinearModel | None = None
+        self.model: Any = None
         self.runner: StampedEstimator | None = None
         self.pairer: StampPairer | None = None
         self.active = False
@@ -120,6 +121,12 @@ class EstimatorNode(LifecycleNode):
         """The sysid estimator running now (None before configure)."""
         return None if self.runner is None else self.runner.estimator
 
+    @estimator.setter
+    def estimator(self, estimator: Any) -> None:
+        """Swap in a rebuilt estimator (a runtime model change); it keeps the timing."""
+        assert self.runner is not None
+        self.runner.estimator = estimator
+
     def _publisher(self, topic: str) -> Any:
         resolved = self.resolve_topic_name(topic)
         return self.create_publisher(
@@ -128,6 +135,10 @@ class EstimatorNode(LifecycleNode):
                 incompatible_qos=self.qos_log.callback(resolved, 'offers')))
 
     # -- to implement --------------------------------------------------------------------
+    def model_for(self, params: dict[str, Any]) -> Any:
+        """Return the model whose signal names and Ts the node uses (linear by default)."""
+        return model_from_params(params)
+
     def build(self, params: dict[str, Any]) -> Any:
         """Return a new sysid estimator for these parameters (raises SysidError)."""
         raise NotImplementedError
@@ -143,7 +154,7 @@ class EstimatorNode(LifecycleNode):
     def configured(self) -> None:
         """Run after the estimator was built by configure (a hook; nothing by default)."""
 
-    def published(self, result: Any, sample: StampedSample) -> None:
+    def published(self, result: Any, stamp: int, corrected: bool) -> None:
         """Publish what a subclass adds after each step (a hook; nothing by default)."""
 
     def diagnostic_values(self) -> dict[str, object]:
@@ -156,7 +167,7 @@ class EstimatorNode(LifecycleNode):
         if self.runner is not None:
             return
         self.params = parameter_values(self, (spec.name for spec in self.specs))
-        model = model_from_params(self.params)
+        model = self.model_for(self.params)
         timing = timing_from_params(self.params, model)
         runner = StampedEstimator(lambda: self.build(self.params), timing,
                                   continuous_model_from_params(self.params))
@@ -261,7 +272,7 @@ class EstimatorNode(LifecycleNode):
             self.pubs['innovation'].publish(joint_state(self.model.output_names,
                                                         result.innovation, sample.stamp_ns,
                                                         frame))
-        self.published(result, sample)
+        self.published(result, sample.stamp_ns, sample.y is not None)
 
     # -- runtime changes -----------------------------------------------------------------
     def _check_update(self, parameters: list[Parameter]) -> SetParametersResult:

@@ -3,9 +3,12 @@ kalman node: discrete Kalman filter over plant/input and plant/measurement.
 
 Publishes ~/estimate x(k|k) and ~/covariance P(k|k) stamped with the measurement,
 ~/prediction x(k+1|k) stamped one Ts later, ~/innovation e_k, and NIS with the message counts
-on /diagnostics at 1 Hz (default names /kalman/...). Numbers come from
-sysid.estimators.kalman.KalmanFilter (built by sysid.io.config.kalman_from_params), run
-by sysid.estimators.pairing.StampedEstimator.
+on /diagnostics at 1 Hz (default names /kalman/...); the steps are timed by
+sysid.estimators.pairing.StampedEstimator. Numbers come from sysid.estimators.kalman.KalmanFilter
+(mode time_varying | steady_state) or sysid.estimators.ekf / ukf (mode ekf | ukf, on the
+tank, tanks2, entry or linear models), built by sysid.io.nonlinear.estimator_from_params.
+Model parameters in RUNTIME_MODEL may change at run time: the filter is rebuilt on the new
+model and keeps its estimate and covariance (the adaptive loop of the rls node uses this).
 """
 from __future__ import annotations
 
@@ -13,17 +16,22 @@ from typing import Any, Sequence
 
 from estimation_nodes.conversions import covariance_message
 from estimation_nodes.estimator_node import EstimatorNode
-from estimation_nodes.params import KALMAN
+from estimation_nodes.params import KALMAN, RUNTIME_MODEL
 from estimation_nodes.runner import run
+from sysid.estimators.ekf import ExtendedKalmanFilter
 from sysid.estimators.kalman import KalmanFilter, KalmanStep
 from sysid.estimators.monitor import NisMonitor
-from sysid.estimators.pairing import StampedSample
-from sysid.io.config import kalman_from_params, noise_from_params, NoiseCovariances
+from sysid.estimators.ukf import UnscentedKalmanFilter
+from sysid.io.config import noise_from_params, NoiseCovariances
+from sysid.io.nonlinear import estimator_from_params, plant_model_from_params
+
+AnyFilter = KalmanFilter | ExtendedKalmanFilter | UnscentedKalmanFilter
 
 __all__ = ['KalmanNode', 'main']
 
 
-class KalmanNode(EstimatorNode):
+# Any: the contract's Estimator.model is a LinearModel, the EKF's and UKF's a NonlinearModel.
+class KalmanNode(EstimatorNode[Any]):
     """The kalman node."""
 
     specs = KALMAN
@@ -37,30 +45,39 @@ class KalmanNode(EstimatorNode):
         assert self.model is not None
         self.nis = NisMonitor(self.model.p)
         self.get_logger().info(
-            f'{self.params["mode"]} Kalman filter on {self.model.n} states '
+            f'{self.params["mode"]} Kalman filter ({self.params["model.type"]} model) on '
+            f'{self.model.n} states '
             f'({", ".join(self.model.state_names[:4])}{", ..." if self.model.n > 4 else ""}), '
             f'Ts = {self.model.dt} s')
 
-    def build(self, params: dict[str, Any]) -> KalmanFilter:
-        return kalman_from_params(params)
+    def model_for(self, params: dict[str, Any]) -> Any:
+        return plant_model_from_params(params)
 
-    def candidate_for(self, params: dict[str, Any]) -> NoiseCovariances:
+    def build(self, params: dict[str, Any]) -> AnyFilter:
+        return estimator_from_params(params)
+
+    def candidate_for(self, params: dict[str, Any]) -> tuple[NoiseCovariances, bool]:
         assert self.model is not None
         noise = noise_from_params(params, self.model, require_r_definite=True)
-        kalman_from_params(params)  # the whole filter must build with the new values
-        return noise
+        estimator_from_params(params)  # the whole filter must build with the new values
+        model_changed = any(params.get(name) != self.params.get(name) for name in RUNTIME_MODEL)
+        return noise, model_changed
 
     def apply(self, candidate: Any) -> None:
-        assert self.runner is not None
-        self.runner.estimator.set_noise(candidate.Q, candidate.R)
+        noise, model_changed = candidate
+        if model_changed:
+            # A new model: rebuild on it from the running estimate and covariance.
+            self.estimator = estimator_from_params(self.params, x0=self.estimator.x_prior,
+                                                   P0=self.estimator.P_prior)
+        else:
+            self.estimator.set_noise(noise.Q, noise.R)
 
-    def published(self, result: Any, sample: StampedSample) -> None:
+    def published(self, result: Any, stamp: int, corrected: bool) -> None:
         assert self.model is not None and self.nis is not None
         step: KalmanStep = result
         self.pubs['covariance'].publish(covariance_message(
-            self.model.state_names, step.P_post, sample.stamp_ns,
-            str(self.params.get('frame_id') or '')))
-        if sample.y is not None:
+            self.model.state_names, step.P_post, stamp, str(self.params.get('frame_id') or '')))
+        if corrected:
             self.nis.add(step.nis)
 
     def diagnostic_values(self) -> dict[str, object]:

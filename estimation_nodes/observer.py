@@ -21,7 +21,7 @@ from sysid.io.config import observer_from_params, poles_from_params
 __all__ = ['ObserverNode', 'main']
 
 
-class ObserverNode(EstimatorNode):
+class ObserverNode(EstimatorNode[LuenbergerObserver]):
     """The observer node."""
 
     specs = OBSERVER

@@ -19,7 +19,7 @@ file of which no section applies to the node is an error naming the node and the
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 from pathlib import Path
 import re
@@ -40,9 +40,9 @@ from sysid.errors import ConfigError
 from sysid.io.config import flatten
 
 __all__ = ['COMMON_ESTIMATOR', 'EXCITATION', 'KALMAN', 'MODEL', 'NOISE', 'OBSERVER', 'PLANT',
-           'ParamsFiles', 'RECORD', 'REPLAY', 'Spec', 'check_overrides', 'check_types',
-           'declare_all',
-           'parameter_values', 'params_files_from_args', 'widen_integers']
+           'ParamsFiles', 'RECORD', 'REPLAY', 'RLS', 'RUNTIME_MODEL', 'Spec', 'check_overrides',
+           'check_types', 'declare_all', 'parameter_values', 'params_files_from_args',
+           'widen_integers']
 
 INF = math.inf
 INT_MAX = 2**31 - 1
@@ -95,7 +95,8 @@ class Spec:
 
 MODEL = (
     Spec('Ts', 0.1, 'sample period [s], > 0', low=0.0),
-    Spec('model.type', 'state_space', 'state_space | fopdt'),
+    Spec('model.type', 'state_space', 'state_space | fopdt | tank | tanks2 | entry '
+         '(nonlinear: tank, tanks2, a user entry point)'),
     Spec('model.continuous', True, 'true: A, B, C, D are continuous-time and are '
          'ZOH-discretized at Ts; false: they are already discrete at Ts'),
     Spec('model.A', None, 'state matrix, n*n numbers row-major', kind=T.DOUBLE_ARRAY),
@@ -111,6 +112,15 @@ MODEL = (
          kind=T.DOUBLE, low=0.0),
     Spec('model.K', None, 'fopdt: input gain K (DC gain is K*T)', kind=T.DOUBLE),
     Spec('model.tau', None, 'fopdt: input delay tau [s]', kind=T.DOUBLE, low=0.0),
+    Spec('model.entry_point', None, 'entry: the model factory "module:function" (imported, '
+         'never evaluated)', kind=T.STRING),
+    Spec('model.parameter_names', None, 'tank | tanks2 | entry: names of the physical '
+         'parameters (tank: area, k_pump, k_valve, height, offset; tanks2: area1, area2, '
+         'k_pump, k_valve1, k_valve2, height, offset)', kind=T.STRING_ARRAY),
+    Spec('model.parameter_values', None, 'tank | tanks2 | entry: their values, same order',
+         kind=T.DOUBLE_ARRAY),
+    Spec('model.substeps', None, 'tank | tanks2 | entry: RK4 steps per Ts (default 10)',
+         kind=T.INTEGER),
     Spec('model.state_names', None, 'names of the n states (JointState names)',
          kind=T.STRING_ARRAY),
     Spec('model.input_names', None, 'names of the m inputs', kind=T.STRING_ARRAY),
@@ -138,7 +148,16 @@ EXCITATION = (
     Spec('excitation.seed', 0, 'prbs: seed of the bit sequence', low=0),
 )
 
-PLANT = MODEL + NOISE + EXCITATION + (
+#: Model parameters that plant and kalman accept at run time (same number of states).
+RUNTIME_MODEL = ('model.T', 'model.K', 'model.parameter_values')
+
+
+def _runtime_model(specs: tuple[Spec, ...]) -> tuple[Spec, ...]:
+    return tuple(replace(spec, read_only=False) if spec.name in RUNTIME_MODEL else spec
+                 for spec in specs)
+
+
+PLANT = _runtime_model(MODEL) + NOISE + EXCITATION + (
     Spec('x0', None, 'initial state (n numbers, or the plant states only)',
          kind=T.DOUBLE_ARRAY),
     Spec('seed', 0, 'seed of the process and measurement noise', low=0),
@@ -164,8 +183,13 @@ COMMON_ESTIMATOR = (
          '(ros2 lifecycle set); false: configures and activates itself'),
 )
 
-KALMAN = MODEL + NOISE + COMMON_ESTIMATOR + (
-    Spec('mode', 'time_varying', 'time_varying (propagates P) | steady_state (fixed gain)'),
+KALMAN = _runtime_model(MODEL) + NOISE + COMMON_ESTIMATOR + (
+    Spec('mode', 'time_varying', 'time_varying (propagates P) | steady_state (fixed gain) | '
+         'ekf (extended) | ukf (unscented); ekf and ukf run any model, the other two linear '
+         'ones only'),
+    Spec('ukf.alpha', 1e-3, 'ukf: sigma-point spread alpha, 0 < alpha <= 1'),
+    Spec('ukf.beta', 2.0, 'ukf: prior knowledge beta (2: Gaussian), >= 0'),
+    Spec('ukf.kappa', 0.0, 'ukf: secondary scaling kappa, n + kappa > 0'),
     Spec('x0', None, 'initial estimate x(0|-1) (default zeros); a change applies at the next '
          '~/reset', False, kind=T.DOUBLE_ARRAY),
     Spec('P0', None, 'initial covariance P(0|-1), n*n row-major (default identity); a change '
@@ -182,6 +206,32 @@ OBSERVER = MODEL + COMMON_ESTIMATOR + (
          kind=T.DOUBLE_ARRAY),
     Spec('x0', None, 'initial estimate (default zeros); a change applies at the next '
          '~/reset', False, kind=T.DOUBLE_ARRAY),
+)
+
+# No ranges here: the rls node's own checks give its messages (sysid.io.nonlinear).
+RLS = COMMON_ESTIMATOR + (
+    Spec('Ts', 0.1, 'sample period [s], > 0'),
+    Spec('input_name', 'u', 'name of the input in plant/input'),
+    Spec('output_name', 'y', 'name of the output in plant/measurement'),
+    Spec('method', 'rls', 'rls (least squares with forgetting) | kalman (random-walk '
+         'parameters)'),
+    Spec('order.na', 1, 'ARX poles a1..a_na (1 with nb = 1: also T, K, DC gain)', False),
+    Spec('order.nb', 1, 'ARX input taps b1..b_nb', False),
+    Spec('delay', 0, 'input delay [samples] beyond the hold (tau = delay * Ts)', False),
+    Spec('forgetting', 0.99, 'rls: forgetting factor lambda in (0, 1]; memory about '
+         '1/(1 - lambda) samples', False),
+    Spec('tracker.q', 1e-8, 'kalman: random-walk variance per sample of each parameter',
+         False),
+    Spec('tracker.r', 1e-2, 'kalman: equation-error variance [output units^2]', False),
+    Spec('P0', None, 'initial parameter covariance scale (rls default 1e4, kalman 1e2)',
+         False, kind=T.DOUBLE),
+    Spec('adapt.target', '', 'name of a kalman node to retune (empty: no adaptive loop)'),
+    Spec('adapt.max_rel_std', 0.02, 'send a model only when std(T)/T and std(K)/K are '
+         'below this', False),
+    Spec('adapt.min_interval', 5.0, 'at most one model per this much sample time [s]', False),
+    Spec('adapt.min_change', 0.02, 'send only when T or K changed by more than this '
+         '(relative) since the last model sent', False),
+    Spec('adapt.min_updates', 100, 'updates before the first model is sent', False),
 )
 
 RECORD = (

@@ -68,6 +68,15 @@ from sysid.estimators import (
                        StepResult,
                        Timing,
 )
+from sysid.estimators.ekf import ExtendedKalmanFilter
+from sysid.estimators.rls import (
+                       AdaptationGate,
+                       FirstOrder,
+                       KalmanParameterTracker,
+                       RecursiveLeastSquares,
+                       RlsStep,
+)
+from sysid.estimators.ukf import UnscentedKalmanFilter
 from sysid.ident import (
                        align_io,
                        euler_fopdt_ls,
@@ -83,6 +92,7 @@ from sysid.ident import (
                        whiteness_test,
                        WhitenessResult,
 )
+from sysid.ident.greybox import fit_greybox, GreyBoxFit
 from sysid.io import (
                        continuous_model_from_params,
                        excitation_from_params,
@@ -103,9 +113,17 @@ from sysid.models import (
                        simulate_fopdt,
                        transfer_function_model,
 )
+from sysid.models.nonlinear import (
+                       cascaded_tanks_model,
+                       linearize,
+                       NonlinearModel,
+                       tank_model,
+)
 from sysid.sim import Excitation, make_excitation, PlantSimulator, simulate, SimulationResult
+from sysid.sim.nonlinear import NonlinearPlantSimulator, simulate_nonlinear
 
 __all__ = [
+    'AdaptationGate',
     'BagError',
     'BagInfo',
     'BagWriter',
@@ -116,16 +134,22 @@ __all__ = [
     'Estimator',
     'EulerFit',
     'Excitation',
+    'ExtendedKalmanFilter',
+    'FirstOrder',
     'FopdtFit',
+    'GreyBoxFit',
     'IOData',
     'IdentificationError',
     'KalmanFilter',
+    'KalmanParameterTracker',
     'KalmanRun',
     'KalmanStep',
     'LeastSquaresResult',
     'LinearModel',
     'LuenbergerObserver',
     'NisMonitor',
+    'NonlinearModel',
+    'NonlinearPlantSimulator',
     'ObserverRun',
     'ObserverStep',
     'OutputError',
@@ -133,6 +157,8 @@ __all__ = [
     'PlantSimulator',
     'RateMeter',
     'RawMessage',
+    'RecursiveLeastSquares',
+    'RlsStep',
     'SamplePairer',
     'Signal',
     'SimulationResult',
@@ -142,12 +168,14 @@ __all__ = [
     'SysidError',
     'Timing',
     'TopicInfo',
+    'UnscentedKalmanFilter',
     'WhitenessResult',
     'align_by_stamp',
     'align_io',
     'bag_info',
     'butterworth_poles',
     'butterworth_polynomial',
+    'cascaded_tanks_model',
     'continuous_kalman_gain',
     'continuous_model_from_params',
     'discrete_poles',
@@ -156,6 +184,7 @@ __all__ = [
     'filter_gain',
     'first_order_plus_dead_time',
     'fit_fopdt',
+    'fit_greybox',
     'fopdt_coefficients',
     'fopdt_noise_from_residuals',
     'gain_from_polynomial',
@@ -164,6 +193,7 @@ __all__ = [
     'input_correlation',
     'kalman_from_params',
     'least_squares',
+    'linearize',
     'load_params',
     'luenberger_gain',
     'make_excitation',
@@ -184,6 +214,8 @@ __all__ = [
     'run_stamped',
     'simulate',
     'simulate_fopdt',
+    'simulate_nonlinear',
+    'tank_model',
     'timing_from_params',
     'transfer_function_model',
     'whiteness_test',

@@ -247,7 +247,8 @@ def continuous_model_from_params(params: Mapping[str, Any]) -> LinearModel | Non
     Return the continuous-time model of a parameter set, or None when it runs on the grid.
 
     Only ``model.type: state_space`` with ``model.continuous: true`` and no input delay is
-    predicted over real intervals; FOPDT models (delay states) and discrete models are not.
+    predicted over real intervals, by the linear filters; FOPDT models (delay states),
+    discrete and nonlinear models, and the EKF and UKF (``mode``) run on the Ts grid.
 
     """
     def get(name: str, default: Any = None) -> Any:
@@ -256,15 +257,16 @@ def continuous_model_from_params(params: Mapping[str, Any]) -> LinearModel | Non
             else value
 
     if get('model.type', 'state_space') != 'state_space' or not bool(get('model.continuous',
-                                                                         True)):
-        return None
+                                                                         True)) or \
+            get('model.A') is None or str(get('mode', '')) in ('ekf', 'ukf'):
+        return None  # the EKF and UKF step on the Ts grid
     if as_number('model.input_delay', get('model.input_delay', 0.0)) != 0.0:
         return None
     return LinearModel.from_matrices(get('model.A'), get('model.B'), get('model.C'),
                                      get('model.D'), get('model.G'), prefix='model.')
 
 
-def timing_from_params(params: Mapping[str, Any], model: LinearModel) -> Timing:
+def timing_from_params(params: Mapping[str, Any], model: Any) -> Timing:
     """Build the timing of an estimator node from its parameters (``input_tolerance``, ...)."""
     def fraction(name: str, default: float) -> float:
         value = params.get(name)
