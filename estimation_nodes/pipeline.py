@@ -38,7 +38,7 @@ __all__ = ['Collector', 'LOSSLESS_INPUTS', 'NodeSpec', 'Series', 'config_path', 
 
 Array = NDArray[np.float64]
 PLANT_TOPICS = ('plant/input', 'plant/measurement', 'plant/state')
-ESTIMATORS = ('kalman', 'observer')
+ESTIMATORS = ('kalman', 'observer', 'rls')
 
 #: The estimators' subscriptions default to best-effort (to hear sensor drivers); a run
 #: faster than real time that must not lose a sample asks for reliable, keep-all delivery

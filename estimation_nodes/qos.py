@@ -7,10 +7,10 @@ The QoS of the data topics, the ``qos_overrides.*`` parameters and the incompati
   nothing when the plant runs faster than real time; it also serves best-effort readers
   (a reliable writer matches both kinds).
 - Subscriptions of the estimators (``plant/input``, ``plant/measurement``) and of the
-  plant (``plant/command``): best-effort, keep-last 100 (``INPUT_QOS``). A best-effort
+  plant (``plant/command``): best-effort, keep-last 1000 (``INPUT_QOS``). A best-effort
   reader matches both reliable and best-effort writers, so sensor drivers publishing with
-  SensorDataQoS are heard without any setting; the depth of 100 covers the bursts of a
-  plant running faster than real time. For lossless delivery from a reliable source, set
+  SensorDataQoS are heard without any setting; the depth of 1000 covers the bursts of a
+  plant running faster than real time or of a test feeding samples in a loop. For lossless delivery from a reliable source, set
   ``qos_overrides./plant/measurement.subscription.reliability: reliable`` (the demo and
   the tests do, for the input topic too).
 
@@ -30,7 +30,7 @@ __all__ = ['DATA_QOS', 'INPUT_QOS', 'IncompatibleQosLog', 'overriding']
 DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE)
 
-INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
 
