@@ -10,7 +10,8 @@ The QoS of the data topics, the ``qos_overrides.*`` parameters and the incompati
   plant (``plant/command``): best-effort, keep-last 1000 (``INPUT_QOS``). A best-effort
   reader matches both reliable and best-effort writers, so sensor drivers publishing with
   SensorDataQoS are heard without any setting; the depth of 1000 covers the bursts of a
-  plant running faster than real time or of a test feeding samples in a loop. For lossless delivery from a reliable source, set
+  plant running faster than real time or of a test feeding samples in a loop. For
+  lossless delivery from a reliable source, set
   ``qos_overrides./plant/measurement.subscription.reliability: reliable`` (the demo and
   the tests do, for the input topic too).
 
