@@ -306,8 +306,11 @@ def declare_all(node: Node, specs: Iterable[Spec]) -> dict[str, Any]:
         given = overrides.get(spec.name)
         if given is None:
             continue
-        if given.type_ == T.NOT_SET or (given.type_ == T.STRING and spec.type != T.STRING
-                                        and given.value in _UNSET_WORDS):
+        # null (what `ros2 param dump` writes for an unset parameter) reaches us as the
+        # string 'null': unset, for any parameter that may be unset or is not a string.
+        unset_word = given.type_ == T.STRING and given.value in _UNSET_WORDS and \
+            (spec.type != T.STRING or spec.default is None)
+        if given.type_ == T.NOT_SET or unset_word:
             del overrides[spec.name]
             continue
         given = widen_integers(given, spec.type)
