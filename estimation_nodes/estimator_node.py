@@ -22,6 +22,7 @@ as it was.
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, Generic, Sequence, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -55,6 +56,7 @@ from sysid.estimators.pairing import StampedEstimator, StampedSample, StampPaire
 from sysid.io.config import (
     continuous_model_from_params,
     model_from_params,
+    operating_point,
     timing_from_params,
 )
 from sysid.timebase import to_seconds
@@ -92,6 +94,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self.active = False
         self.enabled = True
         self.finished = False
+        self.u0 = self.y0 = np.zeros(0)
         self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
                        'missing_input': 0, 'missing_measurement': 0}
         self.rate_meter = RateMeter()
@@ -168,6 +171,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
             return
         self.params = parameter_values(self, (spec.name for spec in self.specs))
         model = self.model_for(self.params)
+        self.u0, self.y0 = operating_point(self.params, model)
         timing = timing_from_params(self.params, model)
         runner = StampedEstimator(lambda: self.build(self.params), timing,
                                   continuous_model_from_params(self.params))
@@ -259,7 +263,9 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self.counts['missing_input'] += sample.u_held
         self.counts['missing_measurement'] += sample.y is None
         self.counts['samples'] += 1
-        result = self.runner.step(sample)
+        # The model describes deviations from the operating point (model.u0, model.y0).
+        result = self.runner.step(replace(sample, u=sample.u - self.u0,
+                                          y=None if sample.y is None else sample.y - self.y0))
         if not self.enabled or not self.active:
             return
         frame = str(self.params.get('frame_id') or '')

@@ -125,6 +125,10 @@ MODEL = (
          kind=T.STRING_ARRAY),
     Spec('model.input_names', None, 'names of the m inputs', kind=T.STRING_ARRAY),
     Spec('model.output_names', None, 'names of the p outputs', kind=T.STRING_ARRAY),
+    Spec('model.u0', None, 'input operating point, m numbers: the model sees u - u0 '
+         '(default zeros)', kind=T.DOUBLE_ARRAY),
+    Spec('model.y0', None, 'output operating point, p numbers: y = y0 + C x + D (u - u0) + v '
+         '(default zeros)', kind=T.DOUBLE_ARRAY),
 )
 
 NOISE = (

@@ -36,7 +36,7 @@ from estimation_nodes.qos import DATA_QOS, INPUT_QOS, overriding
 from estimation_nodes.runner import run
 from sysid.checks import as_count, as_positive
 from sysid.errors import SysidError
-from sysid.io.config import excitation_from_params, noise_from_params
+from sysid.io.config import excitation_from_params, noise_from_params, operating_point
 from sysid.io.nonlinear import plant_model_from_params, simulator_from_params
 from sysid.timebase import sample_stamp_ns
 
@@ -54,6 +54,7 @@ class PlantNode(Node):
         self.params = declare_all(self, PLANT)
         self.model = plant_model_from_params(self.params)
         self.simulator = simulator_from_params(self.params, self.model, self._count('seed'))
+        self.u0, self.y0 = operating_point(self.params, self.model)
         self.dt = self.model.require_discrete('the plant')
         self.excitation = excitation_from_params(self.params, self.dt, self.model.m)
         self.rate = as_positive('real_time_factor', self.params.get('real_time_factor'))
@@ -133,7 +134,9 @@ class PlantNode(Node):
 
     def _publish_sample(self) -> None:
         u = self.command if self.excitation is None else self.excitation.value(self.index)
-        x, y = self.simulator.step(u)
+        # The model runs on deviations; the published input and output are absolute.
+        x, y = self.simulator.step(u - self.u0)
+        y = y + self.y0
         stamp = self.start_ns + sample_stamp_ns(self.index, self.dt)
         frame = self.frame_id
         self.input_pub.publish(joint_state(self.model.input_names, u, stamp, frame))

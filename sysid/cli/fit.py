@@ -1,5 +1,10 @@
 """
-Identify a first-order-plus-dead-time model from a bag.
+Identify a first-order-plus-dead-time model, or a linear model of the toolbox, from a bag.
+
+--model arx|armax|oe|bj fits a polynomial model (orders --na --nb --nc --nd --nf --nk, or
+chosen automatically with the table of candidates), --model ss a subspace model (--method
+n4sid|moesp|cva, --order or from the singular values); see the README section "The
+identification toolbox". The rest of this text is about --model fopdt (the default).
 
 Model: dx/dt = -x/T + K u(t - tau), y = x + v, with time constant T [s], input gain K,
 delay tau [s] and DC gain K*T (transfer function K*T/(T s + 1) e^(-tau s)).
@@ -30,11 +35,14 @@ from sysid.cli.datafile import add_file_arguments, file_options, is_file_input
 from sysid.errors import ConfigError
 from sysid.ident.data import align_io, IOData
 from sysid.ident.fopdt import fit_fopdt, FOPDT_METHODS, FopdtFit
+from sysid.ident.subspace import SUBSPACE_METHODS
 
 __all__ = ['add_arguments', 'run']
 
 DEFAULT_INPUT = 'plant/input'
 DEFAULT_OUTPUT = 'plant/measurement'
+#: Linear model structures fitted by sysid.cli._linear_fit; others but fopdt are grey-box.
+LINEAR_MODELS = ('arx', 'armax', 'oe', 'bj', 'ss')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,16 +51,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         '.lvm, .tdms, .csv or .mat data file (then --input/--output are '
                         'FILE:CHANNEL or CHANNEL)')
     parser.add_argument('--model', default='fopdt', metavar='MODEL',
-                        help='fopdt: dx/dt = -x/T + K u(t - tau) (default); tank, tanks2: '
+                        help='fopdt: dx/dt = -x/T + K u(t - tau) (default); arx, armax, oe, bj: '
+                             'polynomial models; ss: subspace state space; tank, tanks2: '
                              'grey-box one tank / two cascaded tanks with square-root '
                              'outflow; entry:module:function: a user model (with --free)')
     parser.add_argument('--input', default=DEFAULT_INPUT, metavar='TOPIC[:NAME]',
                         help='input topic and signal name (default: %(default)s)')
     parser.add_argument('--output', default=DEFAULT_OUTPUT, metavar='TOPIC[:NAME]',
                         help='measured output topic and signal name (default: %(default)s)')
-    parser.add_argument('--method', choices=FOPDT_METHODS, default='oe',
-                        help='oe: delay search + output-error fit (default); euler-ls: Euler '
-                             'least squares with a given --tau')
+    parser.add_argument('--method', choices=FOPDT_METHODS + SUBSPACE_METHODS,
+                        help='fopdt: oe (delay search + output-error fit, default) or euler-ls '
+                             '(Euler least squares with a given --tau); ss: n4sid (default), '
+                             'moesp or cva')
     parser.add_argument('--tau', type=float, metavar='S',
                         help='known delay tau [s]: required for euler-ls; with oe it fixes '
                              'the delay instead of estimating it')
@@ -69,7 +79,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='write a params file (plant and kalman sections) with the model')
     parser.add_argument('--plot', metavar='PNG', help='write a four-panel PNG of the fit')
     add_file_arguments(parser, dt=False)
+    from sysid.cli._linear_fit import add_linear_arguments
     from sysid.cli.greybox import add_greybox_arguments
+    add_linear_arguments(parser)
     add_greybox_arguments(parser)
 
 
@@ -92,22 +104,39 @@ def run(args: argparse.Namespace) -> int:
     u_sig = read_signal(args.bag, u_topic, u_names, options)
     y_sig = read_signal(args.bag, y_topic, y_names, options)
     data = align_io(u_sig, y_sig, args.dt)
-    _print_data(args.bag, u_sig.topic, y_sig.topic, data)
-    if args.model != 'fopdt':
-        return _run_greybox(args, data, f'bag {args.bag}, input {u_sig.topic}:'
-                            f'{data.input_name}, output {y_sig.topic}:{data.output_name}')
-    fit = fit_fopdt(data, method=args.method, max_delay=args.max_delay, tau=args.tau,
-                    validation_fraction=args.validation_fraction, progress=_progress)
-    _print_fit(fit)
     source = f'bag {args.bag}, input {u_sig.topic}:{data.input_name}, output ' \
              f'{y_sig.topic}:{data.output_name}'
+    if args.model in LINEAR_MODELS:
+        from sysid.cli._linear_fit import run_linear
+        if not args.json:
+            _print_data(args.bag, u_sig.topic, y_sig.topic, data)
+        return run_linear(args, data.longest_stretch() if data.gaps else data, source)
+    if args.model != 'fopdt':
+        _print_data(args.bag, u_sig.topic, y_sig.topic, data)
+        return _run_greybox(args, data, source)
+    if args.method not in (None, *FOPDT_METHODS):
+        raise ConfigError(f'--model fopdt takes --method oe or euler-ls; got {args.method!r}')
+    from sysid.cli._linear_fit import check_no_linear_options, fopdt_json
+    check_no_linear_options(args)
+    if not args.json:
+        _print_data(args.bag, u_sig.topic, y_sig.topic, data)
+    fit = fit_fopdt(data, method=args.method or 'oe', max_delay=args.max_delay, tau=args.tau,
+                    validation_fraction=args.validation_fraction, progress=_progress)
+    if args.json:
+        from sysid.cli._common import dump_json
+        print(dump_json(fopdt_json(fit)))
+    else:
+        _print_fit(fit)
     if args.out:
         from sysid.io.paramfile import write_fopdt_params
-        print(f'wrote {write_fopdt_params(args.out, fit, source=source)} '
-              '(sections plant, kalman)')
+        written = write_fopdt_params(args.out, fit, source=source)
+        if not args.json:
+            print(f'wrote {written} (sections plant, kalman)')
     if args.plot:
         from sysid.plots import plot_fopdt_fit
-        print(f'wrote {plot_fopdt_fit(fit, data, args.plot)}')
+        plotted = plot_fopdt_fit(fit, data, args.plot)
+        if not args.json:
+            print(f'wrote {plotted}')
     return 0
 
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,7 +36,7 @@ from sysid.timebase import whole_samples
 __all__ = ['MODEL_TYPES', 'NoiseCovariances', 'continuous_model_from_params',
            'excitation_from_params', 'flatten', 'initial_state', 'kalman_from_params',
            'load_params', 'model_from_params', 'noise_from_params', 'observer_from_params',
-           'poles_from_params', 'timing_from_params']
+           'operating_point', 'poles_from_params', 'timing_from_params']
 
 Array = NDArray[np.float64]
 Params = Mapping[str, Any]
@@ -196,6 +196,41 @@ def initial_state(params: Params, model: LinearModel, name: str = 'x0') -> Array
         raise ConfigError(f'{name} must have {model.n} entries{extra}, one per state '
                           f'{list(model.state_names[:model.plant_order])!r}; got {vector.size}')
     return vector
+
+
+class SignalCounts(Protocol):
+    """What :func:`operating_point` needs of a model, linear or not."""
+
+    @property
+    def m(self) -> int:
+        """Number of inputs."""
+
+    @property
+    def p(self) -> int:
+        """Number of outputs."""
+
+
+def operating_point(params: Params, model: SignalCounts) -> tuple[Array, Array]:
+    """
+    Read the operating point ``model.u0`` (m numbers) and ``model.y0`` (p numbers).
+
+    The model describes deviations: x[k+1] = A x + B (u - u0) + G w and
+    y = y0 + C x + D (u - u0) + v, so a model identified on data around y = 5 V runs on
+    the raw signals unchanged. Both default to zeros.
+
+    """
+    out = []
+    for name, size, what in (('model.u0', model.m, 'input'), ('model.y0', model.p, 'output')):
+        value = _get(params, name)
+        if value is None:
+            out.append(np.zeros(size))
+            continue
+        vector = as_vector(name, value)
+        if vector.size != size:
+            raise ConfigError(f'{name} must have {size} entries, one per {what}; got '
+                              f'{vector.size}')
+        out.append(vector)
+    return out[0], out[1]
 
 
 def kalman_from_params(params: Params) -> KalmanFilter:
