@@ -1,22 +1,39 @@
 """
-What the kalman and observer nodes share: inputs, pairing, rejection, diagnostics, updates.
+What the kalman and observer nodes share: inputs, pairing, services, lifecycle, diagnostics.
 
 A subclass says which parameters it has, builds its sysid estimator from them, and turns
-one estimator step into messages. Runtime parameter changes are checked by building a
-candidate from the current plus the new values; a failure refuses the change with the
-reason and leaves the running estimator as it was.
+one estimator step into messages. The timing (which input goes with which measurement,
+prediction over the real interval or on the Ts grid) is :mod:`sysid.estimators.pairing`;
+the node only converts messages and holds state.
+
+Outputs are private names (``~/estimate``, ``~/prediction``, ``~/innovation``, and
+``~/covariance`` for kalman), so a renamed or namespaced node publishes under its own name.
+Services: ``~/reset`` (std_srvs/Trigger: back to x0 and P0, the next measurement starts a
+new run) and ``~/enable`` (std_srvs/SetBool: false keeps pairing and estimating but
+publishes nothing). The node is a lifecycle node: with ``lifecycle: false`` (default) it
+configures and activates itself at start; with ``lifecycle: true`` it waits for
+``ros2 lifecycle set``: configure checks the parameters and builds the estimator, activate
+starts using and publishing samples, deactivate stops, cleanup drops the estimator,
+shutdown ends the process with exit code 0.
+
+Runtime parameter changes are checked by building a candidate from the current plus the
+new values; a failure refuses the change with the reason and leaves the running estimator
+as it was.
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, Generic, Sequence, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from numpy.typing import NDArray
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
 
 from estimation_nodes.conversions import (
     diagnostic_array,
@@ -25,77 +42,110 @@ from estimation_nodes.conversions import (
     vector_from_joint_state,
 )
 from estimation_nodes.fast_messages import JointStateOut
-from estimation_nodes.params import declare_all, Spec
-from estimation_nodes.qos import DATA_QOS
+from estimation_nodes.params import (
+    check_overrides,
+    declare_all,
+    parameter_values,
+    params_files_from_args,
+    Spec,
+)
+from estimation_nodes.qos import DATA_QOS, IncompatibleQosLog, INPUT_QOS, overriding
 from sysid.errors import SysidError
-from sysid.estimators.base import Estimator
-from sysid.estimators.guard import check_start, GuardedEstimator
+from sysid.estimators.guard import check_start
 from sysid.estimators.monitor import RateMeter
-from sysid.estimators.pairing import PairedSample, SamplePairer
-from sysid.io.config import guard_settings_from_params, model_from_params, operating_point
-from sysid.timebase import sample_stamp_ns, to_seconds
+from sysid.estimators.pairing import StampedEstimator, StampedSample, StampPairer
+from sysid.io.config import (
+    continuous_model_from_params,
+    guard_settings_from_params,
+    model_from_params,
+    operating_point,
+    timing_from_params,
+)
+from sysid.timebase import to_seconds
 
 __all__ = ['EstimatorNode', 'WARN_EVERY_S']
 
 Array = NDArray[np.float64]
-EstimatorT = TypeVar('EstimatorT', bound=Estimator[Any])
+#: The sysid estimator a node runs (the contract of :mod:`sysid.estimators.base`).
+EstimatorT = TypeVar('EstimatorT')
 
 WARN_EVERY_S = 5.0
 
 
-class EstimatorNode(Node, Generic[EstimatorT]):
+class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
     """
     Base of the estimator nodes; subclasses implement build, candidate_for and apply.
 
-    Generic over the sysid estimator it runs (the contract of :mod:`sysid.estimators.base`).
-
-    The node named NAME publishes NAME/estimate, NAME/prediction and NAME/innovation.
+    The node publishes ~/estimate, ~/prediction, ~/innovation and the subclass's extra
+    ``outputs``.
 
     """
 
     specs: Sequence[Spec] = ()
-    runtime_names: Sequence[str] = ()
+    outputs: Sequence[str] = ('estimate', 'prediction', 'innovation')
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, argv: Sequence[str] = ()) -> None:
         super().__init__(name)
+        files = params_files_from_args(argv, self.get_fully_qualified_name())
         self.params = declare_all(self, self.specs)
-        self.model = self.model_for(self.params)
-        self.u0, self.y0 = operating_point(self.params, self.model)
-        estimator = self.build(self.params)
-        check_start(estimator, name)
-        # Every step goes through the guard: nothing the data does can end a callback.
-        self.guard: GuardedEstimator[EstimatorT] = GuardedEstimator(
-            estimator, lambda: self.build(self.params), guard_settings_from_params(self.params))
-        self.pairer = SamplePairer(self.model.require_discrete(name), inputs=self.model.m)
+        self.managed = bool(self.params.get('lifecycle'))
+        self.qos_log = IncompatibleQosLog(self.get_logger().warning)
+        self.model: Any = None
+        self.runner: StampedEstimator | None = None
+        self.pairer: StampPairer | None = None
+        self.active = False
+        self.enabled = True
+        self.finished = False
+        self.u0 = self.y0 = np.zeros(0)
+        self._outgoing: dict[str, JointStateOut] = {}
         self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
                        'missing_input': 0, 'missing_measurement': 0, 'callback_errors': 0}
         self.rate_meter = RateMeter()
         self._candidate: Any = None
         self.add_on_set_parameters_callback(self._check_update)
         self.add_post_set_parameters_callback(self._apply_update)
-        prefix = name
-        self.estimate_pub = self.create_publisher(JointState, f'{prefix}/estimate', DATA_QOS)
-        self.prediction_pub = self.create_publisher(JointState, f'{prefix}/prediction',
-                                                    DATA_QOS)
-        self.innovation_pub = self.create_publisher(JointState, f'{prefix}/innovation',
-                                                    DATA_QOS)
-        self.create_subscription(JointState, 'plant/input', self._on_input, DATA_QOS)
-        self.create_subscription(JointState, 'plant/measurement', self._on_measurement,
-                                 DATA_QOS)
+        self.pubs = {topic: self._publisher(f'~/{topic}') for topic in self.outputs}
+        for topic, callback in (('plant/input', self._on_input),
+                                ('plant/measurement', self._on_measurement)):
+            resolved = self.resolve_topic_name(topic)
+            self.create_subscription(
+                JointState, topic, callback, INPUT_QOS, qos_overriding_options=overriding(),
+                event_callbacks=SubscriptionEventCallbacks(
+                    incompatible_qos=self.qos_log.callback(resolved, 'requests')))
+        check_overrides(self, self.specs, files)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(SetBool, '~/enable', self._on_enable)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(1.0, self._publish_diagnostics)
+        if not self.managed:
+            self._configure()  # bad parameters raise here: exit code 2, one line
+            self.trigger_configure()
+            self.trigger_activate()
 
     @property
-    def estimator(self) -> EstimatorT:
-        """The running sysid estimator (held by the guard)."""
-        return self.guard.estimator
+    def estimator(self) -> Any:
+        """The sysid estimator running now (None before configure)."""
+        return None if self.runner is None else self.runner.estimator
+
+    @estimator.setter
+    def estimator(self, estimator: Any) -> None:
+        """Swap in a rebuilt estimator (a runtime model change); it keeps the timing."""
+        assert self.runner is not None
+        self.runner.estimator = estimator
+
+    def _publisher(self, topic: str) -> Any:
+        resolved = self.resolve_topic_name(topic)
+        return self.create_publisher(
+            JointState, topic, DATA_QOS, qos_overriding_options=overriding(),
+            event_callbacks=PublisherEventCallbacks(
+                incompatible_qos=self.qos_log.callback(resolved, 'offers')))
 
     # -- to implement --------------------------------------------------------------------
     def model_for(self, params: dict[str, Any]) -> Any:
         """Return the model whose signal names and Ts the node uses (linear by default)."""
         return model_from_params(params)
 
-    def build(self, params: dict[str, Any]) -> EstimatorT:
+    def build(self, params: dict[str, Any]) -> Any:
         """Return a new sysid estimator for these parameters (raises SysidError)."""
         raise NotImplementedError
 
@@ -107,38 +157,8 @@ class EstimatorNode(Node, Generic[EstimatorT]):
         """Check a runtime change; return what apply needs (raises SysidError)."""
         raise NotImplementedError
 
-    def step(self, index: int, stamp: int, u: Array, y: Array | None) -> None:
-        """Run one estimator step; publish x(k|k), x(k+1|k) and, with a measurement, e_k."""
-        # The model describes deviations from the operating point (model.u0, model.y0).
-        guarded = self.guard.step(u - self.u0, None if y is None else y - self.y0)
-        if guarded.message:
-            self.get_logger().warn(f'sample {index}: {guarded.message}',
-                                   throttle_duration_sec=WARN_EVERY_S)
-        result, corrected = guarded.result, guarded.corrected
-        if result is None:  # counted by the guard; there is no estimate to publish
-            return
-        names = self.model.state_names
-        self.estimate_pub.publish(self.outgoing('estimate', names).fill(result.x_post, stamp))
-        self.prediction_pub.publish(self.outgoing('prediction', names).fill(
-            result.x_pred, sample_stamp_ns(index + 1, self.pairer.dt)))
-        if corrected:
-            self.innovation_pub.publish(self.outgoing('innovation', self.model.output_names)
-                                        .fill(result.innovation, stamp))
-        self.published(result, stamp, corrected)
-
-    def outgoing(self, key: str, names: Sequence[str]) -> JointStateOut:
-        """
-        Return the reusable outgoing message of one output, built on its first use.
-
-        The names are taken then: the model (and so every name) is fixed for the node's
-        lifetime; runtime parameter changes touch noise and poles only.
-
-        """
-        outs: dict[str, JointStateOut] = self.__dict__.setdefault('_outgoing', {})
-        out = outs.get(key)
-        if out is None:
-            out = outs[key] = JointStateOut(names)
-        return out
+    def configured(self) -> None:
+        """Run after the estimator was built by configure (a hook; nothing by default)."""
 
     def published(self, result: Any, stamp: int, corrected: bool) -> None:
         """Publish what a subclass adds after each step (a hook; nothing by default)."""
@@ -147,29 +167,100 @@ class EstimatorNode(Node, Generic[EstimatorT]):
         """Extra key/values for /diagnostics."""
         return {}
 
+    # -- lifecycle -----------------------------------------------------------------------
+    def _configure(self) -> None:
+        """Check the parameters and build model, estimator and pairer (raises SysidError)."""
+        if self.runner is not None:
+            return
+        self.params = parameter_values(self, (spec.name for spec in self.specs))
+        model = self.model_for(self.params)
+        self.u0, self.y0 = operating_point(self.params, model)
+        timing = timing_from_params(self.params, model)
+        runner = StampedEstimator(lambda: self.build(self.params), timing,
+                                  continuous_model_from_params(self.params),
+                                  guard_settings_from_params(self.params))
+        check_start(runner.estimator, self.get_name())
+        self.model, self.runner = model, runner
+        self.pairer = StampPairer(timing, model.m)
+        self.configured()
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Configure: check the parameters and build the estimator."""
+        try:
+            self._configure()
+        except SysidError as err:
+            self.get_logger().error(f'configure failed: {err}')
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Activate: use and publish samples."""
+        self.active = True
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Deactivate: ignore measurements (inputs are kept), publish nothing."""
+        self.active = False
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Clean up: drop the estimator (configure builds it again from x0, P0)."""
+        self.runner = self.pairer = self.model = None
+        self._outgoing.clear()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Shut down: stop; the process exits with code 0."""
+        self.active = False
+        self.finished = True
+        return TransitionCallbackReturn.SUCCESS
+
+    # -- services ------------------------------------------------------------------------
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        if self.runner is None or self.pairer is None:
+            response.success, response.message = False, 'not configured'
+            return response
+        self.runner.reset()
+        self.pairer.reset(keep_inputs=True)  # an input published only on change still holds
+        response.success = True
+        response.message = 'estimator back to x0 (and P0); the next measurement starts a new run'
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> Any:
+        self.enabled = bool(request.data)
+        response.success = True
+        response.message = 'publishing' if self.enabled else \
+            'paused: pairing and estimating, publishing nothing'
+        self.get_logger().info(response.message)
+        return response
+
     # -- inputs --------------------------------------------------------------------------
     def _on_input(self, msg: JointState) -> None:
-        self._on_part('u', msg, self.model.input_names, 'rejected_input', 'plant/input')
+        self._on_part('u', msg, 'rejected_input', 'plant/input')
 
     def _on_measurement(self, msg: JointState) -> None:
-        self._on_part('y', msg, self.model.output_names, 'rejected_measurement',
-                      'plant/measurement')
+        self._on_part('y', msg, 'rejected_measurement', 'plant/measurement')
 
-    def _on_part(self, part: str, msg: JointState, names: Sequence[str], counter: str,
-                 topic: str) -> None:
+    def _on_part(self, part: str, msg: JointState, counter: str, topic: str) -> None:
         try:
-            self._take(part, msg, names, counter, topic)
+            self._take(part, msg, counter, topic)
         except Exception as err:  # noqa: BLE001 - a callback must never end the node
             self.counts['callback_errors'] += 1
             self.get_logger().error(f'a message on {topic} could not be processed: '
                                     f'{type(err).__name__}: {err}',
                                     throttle_duration_sec=WARN_EVERY_S)
 
-    def _take(self, part: str, msg: JointState, names: Sequence[str], counter: str,
-              topic: str) -> None:
+    def _take(self, part: str, msg: JointState, counter: str, topic: str) -> None:
+        # Inactive (lifecycle): measurements are ignored, inputs still kept, so that one
+        # published only on change applies once the node is active again.
+        if self.pairer is None or self.model is None or self.runner is None or \
+                (not self.active and part == 'y'):
+            return
+        names = self.model.input_names if part == 'u' else self.model.output_names
         try:
             values = vector_from_joint_state(msg, names)
-            problem = self.guard.check_value(part, values)
+            problem = self.runner.guard.check_value(part, values)
             if problem:
                 raise RejectedMessage(problem)
         except RejectedMessage as err:
@@ -177,18 +268,52 @@ class EstimatorNode(Node, Generic[EstimatorT]):
             self.get_logger().warn(f'dropped a message on {topic}: {err}',
                                    throttle_duration_sec=WARN_EVERY_S)
             return
-        for sample in self.pairer.add(part, stamp_ns(msg.header.stamp), values):  # type: ignore
+        stamp = stamp_ns(msg.header.stamp)
+        ready = self.pairer.add_input(stamp, values) if part == 'u' else \
+            self.pairer.add_measurement(stamp, values)
+        for sample in ready:
             self._process(sample)
 
-    def _process(self, sample: PairedSample) -> None:
+    def _process(self, sample: StampedSample) -> None:
+        assert self.runner is not None and self.model is not None
         if sample.restart:
             self.get_logger().warn('sample stamps jumped: restarting the estimator from the '
                                    'initial state')
-            self.guard.reset()
         self.counts['missing_input'] += sample.u_held
         self.counts['missing_measurement'] += sample.y is None
         self.counts['samples'] += 1
-        self.step(sample.index, sample.stamp_ns, sample.u, sample.y)
+        # The model describes deviations from the operating point (model.u0, model.y0).
+        guarded = self.runner.step(replace(sample, u=sample.u - self.u0,
+                                           y=None if sample.y is None else sample.y - self.y0))
+        if guarded.message:
+            self.get_logger().warn(f'at stamp {sample.stamp_ns} ns: {guarded.message}',
+                                   throttle_duration_sec=WARN_EVERY_S)
+        result, corrected = guarded.result, guarded.corrected
+        if result is None or not self.enabled or not self.active:
+            return  # nothing to publish (counted by the guard), or paused
+        names = self.model.state_names
+        self.pubs['estimate'].publish(self.outgoing('estimate', names).fill(
+            result.x_post, sample.stamp_ns))
+        self.pubs['prediction'].publish(self.outgoing('prediction', names).fill(
+            result.x_pred, sample.prediction_ns))
+        if corrected:
+            self.pubs['innovation'].publish(self.outgoing(
+                'innovation', self.model.output_names).fill(result.innovation, sample.stamp_ns))
+        self.published(result, sample.stamp_ns, corrected)
+
+    def outgoing(self, key: str, names: Sequence[str]) -> JointStateOut:
+        """
+        Return the reusable outgoing message of one output, built on its first use.
+
+        The names and the frame are taken then: the model (and so every name) and
+        ``frame_id`` are fixed while the node is configured; cleanup drops the messages.
+
+        """
+        out = self._outgoing.get(key)
+        if out is None:
+            out = self._outgoing[key] = JointStateOut(
+                names, str(self.params.get('frame_id') or ''))
+        return out
 
     # -- runtime changes -----------------------------------------------------------------
     def _check_update(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -197,6 +322,9 @@ class EstimatorNode(Node, Generic[EstimatorT]):
             if param.name not in self.params:
                 continue
             merged[param.name] = None if param.type_ == Parameter.Type.NOT_SET else param.value
+        if self.runner is None:  # not configured: configure checks everything
+            self._candidate = (merged, None)
+            return SetParametersResult(successful=True)
         try:
             self._candidate = (merged, self.candidate_for(merged))
         except SysidError as err:
@@ -210,9 +338,12 @@ class EstimatorNode(Node, Generic[EstimatorT]):
         merged, candidate = self._candidate
         self._candidate = None
         self.params = merged
+        if candidate is None or self.runner is None:
+            return
         self.apply(candidate)
         changed = ', '.join(p.name for p in parameters)
-        self.get_logger().info(f'{changed} changed; in effect from the next sample')
+        self.get_logger().info(f'{changed} changed; in effect from the next sample '
+                               '(x0, P0: from the next ~/reset)')
 
     # -- diagnostics ---------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
@@ -220,24 +351,44 @@ class EstimatorNode(Node, Generic[EstimatorT]):
         now = self.get_clock().now().nanoseconds
         rate = self.rate_meter.rate(self.counts['samples'], to_seconds(now))
         values['sample_rate_hz'] = f'{rate:.4g}'
-        values['late'] = self.pairer.late
-        values['restarts'] = self.pairer.restarts
-        values.update(self.guard.counts)
-        values['gate_nis'] = f'{self.guard.threshold:.4g}'
+        pairer = self.pairer
+        late = 0 if pairer is None else pairer.late
+        values['late'] = late
+        values['late_input'] = 0 if pairer is None else pairer.late_input
+        values['off_grid'] = 0 if pairer is None else pairer.off_grid
+        values['restarts'] = 0 if pairer is None else pairer.restarts
+        values['timing'] = '-' if pairer is None else \
+            ('Ts grid' if pairer.timing.grid else 'measurement stamps')
+        values['enabled'] = self.enabled
+        values['state'] = 'active' if self.active else \
+            ('inactive' if self.runner is not None else 'unconfigured')
+        values['incompatible_qos'] = self.qos_log.text or 'none'
+        guard = self.runner.guard if self.runner is not None else None
+        if guard is not None:
+            values.update(guard.counts)
+            values['gate_nis'] = f'{guard.threshold:.4g}'
         values.update(self.diagnostic_values())
         rejected = self.counts['rejected_input'] + self.counts['rejected_measurement']
-        guard = self.guard.counts
-        problems = [text for count, text in (
-            (rejected, f'{rejected} messages rejected'),
-            (self.pairer.late, f'{self.pairer.late} late'),
-            (guard['gated'], f'{guard["gated"]} measurements gated'),
-            (guard['numerical_failures'], f'{guard["numerical_failures"]} numerical failures'),
-            (guard['reinitializations'], f'{guard["reinitializations"]} re-initializations'),
+        problems = []
+        if rejected or late:
+            problems.append(f'{rejected} messages rejected, {late} late')
+        if self.qos_log.seen:
+            problems.append(f'incompatible QoS: {self.qos_log.text}')
+        counts = guard.counts if guard is not None else {}
+        problems += [text for count, text in (
+            (counts.get('gated', 0), f'{counts.get("gated", 0)} measurements gated'),
+            (counts.get('numerical_failures', 0),
+             f'{counts.get("numerical_failures", 0)} numerical failures'),
+            (counts.get('reinitializations', 0),
+             f'{counts.get("reinitializations", 0)} re-initializations'),
             (self.counts['callback_errors'], f'{self.counts["callback_errors"]} callback '
                                              'errors'),
             (values.get('nis_consistent') is False, 'NIS mean outside its 95 % interval'))
             if count]
         level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
-        text = ', '.join(problems) if problems else 'running'
+        notes = [] if self.enabled else ['paused (~/enable false): publishing nothing']
+        if not self.active:
+            notes.append(f'{values["state"]}: not using samples')
+        text = '; '.join(problems + notes) or 'running'
         self.diagnostics_pub.publish(diagnostic_array(
             self.get_fully_qualified_name(), level, text, values, now))

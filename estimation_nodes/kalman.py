@@ -1,9 +1,10 @@
 """
 kalman node: discrete Kalman filter over plant/input and plant/measurement.
 
-Publishes kalman/estimate x(k|k) and kalman/covariance P(k|k) stamped with sample k,
-kalman/prediction x(k+1|k) stamped with sample k+1, kalman/innovation e_k, and NIS with the
-message counts on /diagnostics at 1 Hz. Numbers come from sysid.estimators.kalman.KalmanFilter
+Publishes ~/estimate x(k|k) and ~/covariance P(k|k) stamped with the measurement,
+~/prediction x(k+1|k) stamped one Ts later, ~/innovation e_k, and NIS with the message counts
+on /diagnostics at 1 Hz (default names /kalman/...); the steps are timed by
+sysid.estimators.pairing.StampedEstimator. Numbers come from sysid.estimators.kalman.KalmanFilter
 (mode time_varying | steady_state) or sysid.estimators.ekf / ukf (mode ekf | ukf, on the
 tank, tanks2, entry or linear models), built by sysid.io.nonlinear.estimator_from_params.
 Model parameters in RUNTIME_MODEL may change at run time: the filter is rebuilt on the new
@@ -13,12 +14,9 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
-from sensor_msgs.msg import JointState
-
 from estimation_nodes.conversions import covariance_names
 from estimation_nodes.estimator_node import EstimatorNode
 from estimation_nodes.params import KALMAN, RUNTIME_MODEL
-from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import run
 from sysid.estimators.ekf import ExtendedKalmanFilter
 from sysid.estimators.kalman import KalmanFilter, KalmanStep
@@ -37,11 +35,15 @@ class KalmanNode(EstimatorNode[Any]):
     """The kalman node."""
 
     specs = KALMAN
+    outputs = ('estimate', 'prediction', 'innovation', 'covariance')
 
-    def __init__(self) -> None:
-        super().__init__('kalman')
+    def __init__(self, argv: Sequence[str] = ()) -> None:
+        self.nis: NisMonitor | None = None
+        super().__init__('kalman', argv)
+
+    def configured(self) -> None:
+        assert self.model is not None
         self.nis = NisMonitor(self.model.p)
-        self.covariance_pub = self.create_publisher(JointState, 'kalman/covariance', DATA_QOS)
         self.get_logger().info(
             f'{self.params["mode"]} Kalman filter ({self.params["model.type"]} model) on '
             f'{self.model.n} states '
@@ -55,6 +57,7 @@ class KalmanNode(EstimatorNode[Any]):
         return estimator_from_params(params)
 
     def candidate_for(self, params: dict[str, Any]) -> tuple[NoiseCovariances, bool]:
+        assert self.model is not None
         noise = noise_from_params(params, self.model, require_r_definite=True)
         estimator_from_params(params)  # the whole filter must build with the new values
         model_changed = any(params.get(name) != self.params.get(name) for name in RUNTIME_MODEL)
@@ -64,21 +67,21 @@ class KalmanNode(EstimatorNode[Any]):
         noise, model_changed = candidate
         if model_changed:
             # A new model: rebuild on it from the running estimate and covariance.
-            self.guard.estimator = estimator_from_params(
+            self.estimator = estimator_from_params(
                 self.params, x0=self.estimator.x_prior, P0=self.estimator.P_prior)
         else:
             self.estimator.set_noise(noise.Q, noise.R)
 
     def published(self, result: Any, stamp: int, corrected: bool) -> None:
+        assert self.model is not None and self.nis is not None
         step: KalmanStep = result
-        out = self.__dict__.get('_outgoing', {}).get('covariance') or \
-            self.outgoing('covariance', covariance_names(self.model.state_names))
-        self.covariance_pub.publish(out.fill(step.P_post, stamp))
+        self.pubs['covariance'].publish(self.outgoing(
+            'covariance', covariance_names(self.model.state_names)).fill(step.P_post, stamp))
         if corrected:
             self.nis.add(step.nis)
 
     def diagnostic_values(self) -> dict[str, object]:
-        return self.nis.summary()
+        return {} if self.nis is None else self.nis.summary()
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -3,8 +3,10 @@ replay node: publish a bag's messages with their recorded timing, then exit.
 
 Each topic is published under its recorded name (so ``--ros-args -r old:=new`` remaps it)
 with its recorded type, as the raw CDR bytes from the bag (nothing is re-serialized). The
-gap between two messages is their log-time gap divided by ``rate``. With ``clock`` the
-recorded log time is also published on /clock. Bag reading is :mod:`sysid.bag`.
+gap between two messages is their log-time gap divided by ``rate``. With ``clock`` a /clock
+consistent with the recorded header stamps is published before each message (the latest
+stamp so far, :func:`sysid.timebase.clock_for_replay`), so nodes with use_sim_time see the
+time the messages are stamped with. Bag reading is :mod:`sysid.bag`.
 """
 from __future__ import annotations
 
@@ -17,7 +19,7 @@ from rclpy.exceptions import NameValidationException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from estimation_nodes.params import declare_all, REPLAY
+from estimation_nodes.params import check_overrides, declare_all, params_files_from_args, REPLAY
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.record import message_class
 from estimation_nodes.runner import fail_start, run
@@ -25,7 +27,7 @@ from sysid.bag.reading import read_raw_messages
 from sysid.bag.records import RawMessage
 from sysid.checks import as_count, as_nonnegative, as_positive
 from sysid.errors import BagError, ConfigError
-from sysid.timebase import to_stamp
+from sysid.timebase import clock_for_replay, header_stamp_ns, to_stamp
 
 __all__ = ['ReplayNode', 'main']
 
@@ -38,11 +40,13 @@ ACK_TIMEOUT_S = 5.0
 class ReplayNode(Node):
     """Publish the messages of one bag in log-time order, scaled in time by 1/rate."""
 
-    def __init__(self) -> None:
+    def __init__(self, argv: Sequence[str] = ()) -> None:
         super().__init__('replay')
+        files = params_files_from_args(argv, self.get_fully_qualified_name())
         self.finished = False
         self.exit_code = 0
         params = declare_all(self, REPLAY)
+        check_overrides(self, REPLAY, files)
         bag, topics = str(params['bag'] or ''), params['topics']
         self.rate = as_positive('rate', params['rate'])
         clock = bool(params['clock'])
@@ -73,6 +77,8 @@ class ReplayNode(Node):
                        f'importable type{why}')
             return
         self.clock_pub = self.create_publisher(Clock, '/clock', 100) if clock else None
+        self.clocks = clock_for_replay([self._stamp(m) for m in self.messages],
+                                       [m.log_time_ns for m in self.messages]) if clock else []
         self.index = 0
         self.start_ns = 0
         self.wait_until = time.monotonic() + self.wait_timeout
@@ -96,6 +102,12 @@ class ReplayNode(Node):
             self.get_logger().warning(f'skipping topics that cannot be played: '
                                       f'{", ".join(skipped)}')
         return publishers
+
+    def _stamp(self, message: RawMessage) -> int | None:
+        """Return the header stamp of a message whose type starts with a Header, else None."""
+        fields = message_class(message.msgtype).get_fields_and_field_types()
+        first = next(iter(fields.values()), '')
+        return header_stamp_ns(message.data) if first == 'std_msgs/Header' else None
 
     def _wait_then_start(self) -> None:
         """Start once every publisher (/clock too) has wait_for_subscribers subscriptions."""
@@ -124,7 +136,7 @@ class ReplayNode(Node):
         """Publish every message that is due, then sleep (timer period) until the next one."""
         now = time.monotonic_ns()
         while self.index < len(self.messages) and self._due_ns(self.messages[self.index]) <= now:
-            self._publish(self.messages[self.index])
+            self._publish(self.index)
             self.index += 1
         if self.index == len(self.messages):
             self.timer.cancel()
@@ -133,10 +145,11 @@ class ReplayNode(Node):
         self.timer.timer_period_ns = max(self._due_ns(self.messages[self.index]) - now, 1)
         self.timer.reset()
 
-    def _publish(self, message: RawMessage) -> None:
+    def _publish(self, index: int) -> None:
         """Publish /clock (if asked) and the message's CDR bytes unchanged."""
+        message = self.messages[index]
         if self.clock_pub is not None:
-            sec, nanosec = to_stamp(message.log_time_ns)
+            sec, nanosec = to_stamp(self.clocks[index])
             clock = Clock()
             clock.clock.sec, clock.clock.nanosec = sec, nanosec
             self.clock_pub.publish(clock)

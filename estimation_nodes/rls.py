@@ -113,7 +113,7 @@ class RlsNode(EstimatorNode[Any]):
     def apply(self, candidate: Any) -> None:
         params, restart, fresh, gate = candidate
         if restart:
-            self.guard.estimator = fresh
+            self.estimator = fresh
             self.model = self.model_for(params)
         elif hasattr(self.estimator, 'set_forgetting'):
             self.estimator.set_forgetting(params['forgetting'])

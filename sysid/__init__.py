@@ -66,8 +66,12 @@ if TYPE_CHECKING:
         run_estimator,
         run_kalman,
         run_observer,
+        run_stamped,
         SamplePairer,
+        StampedEstimator,
+        StampPairer,
         StepResult,
+        Timing,
     )
     from sysid.estimators.ekf import ExtendedKalmanFilter
     from sysid.estimators.rls import (
@@ -109,6 +113,7 @@ if TYPE_CHECKING:
     )
     from sysid.ident.greybox import fit_greybox, GreyBoxFit
     from sysid.io import (
+        continuous_model_from_params,
         excitation_from_params,
         initial_state,
         kalman_from_params,
@@ -119,6 +124,7 @@ if TYPE_CHECKING:
         operating_point,
         poles_from_params,
         read_model_file,
+        timing_from_params,
         write_fopdt_params,
         write_model_file,
     )
@@ -143,6 +149,12 @@ if TYPE_CHECKING:
 
 # Loaded on first use (sysid._lazy): importing one subpackage does not import all.
 _EXPORTS = {
+    'timing_from_params': 'sysid.io',
+    'run_stamped': 'sysid.estimators',
+    'continuous_model_from_params': 'sysid.io',
+    'Timing': 'sysid.estimators',
+    'StampedEstimator': 'sysid.estimators',
+    'StampPairer': 'sysid.estimators',
     'AdaptationGate': 'sysid.estimators.rls',
     'align_by_stamp': 'sysid.estimators',
     'align_io': 'sysid.ident',
@@ -297,9 +309,12 @@ __all__ = [
     'SamplePairer',
     'Signal',
     'SimulationResult',
+    'StampPairer',
+    'StampedEstimator',
     'StepResult',
     'SubspaceModel',
     'SysidError',
+    'Timing',
     'TopicInfo',
     'UnscentedKalmanFilter',
     'WhitenessResult',
@@ -311,6 +326,7 @@ __all__ = [
     'cascaded_tanks_model',
     'compare_model',
     'continuous_kalman_gain',
+    'continuous_model_from_params',
     'discrete_poles',
     'etfe',
     'euler_fopdt_ls',
@@ -356,11 +372,13 @@ __all__ = [
     'run_estimator',
     'run_kalman',
     'run_observer',
+    'run_stamped',
     'select_order',
     'simulate',
     'simulate_fopdt',
     'simulate_nonlinear',
     'tank_model',
+    'timing_from_params',
     'transfer_function_model',
     'welch_tf',
     'whiteness_test',

@@ -17,12 +17,14 @@ from __future__ import annotations
 
 from datetime import datetime, timezone
 import math
+import struct
+from typing import Sequence
 
 from sysid.errors import ConfigError
 
-__all__ = ['NS_PER_S', 'SAMPLE_TOLERANCE', 'from_stamp', 'iso_utc', 'sample_index',
-           'sample_stamp_ns', 'split_samples', 'to_ns', 'to_seconds', 'to_stamp',
-           'whole_samples']
+__all__ = ['NS_PER_S', 'SAMPLE_TOLERANCE', 'clock_for_replay', 'from_stamp',
+           'header_stamp_ns', 'iso_utc', 'sample_index', 'sample_stamp_ns', 'split_samples',
+           'to_ns', 'to_seconds', 'to_stamp', 'whole_samples']
 
 NS_PER_S = 1_000_000_000
 #: Fraction of a sample period below which a duration counts as a whole number of samples.
@@ -116,3 +118,46 @@ def iso_utc(t: float) -> str:
     iso = datetime.fromtimestamp(round(t, 3), tz=timezone.utc).isoformat(
         timespec='milliseconds')
     return iso.replace('+00:00', 'Z')
+
+
+def header_stamp_ns(cdr: bytes) -> int:
+    """
+    Return header.stamp [ns] of a CDR-serialized message whose first field is a Header.
+
+    The stamp (int32 sec, uint32 nanosec) follows the 4-byte encapsulation header, in the
+    byte order that header gives (0x00 0x01: little-endian CDR, 0x00 0x00: big-endian).
+
+    """
+    if len(cdr) < 12:
+        raise ConfigError(f'a serialized message with a header has at least 12 bytes; got '
+                          f'{len(cdr)}')
+    sec, nanosec = struct.unpack_from('<iI' if cdr[1] & 1 else '>iI', cdr, 4)
+    return int(sec) * NS_PER_S + int(nanosec)
+
+
+def clock_for_replay(stamps_ns: Sequence[int | None], log_times_ns: Sequence[int]) -> list[int]:
+    """
+    Return the /clock to publish before each replayed message, consistent with the stamps.
+
+    The clock is the latest header stamp played so far (it never goes back); a message
+    without a header keeps the clock where it is; before the first stamped message it is
+    that message's stamp. A bag without any stamped message gets its log times.
+
+    Parameters
+    ----------
+    stamps_ns : sequence of int or None
+        Header stamp of each message [ns], None for messages without a header.
+    log_times_ns : sequence of int
+        Log (receive) time of each message [ns].
+
+    """
+    known = [s for s in stamps_ns if s is not None]
+    if not known:
+        return [int(t) for t in log_times_ns]
+    clock = known[0]
+    out = []
+    for stamp in stamps_ns:
+        if stamp is not None:
+            clock = max(clock, stamp)
+        out.append(clock)
+    return out

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 from sysid._lazy import lazy_getattr
 
 if TYPE_CHECKING:
-    from sysid.estimators.base import Estimator, run_estimator, StepResult
+    from sysid.estimators.base import Estimator, hold_missing_inputs, run_estimator, StepResult
     from sysid.estimators.evaluation import align_by_stamp, rmse
     from sysid.estimators.kalman import (
         KALMAN_MODES,
@@ -25,13 +25,28 @@ if TYPE_CHECKING:
         run_observer,
     )
     from sysid.estimators.monitor import NisMonitor, RateMeter
-    from sysid.estimators.pairing import hold_missing_inputs, PairedSample, SamplePairer
+    from sysid.estimators.pairing import (
+        PairedSample,
+        run_stamped,
+        SamplePairer,
+        StampedEstimator,
+        StampedRun,
+        StampedSample,
+        StampPairer,
+        Timing,
+    )
 
 # Loaded on first use (sysid._lazy): importing one subpackage does not import all.
 _EXPORTS = {
+    'run_stamped': 'sysid.estimators.pairing',
+    'Timing': 'sysid.estimators.pairing',
+    'StampedSample': 'sysid.estimators.pairing',
+    'StampedRun': 'sysid.estimators.pairing',
+    'StampedEstimator': 'sysid.estimators.pairing',
+    'StampPairer': 'sysid.estimators.pairing',
     'align_by_stamp': 'sysid.estimators.evaluation',
     'Estimator': 'sysid.estimators.base',
-    'hold_missing_inputs': 'sysid.estimators.pairing',
+    'hold_missing_inputs': 'sysid.estimators.base',
     'KALMAN_MODES': 'sysid.estimators.kalman',
     'KalmanFilter': 'sysid.estimators.kalman',
     'KalmanRun': 'sysid.estimators.kalman',
@@ -64,11 +79,17 @@ __all__ = [
     'PairedSample',
     'RateMeter',
     'SamplePairer',
+    'StampPairer',
+    'StampedEstimator',
+    'StampedRun',
+    'StampedSample',
     'StepResult',
+    'Timing',
     'align_by_stamp',
     'hold_missing_inputs',
     'rmse',
     'run_estimator',
     'run_kalman',
     'run_observer',
+    'run_stamped',
 ]

@@ -17,10 +17,9 @@ from numpy.typing import NDArray
 
 from sysid.checks import as_time_series
 from sysid.errors import DimensionError
-from sysid.estimators.pairing import hold_missing_inputs
 from sysid.models.statespace import LinearModel
 
-__all__ = ['Estimator', 'StepResult', 'run_estimator']
+__all__ = ['Estimator', 'StepResult', 'hold_missing_inputs', 'run_estimator']
 
 Array = NDArray[np.float64]
 RunT = TypeVar('RunT')
@@ -66,6 +65,28 @@ class Estimator(Protocol[StepT_co]):
         """
 
 
+def hold_missing_inputs(u: Array) -> Array:
+    """
+    Replace rows of NaN (inputs that never arrived) by the previous input; zeros at first.
+
+    Parameters
+    ----------
+    u : (N, m) ndarray
+        Inputs, time-major.
+
+    """
+    held = np.array(u, dtype=float)
+    missing = np.isnan(held).all(axis=1)
+    if not missing.any():
+        return held
+    # Vectorized forward fill: each row takes the last present row at or before it (index
+    # -1, a row of zeros, before the first one).
+    source = np.where(missing, -1, np.arange(len(held)))
+    np.maximum.accumulate(source, out=source)
+    return np.asarray(np.vstack([np.zeros((1, held.shape[1])), held])[source + 1],
+                      dtype=float)
+
+
 def run_estimator(estimator: Estimator[Any], u: Any, y: Any, run_type: type[RunT], *,
                   fast: bool = True) -> RunT:
     """
@@ -77,7 +98,7 @@ def run_estimator(estimator: Estimator[Any], u: Any, y: Any, run_type: type[RunT
         A freshly built estimator (its state is advanced).
     u : (N, m) array_like
         Inputs; (N,) accepted for one input. A row of NaN is a missing input: the previous
-        one is held (:func:`sysid.estimators.pairing.hold_missing_inputs`), as the nodes do.
+        one is held (:func:`hold_missing_inputs`), as the nodes do.
     y : (N, p) array_like
         Measurements; (N,) accepted for one output. A row of NaN is a missing
         measurement (predicted through, as the nodes do).

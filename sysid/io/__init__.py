@@ -9,6 +9,7 @@ from sysid._lazy import lazy_getattr
 
 if TYPE_CHECKING:
     from sysid.io.config import (
+        continuous_model_from_params,
         excitation_from_params,
         flatten,
         initial_state,
@@ -20,12 +21,15 @@ if TYPE_CHECKING:
         observer_from_params,
         operating_point,
         poles_from_params,
+        timing_from_params,
     )
     from sysid.io.modelfile import IdentifiedModel, read_model_file, write_model_file
     from sysid.io.paramfile import write_fopdt_params
 
 # Loaded on first use (sysid._lazy): importing one subpackage does not import all.
 _EXPORTS = {
+    'timing_from_params': 'sysid.io.config',
+    'continuous_model_from_params': 'sysid.io.config',
     'excitation_from_params': 'sysid.io.config',
     'flatten': 'sysid.io.config',
     'IdentifiedModel': 'sysid.io.modelfile',
@@ -47,6 +51,7 @@ __getattr__ = lazy_getattr(__name__, _EXPORTS, globals())
 __all__ = [
     'IdentifiedModel',
     'NoiseCovariances',
+    'continuous_model_from_params',
     'excitation_from_params',
     'flatten',
     'initial_state',
@@ -58,6 +63,7 @@ __all__ = [
     'operating_point',
     'poles_from_params',
     'read_model_file',
+    'timing_from_params',
     'write_fopdt_params',
     'write_model_file',
 ]

@@ -26,6 +26,7 @@ from sysid.checks import as_count, as_matrix, as_number, as_positive, as_vector
 from sysid.errors import ConfigError
 from sysid.estimators.guard import DEFAULT_GATE_FALSE_ALARM, DEFAULT_REINIT_AFTER, GuardSettings
 from sysid.estimators.kalman import KalmanFilter
+from sysid.estimators.pairing import Timing
 from sysid.models.fopdt import first_order_plus_dead_time
 from sysid.models.statespace import LinearModel, noise_covariances
 from sysid.timebase import whole_samples
@@ -36,10 +37,10 @@ if TYPE_CHECKING:
     from sysid.estimators.luenberger import LuenbergerObserver
     from sysid.sim.excitation import Excitation
 
-__all__ = ['MODEL_TYPES', 'NoiseCovariances', 'excitation_from_params', 'flatten',
-           'guard_settings_from_params', 'initial_state', 'kalman_from_params', 'load_params',
-           'model_from_params', 'noise_from_params', 'observer_from_params', 'operating_point',
-           'poles_from_params']
+__all__ = ['MODEL_TYPES', 'NoiseCovariances', 'continuous_model_from_params',
+           'excitation_from_params', 'flatten', 'guard_settings_from_params', 'initial_state',
+           'kalman_from_params', 'load_params', 'model_from_params', 'noise_from_params',
+           'observer_from_params', 'operating_point', 'poles_from_params', 'timing_from_params']
 
 Array = NDArray[np.float64]
 Params = Mapping[str, Any]
@@ -67,16 +68,31 @@ def flatten(section: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
 
 
 def load_params(path: str | Path, node: str) -> dict[str, Any]:
-    """Read the flat parameters of ``node`` from a params file (``node: ros__parameters``)."""
+    """
+    Read the flat parameters of ``node`` from a params file, merging sections as rcl does.
+
+    Every section that applies to the node is merged in file order (a later one wins):
+    ``/**`` (and other wildcard sections such as ``/**/node``), ``node`` and ``/node``.
+
+    """
     try:
         document = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as err:
         raise ConfigError(f'cannot read params file {path}: {err}') from err
-    for key in (node, f'/{node}', '/**'):
-        section = (document or {}).get(key, {})
-        if isinstance(section, Mapping) and 'ros__parameters' in section:
-            return flatten(section['ros__parameters'])
-    raise ConfigError(f'params file {path} has no section "{node}: ros__parameters:"')
+    fqn = '/' + node.lstrip('/')
+    merged: dict[str, Any] = {}
+    found = False
+    for key, section in (document or {}).items():
+        name = '/' + str(key).lstrip('/')
+        applies = name in ('/**', fqn) or (name.startswith('/**/') and
+                                           fqn.endswith(name[3:]))
+        if applies and isinstance(section, Mapping) and 'ros__parameters' in section:
+            merged.update(flatten(section['ros__parameters'] or {}))
+            found = True
+    if not found:
+        raise ConfigError(f'params file {path} has no section "{node}: ros__parameters:" '
+                          '(nor /**)')
+    return merged
 
 
 def _get(params: Params, name: str, default: Any = None) -> Any:
@@ -284,3 +300,38 @@ def excitation_from_params(params: Params, dt: float, inputs: int) -> Excitation
                if _get(params, f'excitation.{key}') is not None}
     from sysid.sim.excitation import make_excitation
     return make_excitation(kind, dt=dt, inputs=inputs, **options)
+
+
+def continuous_model_from_params(params: Mapping[str, Any]) -> LinearModel | None:
+    """
+    Return the continuous-time model of a parameter set, or None when it runs on the grid.
+
+    Only ``model.type: state_space`` with ``model.continuous: true`` and no input delay is
+    predicted over real intervals, by the linear filters; FOPDT models (delay states),
+    discrete and nonlinear models, and the EKF and UKF (``mode``) run on the Ts grid.
+
+    """
+    def get(name: str, default: Any = None) -> Any:
+        value = params.get(name)
+        return default if value is None or (isinstance(value, (list, tuple)) and not value) \
+            else value
+
+    if get('model.type', 'state_space') != 'state_space' or not bool(get('model.continuous',
+                                                                         True)) or \
+            get('model.A') is None or str(get('mode', '')) in ('ekf', 'ukf'):
+        return None  # the EKF and UKF step on the Ts grid
+    if as_number('model.input_delay', get('model.input_delay', 0.0)) != 0.0:
+        return None
+    return LinearModel.from_matrices(get('model.A'), get('model.B'), get('model.C'),
+                                     get('model.D'), get('model.G'), prefix='model.')
+
+
+def timing_from_params(params: Mapping[str, Any], model: Any) -> Timing:
+    """Build the timing of an estimator node from its parameters (``input_tolerance``, ...)."""
+    def fraction(name: str, default: float) -> float:
+        value = params.get(name)
+        return default if value is None else as_number(name, value)
+
+    return Timing(dt=float(model.dt or 0.0), grid=continuous_model_from_params(params) is None,
+                  input_tolerance=fraction('input_tolerance', 0.1),
+                  grid_tolerance=fraction('grid_tolerance', 0.5))

@@ -54,7 +54,9 @@ def test_a_bit_flip_is_found(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     data = bytearray(mcap.read_bytes())
     data[len(data) // 3] ^= 0x04  # inside the only chunk's message data
     mcap.write_bytes(bytes(data))
-    assert main(['info', str(bag)]) == 1
+    assert main(['info', str(bag)]) == 0  # from the summary: the chunks are not read
+    capsys.readouterr()
+    assert main(['info', '--verify', str(bag)]) == 1
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and 'is corrupt' in err and 'crc validation failed' in err
     assert main(['fit', str(bag)]) == 1

@@ -16,11 +16,10 @@ from sysid import (
     run_observer,
     simulate,
 )
-from sysid.estimators.base import run_estimator
+from sysid.estimators.base import hold_missing_inputs, run_estimator
 from sysid.estimators.fast import lti_states
 from sysid.estimators.kalman import KalmanFilter, KalmanRun
 from sysid.estimators.luenberger import LuenbergerObserver, ObserverRun
-from sysid.estimators.pairing import hold_missing_inputs
 
 
 def run_kalman_stepping(model: LinearModel, Q: Any, R: Any, u: Any, y: Any,

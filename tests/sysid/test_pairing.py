@@ -3,8 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from sysid.estimators.base import hold_missing_inputs
 from sysid.estimators.kalman import run_kalman
-from sysid.estimators.pairing import hold_missing_inputs, SamplePairer
+from sysid.estimators.pairing import SamplePairer
 from sysid.models.statespace import LinearModel
 from sysid.timebase import sample_stamp_ns
 
