@@ -53,7 +53,8 @@ from estimation_nodes.qos import DATA_QOS, IncompatibleQosLog, INPUT_QOS, overri
 from sysid.errors import SysidError
 from sysid.estimators.guard import check_start
 from sysid.estimators.monitor import RateMeter
-from sysid.estimators.pairing import StampedEstimator, StampedSample, StampPairer
+from sysid.estimators.pairing import StampedSample, StampPairer
+from sysid.estimators.stamped import StampedEstimator
 from sysid.io.config import (
     continuous_model_from_params,
     guard_settings_from_params,

@@ -4,7 +4,7 @@ kalman node: discrete Kalman filter over plant/input and plant/measurement.
 Publishes ~/estimate x(k|k) and ~/covariance P(k|k) stamped with the measurement,
 ~/prediction x(k+1|k) stamped one Ts later, ~/innovation e_k, and NIS with the message counts
 on /diagnostics at 1 Hz (default names /kalman/...); the steps are timed by
-sysid.estimators.pairing.StampedEstimator. Numbers come from sysid.estimators.kalman.KalmanFilter
+sysid.estimators.stamped.StampedEstimator. Numbers come from sysid.estimators.kalman.KalmanFilter
 (mode time_varying | steady_state) or sysid.estimators.ekf / ukf (mode ekf | ukf, on the
 tank, tanks2, entry or linear models), built by sysid.io.nonlinear.estimator_from_params.
 Model parameters in RUNTIME_MODEL may change at run time: the filter is rebuilt on the new

@@ -6,7 +6,7 @@ given explicitly as continuous-time poles; both are mapped to z = exp(s Ts). Pub
 ~/estimate x(k|k) stamped with the measurement, ~/prediction x(k+1|k) stamped one Ts later
 and ~/innovation (default names /observer/...). Numbers come from
 sysid.estimators.luenberger.LuenbergerObserver (built by sysid.io.config.observer_from_params),
-run by sysid.estimators.pairing.StampedEstimator.
+run by sysid.estimators.stamped.StampedEstimator.
 """
 from __future__ import annotations
 

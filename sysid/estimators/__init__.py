@@ -26,23 +26,19 @@ if TYPE_CHECKING:
     )
     from sysid.estimators.monitor import NisMonitor, RateMeter
     from sysid.estimators.pairing import (
-        PairedSample,
-        run_stamped,
-        SamplePairer,
-        StampedEstimator,
-        StampedRun,
         StampedSample,
         StampPairer,
         Timing,
     )
+    from sysid.estimators.stamped import run_stamped, StampedEstimator, StampedRun
 
 # Loaded on first use (sysid._lazy): importing one subpackage does not import all.
 _EXPORTS = {
-    'run_stamped': 'sysid.estimators.pairing',
+    'run_stamped': 'sysid.estimators.stamped',
     'Timing': 'sysid.estimators.pairing',
     'StampedSample': 'sysid.estimators.pairing',
-    'StampedRun': 'sysid.estimators.pairing',
-    'StampedEstimator': 'sysid.estimators.pairing',
+    'StampedRun': 'sysid.estimators.stamped',
+    'StampedEstimator': 'sysid.estimators.stamped',
     'StampPairer': 'sysid.estimators.pairing',
     'align_by_stamp': 'sysid.estimators.evaluation',
     'Estimator': 'sysid.estimators.base',
@@ -55,13 +51,11 @@ _EXPORTS = {
     'NisMonitor': 'sysid.estimators.monitor',
     'ObserverRun': 'sysid.estimators.luenberger',
     'ObserverStep': 'sysid.estimators.luenberger',
-    'PairedSample': 'sysid.estimators.pairing',
     'RateMeter': 'sysid.estimators.monitor',
     'rmse': 'sysid.estimators.evaluation',
     'run_estimator': 'sysid.estimators.base',
     'run_kalman': 'sysid.estimators.kalman',
     'run_observer': 'sysid.estimators.luenberger',
-    'SamplePairer': 'sysid.estimators.pairing',
     'StepResult': 'sysid.estimators.base',
 }
 __getattr__ = lazy_getattr(__name__, _EXPORTS, globals())
@@ -76,9 +70,7 @@ __all__ = [
     'NisMonitor',
     'ObserverRun',
     'ObserverStep',
-    'PairedSample',
     'RateMeter',
-    'SamplePairer',
     'StampPairer',
     'StampedEstimator',
     'StampedRun',

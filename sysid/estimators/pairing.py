@@ -1,9 +1,9 @@
 """
 Pair inputs and measurements as they arrive one by one: by sample index, or by real stamps.
 
-Two pairers live here. :class:`StampPairer` (with :class:`StampedEstimator` and the
-offline :func:`run_stamped`) is what the estimator nodes run: estimators on real stamps.
-:class:`SamplePairer` pairs by sample index (stamp / Ts, rounded), the older policy.
+:class:`StampPairer` turns the u and y event streams into samples; the estimator that
+steps through them, live (the nodes) and offline (:func:`sysid.estimators.stamped.
+run_stamped`), is :class:`sysid.estimators.stamped.StampedEstimator`.
 
 Estimators on real stamps
 -------------------------
@@ -32,157 +32,27 @@ The rules, written by hand because they are ours:
   late (dropped, counted) unless it is more than ``max_late`` samples back, which means
   the source restarted (the estimator restarts from its initial state).
 
-Pairing by sample index
------------------------
-
-Messages carry the time of their sample (header stamp). A sample's index is its stamp
-divided by Ts, rounded. Estimators must use u_k and y_k together, so a sample is handed on
-once both parts are there. The policy for parts that never come, written by hand because
-it is ours (no library has it):
-
-- A sample whose pair is still incomplete when a later sample completes, or when more than
-  ``max_pending`` samples wait, is handed on as it is: without y (the estimator predicts
-  through it) or without u (the previous input is held, as a ZOH plant holds it; zeros
-  before the first input).
-- Samples with neither part, skipped over by the stamps, are handed on as empty, so the
-  estimator keeps its clock (at most ``max_gap`` of them; a longer gap restarts it).
-- A part for a sample already handed on, at most ``max_late`` samples back, is late:
-  dropped and counted.
-- Stamps that jump back further than that mean the source restarted: the estimator
-  restarts from that sample.
-
 :func:`sysid.estimators.base.hold_missing_inputs` applies the same input rule to recorded
 arrays, so offline runs (``run_kalman``, ``run_observer``) match the nodes.
 """
 from __future__ import annotations
 
 import bisect
-from collections import OrderedDict
-from dataclasses import dataclass, field, fields
-from typing import Any, Callable, Literal, Protocol, Sequence
+from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.checks import as_positive
 from sysid.errors import ConfigError
-from sysid.estimators.guard import GuardedEstimator, GuardedStep, GuardSettings
-from sysid.models.statespace import LinearModel
-from sysid.timebase import sample_index, sample_stamp_ns, to_ns, to_seconds
+from sysid.timebase import to_ns
 
-__all__ = ['IntervalModels', 'PairedSample', 'SNAP_NS', 'SamplePairer', 'StampPairer',
-           'StampedEstimator', 'StampedRun', 'StampedSample', 'Timing',
-           'run_stamped']
+__all__ = ['SNAP_NS', 'StampPairer', 'StampedSample', 'Timing']
 
 Array = NDArray[np.float64]
 Part = Literal['u', 'y']
 
 
-@dataclass(frozen=True)
-class PairedSample:
-    """
-    One sample for the estimator.
-
-    ``u`` is the input to use (the held previous one when ``u_held``); ``y`` is None when
-    the measurement never arrived; ``restart`` says the source restarted at this sample.
-
-    """
-
-    index: int
-    stamp_ns: int
-    u: Array
-    y: Array | None
-    u_held: bool = False
-    restart: bool = False
-
-
-@dataclass
-class SamplePairer:
-    """
-    Collect u and y parts by sample index and release samples in order.
-
-    Parameters
-    ----------
-    dt : float
-        Sample period [s].
-    inputs : int
-        Number of inputs m (the held input starts at m zeros).
-    max_pending : int
-        How many incomplete samples may wait before the oldest is released as it is.
-    max_gap : int
-        Longest run of samples with no part at all that is bridged; beyond, restart.
-    max_late : int
-        How far back [samples] a part counts as late; further back means a restart.
-
-    """
-
-    dt: float
-    inputs: int = 1
-    max_pending: int = 500
-    max_gap: int = 100
-    max_late: int = 10
-    last_index: int | None = None
-    late: int = 0
-    restarts: int = 0
-    _pending: dict[int, dict[str, Array | int]] = field(default_factory=dict)
-    _restart_next: bool = False
-    _held_u: Array = field(default_factory=lambda: np.zeros(0))
-
-    def __post_init__(self) -> None:
-        self.dt = as_positive('dt', self.dt, 's (the sample period)')
-        self._held_u = np.zeros(self.inputs)
-
-    def index_of(self, stamp_ns: int) -> int:
-        """Return the sample index of a stamp in nanoseconds."""
-        return sample_index(stamp_ns, self.dt)
-
-    def add(self, part: Part, stamp_ns: int, values: Array) -> list[PairedSample]:
-        """Add one part; return the samples that are ready, oldest first."""
-        index = self.index_of(stamp_ns)
-        if self.last_index is not None and index < self.last_index - self.max_late:
-            self._restart()
-        if self.last_index is not None and index <= self.last_index:
-            self.late += 1
-            return []
-        entry = self._pending.setdefault(index, {'stamp': stamp_ns})
-        entry[part] = values
-        if 'u' in entry and 'y' in entry:
-            return self._release_through(index)
-        if len(self._pending) > self.max_pending:
-            return self._release_through(min(self._pending))
-        return []
-
-    def _release_through(self, index: int) -> list[PairedSample]:
-        ready: list[PairedSample] = []
-        for pending in sorted(i for i in self._pending if i <= index):
-            if self.last_index is not None and pending - self.last_index - 1 > self.max_gap:
-                self._restart(keep_pending=True)
-            restart, self._restart_next = self._restart_next, False
-            if self.last_index is not None:
-                ready += [PairedSample(i, sample_stamp_ns(i, self.dt), self._held_u, None,
-                                       u_held=True)
-                          for i in range(self.last_index + 1, pending)]
-            entry = self._pending.pop(pending)
-            u = entry.get('u')
-            if u is not None:
-                self._held_u = u  # type: ignore[assignment]
-            ready.append(PairedSample(pending, int(entry['stamp']), self._held_u,
-                                      entry.get('y'), u_held=u is None,  # type: ignore
-                                      restart=restart))
-            self.last_index = pending
-        return ready
-
-    def _restart(self, keep_pending: bool = False) -> None:
-        if not keep_pending:
-            self._pending.clear()
-        self.last_index = None
-        self._held_u = np.zeros(self.inputs)
-        self._restart_next = True
-        self.restarts += 1
-
-
-#: Intervals within this many nanoseconds of Ts use the model at Ts (stamps are integer ns,
-#: so a regular stream has intervals of Ts +- 1 ns).
 SNAP_NS = 1000
 
 
@@ -431,200 +301,3 @@ class StampPairer:
         self._restart_next = True
         self._first = False
         self.restarts += 1
-
-
-class IntervalModels:
-    """
-    Exact ZOH discretizations of a continuous model at given intervals, cached.
-
-    Parameters
-    ----------
-    continuous : LinearModel
-        Continuous-time model (dt None); its G is the discrete noise input matrix.
-    size : int
-        How many intervals to keep (least recently used ones are dropped).
-
-    """
-
-    def __init__(self, continuous: LinearModel, size: int = 64) -> None:
-        if continuous.is_discrete:
-            raise ConfigError('IntervalModels needs a continuous-time model')
-        self.continuous = continuous
-        self.size = size
-        self._cache: OrderedDict[int, LinearModel] = OrderedDict()
-
-    def at(self, interval_ns: int) -> LinearModel:
-        """Return the model discretized at ``interval_ns`` nanoseconds."""
-        model = self._cache.get(interval_ns)
-        if model is None:
-            model = self.continuous.discretize(to_seconds(interval_ns))
-            self._cache[interval_ns] = model
-            if len(self._cache) > self.size:
-                self._cache.popitem(last=False)
-        else:
-            self._cache.move_to_end(interval_ns)
-        return model
-
-
-class SteppedEstimator(Protocol):
-    """What :class:`StampedEstimator` needs of an estimator (the sysid estimator contract)."""
-
-    model: LinearModel
-
-    def step(self, u: Any, y: Any) -> Any:
-        """Correct with y (None: predict through), then predict with u over Ts."""
-
-    def set_prior(self, x: Any, P: Any = None) -> None:
-        """Replace x(k|k-1) (and P(k|k-1) when it has one)."""
-
-
-class StampedEstimator:
-    """
-    Run an estimator on :class:`StampedSample` steps, predicting over the real intervals.
-
-    Parameters
-    ----------
-    make : callable
-        Returns a fresh estimator at its initial state (called again at each restart).
-    timing : Timing
-        The timing the samples were made with.
-    continuous : LinearModel or None
-        The continuous model for real-interval prediction; None in grid mode.
-    guard : GuardSettings, optional
-        Gate and re-initialization settings; default no gating (numerical failures are
-        still undone and counted).
-
-    """
-
-    def __init__(self, make: Callable[[], Any], timing: Timing,
-                 continuous: LinearModel | None, guard: GuardSettings | None = None) -> None:
-        self.make = make
-        self.timing = timing
-        self.models = None if continuous is None or timing.grid else IntervalModels(continuous)
-        # Every step goes through the guard (sysid.estimators.guard): a numerical failure is
-        # undone and counted, a measurement far outside its innovation covariance is gated.
-        self.guard = GuardedEstimator(make(), make, guard or GuardSettings(gate_false_alarm=0.0))
-        self._post: tuple[Array, Array | None, Array] | None = None
-
-    @property
-    def estimator(self) -> Any:
-        """The estimator running now (held by the guard)."""
-        return self.guard.estimator
-
-    @estimator.setter
-    def estimator(self, estimator: Any) -> None:
-        self.guard.estimator = estimator
-
-    def reset(self) -> None:
-        """Back to the initial state (a fresh estimator)."""
-        self.guard.reset()
-        self._post = None
-
-    def step(self, sample: StampedSample) -> GuardedStep:
-        """Take one step under the guard; its ``result`` is None when nothing can be published."""
-        if sample.restart:
-            self.reset()
-        interval = sample.interval_ns
-        if self.models is not None and self._post is not None and interval is not None and \
-                abs(interval - self.timing.dt_ns) > SNAP_NS:
-            self._repredict(interval)
-        guarded = self.guard.step(sample.u, sample.y)
-        result = guarded.result
-        if result is not None:
-            P_post = getattr(result, 'P_post', None)
-            self._post = (np.asarray(result.x_post), None if P_post is None else
-                          np.asarray(P_post), np.asarray(sample.u, dtype=float))
-        return guarded
-
-    def _repredict(self, interval_ns: int) -> None:
-        """Replace the estimator's prediction over Ts by one over the real interval."""
-        assert self.models is not None and self._post is not None
-        x_post, P_post, u = self._post
-        model = self.models.at(interval_ns)
-        x_prior = model.A @ x_post + model.B @ u
-        if P_post is None:
-            self.estimator.set_prior(x_prior)
-            return
-        scale = interval_ns / self.timing.dt_ns
-        GQG = model.G @ self.estimator.Q @ model.G.T
-        P_prior = model.A @ P_post @ model.A.T + scale * GQG
-        self.estimator.set_prior(x_prior, 0.5 * (P_prior + P_prior.T))
-
-
-@dataclass(frozen=True)
-class StampedRun:
-    """
-    Stacked steps of :func:`run_stamped`, time-major.
-
-    Attributes
-    ----------
-    stamp_ns : (N,) int ndarray
-        Stamps of x(k|k).
-    prediction_ns : (N,) int ndarray
-        Stamps of x(k+1|k).
-    fields : dict of str to ndarray
-        Every array field of the estimator's step result, stacked: ``x_post`` (N, n),
-        ``x_pred`` (N, n), ``innovation`` (N, p) and, for a Kalman filter, ``P_post``
-        (N, n, n) and the rest.
-
-    """
-
-    stamp_ns: NDArray[np.int64]
-    prediction_ns: NDArray[np.int64]
-    fields: dict[str, Array]
-
-
-def run_stamped(make: Callable[[], Any], timing: Timing, continuous: LinearModel | None,
-                u_stamps_ns: Sequence[int], u: Any, y_stamps_ns: Sequence[int],
-                y: Any, guard: GuardSettings | None = None) -> StampedRun:
-    """
-    Run an estimator over stamped input and measurement events, exactly as the nodes do.
-
-    Parameters
-    ----------
-    make : callable
-        Returns a fresh estimator (e.g. ``lambda: kalman_from_params(params)``).
-    timing : Timing
-        Sample period, mode and tolerances (:func:`timing_from_params`).
-    continuous : LinearModel or None
-        Continuous model for real-interval prediction (:func:`continuous_model_from_params`).
-    u_stamps_ns : (Nu,) sequence of int
-        Input stamps [ns]; inputs may come at any times (only on change, say).
-    u : (Nu, m) array_like
-        Inputs.
-    y_stamps_ns : (Ny,) sequence of int
-        Measurement stamps [ns].
-    y : (Ny, p) array_like
-        Measurements.
-    guard : GuardSettings, optional
-        The node's gate settings (:func:`sysid.io.config.guard_settings_from_params`);
-        default no gating.
-
-    Returns
-    -------
-    StampedRun
-        Every step that gave an estimate, in stamp order.
-
-    """
-    runner = StampedEstimator(make, timing, continuous, guard)
-    m = runner.estimator.model.m
-    us = np.asarray(u, dtype=float).reshape(len(u_stamps_ns), m)
-    ys = np.asarray(y, dtype=float).reshape(len(y_stamps_ns), -1)
-    pairer = StampPairer(timing, m)
-    events = sorted([(int(t), 0, k) for k, t in enumerate(u_stamps_ns)] +
-                    [(int(t), 1, k) for k, t in enumerate(y_stamps_ns)])
-    samples: list[StampedSample] = []
-    for stamp, kind, k in events:
-        samples += pairer.add_input(stamp, us[k]) if kind == 0 else \
-            pairer.add_measurement(stamp, ys[k])
-    stepped = [(s, runner.step(s).result) for s in samples]
-    samples = [s for s, result in stepped if result is not None]
-    results = [result for _, result in stepped if result is not None]
-    stacked: dict[str, Array] = {}
-    if results:
-        for item in fields(results[0]):
-            values = [getattr(r, item.name) for r in results]
-            if isinstance(values[0], np.ndarray) or np.isscalar(values[0]):
-                stacked[item.name] = np.array(values, dtype=float)
-    return StampedRun(np.array([s.stamp_ns for s in samples], dtype=np.int64),
-                      np.array([s.prediction_ns for s in samples], dtype=np.int64), stacked)

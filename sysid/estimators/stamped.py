@@ -1,0 +1,225 @@
+"""
+Estimators stepped on stamped samples: prediction over real intervals, live and offline.
+
+:class:`StampedEstimator` steps a sysid estimator through the samples of
+:class:`sysid.estimators.pairing.StampPairer` under the guard of
+:mod:`sysid.estimators.guard`: a continuous-time model is predicted over the real interval
+between two measurements (exact ZOH at that interval, cached by :class:`IntervalModels`),
+anything else runs on the Ts grid. :func:`run_stamped` is the offline equivalent of a
+node, used by the live-equals-offline tests.
+"""
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass, fields
+from typing import Any, Callable, Protocol, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sysid.errors import ConfigError
+from sysid.estimators.guard import GuardedEstimator, GuardedStep, GuardSettings
+from sysid.estimators.pairing import SNAP_NS, StampedSample, StampPairer, Timing
+from sysid.models.statespace import LinearModel
+from sysid.timebase import to_seconds
+
+__all__ = ['IntervalModels', 'StampedEstimator', 'StampedRun', 'run_stamped']
+
+Array = NDArray[np.float64]
+
+
+class IntervalModels:
+    """
+    Exact ZOH discretizations of a continuous model at given intervals, cached.
+
+    Parameters
+    ----------
+    continuous : LinearModel
+        Continuous-time model (dt None); its G is the discrete noise input matrix.
+    size : int
+        How many intervals to keep (least recently used ones are dropped).
+
+    """
+
+    def __init__(self, continuous: LinearModel, size: int = 64) -> None:
+        if continuous.is_discrete:
+            raise ConfigError('IntervalModels needs a continuous-time model')
+        self.continuous = continuous
+        self.size = size
+        self._cache: OrderedDict[int, LinearModel] = OrderedDict()
+
+    def at(self, interval_ns: int) -> LinearModel:
+        """Return the model discretized at ``interval_ns`` nanoseconds."""
+        model = self._cache.get(interval_ns)
+        if model is None:
+            model = self.continuous.discretize(to_seconds(interval_ns))
+            self._cache[interval_ns] = model
+            if len(self._cache) > self.size:
+                self._cache.popitem(last=False)
+        else:
+            self._cache.move_to_end(interval_ns)
+        return model
+
+
+class SteppedEstimator(Protocol):
+    """What :class:`StampedEstimator` needs of an estimator (the sysid estimator contract)."""
+
+    model: LinearModel
+
+    def step(self, u: Any, y: Any) -> Any:
+        """Correct with y (None: predict through), then predict with u over Ts."""
+
+    def set_prior(self, x: Any, P: Any = None) -> None:
+        """Replace x(k|k-1) (and P(k|k-1) when it has one)."""
+
+
+class StampedEstimator:
+    """
+    Run an estimator on :class:`StampedSample` steps, predicting over the real intervals.
+
+    Parameters
+    ----------
+    make : callable
+        Returns a fresh estimator at its initial state (called again at each restart).
+    timing : Timing
+        The timing the samples were made with.
+    continuous : LinearModel or None
+        The continuous model for real-interval prediction; None in grid mode.
+    guard : GuardSettings, optional
+        Gate and re-initialization settings; default no gating (numerical failures are
+        still undone and counted).
+
+    """
+
+    def __init__(self, make: Callable[[], Any], timing: Timing,
+                 continuous: LinearModel | None, guard: GuardSettings | None = None) -> None:
+        self.make = make
+        self.timing = timing
+        self.models = None if continuous is None or timing.grid else IntervalModels(continuous)
+        # Every step goes through the guard (sysid.estimators.guard): a numerical failure is
+        # undone and counted, a measurement far outside its innovation covariance is gated.
+        self.guard = GuardedEstimator(make(), make, guard or GuardSettings(gate_false_alarm=0.0))
+        self._post: tuple[Array, Array | None, Array] | None = None
+
+    @property
+    def estimator(self) -> Any:
+        """The estimator running now (held by the guard)."""
+        return self.guard.estimator
+
+    @estimator.setter
+    def estimator(self, estimator: Any) -> None:
+        self.guard.estimator = estimator
+
+    def reset(self) -> None:
+        """Back to the initial state (a fresh estimator)."""
+        self.guard.reset()
+        self._post = None
+
+    def step(self, sample: StampedSample) -> GuardedStep:
+        """Take one step under the guard; its ``result`` is None when nothing can be published."""
+        if sample.restart:
+            self.reset()
+        interval = sample.interval_ns
+        if self.models is not None and self._post is not None and interval is not None and \
+                abs(interval - self.timing.dt_ns) > SNAP_NS:
+            self._repredict(interval)
+        guarded = self.guard.step(sample.u, sample.y)
+        result = guarded.result
+        if result is not None:
+            P_post = getattr(result, 'P_post', None)
+            self._post = (np.asarray(result.x_post), None if P_post is None else
+                          np.asarray(P_post), np.asarray(sample.u, dtype=float))
+        return guarded
+
+    def _repredict(self, interval_ns: int) -> None:
+        """Replace the estimator's prediction over Ts by one over the real interval."""
+        assert self.models is not None and self._post is not None
+        x_post, P_post, u = self._post
+        model = self.models.at(interval_ns)
+        x_prior = model.A @ x_post + model.B @ u
+        if P_post is None:
+            self.estimator.set_prior(x_prior)
+            return
+        scale = interval_ns / self.timing.dt_ns
+        GQG = model.G @ self.estimator.Q @ model.G.T
+        P_prior = model.A @ P_post @ model.A.T + scale * GQG
+        self.estimator.set_prior(x_prior, 0.5 * (P_prior + P_prior.T))
+
+
+@dataclass(frozen=True)
+class StampedRun:
+    """
+    Stacked steps of :func:`run_stamped`, time-major.
+
+    Attributes
+    ----------
+    stamp_ns : (N,) int ndarray
+        Stamps of x(k|k).
+    prediction_ns : (N,) int ndarray
+        Stamps of x(k+1|k).
+    fields : dict of str to ndarray
+        Every array field of the estimator's step result, stacked: ``x_post`` (N, n),
+        ``x_pred`` (N, n), ``innovation`` (N, p) and, for a Kalman filter, ``P_post``
+        (N, n, n) and the rest.
+
+    """
+
+    stamp_ns: NDArray[np.int64]
+    prediction_ns: NDArray[np.int64]
+    fields: dict[str, Array]
+
+
+def run_stamped(make: Callable[[], Any], timing: Timing, continuous: LinearModel | None,
+                u_stamps_ns: Sequence[int], u: Any, y_stamps_ns: Sequence[int],
+                y: Any, guard: GuardSettings | None = None) -> StampedRun:
+    """
+    Run an estimator over stamped input and measurement events, exactly as the nodes do.
+
+    Parameters
+    ----------
+    make : callable
+        Returns a fresh estimator (e.g. ``lambda: kalman_from_params(params)``).
+    timing : Timing
+        Sample period, mode and tolerances (:func:`timing_from_params`).
+    continuous : LinearModel or None
+        Continuous model for real-interval prediction (:func:`continuous_model_from_params`).
+    u_stamps_ns : (Nu,) sequence of int
+        Input stamps [ns]; inputs may come at any times (only on change, say).
+    u : (Nu, m) array_like
+        Inputs.
+    y_stamps_ns : (Ny,) sequence of int
+        Measurement stamps [ns].
+    y : (Ny, p) array_like
+        Measurements.
+    guard : GuardSettings, optional
+        The node's gate settings (:func:`sysid.io.config.guard_settings_from_params`);
+        default no gating.
+
+    Returns
+    -------
+    StampedRun
+        Every step that gave an estimate, in stamp order.
+
+    """
+    runner = StampedEstimator(make, timing, continuous, guard)
+    m = runner.estimator.model.m
+    us = np.asarray(u, dtype=float).reshape(len(u_stamps_ns), m)
+    ys = np.asarray(y, dtype=float).reshape(len(y_stamps_ns), -1)
+    pairer = StampPairer(timing, m)
+    events = sorted([(int(t), 0, k) for k, t in enumerate(u_stamps_ns)] +
+                    [(int(t), 1, k) for k, t in enumerate(y_stamps_ns)])
+    samples: list[StampedSample] = []
+    for stamp, kind, k in events:
+        samples += pairer.add_input(stamp, us[k]) if kind == 0 else \
+            pairer.add_measurement(stamp, ys[k])
+    stepped = [(s, runner.step(s).result) for s in samples]
+    samples = [s for s, result in stepped if result is not None]
+    results = [result for _, result in stepped if result is not None]
+    stacked: dict[str, Array] = {}
+    if results:
+        for item in fields(results[0]):
+            values = [getattr(r, item.name) for r in results]
+            if isinstance(values[0], np.ndarray) or np.isscalar(values[0]):
+                stacked[item.name] = np.array(values, dtype=float)
+    return StampedRun(np.array([s.stamp_ns for s in samples], dtype=np.int64),
+                      np.array([s.prediction_ns for s in samples], dtype=np.int64), stacked)
