@@ -17,9 +17,17 @@ import time
 import numpy as np
 import pytest
 
-from sysid.estimators.guard import GuardedEstimator
-from sysid.io.config import guard_settings_from_params, kalman_from_params, load_params
-from test_estimator_inputs import Feed
+from sysid.estimators.stamped import run_stamped
+from sysid.io.config import (
+    continuous_model_from_params,
+    guard_settings_from_params,
+    kalman_from_params,
+    load_params,
+    model_from_params,
+    timing_from_params,
+)
+from sysid.timebase import sample_stamp_ns
+from test_estimator_inputs import DT, Feed
 
 from node_support import config_file, node_executable, run_node
 
@@ -45,20 +53,24 @@ def test_outliers_and_extreme_values_are_gated_or_rejected_and_counted(
             assert y is not None
             feed.publish(k, [0.0], [y], ('pump',), ('level',))
             feed.collector.spin_until(lambda: False, 0.005)
-        feed.wait_estimates(80)
+        # One estimate per measurement used: the two rejected ones give none (sample 52 is
+        # predicted over the real interval from 49, as the offline run on the same events).
+        feed.wait_estimates(78)
         assert feed.proc.poll() is None, 'the kalman process ended'
         params = load_params(config_file('kalman.yaml'), 'kalman')
         params['x0'] = [1.0, 0.0]
-        offline = GuardedEstimator(kalman_from_params(params), lambda: kalman_from_params(params),
-                                   guard_settings_from_params(params))
-        expected = np.array([
-            offline.step(np.zeros(1), None if k in (50, 51) else np.array([y])).result.x_post
-            for k, y in enumerate(ys)])
+        model = model_from_params(params)
+        used = [k for k in range(80) if k not in (50, 51)]
+        offline = run_stamped(
+            lambda: kalman_from_params(params), timing_from_params(params, model),
+            continuous_model_from_params(params), [sample_stamp_ns(k, DT) for k in range(80)],
+            np.zeros((80, 1)), [sample_stamp_ns(k, DT) for k in used],
+            np.array([[ys[k]] for k in used]), guard_settings_from_params(params))
         got = feed.estimates.values()
-        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(got, offline.fields['x_post'], rtol=0, atol=1e-9)
         assert abs(got[40, 0] - 1.0) < 0.01  # 14.62 without the gate
         assert np.all(np.isfinite(got))
-        assert feed.collector.spin_until(lambda: feed.diagnostic('samples')() == '80', 5.0)
+        assert feed.collector.spin_until(lambda: feed.diagnostic('samples')() == '78', 5.0)
         assert feed.diagnostic('gated')() == '1'
         assert feed.diagnostic('rejected_measurement')() == '2'
         assert feed.diagnostic('rejected_magnitude')() == '2'
@@ -80,8 +92,8 @@ def test_outliers_and_extreme_values_are_gated_or_rejected_and_counted(
     ('kalman_fopdt.yaml', ('model.tau:=1.0e9',), 'gives 10000000001 states'),
     ('kalman.yaml', ('model.input_delay:=1.0e6',), 'gives 10000002 states'),
     ('kalman_fopdt.yaml', ('model.tau:=100.0',), 'needs about 6.02e+09 floating-point'),
-    ('kalman.yaml', ('gating.false_alarm:=1.5',), 'gating.false_alarm must be a probability'),
-    ('kalman.yaml', ('gating.reinit_after:=0',), 'gating.reinit_after must be an integer >= 1'),
+    ('kalman.yaml', ('gating.false_alarm:=1.5',), 'gating.false_alarm out of range'),
+    ('kalman.yaml', ('gating.reinit_after:=0',), 'gating.reinit_after out of range'),
 ])
 def test_unusable_start_values_are_refused_in_one_line(ros_domain: int, params: str,
                                                       overrides: tuple[str, ...],

@@ -44,6 +44,7 @@ from sysid import (
     run_stamped,
     timing_from_params,
 )
+from sysid.io.config import guard_settings_from_params
 from sysid.timebase import to_ns as s_to_ns
 
 from node_support import config_file, node_executable, run_node
@@ -168,7 +169,8 @@ def _offline(make: Callable[[], Any], params: dict[str, Any], y_stamps: list[int
              y: np.ndarray, u_stamps: list[int], u: np.ndarray) -> Any:
     model = model_from_params(params)
     return run_stamped(make, timing_from_params(params, model),
-                       continuous_model_from_params(params), u_stamps, u, y_stamps, y)
+                       continuous_model_from_params(params), u_stamps, u, y_stamps, y,
+                       guard_settings_from_params(params))
 
 
 def _assert_equal(series: Series, offline: Any, field: str) -> None:
@@ -392,7 +394,9 @@ def _feed(graph: Graph, pubs: tuple[Any, Any], ks: range, u: np.ndarray,
 
 
 def test_reset_set_state_and_enable_through_their_services(graph: Graph) -> None:
-    pubs = _kalman_feed(graph)
+    # Random data the model does not describe: the innovation gate would rightly refuse some
+    # of it, and this test compares with the plain filter, so it runs without the gate.
+    pubs = _kalman_feed(graph, '-p', 'gating.false_alarm:=0.0')
     estimates = graph.collector.series['kalman/estimate']
     rng = np.random.default_rng(8)
     u, y = rng.normal(0.0, 5.0, (40, 1)), rng.normal(1.0, 0.3, (40, 1))
