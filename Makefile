@@ -44,9 +44,10 @@ test-unit: $(UNIT_VENV)/.deps-installed
 	    sys.exit("rclpy is installed in $(UNIT_VENV)" if u.find_spec("rclpy") else 0)'
 	$(UNIT_VENV)/bin/python -m pytest tests/sysid -m 'not slow' -q
 
-# Everything: the checks, the ROS-free tests without ROS, then the whole suite with ROS.
+# Everything, each test once: the checks, the ROS-free tests without ROS (test-unit), then
+# what test-unit leaves out (node tests over DDS, and the slow tests) with ROS.
 test: lint test-unit install
-	$(PY) -m pytest tests
+	$(PY) -m pytest tests -m 'ros or slow'
 
 demo: install
 	$(VENV)/lib/estimation_nodes/demo --out $(OUT)

@@ -106,6 +106,10 @@ def _run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None) -
         return EXIT_BAD_PARAMETERS
     node = None
     try:
+        # Made before the node: a node prints its start-up line at the end of its
+        # construction, and a SIGINT sent on that line must not land inside the executor's
+        # own construction (rclpy then complains from a half-made executor's __del__).
+        executor = SingleThreadedExecutor()
         try:
             node = _make(make_node, argv)
         except (SysidError, ParameterException, InvalidQosOverridesError) as err:
@@ -126,7 +130,6 @@ def _run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None) -
             print(f'{name}: error: the parameters give a numerically unusable model: '
                   f'{type(err).__name__}: {_one_line(err)}', file=sys.stderr)
             return EXIT_BAD_PARAMETERS
-        executor = SingleThreadedExecutor()
         executor.add_node(node)
         while ok() and not getattr(node, 'finished', False):
             try:

@@ -73,11 +73,19 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _one_line(text: str) -> str:
     """Join a message onto one line: the error contract is one line per failure."""
     return ' '.join(text.split())
+class _StderrHandler(logging.StreamHandler):  # type: ignore[type-arg]
+    """A handler that writes to the sys.stderr of the moment (one main() may replace it)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.stream = sys.stderr
+        super().emit(record)
+
+
 def _show_read_progress() -> None:
     """Print the bag readers' progress lines (reads over 2 s) on stderr, once."""
     log = logging.getLogger('sysid.bag.progress')
     if not log.handlers:
-        handler = logging.StreamHandler(sys.stderr)
+        handler = _StderrHandler()
         handler.setFormatter(logging.Formatter('sysid: %(message)s'))
         log.addHandler(handler)
         log.setLevel(logging.INFO)
