@@ -16,10 +16,10 @@ from sysid.bag.signals import _build_signal, _sample
 
 ROOT = Path(__file__).resolve().parents[2]
 STORE = get_typestore(Stores.ROS2_JAZZY)
+SHARED_BAGS = ROOT.parent / 'shared' / 'rosbag2-samples'
 SAMPLE_BAGS = [ROOT / 'bags' / 'fopdt_prbs', ROOT / 'bags' / 'tank_step',
-               *[p / 'rosbag2-samples' / name for p in (ROOT.parent / 'shared',
-                                                         Path('/work/shared'))
-                 for name in ('cdr_test', 'talker') if (p / 'rosbag2-samples' / name).exists()]]
+               *[SHARED_BAGS / name for name in ('cdr_test', 'talker')
+                 if (SHARED_BAGS / name).exists()]]
 
 
 def expected(data: bytes, msgtype: str) -> tuple[tuple[str, ...], np.ndarray, int | None]:
