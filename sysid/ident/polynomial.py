@@ -1,15 +1,10 @@
 r"""
 Fitting the polynomial models ARX, ARMAX, output error (OE) and Box-Jenkins (BJ).
 
-The general single-input single-output structure, in the backward shift q^-1, is
+The model structure A y = B/F u[t - nk] + C/D e and its polynomials are described in
+:mod:`sysid.ident.polymodel`.
 
-    A(q) y[t] = B(q) / F(q) u[t - nk] + C(q) / D(q) e[t],     e white, variance lambda
-
-with A = 1 + a1 q^-1 + ... + a_na q^-na, B = b0 + b1 q^-1 + ... + b_(nb-1) q^-(nb-1) (nb
-coefficients, the first at lag nk), C, D, F monic like A. ARX has C = D = F = 1, ARMAX
-D = F = 1, OE A = C = D = 1, BJ A = 1.
-
-ARX is linear least squares theta = Phi \ Y (:func:`sysid.lsq.least_squares`). ARMAX, OE
+ARX is linear least squares theta = Phi \ Y (:func:`sysid.ident.lsq.least_squares`). ARMAX, OE
 and BJ minimize the sum of squared one-step prediction errors
 e = D/C (A y - B/F u[t - nk]) with ``scipy.optimize.least_squares``, started from ARX
 (ARMAX: the Hannan-Rissanen two-stage estimate) or from instrumental variables (OE, BJ).
@@ -85,7 +80,7 @@ def fit_arx(u: ArrayLike, y: ArrayLike, na: int, nb: int, nk: int = 1, *, dt: fl
     ARX A(q) y[t] = B(q) u[t - nk] + e[t] by linear least squares, theta = Phi \ Y.
 
     Rows t = lag .. N-1 of Phi are [-y[t-1] .. -y[t-na], u[t-nk] .. u[t-nk-nb+1]]. The
-    covariance is sigma2 (Phi^T Phi)^-1 (:func:`sysid.lsq.least_squares`), exact for white
+    covariance is sigma2 (Phi^T Phi)^-1 (:func:`sysid.ident.lsq.least_squares`), exact for white
     e. With ``stable``, unstable roots of A are mirrored into the unit circle and B is
     re-estimated by least squares with A fixed (its covariance then covers B only).
 
