@@ -23,6 +23,7 @@ as it was.
 from __future__ import annotations
 
 from dataclasses import replace
+import time
 from typing import Any, Generic, Sequence, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -64,13 +65,19 @@ from sysid.io.config import (
 )
 from sysid.timebase import to_seconds
 
-__all__ = ['EstimatorNode', 'WARN_EVERY_S']
+__all__ = ['EXPIRE_EVERY_S', 'EstimatorNode', 'WARN_EVERY_S']
 
 Array = NDArray[np.float64]
 #: The sysid estimator a node runs (the contract of :mod:`sysid.estimators.base`).
 EstimatorT = TypeVar('EstimatorT')
 
 WARN_EVERY_S = 5.0
+#: How often measurements that waited ``input_wait`` for their input are released.
+EXPIRE_EVERY_S = 0.05
+#: Pairing counters that make diagnostics WARN, with what the message says.
+PAIRING_PROBLEMS = (('late', 'late'), ('duplicates', 'duplicate stamps'),
+                    ('stray', 'stray stamps'),
+                    ('input_timeouts', 'used without their input after input_wait'))
 
 
 class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
@@ -118,6 +125,8 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self.create_service(SetBool, '~/enable', self._on_enable)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(EXPIRE_EVERY_S, self._expire)
+        self._warned: dict[str, tuple[int, float]] = {}
         if not self.managed:
             self._configure()  # bad parameters raise here: exit code 2, one line
             self.trigger_configure()
@@ -269,17 +278,57 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
             self.get_logger().warn(f'dropped a message on {topic}: {err}',
                                    throttle_duration_sec=WARN_EVERY_S)
             return
-        stamp = stamp_ns(msg.header.stamp)
-        ready = self.pairer.add_input(stamp, values) if part == 'u' else \
-            self.pairer.add_measurement(stamp, values)
+        stamp, now = stamp_ns(msg.header.stamp), time.monotonic_ns()
+        ready = self.pairer.add_input(stamp, values, now) if part == 'u' else \
+            self.pairer.add_measurement(stamp, values, now)
         for sample in ready:
             self._process(sample)
+        if part == 'y':
+            self._warn_about_stamps(stamp)
+
+    def _expire(self) -> None:
+        """Use the measurements that waited ``input_wait`` for their input."""
+        if self.pairer is None or self.runner is None:
+            return
+        try:
+            for sample in self.pairer.expire(time.monotonic_ns()):
+                self._process(sample)
+        except Exception as err:  # noqa: BLE001 - a callback must never end the node
+            self.counts['callback_errors'] += 1
+            self.get_logger().error(f'waiting measurements could not be processed: '
+                                    f'{type(err).__name__}: {err}',
+                                    throttle_duration_sec=WARN_EVERY_S)
+
+    def _warn_about_stamps(self, stamp: int) -> None:
+        """Say once per WARN_EVERY_S when a measurement stamp was dropped (counted)."""
+        assert self.pairer is not None
+        for key, what in (('duplicates', 'a stamp already taken (duplicate)'),
+                          ('late', 'a stamp at or before the last one used (late)'),
+                          ('stray', 'stray stamps off the time line, not followed by '
+                                    f'{self.pairer.timing.restart_after} consecutive ones')):
+            count, now = getattr(self.pairer, key), time.monotonic()
+            said, at = self._warned.get(key, (0, -WARN_EVERY_S))
+            if count > said and now - at >= WARN_EVERY_S:  # throttled per kind
+                self._warned[key] = (count, now)
+                self.get_logger().warn(f'dropped measurement(s) with {what}, near stamp '
+                                       f'{stamp} ns ({key}: {count})')
 
     def _process(self, sample: StampedSample) -> None:
         assert self.runner is not None and self.model is not None
         if sample.restart:
-            self.get_logger().warn('sample stamps jumped: restarting the estimator from the '
-                                   'initial state')
+            timing = self.runner.timing
+            self.get_logger().warn(
+                f'a new time line: {timing.restart_after} consecutive measurements from stamp '
+                f'{sample.stamp_ns} ns lie more than {timing.max_late} Ts before or '
+                f'{timing.max_gap} Ts after the last ones; restarting the estimator from the '
+                'initial state')
+        if sample.input_timeout:
+            self.get_logger().warn(
+                f'the measurement at stamp {sample.stamp_ns} ns was used without its input '
+                f'(none stamped at or after it within input_wait '
+                f'{self.runner.timing.input_wait:g} s); the last input before it applies; for '
+                'an input published only on change set input_mode: on_change',
+                throttle_duration_sec=WARN_EVERY_S)
         self.counts['missing_input'] += sample.u_held
         self.counts['missing_measurement'] += sample.y is None
         self.counts['samples'] += 1
@@ -355,11 +404,12 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         pairer = self.pairer
         late = 0 if pairer is None else pairer.late
         values['late'] = late
-        values['late_input'] = 0 if pairer is None else pairer.late_input
-        values['off_grid'] = 0 if pairer is None else pairer.off_grid
-        values['restarts'] = 0 if pairer is None else pairer.restarts
+        for key in ('duplicates', 'stray', 'late_input', 'off_line_inputs', 'input_timeouts',
+                    'off_grid', 'restarts', 'waiting'):
+            values[key] = 0 if pairer is None else getattr(pairer, key)
         values['timing'] = '-' if pairer is None else \
             ('Ts grid' if pairer.timing.grid else 'measurement stamps')
+        values['input_mode'] = '-' if pairer is None else pairer.timing.input_mode
         values['enabled'] = self.enabled
         values['state'] = 'active' if self.active else \
             ('inactive' if self.runner is not None else 'unconfigured')
@@ -371,8 +421,10 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         values.update(self.diagnostic_values())
         rejected = self.counts['rejected_input'] + self.counts['rejected_measurement']
         problems = []
-        if rejected or late:
-            problems.append(f'{rejected} messages rejected, {late} late')
+        if rejected:
+            problems.append(f'{rejected} messages rejected')
+        problems += [f'{values[key]} measurements {what}' for key, what in PAIRING_PROBLEMS
+                     if values[key]]
         if self.qos_log.seen:
             problems.append(f'incompatible QoS: {self.qos_log.text}')
         counts = guard.counts if guard is not None else {}

@@ -172,6 +172,9 @@ PLANT = _runtime_model(MODEL) + NOISE + EXCITATION + (
     Spec('wait_for_state_subscribers', 0, 'start only when plant/state has at least this '
          'many subscribers (a recorder, an evaluation)', low=0),
     Spec('frame_id', '', 'header.frame_id of the published messages'),
+    Spec('ack_timeout', 5.0, 'with samples set, how long to wait at the end [s] until '
+         'reliable subscribers have acknowledged every sample (the count of those that were '
+         'not is logged)', low=0.0),
 )
 
 COMMON_ESTIMATOR = (
@@ -183,6 +186,15 @@ COMMON_ESTIMATOR = (
     Spec('grid_tolerance', 0.5, 'models on the Ts grid (discrete, delay states): how far off '
          'the grid [fraction of Ts] a measurement may lie before it is dropped', low=0.0,
          high=0.5),
+    Spec('input_mode', 'periodic', 'periodic (an input stamped with every sample: a '
+         'measurement waits for its own) | on_change (an input published only when it '
+         'changes: a later measurement also releases one)'),
+    Spec('input_wait', 0.5, 'longest wait [s] of a measurement for its input; then the last '
+         'input applies (periodic: counted input_timeouts); 0: never wait', low=0.0,
+         high=3600.0),
+    Spec('restart_after', 5, 'consecutive measurements off the time line (more than 10 Ts '
+         'back or 100 Ts ahead) that restart the estimator there; fewer are stray stamps',
+         low=1, high=1000),
     Spec('lifecycle', False, 'true: a managed node, waiting for configure and activate '
          '(ros2 lifecycle set); false: configures and activates itself'),
 )
@@ -266,6 +278,9 @@ REPLAY = (
     Spec('wait_for_subscribers', 0, 'before playing, wait until every played topic has at '
          'least this many subscriptions', low=0),
     Spec('wait_timeout', 30.0, 'how long to wait for the subscribers [s]', low=0.0),
+    Spec('ack_timeout', 5.0, 'at the end, how long to wait [s] until reliable subscribers '
+         'have acknowledged every message (the count of those that were not is logged)',
+         low=0.0),
 )
 
 _WHAT = {T.DOUBLE: 'a number', T.INTEGER: 'an integer', T.BOOL: 'true or false',

@@ -18,12 +18,12 @@ from typing import Sequence
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import joint_state, RejectedMessage, vector_from_joint_state
+from estimation_nodes.delivery import AckTracker
 from estimation_nodes.estimator_node import WARN_EVERY_S
 from estimation_nodes.params import (
     check_overrides,
@@ -34,7 +34,7 @@ from estimation_nodes.params import (
 )
 from estimation_nodes.qos import DATA_QOS, INPUT_QOS, overriding
 from estimation_nodes.runner import run
-from sysid.checks import as_count, as_positive
+from sysid.checks import as_count, as_nonnegative, as_positive
 from sysid.errors import SysidError
 from sysid.io.config import excitation_from_params, noise_from_params, operating_point
 from sysid.io.nonlinear import plant_model_from_params, simulator_from_params
@@ -71,6 +71,8 @@ class PlantNode(Node):
             self.create_publisher(JointState, topic, DATA_QOS,
                                   qos_overriding_options=overriding())
             for topic in ('plant/input', 'plant/measurement', 'plant/state'))
+        self.acks = AckTracker((self.input_pub, self.measurement_pub, self.state_pub))
+        self.ack_timeout = as_nonnegative('ack_timeout', self.params.get('ack_timeout'), 's')
         if self.excitation is None:
             self.create_subscription(JointState, 'plant/command', self._on_command, INPUT_QOS,
                                      qos_overriding_options=overriding())
@@ -142,13 +144,14 @@ class PlantNode(Node):
         self.input_pub.publish(joint_state(self.model.input_names, u, stamp, frame))
         self.measurement_pub.publish(joint_state(self.model.output_names, y, stamp, frame))
         self.state_pub.publish(joint_state(self.model.state_names, x, stamp, frame))
+        self.acks.sent()
         self.index += 1
 
     def _finish(self) -> None:
         self.timer.cancel()
-        for pub in (self.input_pub, self.measurement_pub, self.state_pub):
-            pub.wait_for_all_acked(Duration(seconds=5.0))
-        self.get_logger().info(f'published {self.index} samples; done')
+        missing = self.acks.finish(self.ack_timeout)
+        log = self.get_logger().warning if missing else self.get_logger().info
+        log(self.acks.report('samples', missing, self.ack_timeout) + '; done')
         self.finished = True
 
 

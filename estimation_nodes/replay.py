@@ -14,11 +14,11 @@ import sys
 import time
 from typing import Any, Sequence
 
-from rclpy.duration import Duration
 from rclpy.exceptions import NameValidationException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
+from estimation_nodes.delivery import AckTracker
 from estimation_nodes.params import check_overrides, declare_all, params_files_from_args, REPLAY
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.record import message_class
@@ -34,7 +34,6 @@ __all__ = ['ReplayNode', 'main']
 WAIT_POLL_S = 0.05
 #: Longest playing time: a timer period is an int64 of nanoseconds (about 292 years).
 MAX_PLAY_NS = 2**62
-ACK_TIMEOUT_S = 5.0
 
 
 class ReplayNode(Node):
@@ -52,6 +51,7 @@ class ReplayNode(Node):
         clock = bool(params['clock'])
         self.wait_for = as_count('wait_for_subscribers', params['wait_for_subscribers'])
         self.wait_timeout = as_nonnegative('wait_timeout', params['wait_timeout'], 's')
+        self.ack_timeout = as_nonnegative('ack_timeout', params['ack_timeout'], 's')
         self.messages: list[RawMessage] = []
         if not bag:
             fail_start(self, 'replay', 'parameter bag is empty; give it a rosbag2 folder or '
@@ -71,6 +71,7 @@ class ReplayNode(Node):
                               ' raise rate')
         self.publishers_by_topic = self._make_publishers()
         self.messages = [m for m in self.messages if m.topic in self.publishers_by_topic]
+        self.acks = AckTracker(list(self.publishers_by_topic.values()))
         if not self.messages:
             why = f' (skipped: {", ".join(self.skipped)})' if self.skipped else ''
             fail_start(self, 'replay', f'bag {bag} has no message to play on a topic with an '
@@ -154,12 +155,13 @@ class ReplayNode(Node):
             clock.clock.sec, clock.clock.nanosec = sec, nanosec
             self.clock_pub.publish(clock)
         self.publishers_by_topic[message.topic].publish(message.data)
+        self.acks.sent()
 
     def _finish(self) -> None:
         """Wait until reliable subscribers have every message, then stop with exit code 0."""
-        for publisher in self.publishers_by_topic.values():
-            publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
-        self.get_logger().info(f'played {self.index} messages')
+        missing = self.acks.finish(self.ack_timeout)
+        log = self.get_logger().warning if missing else self.get_logger().info
+        log(self.acks.report('messages', missing, self.ack_timeout))
         self.finished = True
 
 

@@ -198,7 +198,9 @@ def run_stamped(make: Callable[[], Any], timing: Timing, continuous: LinearModel
     Returns
     -------
     StampedRun
-        Every step that gave an estimate, in stamp order.
+        Every step that gave an estimate, in stamp order (what would wait for a later
+        message in a node is used at the end of the data, as a node does after
+        ``input_wait``).
 
     """
     runner = StampedEstimator(make, timing, continuous, guard)
@@ -212,6 +214,7 @@ def run_stamped(make: Callable[[], Any], timing: Timing, continuous: LinearModel
     for stamp, kind, k in events:
         samples += pairer.add_input(stamp, us[k]) if kind == 0 else \
             pairer.add_measurement(stamp, ys[k])
+    samples += pairer.flush()  # the end of the data: what still waits has all its inputs
     stepped = [(s, runner.step(s).result) for s in samples]
     samples = [s for s, result in stepped if result is not None]
     results = [result for _, result in stepped if result is not None]

@@ -332,6 +332,11 @@ def timing_from_params(params: Mapping[str, Any], model: Any) -> Timing:
         value = params.get(name)
         return default if value is None else as_number(name, value)
 
+    restart_after = params.get('restart_after')
     return Timing(dt=float(model.dt or 0.0), grid=continuous_model_from_params(params) is None,
                   input_tolerance=fraction('input_tolerance', 0.1),
-                  grid_tolerance=fraction('grid_tolerance', 0.5))
+                  grid_tolerance=fraction('grid_tolerance', 0.5),
+                  input_wait=fraction('input_wait', 0.5),
+                  input_mode=str(params.get('input_mode') or 'periodic'),
+                  restart_after=5 if restart_after is None else
+                  as_count('restart_after', restart_after))

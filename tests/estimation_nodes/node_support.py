@@ -3,16 +3,20 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
+from typing import Any, Callable
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
 
-from estimation_nodes.pipeline import executable
+from estimation_nodes.pipeline import Collector, executable
 
 from support import REPO
 
 PREFIX = Path(sys.prefix)
+WAIT_S = 30.0
 
 
 def node_executable(name: str) -> Path:
@@ -37,3 +41,77 @@ def config_file(name: str) -> Path:
     """Return a params file shipped in config/."""
     return REPO / 'config' / name
 
+
+class Graph:
+    """Node processes plus one in-process test node (publishers, readers, service calls)."""
+
+    def __init__(self, domain: int, tmp_path: Path) -> None:
+        self.tmp_path = tmp_path
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self.collector = Collector(domain, 'graph_test')
+        self.node = self.collector.node
+        self.diagnostics: list[DiagnosticArray] = []
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append,
+                                      100)
+
+    def start(self, name: str, executable: str, *ros_args: str) -> None:
+        """Start an installed node with --ros-args; its log goes to tmp_path/NAME.log."""
+        with open(self.tmp_path / f'{name}.log', 'wb') as out:
+            self.procs[name] = subprocess.Popen(
+                [str(node_executable(executable)), '--ros-args', *ros_args],
+                stdout=out, stderr=subprocess.STDOUT, env=dict(os.environ))
+
+    def log(self, name: str) -> str:
+        """The log of a started node."""
+        return (self.tmp_path / f'{name}.log').read_text()
+
+    def spin_until(self, done: Callable[[], Any], what: str, timeout: float = WAIT_S) -> None:
+        """Spin until done() is true; fail naming what was awaited."""
+        assert self.collector.spin_until(lambda: bool(done()), timeout), f'timed out: {what}'
+
+    def spin(self, seconds: float) -> None:
+        """Spin for a while (lets messages flow)."""
+        self.collector.spin_until(lambda: False, seconds)
+
+    def call(self, srv_type: Any, name: str, request: Any) -> Any:
+        """Call a service like `ros2 service call`; return the response."""
+        client = self.node.create_client(srv_type, name)
+        self.spin_until(lambda: client.service_is_ready(), f'service {name}')
+        future = client.call_async(request)
+        self.spin_until(future.done, f'response of {name}')
+        self.node.destroy_client(client)
+        return future.result()
+
+    def status(self, node: str) -> DiagnosticStatus | None:
+        """The latest diagnostics status of a node."""
+        for array in reversed(self.diagnostics):
+            for status in array.status:
+                if status.name == node:
+                    return status
+        return None
+
+    def value(self, node: str, key: str) -> str | None:
+        """The latest diagnostics value of a node's key."""
+        status = self.status(node)
+        return None if status is None else {p.key: p.value for p in status.values}.get(key)
+
+    def wait_diagnostics(self, node: str, key: str, value: str) -> None:
+        """Spin until a node reports key = value (reports come once a second)."""
+        self.spin_until(lambda: self.value(node, key) == value, f'{node} {key} = {value}')
+
+    def stop(self, name: str) -> int:
+        """SIGINT a node; return its exit code."""
+        proc = self.procs.pop(name)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+        try:
+            return proc.wait(15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            return proc.wait()
+
+    def close(self) -> None:
+        """Stop every node and the test node."""
+        for name in list(self.procs):
+            self.stop(name)
+        self.collector.close()

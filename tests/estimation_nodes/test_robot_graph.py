@@ -11,14 +11,11 @@ pairing or timing bug, not round-off.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
-import signal
-import subprocess
 import time
 from typing import Any, Callable, Iterator, Sequence
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 import numpy as np
@@ -33,7 +30,7 @@ from std_srvs.srv import SetBool, Trigger
 import yaml
 
 from estimation_nodes.conversions import joint_state
-from estimation_nodes.pipeline import Collector, Series
+from estimation_nodes.pipeline import Series
 from estimation_nodes.qos import DATA_QOS
 from sysid import (
     continuous_model_from_params,
@@ -47,87 +44,12 @@ from sysid import (
 from sysid.io.config import guard_settings_from_params
 from sysid.timebase import to_ns as s_to_ns
 
-from node_support import config_file, node_executable, run_node
+from node_support import config_file, Graph, run_node, WAIT_S
 
 TANK = config_file('tank.yaml')
 TS = 0.1
 START = 1_765_432_100_000_000_000  # a ROS time [ns]
-WAIT_S = 30.0
-
-
-class Graph:
-    """Node processes plus one in-process test node (publishers, readers, service calls)."""
-
-    def __init__(self, domain: int, tmp_path: Path) -> None:
-        self.tmp_path = tmp_path
-        self.procs: dict[str, subprocess.Popen[bytes]] = {}
-        self.collector = Collector(domain, 'graph_test')
-        self.node = self.collector.node
-        self.diagnostics: list[DiagnosticArray] = []
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append,
-                                      100)
-
-    def start(self, name: str, executable: str, *ros_args: str) -> None:
-        """Start an installed node with --ros-args; its log goes to tmp_path/NAME.log."""
-        with open(self.tmp_path / f'{name}.log', 'wb') as out:
-            self.procs[name] = subprocess.Popen(
-                [str(node_executable(executable)), '--ros-args', *ros_args],
-                stdout=out, stderr=subprocess.STDOUT, env=dict(os.environ))
-
-    def log(self, name: str) -> str:
-        """The log of a started node."""
-        return (self.tmp_path / f'{name}.log').read_text()
-
-    def spin_until(self, done: Callable[[], Any], what: str, timeout: float = WAIT_S) -> None:
-        """Spin until done() is true; fail naming what was awaited."""
-        assert self.collector.spin_until(lambda: bool(done()), timeout), f'timed out: {what}'
-
-    def spin(self, seconds: float) -> None:
-        """Spin for a while (lets messages flow)."""
-        self.collector.spin_until(lambda: False, seconds)
-
-    def call(self, srv_type: Any, name: str, request: Any) -> Any:
-        """Call a service like `ros2 service call`; return the response."""
-        client = self.node.create_client(srv_type, name)
-        self.spin_until(lambda: client.service_is_ready(), f'service {name}')
-        future = client.call_async(request)
-        self.spin_until(future.done, f'response of {name}')
-        self.node.destroy_client(client)
-        return future.result()
-
-    def status(self, node: str) -> DiagnosticStatus | None:
-        """The latest diagnostics status of a node."""
-        for array in reversed(self.diagnostics):
-            for status in array.status:
-                if status.name == node:
-                    return status
-        return None
-
-    def value(self, node: str, key: str) -> str | None:
-        """The latest diagnostics value of a node's key."""
-        status = self.status(node)
-        return None if status is None else {p.key: p.value for p in status.values}.get(key)
-
-    def wait_diagnostics(self, node: str, key: str, value: str) -> None:
-        """Spin until a node reports key = value (reports come once a second)."""
-        self.spin_until(lambda: self.value(node, key) == value, f'{node} {key} = {value}')
-
-    def stop(self, name: str) -> int:
-        """SIGINT a node; return its exit code."""
-        proc = self.procs.pop(name)
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-        try:
-            return proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            return proc.wait()
-
-    def close(self) -> None:
-        """Stop every node and the test node."""
-        for name in list(self.procs):
-            self.stop(name)
-        self.collector.close()
+ON_CHANGE = ('-p', 'input_mode:=on_change')  # the tests' input is published only on change
 
 
 @pytest.fixture
@@ -183,11 +105,11 @@ def _assert_equal(series: Series, offline: Any, field: str) -> None:
 
 def test_best_effort_sensor_with_jitter_gap_and_event_driven_input_equals_offline(
         graph: Graph) -> None:
-    """Default parameters (tank.yaml only): a SensorDataQoS publisher feeds both nodes."""
+    """tank.yaml and input_mode on_change: a SensorDataQoS publisher feeds both nodes."""
     outputs = ['kalman/estimate', 'kalman/covariance', 'kalman/prediction', 'observer/estimate']
     graph.collector.subscribe(outputs)
-    graph.start('kalman', 'kalman', '--params-file', str(TANK))
-    graph.start('observer', 'observer', '--params-file', str(TANK))
+    graph.start('kalman', 'kalman', '--params-file', str(TANK), *ON_CHANGE)
+    graph.start('observer', 'observer', '--params-file', str(TANK), *ON_CHANGE)
     u_pub = graph.node.create_publisher(JointState, 'plant/input', qos_profile_sensor_data)
     y_pub = graph.node.create_publisher(JointState, 'plant/measurement',
                                         qos_profile_sensor_data)
@@ -198,24 +120,25 @@ def test_best_effort_sensor_with_jitter_gap_and_event_driven_input_equals_offlin
         graph.spin_until(lambda n=node: graph.status(n), f'diagnostics of {node}')
     y_stamps, y, u_stamps, u = _sensor_data(60, seed=11)
     _publish_events(graph, (u_pub, y_pub), y_stamps, y, u_stamps, u)
-    # The last measurement waits for a later input or measurement (input only on change).
-    count = len(y_stamps) - 1
+    # The last measurement waits for a later input or measurement (input only on change),
+    # then input_wait (0.5 s); offline, the end of the data releases it.
+    count = len(y_stamps)
     series = graph.collector.series
     graph.spin_until(lambda: all(len(series[t].stamps) >= count for t in outputs),
                      f'{count} estimates on each output')
     graph.spin(0.3)
-    kalman_params = load_params(TANK, 'kalman')
+    kalman_params = {**load_params(TANK, 'kalman'), 'input_mode': 'on_change'}
     offline = _offline(lambda: kalman_from_params(kalman_params), kalman_params, y_stamps, y,
                        u_stamps, u)
-    assert series['kalman/estimate'].stamps == y_stamps[:-1]  # x(k|k) at its measurement
-    assert series['kalman/prediction'].stamps == [t + s_to_ns(TS) for t in y_stamps[:-1]]
+    assert series['kalman/estimate'].stamps == y_stamps  # x(k|k) at its measurement
+    assert series['kalman/prediction'].stamps == [t + s_to_ns(TS) for t in y_stamps]
     _assert_equal(series['kalman/estimate'], offline, 'x_post')
     _assert_equal(series['kalman/prediction'], offline, 'x_pred')
     _assert_equal(series['kalman/covariance'], offline, 'P_post')
-    observer_params = load_params(TANK, 'observer')
+    observer_params = {**load_params(TANK, 'observer'), 'input_mode': 'on_change'}
     offline = _offline(lambda: observer_from_params(observer_params), observer_params,
                        y_stamps, y, u_stamps, u)
-    assert series['observer/estimate'].stamps == y_stamps[:-1]
+    assert series['observer/estimate'].stamps == y_stamps
     _assert_equal(series['observer/estimate'], offline, 'x_post')
     assert 'ignoring 2 parameter(s) of the shared section(s) /** that this node does not ' \
            'use: noise.Q, noise.R' in graph.log('observer')
@@ -229,7 +152,7 @@ def test_delay_model_on_the_ts_grid_with_jitter_and_a_gap_equals_offline(graph: 
     fopdt = config_file('kalman_fopdt.yaml')
     outputs = ['kalman/estimate', 'kalman/prediction']
     graph.collector.subscribe(outputs)
-    graph.start('kalman', 'kalman', '--params-file', str(fopdt))
+    graph.start('kalman', 'kalman', '--params-file', str(fopdt), *ON_CHANGE)
     u_pub = graph.node.create_publisher(JointState, 'plant/input', qos_profile_sensor_data)
     y_pub = graph.node.create_publisher(JointState, 'plant/measurement',
                                         qos_profile_sensor_data)
@@ -246,10 +169,10 @@ def test_delay_model_on_the_ts_grid_with_jitter_and_a_gap_equals_offline(graph: 
         else:
             y_pub.publish(joint_state(['y'], y[k], stamp))
         graph.spin(0.004)
-    params = load_params(fopdt, 'kalman')
+    params = {**load_params(fopdt, 'kalman'), 'input_mode': 'on_change'}
     offline = _offline(lambda: kalman_from_params(params), params, y_stamps, y, u_stamps, u)
     count = len(offline.stamp_ns)  # the 3 grid times of the gap are predicted through
-    assert count == len(y_stamps) - 1 + 3
+    assert count == len(y_stamps) + 3
     series = graph.collector.series
     graph.spin_until(lambda: all(len(series[t].stamps) >= count for t in outputs),
                      f'{count} estimates')

@@ -87,13 +87,14 @@ def test_jitter_gap_and_event_driven_input_equal_exact_discretization_per_interv
     # Event-driven input: published only when it changes, at its own times.
     u_stamps = [START + s_to_ns(t) for t in (0.0, 1.234, 2.5, 4.05)]
     u = np.array([[5.0], [-5.0], [2.0], [0.0]])
-    run = run_stamped(_make, Timing(TS, grid=False), LinearModel.from_matrices(A, B, C),
-                      u_stamps, u, y_stamps, y)
-    # The last measurement waits for a later input or measurement, as in the node.
-    assert list(run.stamp_ns) == y_stamps[:-1]
-    expected = _reference(y_stamps[:-1], y[:-1], u_stamps, u)
+    run = run_stamped(_make, Timing(TS, grid=False, input_mode='on_change'),
+                      LinearModel.from_matrices(A, B, C), u_stamps, u, y_stamps, y)
+    # The last measurement waits for a later input or measurement, as in the node (which
+    # uses it after input_wait); offline the end of the data releases it.
+    assert list(run.stamp_ns) == y_stamps
+    expected = _reference(y_stamps, y, u_stamps, u)
     np.testing.assert_allclose(run.fields['x_post'], expected, rtol=0, atol=1e-9)
-    assert list(run.prediction_ns) == [t + s_to_ns(TS) for t in y_stamps[:-1]]
+    assert list(run.prediction_ns) == [t + s_to_ns(TS) for t in y_stamps]
 
 
 def test_regular_stamps_from_ros_time_equal_plain_steps() -> None:
@@ -145,9 +146,13 @@ def test_grid_mode_drops_off_grid_and_late_measurements_and_restarts_on_a_jump_b
     assert pairer.off_grid == 1
     assert pairer.add_measurement(START + s_to_ns(1 * TS), one) == []
     assert pairer.late == 1
-    pairer.add_input(START - s_to_ns(100.0), one)
-    ready = pairer.add_measurement(START - s_to_ns(100.0), one)
-    assert pairer.restarts == 1 and ready and ready[0].restart
+    back = START - s_to_ns(100.0)  # the source restarted 100 s back: five samples show it
+    ready = []
+    for k in range(5):
+        ready += pairer.add_input(back + s_to_ns(k * TS), one)
+        ready += pairer.add_measurement(back + s_to_ns(k * TS), one)
+    assert pairer.restarts == 1 and len(ready) == 5 and ready[0].restart
+    assert [s.stamp_ns for s in ready] == [back + s_to_ns(k * TS) for k in range(5)]
 
 
 def test_config_model_is_the_same_as_the_nodes(tmp_path: Any) -> None:
@@ -196,7 +201,7 @@ def test_fit_is_the_same_for_sample_index_and_ros_time_stamps(tmp_path: Any) -> 
 
 
 def test_reset_keeping_inputs_holds_an_input_published_only_on_change() -> None:
-    pairer = StampPairer(Timing(TS, grid=False), inputs=1)
+    pairer = StampPairer(Timing(TS, grid=False, input_mode='on_change'), inputs=1)
     pairer.add_input(START, np.array([4.0]))
     pairer.add_measurement(START, np.array([1.0]))
     pairer.reset(keep_inputs=True)
