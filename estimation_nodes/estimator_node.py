@@ -107,7 +107,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self.u0 = self.y0 = np.zeros(0)
         self._outgoing: dict[str, JointStateOut] = {}
         self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
-                       'missing_input': 0, 'missing_measurement': 0, 'callback_errors': 0}
+                       'missing_input': 0, 'callback_errors': 0}
         self.rate_meter = RateMeter()
         self._candidate: Any = None
         self.add_on_set_parameters_callback(self._check_update)
@@ -330,7 +330,6 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
                 'an input published only on change set input_mode: on_change',
                 throttle_duration_sec=WARN_EVERY_S)
         self.counts['missing_input'] += sample.u_held
-        self.counts['missing_measurement'] += sample.y is None
         self.counts['samples'] += 1
         # The model describes deviations from the operating point (model.u0, model.y0).
         guarded = self.runner.step(replace(sample, u=sample.u - self.u0,
@@ -407,6 +406,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         for key in ('duplicates', 'stray', 'late_input', 'off_line_inputs', 'input_timeouts',
                     'off_grid', 'restarts', 'waiting'):
             values[key] = 0 if pairer is None else getattr(pairer, key)
+        values['missing_measurement'] = 0 if pairer is None else pairer.missing
         values['timing'] = '-' if pairer is None else \
             ('Ts grid' if pairer.timing.grid else 'measurement stamps')
         values['input_mode'] = '-' if pairer is None else pairer.timing.input_mode

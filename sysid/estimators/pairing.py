@@ -206,6 +206,22 @@ class StampPairer:
     inputs : int
         Number of inputs m.
 
+    Attributes
+    ----------
+    late, duplicates, stray, off_grid : int
+        Measurements dropped: at or before the last one used, a stamp already taken, off
+        the time line without the evidence of a restart, off the Ts grid.
+    late_input, off_line_inputs : int
+        Inputs that came after the steps they would have applied to; inputs off the time
+        line (kept aside for a restart).
+    input_timeouts : int
+        Periodic input: measurements used without their input.
+    missing : int
+        Measurements missing between two used ones: grid times predicted through, or in
+        real-interval mode intervals over 1.5 Ts, rounded to whole samples.
+    restarts : int
+        New time lines the estimator restarted on.
+
     """
 
     def __init__(self, timing: Timing, inputs: int) -> None:
@@ -219,6 +235,7 @@ class StampPairer:
         self.stray = 0
         self.off_line_inputs = 0
         self.input_timeouts = 0
+        self.missing = 0
         self._dt_ns = timing.dt_ns
         self._tol_ns = to_ns(timing.input_tolerance * timing.dt)
         self._wait_ns = to_ns(timing.input_wait)
@@ -431,6 +448,7 @@ class StampPairer:
         if self.timing.grid:
             index = self._grid_index(stamp)
             if self._last_ns is not None:
+                self.missing += max(index - self._last_index - 1, 0)
                 for missing in range(self._last_index + 1, index):
                     at = self._grid_ns(missing)
                     u, _ = self._input_at(at)
@@ -441,6 +459,8 @@ class StampPairer:
             self._last_index = index
         else:
             interval = None if self._last_ns is None else stamp - self._last_ns
+            if interval is not None and 2 * interval > 3 * self._dt_ns:
+                self.missing += round(interval / self._dt_ns) - 1  # jitter below Ts / 2 is none
             prediction = stamp + self._dt_ns
         u, held = self._input_at(stamp)
         restart, self._restart_next = self._restart_next, False

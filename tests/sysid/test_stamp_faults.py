@@ -205,3 +205,14 @@ def test_random_event_streams_use_each_measurement_once_or_count_it(
         runs[-1].append(s.stamp_ns)
     for run in runs:
         assert all(b > a for a, b in zip(run, run[1:])), run
+
+
+@pytest.mark.parametrize('grid', [False, True])
+def test_missing_measurements_are_counted_and_jitter_is_not_a_gap(grid: bool) -> None:
+    rng = np.random.default_rng(31)
+    ks = [k for k in range(60) if not 20 <= k < 23]  # 3 missing
+    stamps = [_stamp(k + rng.uniform(-0.25, 0.25)) for k in ks]
+    pairer = StampPairer(Timing(TS, grid=grid), inputs=1)
+    samples = _feed(pairer, [(part, t, 0.0, i) for i, t in enumerate(stamps)
+                             for part in ('u', 'y')])
+    assert pairer.missing == 3 and len([s for s in samples if s.y is not None]) == 57
