@@ -13,13 +13,12 @@ from __future__ import annotations
 
 from pathlib import Path
 import time
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any, Callable, Sequence
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 import numpy as np
-import pytest
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
@@ -50,15 +49,6 @@ TANK = config_file('tank.yaml')
 TS = 0.1
 START = 1_765_432_100_000_000_000  # a ROS time [ns]
 ON_CHANGE = ('-p', 'input_mode:=on_change')  # the tests' input is published only on change
-
-
-@pytest.fixture
-def graph(ros_domain: int, tmp_path: Path) -> Iterator[Graph]:
-    g = Graph(ros_domain, tmp_path)
-    try:
-        yield g
-    finally:
-        g.close()
 
 
 def _sensor_data(n: int, seed: int) -> tuple[list[int], np.ndarray, list[int], np.ndarray]:

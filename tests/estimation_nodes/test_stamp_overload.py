@@ -12,11 +12,10 @@ from __future__ import annotations
 from pathlib import Path
 import signal
 import time
-from typing import Any, Iterator
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
-import pytest
 from sensor_msgs.msg import JointState
 
 from estimation_nodes.conversions import joint_state
@@ -43,15 +42,6 @@ FOPDT = config_file('kalman_fopdt.yaml')
 TS = 0.1
 START = 1_765_432_100_000_000_000  # a ROS time [ns]
 LOSSLESS = tuple(a for key, value in LOSSLESS_INPUTS.items() for a in ('-p', f'{key}:={value}'))
-
-
-@pytest.fixture
-def graph(ros_domain: int, tmp_path: Path) -> Iterator[Graph]:
-    g = Graph(ros_domain, tmp_path)
-    try:
-        yield g
-    finally:
-        g.close()
 
 
 def _offline(params: dict[str, Any], u_stamps: list[int], u: np.ndarray, y_stamps: list[int],
