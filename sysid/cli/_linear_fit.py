@@ -6,6 +6,7 @@ Called by :mod:`sysid.cli.fit` once the data are read; formats what the toolbox 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -24,6 +25,7 @@ from sysid.ident.preprocess import (
     detrend,
     downsample,
     lowpass,
+    normalize,
     prepare,
     Prepared,
     remove_delay,
@@ -64,6 +66,9 @@ def add_linear_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument('--detrend', choices=('mean', 'linear'), default='mean',
                        help='operating point removed before the fit and kept in the model '
                             '(default: %(default)s)')
+    group.add_argument('--normalize', action='store_true',
+                       help='divide u and y by their standard deviations after --detrend '
+                            'for the fit; the model is scaled back to physical units')
     group.add_argument('--lowpass', type=float, metavar='HZ',
                        help='zero-phase Butterworth low-pass of u and y first')
     group.add_argument('--downsample', type=int, metavar='N',
@@ -82,6 +87,9 @@ def check_no_linear_options(args: argparse.Namespace) -> None:
         if getattr(args, key, None) is not None:
             raise ConfigError(f'--{key.replace("_", "-")} is an option of --model '
                               'arx|armax|oe|bj|ss, not of --model fopdt')
+    if getattr(args, 'normalize', False):
+        raise ConfigError('--normalize is an option of --model arx|armax|oe|bj|ss; the fopdt '
+                          'fit does not need it (its output-error fit is scale-invariant)')
     if args.stable:
         raise ConfigError('--stable is an option of --model arx|armax|oe|bj|ss; the fopdt '
                           'model is stable by construction (T > 0)')
@@ -126,6 +134,8 @@ def _prepare(data: IOData, args: argparse.Namespace) -> tuple[Prepared, Prepared
     if args.downsample is not None:
         rec = downsample(rec, args.downsample)
     rec = detrend(rec, args.detrend)
+    if args.normalize:
+        rec = normalize(rec)
     fraction = args.validation_fraction
     if not 0.0 <= fraction < 1.0:
         raise ConfigError(f'--validation-fraction must be in [0, 1); got {fraction!r}')
@@ -176,6 +186,7 @@ def run_linear(args: argparse.Namespace, data: IOData, source: str) -> int:
                            horizon=args.horizon, max_order=max_order, stable=args.stable,
                            feedthrough=nk == 0, u0=[est.u0], y0=[est.y0])
         label = f'ss {method} n={sub.order} nk={nk}'
+        sub = sub.rescaled([est.u_scale], [est.y_scale])
         identified = _from_subspace(sub, label, removed)
         steps_extra = shifted.steps[len(est.steps):]
     else:
@@ -202,12 +213,13 @@ def run_linear(args: argparse.Namespace, data: IOData, source: str) -> int:
                                      validation_fraction=fraction, stable=args.stable,
                                      u0=est.u0, y0=est.y0)
             poly = selection.model
+        poly = poly.rescaled(est.u_scale, est.y_scale)
         orders = ' '.join(f'{k}={v}' for k, v in poly.orders.items() if v or k in ('nk', 'nb'))
         label = f'{args.model} {orders}'
         identified = _from_polynomial(poly, label)
     comparison = None
     if val is not None:
-        comparison = compare_model(identified, val.data.u + est.u0, val.data.y + est.y0)
+        comparison = compare_model(identified, val.raw_u, val.raw_y)
     steps = (est.steps if val is None else est.steps + val.steps[-1:]) + steps_extra
     if args.json:
         print(dump_json(_json(args.model, label, poly, sub, comparison, selection)))
@@ -254,7 +266,7 @@ def _joined(est: Prepared, val: Prepared) -> Prepared:
     data = IOData(np.concatenate([a.t, b.t]), np.concatenate([a.u, b.u]),
                   np.concatenate([a.y, b.y]), a.dt, (), a.problems, a.input_name,
                   a.output_name)
-    return Prepared(data=data, u0=est.u0, y0=est.y0, delay=est.delay, steps=est.steps)
+    return replace(est, data=data)
 
 
 def _json(structure: str, label: str, poly: PolynomialModel | None, sub: SubspaceModel | None,
@@ -293,7 +305,8 @@ def _print_report(label: str, d: IOData, est: Prepared, poly: PolynomialModel | 
     for step in steps:
         print(f'  step: {step}')
     if selection is not None:
-        print(f'order selection ({selection.criterion}; * = chosen):')
+        scaled = ', loss, AIC and FPE of the normalized data' if est.y_scale != 1.0 else ''
+        print(f'order selection ({selection.criterion}{scaled}; * = chosen):')
         print(f'  {"orders":<28}{"d":>3}{"loss":>12}{"AIC":>11}{"FPE":>12}{"val fit %":>11}'
               f'  stable')
         for i, c in enumerate(selection.candidates):
@@ -344,7 +357,7 @@ def _plot(path: str, im: IdentifiedModel, val: Prepared | None, est: Prepared,
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(rows, 1, 1)
     part = val if val is not None else est
-    u, y = part.data.u + est.u0, part.data.y + est.y0
+    u, y = part.raw_u, part.raw_y
     cmp = compare_model(im, u, y)
     ax.plot(part.data.t, y, label='measured')
     ax.plot(part.data.t, cmp.y_sim[:, 0], label=f'simulated (fit {cmp.sim_fit_percent:.1f} %)')

@@ -250,6 +250,36 @@ class PolynomialModel:
         lam = self.noise_variance
         return model, k, lam * (k @ k.T), np.array([[lam]])
 
+    def rescaled(self, u_scale: float, y_scale: float) -> PolynomialModel:
+        """
+        Return the model of the signals u_scale u and y_scale y (back from normalized data).
+
+        With y = y_scale y_n and u = u_scale u_n, A y = (y_scale / u_scale) B / F u[t - nk]
+        + C / D (y_scale e): B and its parameters scale by g = y_scale / u_scale, A, C, D, F
+        do not, lambda scales by y_scale^2 and the residuals by y_scale; the covariance is
+        S cov S with S = diag(g on b, 1 elsewhere). u0 and y0 are kept (they are already in
+        physical units).
+
+        Parameters
+        ----------
+        u_scale, y_scale : float
+            Positive factors the input and output were divided by.
+
+        """
+        if not (u_scale > 0 and y_scale > 0):
+            raise ConfigError(f'scale factors must be > 0; got u_scale {u_scale!r}, '
+                              f'y_scale {y_scale!r}')
+        gain = y_scale / u_scale
+        factor = np.array([gain if name.startswith('b') else 1.0
+                           for name in self.parameter_names])
+        return replace(self, B=self.B * gain, parameters=self.parameters * factor,
+                       covariance=self.covariance * np.outer(factor, factor),
+                       noise_variance=self.noise_variance * y_scale ** 2,
+                       residuals=self.residuals * y_scale,
+                       provenance=self.provenance + (
+                           f'scaled back to physical units: u x {u_scale:.6g}, '
+                           f'y x {y_scale:.6g}',))
+
     def poles(self) -> NDArray[np.complex128]:
         """Poles of G (roots of A F in z)."""
         return roots_of(np.convolve(self.A, self.F))

@@ -2,9 +2,11 @@
 Preprocessing steps on input/output records, each recorded in the data's provenance.
 
 Every step takes a :class:`Prepared` record and returns a new one: the samples, the
-operating point (u0, y0) that was removed from them, an input delay that was taken out,
-and the list of steps. An identified model keeps u0, y0 and the provenance, so that it
-describes the raw signals again. Filters come from ``scipy.signal`` (Butterworth
+operating point (u0, y0) that was removed from them, the scale factors they were divided
+by (:func:`normalize`), an input delay that was taken out, and the list of steps. An
+identified model keeps u0, y0 and the provenance, and is scaled back to physical units
+(``PolynomialModel.rescaled``, ``SubspaceModel.rescaled``), so that it describes the raw
+signals again. Filters come from ``scipy.signal`` (Butterworth
 ``butter`` with zero-phase ``sosfiltfilt``, ``decimate`` with its anti-alias filter,
 ``medfilt`` for the outlier reference).
 """
@@ -20,7 +22,7 @@ from sysid.errors import ConfigError, IdentificationError
 from sysid.ident.data import IOData
 
 __all__ = ['Prepared', 'bandpass', 'clip_outliers', 'detrend', 'downsample', 'lowpass',
-           'prepare', 'remove_delay', 'resample', 'split']
+           'normalize', 'prepare', 'remove_delay', 'resample', 'split']
 
 Array = NDArray[np.float64]
 
@@ -35,7 +37,10 @@ class Prepared:
     data : IOData
         Current samples (deviations once :func:`detrend` ran).
     u0, y0 : float
-        Operating point removed so far: raw u = data.u + u0, raw y = data.y + y0.
+        Operating point removed so far [physical units].
+    u_scale, y_scale : float
+        Scale factors the samples were divided by (:func:`normalize`; 1 otherwise):
+        raw u = u_scale data.u + u0, raw y = y_scale data.y + y0.
     delay : int
         Input delay [samples] removed by :func:`remove_delay`; a model fitted afterwards
         must add it back.
@@ -49,6 +54,18 @@ class Prepared:
     y0: float = 0.0
     delay: int = 0
     steps: tuple[str, ...] = ()
+    u_scale: float = 1.0
+    y_scale: float = 1.0
+
+    @property
+    def raw_u(self) -> Array:
+        """The input in physical units, u_scale data.u + u0."""
+        return np.asarray(self.u_scale * self.data.u + self.u0, dtype=float)
+
+    @property
+    def raw_y(self) -> Array:
+        """The output in physical units, y_scale data.y + y0."""
+        return np.asarray(self.y_scale * self.data.y + self.y0, dtype=float)
 
     def _with(self, data: IOData, step: str, **changes: float) -> Prepared:
         return replace(self, data=data, steps=self.steps + (step,), **changes)  # type: ignore
@@ -69,8 +86,9 @@ def detrend(rec: Prepared, kind: str = 'mean') -> Prepared:
     """
     Remove the mean ('mean') or the least-squares line ('linear') of u and y.
 
-    The means become the operating point (added to u0, y0); a linear trend's slope is
-    recorded in the provenance (a model cannot carry it).
+    The means become the operating point (added to u0, y0, in physical units after a
+    :func:`normalize`); a linear trend's slope is recorded in the provenance (a model
+    cannot carry it).
 
     Parameters
     ----------
@@ -81,20 +99,51 @@ def detrend(rec: Prepared, kind: str = 'mean') -> Prepared:
 
     """
     d = rec.data
-    mu, my = float(np.mean(d.u)), float(np.mean(d.y))
+    mu = rec.u_scale * float(np.mean(d.u))
+    my = rec.y_scale * float(np.mean(d.y))
     if kind == 'mean':
-        return rec._with(_new(d, d.u - mu, d.y - my),
+        return rec._with(_new(d, d.u - mu / rec.u_scale, d.y - my / rec.y_scale),
                          f'detrend mean: u0 += {mu:.6g}, y0 += {my:.6g}',
                          u0=rec.u0 + mu, y0=rec.y0 + my)
     if kind != 'linear':
         raise ConfigError(f'detrend kind must be mean or linear; got {kind!r}')
     u = sps.detrend(d.u, type='linear')
     y = sps.detrend(d.y, type='linear')
-    su = float(np.polyfit(d.t - d.t[0], d.u, 1)[0])
-    sy = float(np.polyfit(d.t - d.t[0], d.y, 1)[0])
+    su = rec.u_scale * float(np.polyfit(d.t - d.t[0], d.u, 1)[0])
+    sy = rec.y_scale * float(np.polyfit(d.t - d.t[0], d.y, 1)[0])
     return rec._with(_new(d, u, y), f'detrend linear: u0 += {mu:.6g}, y0 += {my:.6g}, '
                      f'slopes {su:.3g}/s (u), {sy:.3g}/s (y) removed',
                      u0=rec.u0 + mu, y0=rec.y0 + my)
+
+
+def normalize(rec: Prepared) -> Prepared:
+    """
+    Divide u and y by their standard deviations (about their means), e.g. after detrend.
+
+    The factors are multiplied into ``u_scale`` and ``y_scale`` and written in the
+    provenance; a model fitted on the result describes the normalized signals until it is
+    scaled back (``PolynomialModel.rescaled(u_scale, y_scale)``,
+    ``SubspaceModel.rescaled``), after which it is the model of the physical signals. The
+    least-squares, prediction-error and subspace fits are equivariant under this scaling
+    for one input and one output, so normalizing changes the model only by round-off and
+    the optimizer's tolerance; it conditions the numbers of signals far from unit size.
+
+    Parameters
+    ----------
+    rec : Prepared
+        Record.
+
+    """
+    d = rec.data
+    su, sy = float(np.std(d.u)), float(np.std(d.y))
+    for name, value in (('input', su), ('output', sy)):
+        if not value > 0 or not np.isfinite(value):
+            raise IdentificationError(f'the {name} is constant (standard deviation '
+                                      f'{value:g}), so it cannot be normalized')
+    return rec._with(_new(d, d.u / su, d.y / sy),
+                     f'normalize: u / {su:.6g}, y / {sy:.6g} (the '
+                     'model is scaled back to physical units)',
+                     u_scale=rec.u_scale * su, y_scale=rec.y_scale * sy)
 
 
 def _butter(rec: Prepared, band: float | list[float], btype: str, order: int,

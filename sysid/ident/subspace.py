@@ -21,7 +21,7 @@ subspace identification.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -173,6 +173,41 @@ class SubspaceModel:
         free = _free_response(m.A, m.C, start, uu.shape[0])
         return np.asarray(filter_state_space(m.A, m.B, m.C, m.D, uu) + free + self.y0,
                           dtype=float)
+
+
+    def rescaled(self, u_scale: ArrayLike, y_scale: ArrayLike) -> SubspaceModel:
+        """
+        Return the model of the signals diag(u_scale) u and diag(y_scale) y.
+
+        With u = Su u_n, y = Sy y_n and e = Sy e_n (the state unchanged): B Su^-1,
+        Sy C, Sy D Su^-1, K Sy^-1, R = Sy R Sy, S = K R (new), Q = K R K^T (unchanged);
+        x0, the singular values (those of the normalized problem) and the operating point
+        (already physical) are kept.
+
+        Parameters
+        ----------
+        u_scale : (m,) array_like
+            Positive factors the inputs were divided by.
+        y_scale : (p,) array_like
+            Positive factors the outputs were divided by.
+
+        """
+        m = self.model
+        su = np.asarray(u_scale, dtype=float).reshape(-1)
+        sy = np.asarray(y_scale, dtype=float).reshape(-1)
+        if su.size != m.m or sy.size != m.p or np.any(su <= 0) or np.any(sy <= 0):
+            raise ConfigError(f'scale factors must be {m.m} and {m.p} positive numbers; got '
+                              f'{su.tolist()} and {sy.tolist()}')
+        K = self.K / sy[None, :]
+        R = self.R * np.outer(sy, sy)
+        model = LinearModel.from_matrices(m.A, m.B / su[None, :], m.C * sy[:, None],
+                                          m.D * sy[:, None] / su[None, :], m.G, dt=m.dt,
+                                          state_names=m.state_names,
+                                          input_names=m.input_names,
+                                          output_names=m.output_names)
+        return replace(self, model=model, K=K, R=R, S=K @ R, Q=K @ R @ K.T,
+                       notes=self.notes + (f'fitted on data divided by u {su.tolist()}, y '
+                                           f'{sy.tolist()}; scaled back',))
 
 
 def _free_response(A: Array, C: Array, x0: Array, N: int) -> Array:
