@@ -139,17 +139,31 @@ NOISE = (
 )
 
 EXCITATION = (
-    Spec('excitation.type', 'updown', 'constant | step | prbs | chirp | updown | topic '
-         '(topic: follow plant/command)'),
+    Spec('excitation.type', 'updown', 'constant | step | prbs | rbs | chirp | updown | '
+         'multisine | file | topic (file: play a CSV; topic: follow plant/command)'),
     Spec('excitation.level', 0.0, 'base input level [input units]'),
-    Spec('excitation.amplitude', 1.0, 'step height, PRBS/up-down swing or chirp amplitude'),
+    Spec('excitation.amplitude', 1.0, 'step height, PRBS/RBS/up-down swing, chirp amplitude or '
+         'multisine peak [input units]'),
     Spec('excitation.step_time', 0.0, 'step: time of the step [s]', low=0.0),
-    Spec('excitation.period', 1.0, 'prbs: bit hold time [s]; updown: time at each level [s]',
+    Spec('excitation.period', 1.0, 'prbs, rbs: clock period (bit hold time) [s]; updown: time '
+         'at each level [s]; multisine: base period [s] (lines at harmonics/period Hz)',
          low=0.0),
+    Spec('excitation.prbs_bits', 10, 'prbs: shift-register length n, 2..24 (period 2^n - 1 '
+         'clock periods)', low=2, high=24),
     Spec('excitation.f0', 0.01, 'chirp: start frequency [Hz]', low=0.0),
     Spec('excitation.f1', 1.0, 'chirp: end frequency [Hz]', low=0.0),
     Spec('excitation.sweep_time', 100.0, 'chirp: sweep duration [s]', low=0.0),
-    Spec('excitation.seed', 0, 'prbs: seed of the bit sequence', low=0),
+    Spec('excitation.chirp_method', 'linear', 'chirp: linear | logarithmic (needs f0 > 0)'),
+    Spec('excitation.harmonics', None, 'multisine: the lines, integer multiples of 1/period '
+         '(default the first ten below Nyquist); Schroeder phases', kind=T.INTEGER_ARRAY),
+    Spec('excitation.seed', 0, 'prbs: which shift of the sequence; rbs: seed of the bits',
+         low=0),
+    Spec('excitation.file', '', 'file: CSV to play, row k as sample k (relative to the '
+         'working directory); a time column must step by Ts'),
+    Spec('excitation.column', '', 'file: column(s) to play, names or 0-based indices '
+         '(quoted in YAML), comma-separated; default the only data column'),
+    Spec('excitation.at_end', 'stop', 'file: after the last row: stop (the run ends) | hold '
+         '(keep the last value) | repeat (play the file again)'),
 )
 
 #: Model parameters that plant and kalman accept at run time (same number of states).
@@ -292,6 +306,8 @@ def widen_integers(param: Parameter, declared: Parameter.Type) -> Parameter:
 
 def _type_error(spec: Spec, param: Parameter) -> ConfigError:
     hint = ''
+    if spec.type == T.STRING and param.type_ in (T.INTEGER, T.DOUBLE):
+        hint = f"; quote it: '{param.value}'"
     if spec.type == T.STRING_ARRAY and param.type_ == T.BOOL_ARRAY:
         hint = ('; YAML reads unquoted y, n, yes, no, on, off as booleans: quote the names, '
                 'e.g. ["y"]')

@@ -59,6 +59,9 @@ class PlantNode(Node):
         self.excitation = excitation_from_params(self.params, self.dt, self.model.m)
         self.rate = as_positive('real_time_factor', self.params.get('real_time_factor'))
         self.samples = self._count('samples')
+        end = None if self.excitation is None else self.excitation.ends_after
+        if end is not None and not 0 < self.samples <= end:
+            self.samples = end  # a played file with at_end stop ends the run there
         self.wait_for = self._count('wait_for_subscribers')
         self.wait_for_state = self._count('wait_for_state_subscribers')
         self.command = np.full(self.model.m, float(self.params.get('excitation.level') or 0.0))

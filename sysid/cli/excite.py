@@ -25,7 +25,9 @@ __all__ = ['add_arguments', 'run']
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``sysid excite``."""
-    parser.add_argument('--type', choices=EXCITATION_KINDS, default='prbs',
+    # 'file' plays a CSV in the plant (excitation.type: file); here it would only copy it.
+    parser.add_argument('--type', choices=[k for k in EXCITATION_KINDS if k != 'file'],
+                        default='prbs',
                         help='signal kind (default: %(default)s)')
     parser.add_argument('--dt', type=float, required=True, metavar='S', help='sample period')
     parser.add_argument('--samples', type=int, required=True, metavar='N')

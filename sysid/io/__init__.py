@@ -23,6 +23,7 @@ if TYPE_CHECKING:
         poles_from_params,
         timing_from_params,
     )
+    from sysid.io.excitation_file import PlayedFile, read_excitation_csv
     from sysid.io.modelfile import IdentifiedModel, read_model_file, write_model_file
     from sysid.io.paramfile import write_fopdt_params
 
@@ -42,6 +43,8 @@ _EXPORTS = {
     'observer_from_params': 'sysid.io.config',
     'operating_point': 'sysid.io.config',
     'poles_from_params': 'sysid.io.config',
+    'PlayedFile': 'sysid.io.excitation_file',
+    'read_excitation_csv': 'sysid.io.excitation_file',
     'read_model_file': 'sysid.io.modelfile',
     'write_fopdt_params': 'sysid.io.paramfile',
     'write_model_file': 'sysid.io.modelfile',
@@ -51,6 +54,7 @@ __getattr__ = lazy_getattr(__name__, _EXPORTS, globals())
 __all__ = [
     'IdentifiedModel',
     'NoiseCovariances',
+    'PlayedFile',
     'continuous_model_from_params',
     'excitation_from_params',
     'flatten',
@@ -62,6 +66,7 @@ __all__ = [
     'observer_from_params',
     'operating_point',
     'poles_from_params',
+    'read_excitation_csv',
     'read_model_file',
     'timing_from_params',
     'write_fopdt_params',

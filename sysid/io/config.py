@@ -283,7 +283,8 @@ def observer_from_params(params: Params) -> LuenbergerObserver:
 
 
 _EXCITATION_OPTIONS = ('level', 'amplitude', 'step_time', 'period', 'f0', 'f1', 'sweep_time',
-                       'seed')
+                       'seed', 'prbs_bits', 'chirp_method', 'harmonics', 'file', 'column',
+                       'at_end')
 
 
 def excitation_from_params(params: Params, dt: float, inputs: int) -> Excitation | None:

@@ -5,6 +5,7 @@ from sysid._lazy import lazy_getattr
 
 if TYPE_CHECKING:
     from sysid.sim.excitation import (
+        AT_END,
         crest_factor,
         Excitation,
         EXCITATION_KINDS,
@@ -17,6 +18,7 @@ if TYPE_CHECKING:
 
 # Loaded on first use (sysid._lazy): importing one subpackage does not import all.
 _EXPORTS = {
+    'AT_END': 'sysid.sim.excitation',
     'crest_factor': 'sysid.sim.excitation',
     'Excitation': 'sysid.sim.excitation',
     'EXCITATION_KINDS': 'sysid.sim.excitation',
@@ -32,6 +34,7 @@ _EXPORTS = {
 __getattr__ = lazy_getattr(__name__, _EXPORTS, globals())
 
 __all__ = [
+    'AT_END',
     'EXCITATION_KINDS',
     'Excitation',
     'PlantSimulator',

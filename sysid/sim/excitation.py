@@ -3,7 +3,8 @@ Input signals for identification experiments, random-access by sample index.
 
 A node asks for u_k at sample k (:meth:`Excitation.value`); an offline run asks for the
 whole (N, m) signal (:meth:`Excitation.signal`). Both go through the same vectorised code,
-so they agree sample by sample.
+so they agree sample by sample. Kind 'file' plays the rows of a CSV file
+(:mod:`sysid.io.excitation_file` reads it).
 """
 from __future__ import annotations
 
@@ -18,13 +19,17 @@ from scipy import signal as sps
 from sysid.checks import as_count, as_number, as_positive
 from sysid.errors import ConfigError
 
-__all__ = ['CHIRP_METHODS', 'EXCITATION_KINDS', 'Excitation', 'PrbsDesign', 'crest_factor',
-           'make_excitation', 'prbs_design', 'schroeder_phases']
+__all__ = ['AT_END', 'CHIRP_METHODS', 'EXCITATION_KINDS', 'Excitation', 'PrbsDesign',
+           'crest_factor', 'make_excitation', 'prbs_design', 'schroeder_phases']
 
 Array = NDArray[np.float64]
 
-EXCITATION_KINDS = ('constant', 'step', 'prbs', 'chirp', 'updown', 'rbs', 'multisine')
+EXCITATION_KINDS = ('constant', 'step', 'prbs', 'chirp', 'updown', 'rbs', 'multisine',
+                    'file')
 CHIRP_METHODS = ('linear', 'logarithmic')
+#: What a played file does after its last row: the run ends there (default), the last
+#: value is held, or the file starts again.
+AT_END = ('stop', 'hold', 'repeat')
 # Bits in the table of the random binary signal; it repeats after this many bits.
 _RBS_BITS = 1 << 16
 
@@ -40,7 +45,8 @@ class Excitation:
 
     Build it with :func:`make_excitation`, which checks the parameters. Every input gets
     the same signal except for 'prbs', where each input has its own shift of the
-    maximum-length sequence (nearly uncorrelated inputs).
+    maximum-length sequence (nearly uncorrelated inputs), and 'file' with one column per
+    input.
 
     """
 
@@ -58,8 +64,18 @@ class Excitation:
     prbs_bits: int = 10
     chirp_method: str = 'linear'
     harmonics: tuple[int, ...] = ()
+    file: str = ''
+    column: str = ''
+    at_end: str = 'stop'
+    _played: Array = field(default_factory=lambda: np.zeros((0, 0)), repr=False,
+                           compare=False)
     _prbs: Array = field(default_factory=lambda: np.zeros((0, 0)), repr=False, compare=False)
     _scale: float = field(default=1.0, repr=False, compare=False)
+
+    @property
+    def ends_after(self) -> int | None:
+        """Samples after which the signal ends (a file with at_end 'stop'), else None."""
+        return self._played.shape[0] if self.kind == 'file' and self.at_end == 'stop' else None
 
     def value(self, k: int) -> Array:
         """
@@ -100,12 +116,23 @@ class Excitation:
         return self._at(np.arange(int(N)))
 
     def _at(self, k: NDArray[np.int_]) -> Array:
+        if self.kind == 'file':
+            return self._from_file(k)
         t = np.asarray(k * self.dt, dtype=float)
         if self.kind in ('prbs', 'rbs'):
             index = np.floor(t / self.period + _EPS).astype(np.int64) % self._prbs.shape[1]
             bits = self._prbs[:, index].T
             return np.asarray(self.level + self.amplitude * (2.0 * bits - 1.0), dtype=float)
         return np.repeat(self._common(t)[:, None], self.inputs, axis=1)
+
+    def _from_file(self, k: NDArray[np.int_]) -> Array:
+        rows = self._played.shape[0]
+        if self.at_end == 'repeat':
+            return np.asarray(self._played[k % rows], dtype=float)
+        if self.at_end == 'stop' and k.size and int(k.max()) >= rows:
+            raise ConfigError(f'excitation.file {self.file} ends after {rows} samples '
+                              f'(excitation.at_end: stop); sample {int(k.max())} was asked for')
+        return np.asarray(self._played[np.minimum(k, rows - 1)], dtype=float)
 
     def _common(self, t: Array) -> Array:
         if self.kind == 'constant':
@@ -258,7 +285,8 @@ def make_excitation(kind: str, *, dt: float, level: float = 0.0, amplitude: floa
                     step_time: float = 0.0, period: float = 1.0, f0: float = 0.01,
                     f1: float = 1.0, sweep_time: float = 100.0, seed: int = 0,
                     inputs: int = 1, prbs_bits: int = 10, chirp_method: str = 'linear',
-                    harmonics: Sequence[int] = ()) -> Excitation:
+                    harmonics: Sequence[int] = (), file: str = '', column: str = '',
+                    at_end: str = 'stop') -> Excitation:
     """
     Build and check an excitation signal.
 
@@ -280,11 +308,17 @@ def make_excitation(kind: str, *, dt: float, level: float = 0.0, amplitude: floa
       lines at the ``harmonics`` h_k of 1/period Hz with Schroeder's phases
       (:func:`schroeder_phases`), scaled so that its peak over a period is ``amplitude``.
       ``period`` should be a whole number of samples for an exact line spectrum.
+    - 'file': row k of the CSV ``file`` is u_k, played as written (level and amplitude do
+      not apply): ``column`` picks the column(s) (names or 0-based indices, comma
+      separated; default the only data column), a time column's step must equal dt
+      (:func:`sysid.io.excitation_file.read_excitation_csv`); after the last row
+      ``at_end`` 'stop' ends the signal (:attr:`Excitation.ends_after`; the plant node
+      stops there), 'hold' keeps the last row, 'repeat' starts again.
 
     Parameters
     ----------
     kind : str
-        One of 'constant', 'step', 'prbs', 'chirp', 'updown', 'rbs', 'multisine'.
+        One of 'constant', 'step', 'prbs', 'chirp', 'updown', 'rbs', 'multisine', 'file'.
     dt : float
         Sample period [s], > 0.
     level : float
@@ -310,6 +344,12 @@ def make_excitation(kind: str, *, dt: float, level: float = 0.0, amplitude: floa
     harmonics : sequence of int
         Multisine lines as multiples of 1/period (distinct, each >= 1, below Nyquist);
         default the first ten (or fewer, up to Nyquist).
+    file : str
+        'file': the CSV file to play.
+    column : str
+        'file': the column(s) to play.
+    at_end : str
+        'file': 'stop', 'hold' or 'repeat' after the last row.
 
     Returns
     -------
@@ -356,6 +396,7 @@ def make_excitation(kind: str, *, dt: float, level: float = 0.0, amplitude: floa
                               f'exceeds the Nyquist frequency {nyquist:g} Hz')
         grid = np.arange(max(int(round(period_s / dt_s)), 1), dtype=float) * dt_s
         scale = float(np.max(np.abs(_multisine(grid, period_s, lines)))) or 1.0
+    played = _played(kind, file, column, at_end, dt_s, m)
     if kind == 'prbs':
         table = _prbs_table(bits, m, seed_i)
     elif kind == 'rbs':
@@ -368,4 +409,19 @@ def make_excitation(kind: str, *, dt: float, level: float = 0.0, amplitude: floa
                       period=period_s, f0=f0_hz, f1=f1_hz,
                       sweep_time=_positive('sweep_time', sweep_time, 's'), seed=seed_i,
                       inputs=m, prbs_bits=bits, chirp_method=chirp_method, harmonics=lines,
+                      file=str(file), column=str(column), at_end=at_end, _played=played,
                       _prbs=table, _scale=scale)
+
+
+def _played(kind: str, file: str, column: str, at_end: str, dt: float, inputs: int) -> Array:
+    """Return the rows of a played file, one column per input ((0, 0) for other kinds)."""
+    if at_end not in AT_END:
+        raise ConfigError(f'excitation.at_end must be one of {", ".join(AT_END)}; got '
+                          f'{at_end!r}')
+    if kind != 'file':
+        return np.zeros((0, 0))
+    if not str(file).strip():
+        raise ConfigError('excitation.type file needs excitation.file, the CSV file to play')
+    from sysid.io.excitation_file import read_excitation_csv
+    values = read_excitation_csv(file, str(column), dt=dt, inputs=inputs).values
+    return np.repeat(values, inputs, axis=1) if values.shape[1] == 1 else values

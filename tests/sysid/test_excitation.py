@@ -1,6 +1,8 @@
 """Tests of sysid.excitation: each kind's values, random access, parameter errors."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -9,9 +11,12 @@ from sysid.sim.excitation import EXCITATION_KINDS, make_excitation
 
 
 @pytest.mark.parametrize('kind', EXCITATION_KINDS)
-def test_value_is_random_access_and_equals_signal(kind: str) -> None:
+def test_value_is_random_access_and_equals_signal(kind: str, tmp_path: Path) -> None:
+    played = tmp_path / 'u.csv'  # for 'file': two columns, one per input, no header
+    np.savetxt(played, np.random.default_rng(0).standard_normal((300, 2)), delimiter=',')
     exc = make_excitation(kind, dt=0.1, level=0.5, amplitude=2.0, step_time=1.0, period=0.3,
-                          f0=0.1, f1=2.0, sweep_time=7.0, inputs=2, seed=4)
+                          f0=0.1, f1=2.0, sweep_time=7.0, inputs=2, seed=4,
+                          file=str(played) if kind == 'file' else '')
     sig = exc.signal(300)
     assert sig.shape == (300, 2)
     for k in (299, 0, 137, 5, 70, 71):  # any order: no hidden state
