@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import linalg
 from scipy import signal as sps
+from scipy.linalg import lapack
 
 from sysid.errors import ConfigError, IdentificationError
 from sysid.models.statespace import LinearModel
@@ -93,8 +94,11 @@ def hankel_lq(u: Array, y: Array, horizon: int) -> Array:
                 k = sig.shape[1]
                 below[:, col:col + k] = sig[start + offset + r:stop + offset + r]
                 col += k
-        r_acc = linalg.qr(work, mode='r', overwrite_a=True, check_finite=False)[0]
-        r_acc = r_acc[:min(r_acc.shape[0], rows)]
+        # LAPACK's geqrf itself: scipy.linalg.qr(mode='r') would also zero the whole
+        # chunk below the diagonal (triu of chunk x rows) only for us to drop those rows.
+        geqrf, = lapack.get_lapack_funcs(('geqrf',), (work,))
+        factored = geqrf(work, overwrite_a=True)[0]
+        r_acc = np.triu(factored[:min(factored.shape[0], rows)])
     # Pad to square when the first chunks had fewer rows than columns.
     if r_acc.shape[0] < rows:
         r_acc = np.vstack([r_acc, np.zeros((rows - r_acc.shape[0], rows))])
