@@ -22,12 +22,14 @@ subspace identification.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import linalg
 from scipy import signal as sps
 from scipy.linalg import lapack
+from threadpoolctl import ThreadpoolController
 
 from sysid.errors import ConfigError, IdentificationError
 from sysid.models.statespace import LinearModel
@@ -53,6 +55,12 @@ def _as_signals(x: ArrayLike, name: str) -> Array:
     return arr
 
 
+@cache
+def _blas() -> ThreadpoolController:
+    """Return the BLAS libraries loaded in this process (found once: that scans them)."""
+    return ThreadpoolController()
+
+
 def hankel_lq(u: Array, y: Array, horizon: int) -> Array:
     """
     Return L (lower triangular) of [U_f; U_p; Y_p; Y_f] / sqrt(j) = L Q^T.
@@ -60,6 +68,11 @@ def hankel_lq(u: Array, y: Array, horizon: int) -> Array:
     The block Hankel rows have ``horizon`` blocks each (past and future), j = N - 2 i + 1
     columns. Its transpose is formed chunk by chunk and folded into the R factor of a QR
     factorization, so the peak memory is O(chunk x rows), not O(N x rows) or O(j^2).
+    The QRs run on one BLAS thread (``threadpoolctl``, for the whole process while they
+    run): a chunk of 8192 x 2 i (m + p) is too narrow for OpenBLAS's threads to gain, and
+    on cores shared with other work they made it several times slower
+    (bench/bench_subspace.py). :func:`fit_subspace` does the same for its least squares
+    over the record.
 
     Parameters
     ----------
@@ -82,6 +95,17 @@ def hankel_lq(u: Array, y: Array, horizon: int) -> Array:
     j = N - 2 * i + 1
     rows = 2 * i * (m + p)
     r_acc = np.zeros((0, rows))
+    with _blas().limit(limits=1, user_api='blas'):
+        r_acc = _fold_chunks(u, y, i, j, r_acc)
+    # Pad to square when the first chunks had fewer rows than columns.
+    if r_acc.shape[0] < rows:
+        r_acc = np.vstack([r_acc, np.zeros((rows - r_acc.shape[0], rows))])
+    return np.asarray(r_acc.T / np.sqrt(j), dtype=float)
+
+
+def _fold_chunks(u: Array, y: Array, i: int, j: int, r_acc: Array) -> Array:
+    """Fold the Hankel rows, chunk by chunk, into the R factor r_acc; return it."""
+    rows = r_acc.shape[1]
     for start in range(0, j, _CHUNK):
         stop = min(start + _CHUNK, j)
         # Fortran order: LAPACK's QR then works in place (about 4x faster than a copy).
@@ -99,10 +123,7 @@ def hankel_lq(u: Array, y: Array, horizon: int) -> Array:
         geqrf, = lapack.get_lapack_funcs(('geqrf',), (work,))
         factored = geqrf(work, overwrite_a=True)[0]
         r_acc = np.triu(factored[:min(factored.shape[0], rows)])
-    # Pad to square when the first chunks had fewer rows than columns.
-    if r_acc.shape[0] < rows:
-        r_acc = np.vstack([r_acc, np.zeros((rows - r_acc.shape[0], rows))])
-    return np.asarray(r_acc.T / np.sqrt(j), dtype=float)
+    return r_acc
 
 
 def filter_state_space(A: Array, B: Array, C: Array, D: Array, u: Array) -> Array:
@@ -315,9 +336,10 @@ def fit_subspace(u: ArrayLike, y: ArrayLike, *, dt: float, order: int | None = N
     if stable and np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
         A = np.linalg.lstsq(gamma, np.vstack([gamma[p:], np.zeros((p, n))]), rcond=None)[0]
         notes.append('A was unstable; re-estimated with the zero-padded shift (stable)')
-    B, D, x0 = _input_matrices(A, C, uu, yy, feedthrough)
-    det = filter_state_space(A, B, C, D, uu) + _free_response(A, C, x0, N)
-    K, R = _innovation_gain(A, C, yy - det)
+    with _blas().limit(limits=1, user_api='blas'):  # N-long least squares: see hankel_lq
+        B, D, x0 = _input_matrices(A, C, uu, yy, feedthrough)
+        det = filter_state_space(A, B, C, D, uu) + _free_response(A, C, x0, N)
+        K, R = _innovation_gain(A, C, yy - det)
     model = LinearModel.from_matrices(A, B, C, D, dt=dt)
     return SubspaceModel(model=model, K=K, Q=K @ R @ K.T, R=R, S=K @ R, x0=x0,
                          singular_values=sv, order=n, method=method, horizon=i,
