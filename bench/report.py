@@ -49,6 +49,42 @@ def verdict(value: float, goal: float, higher_is_better: bool) -> str:
     return 'met' if ok else 'NOT met'
 
 
+def subspace_rows(sub: dict[str, Any]) -> list[str]:
+    """Return the N4SID rows of issue 10: SIPPY's time over ours, memory, poles."""
+    if not sub:
+        return []
+    lines = ['', '## Subspace identification against SIPPY (issue 10)', '',
+             'N4SID, order 2, 20 block rows of past and future, D = 0, on the ARMAX system of '
+             'tests/sysid/test_toolbox_subspace.py (bench/bench_subspace.py; one fresh process '
+             'per row, a warm-up fit on 2000 samples first). "Fit memory" is the peak RSS '
+             'minus the RSS before the first fit (data and imports already loaded).', '',
+             '| samples | BLAS threads | SIPPY | this package | ratio | goal | fit memory '
+             '(SIPPY / ours) | poles differ by |', '|---|---|---|---|---|---|---|---|']
+    for threads in ('1', 'default'):
+        for n in (10 ** 4, 10 ** 5):
+            ours = sub.get(f'sysid_{n}_threads_{threads}', {})
+            ref = sub.get(f'sippy_{n}_threads_{threads}', {})
+            r = ratio(ref if 'median' in ref else None, ours if 'median' in ours else None)
+            poles = float('nan')
+            if 'poles' in ours and 'poles' in ref:
+                poles = max(abs(complex(*a) - complex(*b))
+                            for a, b in zip(ours['poles'], ref['poles']))
+            mem = (f'{ref.get("fit_rss_mb", float("nan")):.0f} MB / '
+                   f'{ours.get("fit_rss_mb", float("nan")):.0f} MB')
+            label = 'OPENBLAS_NUM_THREADS=1' if threads == '1' else 'OpenBLAS default'
+            lines.append(f'| 10^{len(str(n)) - 1} | {label} | '
+                         f'{fmt(ref if "median" in ref else None)} | '
+                         f'{fmt(ours if "median" in ours else None)} | {r:.2f}x | >= 3x: '
+                         f'{verdict(r, 3.0, True)} | {mem} | {poles:.1e} |')
+    small = sub.get('sysid_10000_threads_1', {}).get('fit_rss_mb', float('nan'))
+    large = sub.get('sysid_100000_threads_1', {}).get('fit_rss_mb', float('nan'))
+    lines += ['', f'Fit memory of this package at 10^5 samples: {large:.0f} MB (goal < 500 MB: '
+              f'{verdict(large, 500.0, False)}); from 10^4 to 10^5 samples it grew '
+              f'{large / small if small else float("nan"):.1f}x (linear would be 10x; the '
+              'Hankel matrix is reduced in chunks of 8192 columns).']
+    return lines
+
+
 def main() -> int:
     seconds = sys.argv[1] if len(sys.argv) > 1 else '?'
     failed = sys.argv[2:]
@@ -167,6 +203,7 @@ def main() -> int:
         lines.append(f'| `sysid fit` on {w1["bags"]} bags of {w1["samples"]} samples | one '
                      f'process {fmt(w1)} | 2 worker processes {fmt(w2)} | speed-up '
                      f'{w1["median"] / w2["median"]:.2f}x | - | - |')
+    lines += subspace_rows(res.get('subspace', {}))
     lines += ['', '## Start-up imports', '', '| module | import time | heavy modules loaded |',
               '|---|---|---|']
     for module, fig in imports.items():
