@@ -110,17 +110,18 @@ def _progress(fraction: float, text: str) -> None:
     print(f'  [{100 * fraction:3.0f} %] {text}', file=sys.stderr, flush=True)
 
 
-def _topic(spec: str, what: str) -> tuple[str, tuple[str, ...] | None]:
+def _topic(spec: str, what: str, several: bool = False) -> tuple[str, tuple[str, ...] | None]:
     topic, names = parse_topic_spec(spec)
-    if names is not None and len(names) != 1:
-        raise ConfigError(f'--{what} must name one signal (TOPIC:NAME); got {spec!r}')
+    if names is not None and len(names) != 1 and not several:
+        raise ConfigError(f'--{what} must name one signal (TOPIC:NAME); got {spec!r} (only '
+                          '--model ss takes several, TOPIC:NAME1,NAME2)')
     return topic, names
 
 
 def run(args: argparse.Namespace) -> int:
     """Read the bag, fit, print the results; write --out and --plot if asked."""
-    u_topic, u_names = _topic(args.input, 'input')
-    y_topic, y_names = _topic(args.output, 'output')
+    u_topic, u_names = _topic(args.input, 'input', args.model == 'ss')
+    y_topic, y_names = _topic(args.output, 'output', args.model == 'ss')
     bags = bags_in(args.bag)
     if len(bags) != 1 or bags != list(args.bag) or args.scheduler is not None:
         return _run_many(args, bags)
@@ -130,6 +131,11 @@ def run(args: argparse.Namespace) -> int:
     u_sig = read_signal(args.bag, u_topic, u_names, options)
     y_sig = read_signal(args.bag, y_topic, y_names, options)
     u_sig, y_sig, notes = select_segment(u_sig, y_sig, args.segment)
+    if args.model == 'ss' and max(u_sig.values.shape[1], y_sig.values.shape[1]) > 1:
+        from sysid.cli._mimo_fit import run_mimo
+        for note in notes if not args.json else ():
+            print(f'  warning: {note}')
+        return run_mimo(args, u_sig, y_sig, args.bag)
     data = align_io(u_sig, y_sig, args.dt)
     source = f'bag {args.bag}, input {u_sig.topic}:{data.input_name}, output ' \
              f'{y_sig.topic}:{data.output_name}'

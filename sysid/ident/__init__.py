@@ -20,6 +20,14 @@ if TYPE_CHECKING:
     from sysid.ident.euler import euler_fopdt_ls, EulerFit
     from sysid.ident.fopdt import fit_fopdt, FOPDT_METHODS, FopdtFit
     from sysid.ident.lsq import least_squares, LeastSquaresResult
+    from sysid.ident.mimo import (
+        align_mimo,
+        fit_subspace_mimo,
+        MimoData,
+        MimoFit,
+        OutputScore,
+        score_outputs,
+    )
     from sysid.ident.noise import fopdt_noise_from_residuals
     from sysid.ident.nonparametric import (
         etfe,
@@ -84,6 +92,12 @@ _EXPORTS = {
     'least_squares': 'sysid.ident.lsq',
     'LeastSquaresResult': 'sysid.ident.lsq',
     'lowpass': 'sysid.ident.preprocess',
+    'MimoData': 'sysid.ident.mimo',
+    'MimoFit': 'sysid.ident.mimo',
+    'align_mimo': 'sysid.ident.mimo',
+    'fit_subspace_mimo': 'sysid.ident.mimo',
+    'OutputScore': 'sysid.ident.mimo',
+    'score_outputs': 'sysid.ident.mimo',
     'normalize': 'sysid.ident.preprocess',
     'nrmse_fit': 'sysid.ident.validation',
     'OrderCandidate': 'sysid.ident.order_selection',
@@ -116,8 +130,11 @@ __all__ = [
     'IOData',
     'ImpulseResponse',
     'LeastSquaresResult',
+    'MimoData',
+    'MimoFit',
     'OrderCandidate',
     'OrderSelection',
+    'OutputScore',
     'POLYNOMIAL_STRUCTURES',
     'PolynomialModel',
     'Prepared',
@@ -126,6 +143,7 @@ __all__ = [
     'SubspaceModel',
     'WhitenessResult',
     'align_io',
+    'align_mimo',
     'arx_delay',
     'bandpass',
     'clip_outliers',
@@ -142,6 +160,7 @@ __all__ = [
     'fit_oe',
     'fit_polynomial',
     'fit_subspace',
+    'fit_subspace_mimo',
     'fopdt_noise_from_residuals',
     'impulse_correlation',
     'input_correlation',
@@ -154,6 +173,7 @@ __all__ = [
     'remove_delay',
     'resample',
     'residual_analysis',
+    'score_outputs',
     'select_order',
     'split',
     'welch_tf',

@@ -231,8 +231,10 @@ class SubspaceModel:
                                           input_names=m.input_names,
                                           output_names=m.output_names)
         return replace(self, model=model, K=K, R=R, S=K @ R, Q=K @ R @ K.T,
-                       notes=self.notes + (f'fitted on data divided by u {su.tolist()}, y '
-                                           f'{sy.tolist()}; scaled back',))
+                       notes=self.notes + ('fitted on data divided by u '
+                                           f'{", ".join(f"{v:.6g}" for v in su)}, y '
+                                           f'{", ".join(f"{v:.6g}" for v in sy)}; scaled '
+                                           'back',))
 
 
 def _free_response(A: Array, C: Array, x0: Array, N: int) -> Array:
