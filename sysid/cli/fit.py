@@ -63,9 +63,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'grey-box one tank / two cascaded tanks with square-root '
                              'outflow; entry:module:function: a user model (with --free)')
     parser.add_argument('--input', default=DEFAULT_INPUT, metavar='TOPIC[:NAME]',
-                        help='input topic and signal name (default: %(default)s)')
+                        help='input topic and signal name (default: %(default)s); --model '
+                             'ss takes several, TOPIC:NAME1,NAME2, or a whole topic')
     parser.add_argument('--output', default=DEFAULT_OUTPUT, metavar='TOPIC[:NAME]',
-                        help='measured output topic and signal name (default: %(default)s)')
+                        help='measured output topic and signal name (default: '
+                             '%(default)s); --model ss takes several')
     parser.add_argument('--method', choices=FOPDT_METHODS + SUBSPACE_METHODS,
                         help='fopdt: oe (delay search + output-error fit, default) or euler-ls '
                              '(Euler least squares with a given --tau); ss: n4sid (default), '
