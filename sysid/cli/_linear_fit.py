@@ -186,7 +186,8 @@ def run_linear(args: argparse.Namespace, data: IOData, source: str) -> int:
                            horizon=args.horizon, max_order=max_order, stable=args.stable,
                            feedthrough=nk == 0, u0=[est.u0], y0=[est.y0])
         label = f'ss {method} n={sub.order} nk={nk}'
-        sub = sub.rescaled([est.u_scale], [est.y_scale])
+        if args.normalize:
+            sub = sub.rescaled([est.u_scale], [est.y_scale])
         identified = _from_subspace(sub, label, removed)
         steps_extra = shifted.steps[len(est.steps):]
     else:
@@ -213,7 +214,8 @@ def run_linear(args: argparse.Namespace, data: IOData, source: str) -> int:
                                      validation_fraction=fraction, stable=args.stable,
                                      u0=est.u0, y0=est.y0)
             poly = selection.model
-        poly = poly.rescaled(est.u_scale, est.y_scale)
+        if args.normalize:
+            poly = poly.rescaled(est.u_scale, est.y_scale)
         orders = ' '.join(f'{k}={v}' for k, v in poly.orders.items() if v or k in ('nk', 'nb'))
         label = f'{args.model} {orders}'
         identified = _from_polynomial(poly, label)

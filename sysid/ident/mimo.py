@@ -261,7 +261,9 @@ def fit_subspace_mimo(data: MimoData, *, nk: int = 1, order: int | None = None,
     y_fit = (dy / sy)[shift:cut]
     sub = fit_subspace(u_fit, y_fit, dt=data.dt, order=order, method=method,
                        horizon=horizon, max_order=max_order, stable=stable,
-                       feedthrough=nk == 0, u0=u0, y0=y0).rescaled(su, sy)
+                       feedthrough=nk == 0, u0=u0, y0=y0)
+    if normalize:
+        sub = sub.rescaled(su, sy)
     identified = _with_delay(sub, shift)
     scores = None
     if cut < N:

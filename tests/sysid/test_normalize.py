@@ -148,14 +148,14 @@ def test_params_file_after_normalize_simulates_like_the_plain_one(
         bag: tuple[Path, IOData], tmp_path: Path, capsys: pytest.CaptureFixture[str],
         model: str, orders: list[str]) -> None:
     path, data = bag
-    files = {}
+    files, reports = {}, {}
     for flag in ('', '--normalize'):
         out = tmp_path / f'{model}{flag}.yaml'
         assert main(['fit', str(path), '--model', model, *orders, *([flag] if flag else []),
                      '--out', str(out)]) == 0
-        files[flag] = out
-    report = capsys.readouterr().out
-    assert 'step: normalize: u / ' in report
+        files[flag], reports[flag] = out, capsys.readouterr().out
+    assert 'step: normalize: u / ' in reports['--normalize']
+    assert 'normalize' not in reports[''] and 'scaled back' not in reports['']
     text = files['--normalize'].read_text()
     assert '# step: normalize: u / ' in text  # the provenance in the params file
     plain, norm = (read_model_file(files[f]) for f in ('', '--normalize'))
