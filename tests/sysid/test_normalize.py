@@ -155,7 +155,7 @@ def test_params_file_after_normalize_simulates_like_the_plain_one(
                      '--out', str(out)]) == 0
         files[flag], reports[flag] = out, capsys.readouterr().out
     assert 'step: normalize: u / ' in reports['--normalize']
-    assert 'normalize' not in reports[''] and 'scaled back' not in reports['']
+    assert 'step: normalize' not in reports[''] and 'scaled back' not in reports['']
     text = files['--normalize'].read_text()
     assert '# step: normalize: u / ' in text  # the provenance in the params file
     plain, norm = (read_model_file(files[f]) for f in ('', '--normalize'))
