@@ -21,12 +21,15 @@ subspace identification.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import linalg
 from scipy import signal as sps
+from scipy.linalg import lapack
+from threadpoolctl import ThreadpoolController
 
 from sysid.errors import ConfigError, IdentificationError
 from sysid.models.statespace import LinearModel
@@ -52,6 +55,12 @@ def _as_signals(x: ArrayLike, name: str) -> Array:
     return arr
 
 
+@cache
+def _blas() -> ThreadpoolController:
+    """Return the BLAS libraries loaded in this process (found once: that scans them)."""
+    return ThreadpoolController()
+
+
 def hankel_lq(u: Array, y: Array, horizon: int) -> Array:
     """
     Return L (lower triangular) of [U_f; U_p; Y_p; Y_f] / sqrt(j) = L Q^T.
@@ -59,6 +68,11 @@ def hankel_lq(u: Array, y: Array, horizon: int) -> Array:
     The block Hankel rows have ``horizon`` blocks each (past and future), j = N - 2 i + 1
     columns. Its transpose is formed chunk by chunk and folded into the R factor of a QR
     factorization, so the peak memory is O(chunk x rows), not O(N x rows) or O(j^2).
+    The QRs run on one BLAS thread (``threadpoolctl``, for the whole process while they
+    run): a chunk of 8192 x 2 i (m + p) is too narrow for OpenBLAS's threads to gain, and
+    on cores shared with other work they made it several times slower
+    (bench/bench_subspace.py). :func:`fit_subspace` does the same for its least squares
+    over the record.
 
     Parameters
     ----------
@@ -81,6 +95,17 @@ def hankel_lq(u: Array, y: Array, horizon: int) -> Array:
     j = N - 2 * i + 1
     rows = 2 * i * (m + p)
     r_acc = np.zeros((0, rows))
+    with _blas().limit(limits=1, user_api='blas'):
+        r_acc = _fold_chunks(u, y, i, j, r_acc)
+    # Pad to square when the first chunks had fewer rows than columns.
+    if r_acc.shape[0] < rows:
+        r_acc = np.vstack([r_acc, np.zeros((rows - r_acc.shape[0], rows))])
+    return np.asarray(r_acc.T / np.sqrt(j), dtype=float)
+
+
+def _fold_chunks(u: Array, y: Array, i: int, j: int, r_acc: Array) -> Array:
+    """Fold the Hankel rows, chunk by chunk, into the R factor r_acc; return it."""
+    rows = r_acc.shape[1]
     for start in range(0, j, _CHUNK):
         stop = min(start + _CHUNK, j)
         # Fortran order: LAPACK's QR then works in place (about 4x faster than a copy).
@@ -93,12 +118,12 @@ def hankel_lq(u: Array, y: Array, horizon: int) -> Array:
                 k = sig.shape[1]
                 below[:, col:col + k] = sig[start + offset + r:stop + offset + r]
                 col += k
-        r_acc = linalg.qr(work, mode='r', overwrite_a=True, check_finite=False)[0]
-        r_acc = r_acc[:min(r_acc.shape[0], rows)]
-    # Pad to square when the first chunks had fewer rows than columns.
-    if r_acc.shape[0] < rows:
-        r_acc = np.vstack([r_acc, np.zeros((rows - r_acc.shape[0], rows))])
-    return np.asarray(r_acc.T / np.sqrt(j), dtype=float)
+        # LAPACK's geqrf itself: scipy.linalg.qr(mode='r') would also zero the whole
+        # chunk below the diagonal (triu of chunk x rows) only for us to drop those rows.
+        geqrf, = lapack.get_lapack_funcs(('geqrf',), (work,))
+        factored = geqrf(work, overwrite_a=True)[0]
+        r_acc = np.triu(factored[:min(factored.shape[0], rows)])
+    return r_acc
 
 
 def filter_state_space(A: Array, B: Array, C: Array, D: Array, u: Array) -> Array:
@@ -173,6 +198,43 @@ class SubspaceModel:
         free = _free_response(m.A, m.C, start, uu.shape[0])
         return np.asarray(filter_state_space(m.A, m.B, m.C, m.D, uu) + free + self.y0,
                           dtype=float)
+
+
+    def rescaled(self, u_scale: ArrayLike, y_scale: ArrayLike) -> SubspaceModel:
+        """
+        Return the model of the signals diag(u_scale) u and diag(y_scale) y.
+
+        With u = Su u_n, y = Sy y_n and e = Sy e_n (the state unchanged): B Su^-1,
+        Sy C, Sy D Su^-1, K Sy^-1, R = Sy R Sy, S = K R (new), Q = K R K^T (unchanged);
+        x0, the singular values (those of the normalized problem) and the operating point
+        (already physical) are kept.
+
+        Parameters
+        ----------
+        u_scale : (m,) array_like
+            Positive factors the inputs were divided by.
+        y_scale : (p,) array_like
+            Positive factors the outputs were divided by.
+
+        """
+        m = self.model
+        su = np.asarray(u_scale, dtype=float).reshape(-1)
+        sy = np.asarray(y_scale, dtype=float).reshape(-1)
+        if su.size != m.m or sy.size != m.p or np.any(su <= 0) or np.any(sy <= 0):
+            raise ConfigError(f'scale factors must be {m.m} and {m.p} positive numbers; got '
+                              f'{su.tolist()} and {sy.tolist()}')
+        K = self.K / sy[None, :]
+        R = self.R * np.outer(sy, sy)
+        model = LinearModel.from_matrices(m.A, m.B / su[None, :], m.C * sy[:, None],
+                                          m.D * sy[:, None] / su[None, :], m.G, dt=m.dt,
+                                          state_names=m.state_names,
+                                          input_names=m.input_names,
+                                          output_names=m.output_names)
+        return replace(self, model=model, K=K, R=R, S=K @ R, Q=K @ R @ K.T,
+                       notes=self.notes + ('fitted on data divided by u '
+                                           f'{", ".join(f"{v:.6g}" for v in su)}, y '
+                                           f'{", ".join(f"{v:.6g}" for v in sy)}; scaled '
+                                           'back',))
 
 
 def _free_response(A: Array, C: Array, x0: Array, N: int) -> Array:
@@ -276,9 +338,10 @@ def fit_subspace(u: ArrayLike, y: ArrayLike, *, dt: float, order: int | None = N
     if stable and np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
         A = np.linalg.lstsq(gamma, np.vstack([gamma[p:], np.zeros((p, n))]), rcond=None)[0]
         notes.append('A was unstable; re-estimated with the zero-padded shift (stable)')
-    B, D, x0 = _input_matrices(A, C, uu, yy, feedthrough)
-    det = filter_state_space(A, B, C, D, uu) + _free_response(A, C, x0, N)
-    K, R = _innovation_gain(A, C, yy - det)
+    with _blas().limit(limits=1, user_api='blas'):  # N-long least squares: see hankel_lq
+        B, D, x0 = _input_matrices(A, C, uu, yy, feedthrough)
+        det = filter_state_space(A, B, C, D, uu) + _free_response(A, C, x0, N)
+        K, R = _innovation_gain(A, C, yy - det)
     model = LinearModel.from_matrices(A, B, C, D, dt=dt)
     return SubspaceModel(model=model, K=K, Q=K @ R @ K.T, R=R, S=K @ R, x0=x0,
                          singular_values=sv, order=n, method=method, horizon=i,
