@@ -38,11 +38,44 @@ def first_order_regressor(u: Array, y: Array, k: NDInt, d: int) -> tuple[Array, 
     return np.column_stack([y[k], u[k - d]]), y[k + 1]
 
 
-def first_order_arx(u: Array, y: Array, k: NDInt, d: int) -> tuple[float, float, float]:
-    """Least squares y[k+1] = a y[k] + b u[k-d] on the samples k; return a, b and the SSR."""
-    phi, target = first_order_regressor(u, y, k, d)
-    theta, *_ = np.linalg.lstsq(phi, target, rcond=None)
-    return float(theta[0]), float(theta[1]), float(np.sum((target - phi @ theta) ** 2))
+def first_order_arx(u: Array, y: Array, first: int, last: int, d: int
+                    ) -> tuple[float, float, float]:
+    """
+    Least squares y[k+1] = a y[k] + b u[k-d] on k = first..last-1; return a, b and the SSR.
+
+    Solved from the 2 x 2 normal equations, then one step of iterative refinement with the
+    explicit residual (theta += G^-1 Phi^T r), which brings (a, b) to the accuracy of an
+    orthogonal least-squares solve at a few passes over the samples (an SVD least squares
+    on the N x 2 regressor takes several times as long at 10^6 samples); the SSR is that
+    of the explicit residual.
+
+    Parameters
+    ----------
+    u, y : (N,) ndarray
+        Input and output samples.
+    first, last : int
+        The equations are k = first .. last-1, with d <= first and last <= N - 1.
+    d : int
+        Input delay [samples], >= 0.
+
+    """
+    y0, y1, lagged = y[first:last], y[first + 1:last + 1], u[first - d:last - d]
+    cross = float(y0 @ lagged)
+    gram = np.array([[float(y0 @ y0), cross], [cross, float(lagged @ lagged)]])
+
+    def solve(rhs: Array) -> Array:
+        return np.asarray(np.linalg.lstsq(gram, rhs, rcond=None)[0], dtype=float)
+
+    def residual(theta: Array) -> Array:
+        resid = y1 - theta[0] * y0
+        resid -= theta[1] * lagged
+        return resid
+
+    theta = solve(np.array([float(y0 @ y1), float(lagged @ y1)]))
+    resid = residual(theta)
+    theta = theta + solve(np.array([float(y0 @ resid), float(lagged @ resid)]))
+    resid = residual(theta)
+    return float(theta[0]), float(theta[1]), float(resid @ resid)
 
 
 def arx_delay_scan(u: Array, y: Array, n_est: int, d_max: int, progress: Progress | None
@@ -69,7 +102,6 @@ def arx_delay_scan(u: Array, y: Array, n_est: int, d_max: int, progress: Progres
         The fit at every delay.
 
     """
-    k = np.arange(d_max, n_est - 1)
     # Every delay from sufficient statistics (sysid.ident.fastfit): no N x 2 least squares
     # per delay. The three best, and the neighbours of the pick (the other start values of
     # the output-error fit), are refitted by least squares, so that round-off of the normal
@@ -78,12 +110,12 @@ def arx_delay_scan(u: Array, y: Array, n_est: int, d_max: int, progress: Progres
     coeffs = {d: (float(theta[d, 0]), float(theta[d, 1])) for d in range(d_max + 1)}
     exact: dict[int, float] = {}
     for d in np.argsort(costs, kind='stable')[:3].tolist():
-        a, b, exact[d] = first_order_arx(u, y, k, d)
+        a, b, exact[d] = first_order_arx(u, y, d_max, n_est - 1, d)
         coeffs[d] = (a, b)
     d_best = min(exact, key=lambda d: (exact[d], d))
     for d in (d_best - 1, d_best + 1):
         if 0 <= d <= d_max and d not in exact:
-            a, b, _ = first_order_arx(u, y, k, d)
+            a, b, _ = first_order_arx(u, y, d_max, n_est - 1, d)
             coeffs[d] = (a, b)
     if progress is not None:
         progress(0.3, f'delay search: d = 0..{d_max} samples')

@@ -20,7 +20,7 @@ from sysid.errors import IdentificationError
 from sysid.ident.arx import arx_delay_scan, first_order_arx
 from sysid.ident.data import IOData
 from sysid.ident.euler import euler_fopdt_ls
-from sysid.ident.fastfit import fopdt_oe_jacobian
+from sysid.ident.fastfit import OutputErrorProblem
 from sysid.ident.uncertainty import euler_covariance
 from sysid.models.fopdt import simulate_fopdt
 from sysid.timebase import split_samples
@@ -47,13 +47,6 @@ def _start_from_arx(a: float, b: float, dt: float) -> tuple[float, float]:
     return T, b / (T * (1.0 - a))
 
 
-def _oe_residuals(p: Array, u: Array, y: Array, dt: float, start: int, stop: int,
-                  tau_fixed: float | None) -> Array:
-    T, K, tau, x0 = (p[0], p[1], p[2], p[3]) if tau_fixed is None else \
-        (p[0], p[1], tau_fixed, p[2])
-    return simulate_fopdt(T, K, tau, x0, u[:stop], dt, start) - y[start:stop]
-
-
 def _solve_oe(u: Array, y: Array, dt: float, start: int, stop: int, p0: Array,
               tau_hi: float, tau_fixed: float | None) -> optimize.OptimizeResult:
     # Typical sizes, so that the trust region treats the four parameters alike.
@@ -65,18 +58,12 @@ def _solve_oe(u: Array, y: Array, dt: float, start: int, stop: int, p0: Array,
         keep = [0, 1, 3]
         p0, scale, lo, hi = p0[keep], scale[keep], lo[keep], hi[keep]
     p0 = np.clip(p0, lo, hi)
-    return optimize.least_squares(_oe_residuals, p0, jac=_oe_jacobian, bounds=(lo, hi),
-                                  x_scale=scale, ftol=1e-10, xtol=1e-10, gtol=1e-10,
-                                  max_nfev=2000, args=(u, y, dt, start, stop, tau_fixed))
-
-
-def _oe_jacobian(p: Array, u: Array, y: Array, dt: float, start: int, stop: int,
-                 tau_fixed: float | None) -> Array:
-    """Analytic Jacobian of :func:`_oe_residuals` by recursive filtering (fastfit)."""
-    T, K, tau, x0 = (p[0], p[1], p[2], p[3]) if tau_fixed is None else \
-        (p[0], p[1], tau_fixed, p[2])
-    return fopdt_oe_jacobian(float(T), float(K), float(tau), float(x0), u[:stop], dt, start,
-                             tau_fixed is not None)
+    # The N-sample problem compressed to n + 1 rows with the same J^T J, J^T r and r^T r
+    # (sysid.ident.fastfit): least_squares takes the same steps on it.
+    problem = OutputErrorProblem(u, y, dt, start, stop, tau_fixed)
+    return optimize.least_squares(problem.residuals, p0, jac=problem.jacobian,
+                                  bounds=(lo, hi), x_scale=scale, ftol=1e-10, xtol=1e-10,
+                                  gtol=1e-10, max_nfev=2000)
 
 
 def fit_oe(split: FitSplit, tau: float | None, progress: Progress | None
@@ -86,7 +73,7 @@ def fit_oe(split: FitSplit, tau: float | None, progress: Progress | None
     u, y, dt = data.u, data.y, data.dt
     if tau is not None:
         d_best = d_max - 1
-        a, b, _ = first_order_arx(u, y, np.arange(max(d_best, 0), n_est - 1), max(d_best, 0))
+        a, b, _ = first_order_arx(u, y, max(d_best, 0), n_est - 1, max(d_best, 0))
         starts = [(d_best, a, b)]
     else:
         d_best, coeffs = arx_delay_scan(u, y, n_est, d_max, progress)
