@@ -67,7 +67,7 @@ def first_order_arx(u: Array, y: Array, first: int, last: int, d: int
         return np.asarray(np.linalg.lstsq(gram, rhs, rcond=None)[0], dtype=float)
 
     def residual(theta: Array) -> Array:
-        resid = y1 - theta[0] * y0
+        resid: Array = y1 - theta[0] * y0
         resid -= theta[1] * lagged
         return resid
 

@@ -209,8 +209,9 @@ def _grid(t: Array, u: Array, y: Array, dt: float, problems: tuple[str, ...],
     if t.size < 2:
         raise IdentificationError(f'only {t.size} usable sample(s) of {output_name!r} with a '
                                   'matching input; record a longer experiment')
-    order = np.argsort(t, kind='stable')
-    if np.any(order != np.arange(t.size)):
+    # Sorted stamps, the usual case, need no argsort (two index arrays of N at 10^6 samples).
+    if np.any(t[1:] < t[:-1]):
+        order = np.argsort(t, kind='stable')
         problems += ('stamps were out of order; sorted them',)
         t, u, y = t[order], u[order], y[order]
     gaps = tuple((float(t[i - 1]), float(t[i])) for i in grid_breaks(t, dt))

@@ -15,7 +15,11 @@ recursive filters of the same kind (``scipy.signal.lfilter``): dF/da = a dF/da +
 by one sample, dF/dbi the filtered input columns; the chain rule through
 a = exp(-dt/T), b1 = K T (1 - g), b2 = K T (g - a), g = exp(-(dt - frac)/T) gives the
 columns for T, K and tau (within one whole-sample delay d; tau's derivative there is the
-right-hand one).
+right-hand one). All of them come from three filter passes per evaluation.
+
+Refinement: :class:`OutputErrorProblem` hands ``scipy.optimize.least_squares`` the output
+error compressed to n + 1 rows with the same J^T J, J^T r and r^T r, so that the optimizer
+takes the same steps without an SVD of the N x n Jacobian per iteration.
 """
 from __future__ import annotations
 
