@@ -1,6 +1,13 @@
-"""Many bags: sysid's batch fit in worker processes against one process, same bags."""
+"""
+Many bags: sysid's batch fit in worker processes against one process, same bags, same run.
+
+Two fleets of 8 bags: 2x10^5 samples per bag (about 1 s of reading and fitting each, where
+worker processes pay off) and 2x10^4 (about 0.1 s each, where their start-up shows). One
+warm-up batch loads the modules first; then one process and 2 workers alternate.
+"""
 from __future__ import annotations
 
+import os
 import shutil
 import sys
 import time
@@ -12,28 +19,41 @@ from common import figure, OUT_DIR, save_results
 from sysid.ident.batch import BatchJob, fit_many
 
 BAGS = 8
-SAMPLES = 20000
+FLEETS = ((200000, 'fleet_2e5', 3), (20000, 'fleet', 3))  # samples per bag, folder, reps
 
 
-def main() -> int:
-    root = OUT_DIR / 'bags' / 'fleet'
+def fleet_jobs(samples: int, folder: str) -> list[BatchJob]:
+    root = OUT_DIR / 'bags' / folder
     root.mkdir(parents=True, exist_ok=True)
-    first = make_bag(root / 'bag00', SAMPLES)
+    first = make_bag(root / 'bag00', samples)
     for i in range(1, BAGS):
         target = root / f'bag{i:02d}'
         if not target.exists():
             shutil.copytree(first, target)
-    jobs = [BatchJob(str(root / f'bag{i:02d}'), max_delay=5.0) for i in range(BAGS)]
-    res: dict[str, Any] = {}
-    for workers in (1, 2):
-        times = []
-        for _ in range(2):
-            t0 = time.perf_counter()
-            rows = fit_many(jobs, workers=workers)
-            times.append(time.perf_counter() - t0)
-            assert all(r.error is None for r in rows), rows
-        res[f'workers_{workers}'] = figure(times, 's', bags=BAGS, samples=SAMPLES)
-        print(workers, times, file=sys.stderr)
+    return [BatchJob(str(root / f'bag{i:02d}'), max_delay=5.0) for i in range(BAGS)]
+
+
+def timed_batch(jobs: list[BatchJob], workers: int) -> float:
+    t0 = time.perf_counter()
+    rows = fit_many(jobs, workers=workers)
+    elapsed = time.perf_counter() - t0
+    assert all(r.error is None for r in rows), rows
+    return elapsed
+
+
+def main() -> int:
+    res: dict[str, Any] = {'cpus': os.cpu_count()}
+    for samples, folder, reps in FLEETS:
+        jobs = fleet_jobs(samples, folder)
+        timed_batch(jobs, 1)  # warm-up: imports, file cache
+        times: dict[int, list[float]] = {1: [], 2: []}
+        for _ in range(reps):
+            for workers in (1, 2):
+                times[workers].append(timed_batch(jobs, workers))
+        for workers, values in times.items():
+            key = f'workers_{workers}' if samples == 20000 else f'workers_{workers}_{samples}'
+            res[key] = figure(values, 's', bags=BAGS, samples=samples)
+        print(samples, times, file=sys.stderr)
     save_results('batch', res)
     return 0
 

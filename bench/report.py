@@ -162,11 +162,16 @@ def main() -> int:
                          f', {label} | bare rclpy relay {fmt(relay.get(what))} | '
                          f'{fmt(node.get(what))} | {r:.2f}x | <= {goal}x: '
                          f'{verdict(r, goal, False)} | {fmt(b_nodes.get(key, {}).get(what))} |')
-    w1, w2 = batch.get('workers_1'), batch.get('workers_2')
-    if w1 and w2:
+    b_batch = before.get('batch', {})
+    for suffix in ('_200000', ''):
+        w1, w2 = batch.get(f'workers_1{suffix}'), batch.get(f'workers_2{suffix}')
+        if not (w1 and w2):
+            continue
+        bw1, bw2 = b_batch.get(f'workers_1{suffix}'), b_batch.get(f'workers_2{suffix}')
+        was = f'speed-up {bw1["median"] / bw2["median"]:.2f}x' if bw1 and bw2 else '-'
         lines.append(f'| `sysid fit` on {w1["bags"]} bags of {w1["samples"]} samples | one '
                      f'process {fmt(w1)} | 2 worker processes {fmt(w2)} | speed-up '
-                     f'{w1["median"] / w2["median"]:.2f}x | - | - |')
+                     f'{w1["median"] / w2["median"]:.2f}x | - | {was} |')
     lines += ['', '## Start-up imports', '', '| module | import time | heavy modules loaded |',
               '|---|---|---|']
     for module, fig in imports.items():

@@ -33,6 +33,8 @@ if TYPE_CHECKING:
 
 __all__ = ['parse_topic_spec', 'read_signal']
 
+_BAG_SUFFIXES = ('.mcap', '.db3')
+
 
 def parse_topic_spec(spec: str) -> tuple[str, tuple[str, ...] | None]:
     """
@@ -97,11 +99,13 @@ def read_signal(path: str | Path, topic: str, names: Sequence[str] | None = None
         A data file cannot be read or lacks the channel.
 
     """
-    # Imported here: sysid.datafiles builds on sysid.bag's Signal.
-    from sysid.datafiles import is_data_file, read_file_signal
-    if options is not None or is_data_file(path):
-        return read_file_signal(path, topic, names, options)
     path = Path(path)
+    # A bag folder or bag file needs none of sysid.datafiles' readers (npTDMS, scipy.io:
+    # 0.1 s of imports per process); imported here, as it builds on sysid.bag's Signal.
+    if options is not None or not (path.is_dir() or path.suffix.lower() in _BAG_SUFFIXES):
+        from sysid.datafiles import is_data_file, read_file_signal
+        if options is not None or is_data_file(path):
+            return read_file_signal(path, topic, names, options)
     wanted_topic = absolute_topic(topic)
     scan = scan_bag(path, lambda name: absolute_topic(name) == wanted_topic)
     recorded = next((name for name in scan.topics if absolute_topic(name) == wanted_topic), None)

@@ -12,6 +12,7 @@ import concurrent.futures
 import csv
 from dataclasses import dataclass, field
 import math
+import multiprocessing
 import os
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -165,8 +166,34 @@ def fit_many(jobs: Sequence[BatchJob], *, workers: int | None = None,
         raise ConfigError(f'--jobs must be a positive number of processes; got {count}')
     if count == 1 or len(jobs) <= 1:
         return [fit_one(job) for job in jobs]
-    with concurrent.futures.ProcessPoolExecutor(max_workers=min(count, len(jobs))) as pool:
+    _load_fit_modules()
+    with concurrent.futures.ProcessPoolExecutor(max_workers=min(count, len(jobs)),
+                                                mp_context=_worker_context(),
+                                                initializer=_start_worker) as pool:
         return list(pool.map(fit_one, jobs))
+
+
+def _load_fit_modules() -> None:
+    """Import what :func:`fit_one` uses, so that forked workers start with it loaded."""
+    # About 1 s of imports (numpy, scipy, rosbags, the fit) per worker otherwise: as much
+    # as the fits of a few small bags.
+    import sysid.bag.signals  # noqa: F401
+    import sysid.ident.data  # noqa: F401
+    import sysid.ident.fopdt  # noqa: F401
+
+
+def _worker_context() -> multiprocessing.context.BaseContext:
+    """Fork where there is fork (the workers inherit the loaded modules), else the default."""
+    if 'fork' in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context('fork')
+    return multiprocessing.get_context()
+
+
+def _start_worker() -> None:
+    """Give each worker process one BLAS thread: the pool already has a process per core."""
+    # Two workers with two OpenBLAS threads each on two cores spin against each other.
+    from threadpoolctl import threadpool_limits
+    threadpool_limits(limits=1)
 
 
 def _fit_on_dask(jobs: Sequence[BatchJob], scheduler: str) -> list[BatchRow]:

@@ -1,6 +1,7 @@
 """sysid fit on many bags: the batch equals the single fits and survives a corrupt bag."""
 from __future__ import annotations
 
+import concurrent.futures
 import csv
 from pathlib import Path
 import shutil
@@ -9,7 +10,7 @@ import pytest
 
 from sysid import align_io, fit_fopdt, read_signal
 from sysid.cli import main
-from sysid.ident.batch import bags_in, BatchJob, fit_many, fit_one
+from sysid.ident.batch import _start_worker, _worker_context, bags_in, BatchJob, fit_many, fit_one
 
 BAG = Path(__file__).resolve().parents[2] / 'bags' / 'fopdt_prbs'
 
@@ -50,6 +51,22 @@ def test_batch_rows_equal_single_fits_and_errors_are_rows(fleet: Path) -> None:
     assert all(row.error for row in rows[2:])
     assert 'not an MCAP file' in str(rows[4].error)
     assert repr(rows[:2]) == repr([fit_one(BatchJob(bags[0])), fit_one(BatchJob(bags[1]))])
+
+
+def blas_threads() -> list[int]:
+    """Threads of each BLAS library loaded in this process."""
+    import numpy  # noqa: F401  (loads OpenBLAS if a worker has not yet)
+    from threadpoolctl import threadpool_info
+    return [lib['num_threads'] for lib in threadpool_info() if lib['user_api'] == 'blas']
+
+
+def test_workers_run_one_blas_thread_each() -> None:
+    # Two workers with a BLAS thread per core each oversubscribe the cores. (On a one-core
+    # machine BLAS has one thread anyway and this cannot fail.)
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=_worker_context(),
+                                                initializer=_start_worker) as pool:
+        threads = pool.submit(blas_threads).result()
+    assert threads and all(n == 1 for n in threads)
 
 
 def test_cli_fits_a_folder_and_writes_one_table(fleet: Path, tmp_path: Path,
