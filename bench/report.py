@@ -127,6 +127,9 @@ def main() -> int:
     for n in ('1000', '10000', '100000', '1000000'):
         f = fop.get(n)
         peak = f'{f["peak_rss_mb"]:.0f} MB peak' if f else ''
+        if f and 'fit_alloc_peak_mb' in f and n == '1000000':
+            peak += (f' ({f["rss_before_fit_mb"]:.0f} MB before the fit: imports and the '
+                     f'record; the fit\'s own arrays {f["fit_alloc_peak_mb"]:.0f} MB)')
         bpeak = f'{b_fop[n]["peak_rss_mb"]:.0f} MB' if n in b_fop else ''
         goal = '< 2 s, < 250 MB: ' + verdict(
             f['median'] if f else float('nan'), 2.0, False) + ' / ' + verdict(
@@ -168,9 +171,11 @@ def main() -> int:
         if not (w1 and w2):
             continue
         bw1, bw2 = b_batch.get(f'workers_1{suffix}'), b_batch.get(f'workers_2{suffix}')
-        was = f'speed-up {bw1["median"] / bw2["median"]:.2f}x' if bw1 and bw2 else '-'
-        lines.append(f'| `sysid fit` on {w1["bags"]} bags of {w1["samples"]} samples | one '
-                     f'process {fmt(w1)} | 2 worker processes {fmt(w2)} | speed-up '
+        was = f'speed-up {bw1["median"] / bw2["median"]:.2f}x (load average ' \
+            f'{bw1.get("load_average", float("nan")):.1f})' if bw1 and bw2 else '-'
+        load = f' (load average {w1["load_average"]:.1f})' if 'load_average' in w1 else ''
+        lines.append(f'| `sysid fit` on {w1["bags"]} bags of {w1["samples"]} samples{load} | '
+                     f'one process {fmt(w1)} | 2 worker processes {fmt(w2)} | speed-up '
                      f'{w1["median"] / w2["median"]:.2f}x | - | {was} |')
     lines += ['', '## Start-up imports', '', '| module | import time | heavy modules loaded |',
               '|---|---|---|']
