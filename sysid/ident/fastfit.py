@@ -213,6 +213,8 @@ def _fill_rows(rows: Array, T: float, K: float, tau: float, x0: float, u: Array,
     """
     Write the Jacobian columns dT, dK, [dtau,] dx0 and the residual y_sim - y into rows.
 
+    ``rows`` is (5, L), or (4, L) with ``fixed_tau``, L = the samples start..stop-1 of y.
+
     Everything is a combination of three recursive filters of the input,
     Fu = 1/(1 - a q^-1) u[k-d], Dv = 1/(1 - a q^-1) (u[k-d-1] - u[k-d]) and dF/da, the
     filter of the forced response: f = b1 u[k-d] + b2 u[k-d-1] = (b1 + b2) u[k-d] +
@@ -223,7 +225,7 @@ def _fill_rows(rows: Array, T: float, K: float, tau: float, x0: float, u: Array,
     if frac < 1e-9 * dt:
         frac = 0.0
     g = math.exp(-(dt - frac) / T)
-    n_rows, length = rows.shape
+    length = rows.shape[1]
     lagged = u if d + 1 <= start else np.concatenate([np.zeros(d + 1 - start), u])
     first = start if d + 1 <= start else d + 1
     u1 = lagged[first - d:lagged.size - 1 - d]  # u[k-d] for k = start .. stop-2
@@ -268,4 +270,3 @@ def _fill_rows(rows: Array, T: float, K: float, tau: float, x0: float, u: Array,
         np.multiply(dv, K * g, out=rows[2, 1:])
     res[:reach] += x0 * powers
     res -= y
-    assert n_rows == (4 if fixed_tau else 5)
