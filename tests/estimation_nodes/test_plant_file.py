@@ -51,7 +51,8 @@ def test_at_end_stop_ends_the_run_after_the_last_row(ros_domain: int, tmp_path: 
                       '-p', "excitation.column:='1'", '-p', 'samples:=1000',
                       '-p', 'real_time_factor:=50.0', timeout=60.0)
     assert result.returncode == 0, result.stderr
-    assert f'published {ROWS} samples; done' in result.stderr + result.stdout
+    assert f'published {ROWS} samples; every reliable subscriber has them; done' in \
+        result.stderr + result.stdout
 
 
 @pytest.mark.parametrize('overrides, expected', [
