@@ -3,6 +3,11 @@ Pole patterns for observer design: Butterworth poles (course convention) and the
 
 The course's convention: order-n Butterworth poles with cut-off omega = 1/T, T = Tr/n, for
 a response time Tr. Continuous poles map to the z-plane as z = exp(s Ts).
+
+The Butterworth prototype is written out with numpy (the expression of
+``scipy.signal.buttap``, compared with it in tests/sysid/test_placement.py) because the
+observer node computes its poles at start-up and importing scipy.signal costs it about
+0.1 s and 10 MB there (bench/NOTES.md).
 """
 from __future__ import annotations
 
@@ -10,7 +15,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-import scipy.signal
 
 from sysid.checks import as_number, as_positive, as_vector
 from sysid.errors import ConfigError
@@ -35,8 +39,9 @@ def butterworth_poles(order: int, Tr: float) -> CArray:
     """
     Butterworth poles with cut-off omega = 1/T, T = Tr/order (course convention).
 
-    The poles are ``scipy.signal.buttap(order)`` (unit circle, left half-plane) scaled by
-    omega [rad/s]. Tr = 2 s, order 2 gives s^2 + sqrt(2) s + 1.
+    The poles are those of ``scipy.signal.buttap(order)``, -exp(j pi m / (2 order)) for
+    m = 1 - order, 3 - order, ..., order - 1 (unit circle, left half-plane, the middle one
+    exactly real), scaled by omega [rad/s]. Tr = 2 s, order 2 gives s^2 + sqrt(2) s + 1.
 
     Parameters
     ----------
@@ -53,8 +58,9 @@ def butterworth_poles(order: int, Tr: float) -> CArray:
     """
     _check_order_tr(order, Tr)
     omega = order / float(Tr)
-    _, poles, _ = scipy.signal.buttap(int(order))
-    return np.asarray(poles * omega, dtype=complex)
+    steps = np.arange(1 - int(order), int(order), 2, dtype=float)
+    prototype = -np.exp(1j * np.pi * steps / (2 * int(order)))
+    return np.asarray(prototype * omega, dtype=complex)
 
 
 def butterworth_polynomial(order: int, Tr: float) -> Array:

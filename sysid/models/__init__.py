@@ -9,6 +9,7 @@ if TYPE_CHECKING:
     from sysid.models.statespace import (
         LinearModel,
         noise_covariances,
+        observability_matrix,
         observability_rank,
         require_observable,
     )
@@ -22,6 +23,7 @@ _EXPORTS = {
     'LinearModel': 'sysid.models.statespace',
     'ModelSummary': 'sysid.models.analysis',
     'noise_covariances': 'sysid.models.statespace',
+    'observability_matrix': 'sysid.models.statespace',
     'observability_rank': 'sysid.models.statespace',
     'pade_delay': 'sysid.models.analysis',
     'require_observable': 'sysid.models.statespace',
@@ -39,6 +41,7 @@ __all__ = [
     'first_order_plus_dead_time',
     'fopdt_coefficients',
     'noise_covariances',
+    'observability_matrix',
     'observability_rank',
     'pade_delay',
     'require_observable',
