@@ -48,11 +48,11 @@ from typing import Any, Callable, Generic, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
 
 from sysid.checks import as_count, as_nonnegative
 from sysid.errors import ConfigError
 from sysid.estimators.base import Estimator
+from sysid.estimators.chisquare import chi2_isf
 from sysid.models.statespace import MAX_ENTRY
 
 __all__ = ['DEFAULT_GATE_FALSE_ALARM', 'DEFAULT_REINIT_AFTER', 'FLOP_BUDGET',
@@ -127,7 +127,7 @@ def gate_threshold(false_alarm: float, outputs: int) -> float:
     """
     if false_alarm <= 0.0:
         return math.inf
-    return float(stats.chi2.isf(false_alarm, outputs))
+    return chi2_isf(false_alarm, outputs)
 
 
 def step_flops(estimator: Any) -> float:

@@ -5,7 +5,8 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
+
+from sysid.estimators.chisquare import chi2_ppf
 
 __all__ = ['NisMonitor', 'RateMeter']
 
@@ -35,7 +36,7 @@ class NisMonitor:
     def interval(self) -> tuple[float, float]:
         """Return the 95% interval of the window mean for the current number of values."""
         count = max(len(self._values), 1)
-        low, high = stats.chi2.ppf([0.025, 0.975], count * self.p) / count
+        low, high = chi2_ppf([0.025, 0.975], count * self.p) / count
         return float(low), float(high)
 
     def summary(self) -> dict[str, object]:
