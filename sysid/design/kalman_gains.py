@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-import scipy.linalg
 
 from sysid.checks import as_matrix, check_pd, check_psd
+from sysid.design.riccati import solve_dare
 from sysid.errors import ConfigError
 from sysid.models.statespace import LinearModel, noise_covariances, require_observable
 
@@ -29,10 +29,10 @@ Array = NDArray[np.float64]
 
 
 def _solve_dare(model: LinearModel, Q: Array, R: Array) -> Array:
-    """A-priori steady-state P(k|k-1) from ``scipy.linalg.solve_discrete_are`` (dual form)."""
+    """A-priori steady-state P(k|k-1) of the dual DARE (:func:`solve_dare`, scipy's form)."""
     A, C, G = model.A, model.C, model.G
     try:
-        P = scipy.linalg.solve_discrete_are(A.T, C.T, G @ Q @ G.T, R)
+        P = solve_dare(A.T, C.T, G @ Q @ G.T, R)
     except (ValueError, np.linalg.LinAlgError) as err:
         raise ConfigError(
             'the discrete Riccati equation has no stabilising solution for this model and '
@@ -77,7 +77,8 @@ def filter_gain(model: LinearModel, Q: Any, R: Any) -> tuple[Array, Array, Array
     Steady-state Kalman FILTER (measurement-update) gain M.
 
     x(k|k) = x(k|k-1) + M (y - C x(k|k-1) - D u), M = P C^T (C P C^T + R)^-1, with P the
-    a-priori solution of the discrete Riccati equation (``scipy.linalg.solve_discrete_are``).
+    a-priori solution of the discrete Riccati equation (:func:`sysid.design.riccati.solve_dare`,
+    equal to ``scipy.linalg.solve_discrete_are``).
     The predictor gain is L = A M.
 
     Parameters

@@ -28,7 +28,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-import scipy.linalg
 
 __all__ = ['CONVERGED_RTOL', 'FROZEN', 'KalmanSchedule', 'MISSING', 'filter_record',
            'lti_states', 'normalized_innovations', 'steady_cholesky_nis']
@@ -238,6 +237,7 @@ def steady_cholesky_nis(innovation: Array, S: Array) -> Array:
     out = np.full(len(innovation), np.nan)
     ok = ~np.isnan(innovation).any(axis=1)
     if ok.any():
+        import scipy.linalg  # here: offline only; a node's start-up needs no scipy
         factor = scipy.linalg.cho_factor(S)
         e = innovation[ok]
         out[ok] = np.einsum('ki,ik->k', e, scipy.linalg.cho_solve(factor, e.T))

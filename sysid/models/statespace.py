@@ -16,16 +16,16 @@ from typing import Any, Sequence, TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-import scipy.linalg
 
 from sysid.checks import as_matrix, as_positive, check_pd, check_psd
 from sysid.errors import ConfigError
+from sysid.models.expm import expm
 
 if TYPE_CHECKING:
     import control
 
-__all__ = ['MAX_STATES', 'LinearModel', 'noise_covariances', 'observability_rank',
-           'require_observable']
+__all__ = ['MAX_STATES', 'LinearModel', 'noise_covariances', 'observability_matrix',
+           'observability_rank', 'require_observable']
 
 Array = NDArray[np.float64]
 
@@ -183,12 +183,12 @@ class LinearModel:
             raise ConfigError('the model is already discrete; discretize a continuous model')
         dt = as_positive('dt', dt, 's (the sample period)')
         # The ZOH of control.c2d (scipy.signal.cont2discrete): expm of [[A, B], [0, 0]] dt,
-        # written out with scipy.linalg so that a node need not import python-control and
-        # scipy.signal at start-up; the same operations, so the same numbers.
+        # written out here (and expm with numpy, sysid.models.expm) so that a node need not
+        # import python-control or scipy at start-up; equal to round-off.
         n, m = self.A.shape[0], self.B.shape[1]
         block = np.vstack((np.hstack((self.A, self.B)), np.zeros((m, n + m))))
         with np.errstate(all='ignore'):  # an overflow shows as non-finite entries, checked next
-            ms = scipy.linalg.expm(dt * block)[:n, :]
+            ms = expm(dt * block)[:n, :]
         if not np.all(np.isfinite(ms)):
             raise ConfigError(f'the ZOH discretization at Ts = {dt:g} s overflows (exp(A Ts) '
                               'is not finite); rescale the model or shorten Ts')
@@ -235,7 +235,7 @@ class LinearModel:
 
     def observability_matrix(self) -> Array:
         """Return [C; C A; ...; C A^(n-1)] (python-control ``obsv``)."""
-        return _obsv(self.A, self.C)
+        return observability_matrix(self.A, self.C)
 
     def is_observable(self) -> bool:
         """
@@ -253,9 +253,12 @@ def observability_rank(A: Array, C: Array) -> int:
     """
     Dimension of the observable subspace of (A, C), by the orthogonal staircase reduction.
 
-    The dual of the controllability staircase (Van Dooren; SLICOT AB01OD): an QR of C^T
-    splits off the directions C sees, the rest of A is transformed orthogonally and the
-    step repeats on the part those directions drive. Each rank decision uses the tolerance
+    The dual of the controllability staircase (Van Dooren; SLICOT AB01OD): a rank-revealing
+    factorization of C^T splits off the directions C sees, the rest of A is transformed
+    orthogonally and the step repeats on the part those directions drive. The factorization
+    is numpy's SVD rather than scipy's column-pivoted QR (numpy has no pivoted QR), so that
+    a node's start-up needs no scipy (bench/NOTES.md); singular values decide the rank at
+    least as reliably as the pivoted diagonal of R. Each rank decision uses the tolerance
     n^2 eps max(||A||_F, ||C||_F), so it follows the scale of the model. Unlike the rank
     of [C; C A; ...; C A^(n-1)], whose entries grow or shrink like the powers of A, it
     finds observable long chains (200 states) and near-integer fractional delays
@@ -283,9 +286,9 @@ def observability_rank(A: Array, C: Array) -> int:
     tol = n * n * np.finfo(float).eps * scale
     found = 0
     while a.shape[0] and b.size:
-        # Householder QR with column pivoting: |diag R| decreasing, a rank-revealing split.
-        u, r_factor, _ = scipy.linalg.qr(b, pivoting=True)
-        rank = int(np.sum(np.abs(np.diag(r_factor)) > tol))
+        # The first `rank` left singular vectors span what this block of C sees.
+        u, singular, _ = np.linalg.svd(b)
+        rank = int(np.sum(singular > tol))
         if rank == 0:
             break
         found += rank
@@ -355,7 +358,7 @@ def noise_covariances(model: LinearModel, Q: Any, R: Any, *,
     return q, (check_pd if r_definite else check_psd)('noise.R', r)
 
 
-def _obsv(A: Array, C: Array) -> Array:
+def observability_matrix(A: Array, C: Array) -> Array:
     """[C; C A; ...; C A^(n-1)], as ``control.obsv`` builds it (without importing control)."""
     n, p = A.shape[0], C.shape[0]
     out = np.zeros((n * p, n))
