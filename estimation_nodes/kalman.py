@@ -12,20 +12,25 @@ model and keeps its estimate and covariance (the adaptive loop of the rls node u
 """
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any, Sequence, TYPE_CHECKING
 
 from estimation_nodes.conversions import covariance_names
 from estimation_nodes.estimator_node import EstimatorNode
 from estimation_nodes.params import KALMAN, RUNTIME_MODEL
 from estimation_nodes.runner import run
-from sysid.estimators.ekf import ExtendedKalmanFilter
-from sysid.estimators.kalman import KalmanFilter, KalmanStep
+from sysid.estimators.kalman import KalmanStep
 from sysid.estimators.monitor import NisMonitor
-from sysid.estimators.ukf import UnscentedKalmanFilter
 from sysid.io.config import noise_from_params, NoiseCovariances
 from sysid.io.nonlinear import estimator_from_params, plant_model_from_params
 
-AnyFilter = KalmanFilter | ExtendedKalmanFilter | UnscentedKalmanFilter
+if TYPE_CHECKING:
+    # The EKF and UKF load scipy.linalg: a linear filter's start-up does without them
+    # (sysid.io.nonlinear imports them for modes ekf and ukf only).
+    from sysid.estimators.ekf import ExtendedKalmanFilter
+    from sysid.estimators.kalman import KalmanFilter
+    from sysid.estimators.ukf import UnscentedKalmanFilter
+
+    AnyFilter = KalmanFilter | ExtendedKalmanFilter | UnscentedKalmanFilter
 
 __all__ = ['KalmanNode', 'main']
 

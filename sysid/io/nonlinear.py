@@ -15,20 +15,24 @@ Keys, as flat ROS 2 names:
 """
 from __future__ import annotations
 
-from typing import Any, Mapping, Union
+from typing import Any, Mapping, TYPE_CHECKING, Union
 
 from sysid.checks import as_count, as_matrix, as_positive
 from sysid.errors import ConfigError
-from sysid.estimators.ekf import ExtendedKalmanFilter
 from sysid.estimators.kalman import KalmanFilter
 from sysid.estimators.rls import KalmanParameterTracker, RecursiveLeastSquares
-from sysid.estimators.ukf import UKF_DEFAULTS, UnscentedKalmanFilter
 from sysid.io.config import initial_state, model_from_params, noise_from_params
 from sysid.models.nonlinear import linear_as_nonlinear, NonlinearModel, with_noise_matrix
 from sysid.models.statespace import LinearModel
 from sysid.models.tanks import model_factory
 from sysid.sim.nonlinear import NonlinearPlantSimulator
 from sysid.sim.plant import PlantSimulator
+
+if TYPE_CHECKING:
+    # Imported where used: they need scipy.linalg, which a linear kalman node's start-up
+    # does without (bench/NOTES.md).
+    from sysid.estimators.ekf import ExtendedKalmanFilter
+    from sysid.estimators.ukf import UnscentedKalmanFilter
 
 __all__ = ['ESTIMATOR_MODES', 'NONLINEAR_TYPES', 'RLS_METHODS', 'estimator_from_params',
            'is_nonlinear', 'nonlinear_model_from_params', 'plant_model_from_params',
@@ -139,7 +143,9 @@ def estimator_from_params(params: Params, x0: Any = None, P0: Any = None
         return KalmanFilter(model, noise.Q, noise.R, x0=start, P0=prior, mode=mode)
     nl = model if isinstance(model, NonlinearModel) else linear_as_nonlinear(model)
     if mode == 'ekf':
+        from sysid.estimators.ekf import ExtendedKalmanFilter
         return ExtendedKalmanFilter(nl, noise.Q, noise.R, x0=start, P0=prior)
+    from sysid.estimators.ukf import UKF_DEFAULTS, UnscentedKalmanFilter
     return UnscentedKalmanFilter(
         nl, noise.Q, noise.R, x0=start, P0=prior,
         alpha=_get(params, 'ukf.alpha', UKF_DEFAULTS[0]),
