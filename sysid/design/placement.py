@@ -34,8 +34,9 @@ def luenberger_gain(A: Any, C: Any, poles: Any, *, domain: str | None = None) ->
 
     One output uses Ackermann's formula (:func:`gain_from_polynomial` on the polynomial
     with these roots, as ``control.acker`` does; handles repeated poles), more outputs
-    ``scipy.signal.place_poles`` with method 'YT' (what ``control.place`` runs). The gain is the prior/predictor form: the estimation error obeys
-    e(k+1) = (A - L C) e(k) (discrete) or de/dt = (A - L C) e (continuous).
+    ``scipy.signal.place_poles`` with method 'YT' (what ``control.place`` runs). The gain
+    is the prior/predictor form: the estimation error obeys e(k+1) = (A - L C) e(k)
+    (discrete) or de/dt = (A - L C) e (continuous).
 
     Parameters
     ----------

@@ -97,7 +97,7 @@ def _doubling(a: Array, b: Array, q: Array, r: Array) -> Array | None:
 
 
 def _is_stabilizing(a: Array, b: Array, q: Array, r: Array, x: Array) -> bool:
-    """True if x solves the equation to round-off and a - b K is stable (Schur)."""
+    """Return whether x solves the equation to round-off and a - b K is stable (Schur)."""
     s = r + b.T @ x @ b
     try:
         gain = np.linalg.solve(s, b.T @ x @ a)

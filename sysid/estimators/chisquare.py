@@ -71,7 +71,7 @@ def _log_pdf(x: float, dof: int) -> float:
 
 
 def _quantile(tail: float, dof: int, lower: bool) -> float:
-    """x with P(X > x) = tail (lower False) or P(X <= x) = tail (lower True)."""
+    """Return x with P(X > x) = tail (lower False) or P(X <= x) = tail (lower True)."""
     def excess(x: float) -> float:  # decreasing in x
         return (tail - chi2_cdf(x, dof)) if lower else (chi2_sf(x, dof) - tail)
 
