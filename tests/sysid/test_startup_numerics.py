@@ -17,8 +17,8 @@ import sys
 
 import numpy as np
 import pytest
-import scipy.linalg
 from scipy import stats
+import scipy.linalg
 
 from sysid.design.riccati import _doubling, solve_dare
 from sysid.estimators.chisquare import chi2_isf, chi2_ppf
