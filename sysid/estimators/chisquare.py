@@ -11,8 +11,8 @@ outputs, or the sum of N of them) the tail has a closed form,
 
 i = 0 .. ceil(k/2) - 1 - s, with s = 0 for even k and 1/2 for odd k; below the mean the
 lower tail P(X <= x) comes from its own series (no cancellation in 1 - tail). The quantile
-is found by safeguarded Newton steps. tests/sysid/test_startup_numerics.py compares it
-with scipy.stats.chi2.
+is found by safeguarded Newton steps on the logarithm of the tail.
+tests/sysid/test_startup_numerics.py compares it with scipy.stats.chi2.
 """
 from __future__ import annotations
 
@@ -42,9 +42,13 @@ def chi2_sf(x: float, dof: int) -> float:
     else:
         total, shift = 0.0, 0.0
         terms = dof // 2
-    for i in range(terms):
-        power = i + shift
-        total += math.exp(-half + power * log_half - math.lgamma(power + 1.0))
+    if terms:
+        # Summed relative to the largest term: for tails near 1e-300 single terms would
+        # fall below the smallest normal float and lose their digits.
+        logs = [-half + (i + shift) * log_half - math.lgamma(i + shift + 1.0)
+                for i in range(terms)]
+        top = max(logs)
+        total += math.exp(top) * math.fsum(math.exp(value - top) for value in logs)
     return min(total, 1.0)
 
 
@@ -72,26 +76,42 @@ def _log_pdf(x: float, dof: int) -> float:
 
 def _quantile(tail: float, dof: int, lower: bool) -> float:
     """Return x with P(X > x) = tail (lower False) or P(X <= x) = tail (lower True)."""
-    def excess(x: float) -> float:  # decreasing in x
-        return (tail - chi2_cdf(x, dof)) if lower else (chi2_sf(x, dof) - tail)
+    def probability(x: float) -> float:
+        return chi2_cdf(x, dof) if lower else chi2_sf(x, dof)
+
+    def too_low(x: float) -> bool:  # the quantile lies above x
+        return probability(x) < tail if lower else probability(x) > tail
 
     low, high = 0.0, max(1.0, float(dof))
-    while excess(high) > 0.0:
+    if lower:
+        # P(X <= x) <= (x/2)^(k/2) / Gamma(k/2 + 1) (the series' first term, e^-z times a
+        # sum below e^z), so this x is at most the quantile: a lower end of the bracket
+        # close to it for small probabilities, where bisection from 0 would take long.
+        shape = 0.5 * dof
+        guess = 2.0 * math.exp((math.log(tail) + math.lgamma(shape + 1.0)) / shape)
+        if guess < np.finfo(float).tiny:
+            return 0.0  # the quantile is below the smallest normal float
+        if guess < high:
+            low, high = guess, 2.0 * guess
+    while too_low(high):
         low, high = high, 2.0 * high
     x = 0.5 * (low + high)
     for _ in range(_MAX_STEPS):
-        value = excess(x)
-        if value == 0.0:
+        prob = probability(x)
+        if prob == tail:
             return x
-        if value > 0.0:
+        if (prob < tail) == lower:
             low = x
         else:
             high = x
-        # Newton on excess (derivative -pdf); bisect where it would leave the bracket.
-        step = value / math.exp(_log_pdf(x, dof))
-        candidate = x + step
-        if not low < candidate < high:
-            candidate = 0.5 * (low + high)
+        # Newton on log P (nearly linear in x in either tail, where P itself is not);
+        # bisect where the step would leave the bracket or P or the density underflows.
+        density = math.exp(_log_pdf(x, dof))
+        candidate = 0.5 * (low + high)
+        if prob > 0.0 and density > 0.0:
+            newton = x + (math.log(tail) - math.log(prob)) * prob / density * (1 if lower else -1)
+            if low < newton < high:
+                candidate = newton
         if abs(candidate - x) <= 4.0 * np.finfo(float).eps * x:
             return candidate
         x = candidate
@@ -123,6 +143,8 @@ def chi2_isf(tail: float, dof: int) -> float:
 
     """
     _check(tail, dof, 'tail')
+    if tail > 0.5:  # below the median: the lower tail 1 - tail has its own series
+        return _quantile(1.0 - float(tail), int(dof), lower=True)
     return _quantile(float(tail), int(dof), lower=False)
 
 

@@ -7,7 +7,7 @@ before its first estimate; sysid does these with numpy and math so that the node
 no scipy (bench/NOTES.md). Each must equal scipy's result: expm and the DARE to 1e-10
 relative (Frobenius norm; both are backward stable, so they differ by their conditioning
 times eps, measured below 2e-11 on these cases), the chi-square quantiles to 1e-10
-relative (measured below 1e-11).
+relative (measured below 3e-14).
 """
 from __future__ import annotations
 
@@ -132,7 +132,7 @@ def test_dare_falls_back_to_scipy_where_doubling_does_not_settle() -> None:
 
 
 DOFS = [*range(1, 41), 50, 99, 100, 101, 200, 300, 1000, 3000]
-PROBS = [1e-12, 1e-9, 1e-6, 1e-3, 0.025, 0.05, 0.5, 0.9, 0.975, 0.999]
+PROBS = [1e-300, 1e-100, 1e-12, 1e-9, 1e-6, 1e-3, 0.025, 0.05, 0.5, 0.9, 0.975, 0.999]
 
 
 @pytest.mark.parametrize('dof', DOFS)
