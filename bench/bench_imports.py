@@ -1,4 +1,4 @@
-"""Import time of a node's module and what it loads (python-control, scipy.signal, ...)."""
+"""Import time and RSS of a node's module and what it loads (scipy, python-control, ...)."""
 from __future__ import annotations
 
 import json
@@ -13,11 +13,15 @@ import json, sys, time
 t0 = time.perf_counter()
 import {module}
 dt = time.perf_counter() - t0
-heavy = [m for m in ('control', 'scipy.signal', 'matplotlib', 'sysid.ident.fopdt', 'rosbags')
-         if m in sys.modules]
-print(json.dumps({{'s': dt, 'loaded': heavy}}))
+heavy = [m for m in ('scipy', 'scipy.linalg', 'scipy.stats', 'scipy.signal', 'control',
+                     'matplotlib', 'sysid.ident.fopdt', 'rosbags') if m in sys.modules]
+rss = [float(line.split()[1]) / 1024.0 for line in open('/proc/self/status')
+       if line.startswith('VmRSS:')][0]
+print(json.dumps({{'s': dt, 'loaded': heavy, 'rss_mb': rss, 'modules': len(sys.modules)}}))
 '''
-MODULES = ('rclpy', 'sysid', 'estimation_nodes.kalman', 'estimation_nodes.observer')
+# 'rclpy.node, sensor_msgs.msg' is what the bare relay node imports (bench/relay_node.py).
+MODULES = ('rclpy', 'rclpy.node, sensor_msgs.msg', 'sysid', 'estimation_nodes.kalman',
+           'estimation_nodes.observer')
 
 
 def main() -> int:
@@ -29,8 +33,10 @@ def main() -> int:
                                  capture_output=True, text=True, env=ros_env(), timeout=120,
                                  check=True)
             runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
-        res[module] = figure([r['s'] for r in runs], 's', loaded=runs[-1]['loaded'])
-        print(module, res[module]['median'], runs[-1]['loaded'], file=sys.stderr)
+        res[module] = figure([r['s'] for r in runs], 's', loaded=runs[-1]['loaded'],
+                             rss_mb=runs[-1]['rss_mb'], modules=runs[-1]['modules'])
+        print(module, res[module]['median'], f"{runs[-1]['rss_mb']:.1f} MB",
+              runs[-1]['loaded'], file=sys.stderr)
     save_results('imports', res)
     return 0
 

@@ -11,6 +11,9 @@ import numpy as np
 import ros_driver as rd
 
 REPS = 2
+# Start-ups per node besides those of REPS: one start in a few waits about 3 s longer for
+# Fast DDS discovery (the relay's too; bench/NOTES.md), so the median needs more than two.
+STARTUP_REPS = 7
 RATES = (100, 500, 1000)
 SECONDS = 3.0             # per latency phase
 SUSTAIN_RATES = (500, 1000, 2000)
@@ -45,6 +48,12 @@ def main() -> int:
     try:
         for name in names:
             entry: dict[str, Any] = {'startup_s': [], 'rss_mb': []}
+            for _ in range(STARTUP_REPS):
+                node = rd.NodeUnderTest(name)
+                node.stop()
+                entry['startup_s'].append(node.startup_s)
+                entry['rss_mb'].append(node.rss_mb)
+                time.sleep(0.3)
             lat: dict[int, dict[str, list[float]]] = {r: {'p50': [], 'p99': [], 'lost': []}
                                                       for r in RATES}
             for rep in range(REPS):

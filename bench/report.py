@@ -167,10 +167,13 @@ def main() -> int:
         lines.append(f'| `sysid fit` on {w1["bags"]} bags of {w1["samples"]} samples | one '
                      f'process {fmt(w1)} | 2 worker processes {fmt(w2)} | speed-up '
                      f'{w1["median"] / w2["median"]:.2f}x | - | - |')
-    lines += ['', '## Start-up imports', '', '| module | import time | heavy modules loaded |',
-              '|---|---|---|']
+    lines += ['', '## Start-up imports', '',
+              '| module | import time | RSS after import | modules | heavy modules loaded |',
+              '|---|---|---|---|---|']
     for module, fig in imports.items():
-        lines.append(f'| `{module}` | {fmt(fig)} | {", ".join(fig["loaded"]) or "none"} |')
+        rss = f'{fig["rss_mb"]:.1f} MB' if 'rss_mb' in fig else '-'
+        lines.append(f'| `import {module}` | {fmt(fig)} | {rss} | {fig.get("modules", "-")} | '
+                     f'{", ".join(fig["loaded"]) or "none"} |')
     if execs:
         lines += ['', '## Executor choice', '',
                   'CPU time an idle node takes in 3 s of `executor.spin()` (rclpy '

@@ -131,6 +131,7 @@ class NodeUnderTest:
     def __init__(self, name: str, timeout_s: float = 30.0) -> None:
         cmd, topic = NODES[name]
         self.driver = Driver(topic)
+        _wait_for_no_publisher(self.driver.node, topic, timeout_s)
         t0 = time.perf_counter()
         self.proc = subprocess.Popen(cmd, env=ros_env(), stdout=subprocess.DEVNULL,
                                      stderr=subprocess.DEVNULL, cwd=ROOT,
@@ -145,6 +146,9 @@ class NodeUnderTest:
         self.startup_s = self.driver.first_receipt - t0
         time.sleep(0.5)
         self.rss_mb = rss_mb(self.proc.pid)
+        if self.driver.node.count_publishers(topic) > 1:
+            self.stop()
+            raise RuntimeError(f'another process publishes {topic} in this domain')
 
     def stop(self) -> None:
         # The node runs in a session of its own (the ROS wheels may re-exec it): signal
@@ -157,6 +161,16 @@ class NodeUnderTest:
                 os.killpg(self.proc.pid, signal.SIGKILL)
                 self.proc.wait(5)
         self.driver.close()
+
+
+def _wait_for_no_publisher(node: Node, topic: str, timeout_s: float) -> None:
+    # A test run of another session that walks into this domain would answer for the node
+    # under test (an estimate 0.2 s after exec was seen): wait until it has gone.
+    deadline = time.perf_counter() + timeout_s
+    while node.count_publishers(topic):
+        if time.perf_counter() > deadline:
+            raise RuntimeError(f'another process publishes {topic} in this domain')
+        time.sleep(0.1)
 
 
 def init() -> None:

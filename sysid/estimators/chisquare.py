@@ -9,7 +9,7 @@ outputs, or the sum of N of them) the tail has a closed form,
 
     P(X > x) = erfc(sqrt(x/2)) [k odd] + sum_i exp(-x/2) (x/2)^(i + s) / Gamma(i + s + 1),
 
-i = 0 .. ceil(k/2) - 1 - s, with s = 0 for even k and 1/2 for odd k; below the mean the
+i = 0 .. floor(k/2) - 1, with s = 0 for even k and 1/2 for odd k; below the mean the
 lower tail P(X <= x) comes from its own series (no cancellation in 1 - tail). The quantile
 is found by safeguarded Newton steps on the logarithm of the tail.
 tests/sysid/test_startup_numerics.py compares it with scipy.stats.chi2.
