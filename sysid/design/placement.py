@@ -6,7 +6,8 @@ The gain is the prior/predictor form: the estimation error obeys e(k+1) = (A - L
 
 Ackermann's formula is written here with numpy instead of calling ``control.acker``: the
 observer node places its poles at start-up, and importing python-control there loads
-scipy.signal and matplotlib, about 0.4 s and 37 MB of the node's start-up (bench/NOTES.md).
+scipy.signal and matplotlib: about 1 s and 107 MB on top of a bare rclpy node, 0.4 s and
+37 MB even after scipy.stats (bench/NOTES.md).
 It is the formula ``control.acker`` evaluates (tests/sysid/test_placement.py compares
 them). More outputs use ``scipy.signal.place_poles`` (method 'YT'), which is what
 ``control.place`` calls, imported only then.

@@ -6,8 +6,8 @@ a response time Tr. Continuous poles map to the z-plane as z = exp(s Ts).
 
 The Butterworth prototype is written out with numpy (the expression of
 ``scipy.signal.buttap``, compared with it in tests/sysid/test_placement.py) because the
-observer node computes its poles at start-up and importing scipy.signal costs it about
-0.1 s and 10 MB there (bench/NOTES.md).
+observer node computes its poles at start-up, and importing scipy.signal there costs
+about 0.8 s and 72 MB (it loads scipy.stats and scipy.optimize; bench/NOTES.md).
 """
 from __future__ import annotations
 
