@@ -14,11 +14,14 @@ test report (a "figures" section per test and a summary at the end of the run).
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import itertools
 import os
 from pathlib import Path
 import random
 import sys
+import tempfile
 from typing import Iterator
 
 import pytest
@@ -31,12 +34,14 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 
 # Domain ids 1..100 (valid for every RMW, and below the ports of Linux's ephemeral range).
 # Each test takes the next one, starting from ROS_DOMAIN_ID when it is set (make test sets
-# one per run) and from a random id otherwise, so runs at the same time rarely share one.
+# one per run) and from a random id otherwise, and holds a lock file on it while it runs:
+# test runs at the same time on one machine skip the ids another run holds.
 _START = int(os.environ['ROS_DOMAIN_ID']) - 1 \
     if os.environ.get('ROS_DOMAIN_ID', '').isdigit() \
     else random.Random(os.getpid()).randrange(100)
 _DOMAINS = itertools.cycle((_START + i) % 100 + 1 for i in range(100))
 _FIGURES: list[tuple[str, str]] = []
+_LOCKS = Path(tempfile.gettempdir()) / 'estimation_nodes-test-domains'
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
@@ -67,19 +72,37 @@ def figures(request: pytest.FixtureRequest) -> Iterator[list[str]]:
         _FIGURES.append((request.node.nodeid, text))
 
 
+def _claim_domain(stack: contextlib.ExitStack) -> int:
+    """Take the next domain id no other test run on this machine holds; hold it in stack."""
+    _LOCKS.mkdir(parents=True, exist_ok=True)
+    for _ in range(100):
+        domain = next(_DOMAINS)
+        lock = open(_LOCKS / f'{domain}.lock', 'w')  # noqa: SIM115 - held until the test ends
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        stack.callback(lock.close)
+        return domain
+    raise RuntimeError(f'every ROS domain id 1..100 is held by another test run ({_LOCKS})')
+
+
 @pytest.fixture
-def ros_domain(monkeypatch: pytest.MonkeyPatch) -> int:
+def ros_domain(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
     """Return a fresh ROS_DOMAIN_ID and set it in this process's environment."""
-    domain = next(_DOMAINS)
-    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    return domain
+    with contextlib.ExitStack() as stack:
+        domain = _claim_domain(stack)
+        monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
+        monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        yield domain
 
 
 @pytest.fixture
-def extra_ros_domain(ros_domain: int) -> int:
+def extra_ros_domain(ros_domain: int) -> Iterator[int]:
     """A second domain id for a test that runs two separate graphs one after the other."""
-    return next(_DOMAINS)
+    with contextlib.ExitStack() as stack:
+        yield _claim_domain(stack)
 
 
 @pytest.fixture
