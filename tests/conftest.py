@@ -46,8 +46,9 @@ _LOCKS = Path(tempfile.gettempdir()) / 'estimation_nodes-test-domains'
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Mark every test under tests/estimation_nodes as ``ros``."""
-    for item in items:
-        if 'estimation_nodes' in Path(str(item.fspath)).parts:
+    node_tests = Path(__file__).resolve().parent / 'estimation_nodes'
+    for item in items:  # by place in tests/, not by name: the clone may be called so too
+        if Path(str(item.fspath)).resolve().is_relative_to(node_tests):
             item.add_marker(pytest.mark.ros)
 
 
