@@ -17,6 +17,7 @@ from sysid.errors import ConfigError
 from sysid.ident.compare import compare_model, Comparison
 from sysid.ident.data import IOData
 from sysid.ident.fopdt import FopdtFit
+from sysid.ident.mimo import with_delay
 from sysid.ident.order_selection import arx_delay, OrderSelection, select_order
 from sysid.ident.polymodel import PolynomialModel
 from sysid.ident.polynomial import fit_polynomial
@@ -151,17 +152,6 @@ def _from_polynomial(model: PolynomialModel, label: str) -> IdentifiedModel:
                            y0=np.array([model.y0]), K=K, info={'label': label}, path=label)
 
 
-def _from_subspace(fit: SubspaceModel, label: str, nk: int) -> IdentifiedModel:
-    model = fit.model.with_input_delay(nk)
-    extra = model.n - fit.model.n
-    K = np.vstack([fit.K, np.zeros((extra, fit.K.shape[1]))])
-    Q = np.zeros((model.n, model.n))
-    Q[:fit.model.n, :fit.model.n] = fit.Q
-    model = type(model).from_matrices(model.A, model.B, model.C, model.D, dt=model.dt)
-    return IdentifiedModel(model=model, Q=Q, R=fit.R, u0=fit.u0, y0=fit.y0, K=K,
-                           info={'label': label}, path=label)
-
-
 def run_linear(args: argparse.Namespace, data: IOData, source: str) -> int:
     """Fit the linear structure of args.model; print, and write --out if asked."""
     est, val = _prepare(data, args)
@@ -188,7 +178,7 @@ def run_linear(args: argparse.Namespace, data: IOData, source: str) -> int:
         label = f'ss {method} n={sub.order} nk={nk}'
         if args.normalize:
             sub = sub.rescaled([est.u_scale], [est.y_scale])
-        identified = _from_subspace(sub, label, removed)
+        identified = with_delay(sub, removed, label)
         steps_extra = shifted.steps[len(est.steps):]
     else:
         if args.method is not None:

@@ -26,7 +26,7 @@ from sysid.ident.validation import nrmse_fit
 from sysid.io.modelfile import IdentifiedModel
 
 __all__ = ['MimoData', 'MimoFit', 'OutputScore', 'align_mimo', 'fit_subspace_mimo',
-           'score_outputs']
+           'score_outputs', 'with_delay']
 
 Array = NDArray[np.float64]
 
@@ -264,14 +264,14 @@ def fit_subspace_mimo(data: MimoData, *, nk: int = 1, order: int | None = None,
                        feedthrough=nk == 0, u0=u0, y0=y0)
     if normalize:
         sub = sub.rescaled(su, sy)
-    identified = _with_delay(sub, shift)
+    identified = with_delay(sub, shift)
     scores = None
     if cut < N:
         scores = score_outputs(identified, data.u[cut:], data.y[cut:], data.output_names)
     return MimoFit(sub, identified, nk, tuple(steps), y_fit.shape[0], scores)
 
 
-def _with_delay(fit: SubspaceModel, shift: int) -> IdentifiedModel:
+def with_delay(fit: SubspaceModel, shift: int, label: str = 'fit') -> IdentifiedModel:
     """Return the innovation model with ``shift`` delay states (K and Q padded with 0)."""
     model = fit.model.with_input_delay(shift)
     extra = model.n - fit.model.n
@@ -279,5 +279,6 @@ def _with_delay(fit: SubspaceModel, shift: int) -> IdentifiedModel:
     Q = np.zeros((model.n, model.n))
     Q[:fit.model.n, :fit.model.n] = fit.Q
     model = type(model).from_matrices(model.A, model.B, model.C, model.D, dt=model.dt)
-    return IdentifiedModel(model=model, Q=Q, R=fit.R, u0=fit.u0, y0=fit.y0, K=K, info={},
-                           path='fit')
+    info = {} if label == 'fit' else {'label': label}
+    return IdentifiedModel(model=model, Q=Q, R=fit.R, u0=fit.u0, y0=fit.y0, K=K, info=info,
+                           path=label)

@@ -9,9 +9,12 @@ import sys
 from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import numpy as np
 import pytest
 
 from estimation_nodes.pipeline import Collector, executable
+from sysid.estimators.kalman import run_kalman
+from sysid.io.config import load_params, model_from_params, noise_from_params, operating_point
 
 from support import REPO
 
@@ -115,3 +118,23 @@ class Graph:
         for name in list(self.procs):
             self.stop(name)
         self.collector.close()
+
+
+def kalman_node_equals_offline(series: dict[str, Any], params: Path, u: Any,
+                               y: Any) -> tuple[Any, Any, Any, Any]:
+    """
+    Check a kalman node's estimates against ``run_kalman`` on the same data, to 1e-9.
+
+    Returns the model, the offline run and the operating point (u0, y0) of the params file.
+
+    """
+    section = load_params(params, 'kalman')
+    model = model_from_params(section)
+    noise = noise_from_params(section, model, require_r_definite=True)
+    u0, y0 = operating_point(section, model)
+    offline = run_kalman(model, noise.Q, noise.R, u - u0, y - y0)
+    live = series['kalman/estimate'].values()
+    assert live.shape == offline.x_post.shape
+    err = float(np.max(np.abs(live - offline.x_post)))
+    assert err <= 1e-9, f'max |node - offline| = {err:.3g}'
+    return model, offline, u0, y0

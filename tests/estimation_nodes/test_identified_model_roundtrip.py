@@ -20,9 +20,9 @@ from scipy import signal as sps
 
 from estimation_nodes.pipeline import executable, NodeSpec, run_pipeline
 from sysid.bag.writing import write_joint_state_bag
-from sysid.estimators.kalman import run_kalman
-from sysid.io.config import load_params, model_from_params, noise_from_params, operating_point
 from sysid.sim.excitation import make_excitation
+
+from node_support import kalman_node_equals_offline
 
 SAMPLES, DT = 600, 0.1
 ESTIMATE = ['kalman/estimate']
@@ -56,16 +56,8 @@ def test_kalman_node_runs_the_identified_model(ros_domain: int, tmp_path: Path, 
                                         'topics': '[/plant/input, /plant/measurement]'})
     series = run_pipeline(ros_domain, replay, [kalman], SAMPLES, tmp_path / 'run',
                           source_topics=('plant/input', 'plant/measurement'))
-    section = load_params(params, 'kalman')
-    m = model_from_params(section)
-    noise = noise_from_params(section, m, require_r_definite=True)
-    u0, y0 = operating_point(section, m)
+    m, offline, u0, y0 = kalman_node_equals_offline(series, params, u, y)
     assert u0[0] == pytest.approx(5.0, abs=0.1) and y0[0] == pytest.approx(3.0, abs=0.5)
-    offline = run_kalman(m, noise.Q, noise.R, u - u0, y - y0)
-    live = series['kalman/estimate'].values()
-    assert live.shape == offline.x_post.shape
-    err = float(np.max(np.abs(live - offline.x_post)))
-    assert err <= 1e-9, f'max |node - offline| = {err:.3g}'
     # The filter tracks the output: its prediction error is near the noise level 0.02.
     y_hat = offline.x_post @ m.C.T + (u - u0) @ m.D.T + y0
     assert float(np.sqrt(np.mean((y_hat - y)[50:] ** 2))) < 0.05

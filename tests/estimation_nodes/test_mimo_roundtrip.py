@@ -21,9 +21,9 @@ import numpy as np
 
 from estimation_nodes.pipeline import executable, NodeSpec, run_pipeline
 from sysid.bag.writing import write_joint_state_bag
-from sysid.estimators.kalman import run_kalman
-from sysid.io.config import load_params, model_from_params, noise_from_params, operating_point
 from sysid.sim.excitation import make_excitation
+
+from node_support import kalman_node_equals_offline
 
 SAMPLES, DT = 800, 0.1
 A = np.array([[0.9, 0.2], [-0.1, 0.7]])
@@ -62,16 +62,8 @@ def test_kalman_node_runs_a_two_by_two_identified_model(ros_domain: int,
                                         'topics': '[/plant/input, /plant/measurement]'})
     series = run_pipeline(ros_domain, replay, [kalman], SAMPLES, tmp_path / 'run',
                           source_topics=('plant/input', 'plant/measurement'))
-    section = load_params(params, 'kalman')
-    m = model_from_params(section)
+    m, offline, u0, y0 = kalman_node_equals_offline(series, params, u, y)
     assert (m.m, m.p, m.n) == (2, 2, 2)
-    noise = noise_from_params(section, m, require_r_definite=True)
-    u0, y0 = operating_point(section, m)
-    offline = run_kalman(m, noise.Q, noise.R, u - u0, y - y0)
-    live = series['kalman/estimate'].values()
-    assert live.shape == offline.x_post.shape
-    err = float(np.max(np.abs(live - offline.x_post)))
-    assert err <= 1e-9, f'max |node - offline| = {err:.3g}'
     # The filtered output tracks both measurements to about their noise (std 0.05, 0.5).
     y_hat = offline.x_post @ m.C.T + (u - u0) @ m.D.T + y0
     rms = np.sqrt(np.mean((y_hat - y)[50:] ** 2, axis=0))
