@@ -11,15 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from sysid.errors import OutputError
 from sysid.ident.greybox import GreyBoxFit
-from sysid.io.paramfile import format_float
+from sysid.io.paramfile import comment_lines, flow, format_float, quoted, write_params_text
 
 __all__ = ['write_greybox_params']
-
-
-def _flow(values: list[float]) -> str:
-    return '[' + ', '.join(format_float(v) for v in values) + ']'
 
 
 def write_greybox_params(path: str | Path, fit: GreyBoxFit, dt: float, n: int,
@@ -69,26 +64,20 @@ def write_greybox_params(path: str | Path, fit: GreyBoxFit, dt: float, n: int,
         'noise.R: residual variance; noise.Q: sigma2/100 on each state (not identified).',
         'Load with: --ros-args --params-file THIS_FILE (sections plant and kalman).',
     ]
-    lines = ['# ' + h for h in header]
+    lines = comment_lines(header)
     kind = 'entry' if entry_point else fit.family
     for node in ('plant', 'kalman'):
         lines += [f'{node}:', '  ros__parameters:', f'    Ts: {format_float(dt)}',
                   '    model:', f'      type: {kind}']
         if entry_point:
-            lines.append(f'      entry_point: "{entry_point}"')
+            lines.append(f'      entry_point: {quoted(entry_point)}')
         lines += [f'      parameter_names: [{", ".join(names)}]',
-                  f'      parameter_values: {_flow(values)}']
+                  f'      parameter_values: {flow(values)}']
         if 'substeps' in fit.parameters:
             lines.append(f'      substeps: {int(fit.parameters["substeps"])}')
-        lines += ['    noise:', f'      Q: {_flow(qmat)}', f'      R: {_flow([fit.sigma2])}',
-                  f'    x0: {_flow(list(fit.x0))}']
+        lines += ['    noise:', f'      Q: {flow(qmat)}', f'      R: {flow([fit.sigma2])}',
+                  f'    x0: {flow(list(fit.x0))}']
         if node == 'kalman':
             p0 = (fit.sigma2 * np.eye(n)).reshape(-1).tolist()
-            lines += ['    mode: ekf', f'    P0: {_flow(p0)}']
-    out = Path(path)
-    try:
-        out.write_text('\n'.join(lines) + '\n', encoding='utf-8')
-    except OSError as err:
-        raise OutputError(f'cannot write the parameter file {out}: {err.strerror or err}') \
-            from err
-    return out
+            lines += ['    mode: ekf', f'    P0: {flow(p0)}']
+    return write_params_text(path, lines)

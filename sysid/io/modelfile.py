@@ -12,16 +12,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 import yaml
 
 from sysid.design.kalman_gains import predictor_gain
-from sysid.errors import ConfigError, SysidError
+from sysid.errors import ConfigError
 from sysid.io.config import flatten, model_from_params, noise_from_params, operating_point
-from sysid.io.paramfile import format_float
+from sysid.io.paramfile import comment_lines, flow, format_float, quoted, write_params_text
 from sysid.models.statespace import LinearModel
 
 __all__ = ['IdentifiedModel', 'read_model_file', 'write_model_file']
@@ -29,12 +29,8 @@ __all__ = ['IdentifiedModel', 'read_model_file', 'write_model_file']
 Array = NDArray[np.float64]
 
 
-def _flow(values: Iterable[float]) -> str:
-    return '[' + ', '.join(format_float(v) for v in values) + ']'
-
-
 def _names(values: Sequence[str]) -> str:
-    return '[' + ', '.join('"' + v.replace('"', '\\"') + '"' for v in values) + ']'
+    return '[' + ', '.join(quoted(v) for v in values) + ']'
 
 
 @dataclass(frozen=True)
@@ -115,37 +111,31 @@ def write_model_file(path: str | Path, model: LinearModel, Q: Any, R: Any, *,
     r = np.asarray(R, dtype=float).reshape(model.p, model.p)
     uu = np.zeros(model.m) if u0 is None else np.asarray(u0, dtype=float).reshape(model.m)
     yy = np.zeros(model.p) if y0 is None else np.asarray(y0, dtype=float).reshape(model.p)
-    lines = ['# ' + h.replace('\n', ' ') for h in header]
+    lines = comment_lines(header)
     for node in nodes:
         lines += [
             f'{node}:', '  ros__parameters:', f'    Ts: {format_float(model.dt)}', '    model:',
             '      type: state_space', '      continuous: false',
-            f'      A: {_flow(model.A.ravel())}', f'      B: {_flow(model.B.ravel())}',
-            f'      C: {_flow(model.C.ravel())}', f'      D: {_flow(model.D.ravel())}',
-            f'      u0: {_flow(uu)}    # operating point: the model sees u - u0',
-            f'      y0: {_flow(yy)}    # y = y0 + C x + D (u - u0) + v',
+            f'      A: {flow(model.A.ravel())}', f'      B: {flow(model.B.ravel())}',
+            f'      C: {flow(model.C.ravel())}', f'      D: {flow(model.D.ravel())}',
+            f'      u0: {flow(uu)}    # operating point: the model sees u - u0',
+            f'      y0: {flow(yy)}    # y = y0 + C x + D (u - u0) + v',
             f'      input_names: {_names(model.input_names)}',
             f'      output_names: {_names(model.output_names)}',
-            '    noise:', f'      Q: {_flow(q.ravel())}', f'      R: {_flow(r.ravel())}']
+            '    noise:', f'      Q: {flow(q.ravel())}', f'      R: {flow(r.ravel())}']
     lines += ['sysid:', '  ros__parameters:']
     if K is not None:
-        lines.append(f'    K: {_flow(np.asarray(K, dtype=float).ravel())}    # innovation gain')
+        lines.append(f'    K: {flow(np.asarray(K, dtype=float).ravel())}    # innovation gain')
     if S is not None:
-        lines.append(f'    S: {_flow(np.asarray(S, dtype=float).ravel())}    # cov(w, v)')
+        lines.append(f'    S: {flow(np.asarray(S, dtype=float).ravel())}    # cov(w, v)')
     for key, value in (info or {}).items():
         if isinstance(value, str):
-            lines.append(f'    {key}: "{value}"')
+            lines.append(f'    {key}: {quoted(value)}')
         elif isinstance(value, (list, tuple, np.ndarray)):
-            lines.append(f'    {key}: {_flow(np.asarray(value, dtype=float).ravel())}')
+            lines.append(f'    {key}: {flow(np.asarray(value, dtype=float).ravel())}')
         else:
             lines.append(f'    {key}: {format_float(float(value))}')
-    out = Path(path)
-    try:
-        out.write_text('\n'.join(lines) + '\n', encoding='utf-8')
-    except OSError as err:
-        raise SysidError(f'cannot write the parameter file {out}: {err.strerror or err}') \
-            from err
-    return out
+    return write_params_text(path, lines)
 
 
 def read_model_file(path: str | Path) -> IdentifiedModel:

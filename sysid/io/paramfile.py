@@ -25,7 +25,8 @@ from sysid.errors import OutputError
 if TYPE_CHECKING:
     from sysid.ident.fopdt import FopdtFit
 
-__all__ = ['NODE_SECTIONS', 'comment_text', 'format_float', 'quoted', 'write_fopdt_params']
+__all__ = ['NODE_SECTIONS', 'comment_lines', 'comment_text', 'flow', 'format_float', 'quoted',
+           'write_fopdt_params', 'write_params_text']
 
 #: The node sections written, in this order.
 NODE_SECTIONS = ('plant', 'kalman')
@@ -101,7 +102,7 @@ def _header(fit: FopdtFit, source: str) -> list[str]:
         'noise.Q and noise.R: maximum likelihood from the output-error residuals.',
         'Load with: --ros-args --params-file THIS_FILE (sections plant and kalman).',
     ]
-    return ['# ' + comment_text(line) for line in lines]
+    return comment_lines(lines)
 
 
 def write_fopdt_params(path: str | Path, fit: FopdtFit, dt: float | None = None,
@@ -141,6 +142,21 @@ def write_fopdt_params(path: str | Path, fit: FopdtFit, dt: float | None = None,
     for node in nodes:
         lines += _section(node, fit, fit.dt if dt is None else float(dt),
                           input_name or fit.data.input_name, output_name or fit.data.output_name)
+    return write_params_text(path, lines)
+
+
+def comment_lines(lines: Iterable[str]) -> list[str]:
+    """Return lines as ``#`` comments, each fit for one line (:func:`comment_text`)."""
+    return ['# ' + comment_text(line) for line in lines]
+
+
+def flow(values: Iterable[float]) -> str:
+    """Return numbers as a YAML flow sequence at repr precision: ``[1.0, 2.5]``."""
+    return '[' + ', '.join(format_float(float(v)) for v in values) + ']'
+
+
+def write_params_text(path: str | Path, lines: Iterable[str]) -> Path:
+    """Write the lines of a params file; OutputError naming the file when that fails."""
     out = Path(path)
     try:
         out.write_text('\n'.join(lines) + '\n', encoding='utf-8')

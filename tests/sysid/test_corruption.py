@@ -16,8 +16,12 @@ from sysid.bag.writing import BagWriter, write_joint_state_bag
 from sysid.cli import main
 from sysid.ident.data import IOData
 from sysid.ident.fopdt import fit_fopdt
+from sysid.ident.greybox import GreyBoxFit
+from sysid.io.greybox_params import write_greybox_params
+from sysid.io.modelfile import write_model_file
 from sysid.io.paramfile import comment_text, write_fopdt_params
 from sysid.models.fopdt import first_order_plus_dead_time
+from sysid.models.statespace import LinearModel
 from sysid.sim.excitation import make_excitation
 from sysid.sim.plant import simulate
 
@@ -125,3 +129,37 @@ def test_hostile_names_cannot_inject_keys(tmp_path: Path, name: str) -> None:
 def test_comment_text_strips_every_yaml_line_break() -> None:
     assert comment_text('a\nb\rc\x85d\u2028e\u2029f\x0bg') == 'a b c d e f g'
 
+
+
+@pytest.mark.parametrize('name', HOSTILE)
+def test_hostile_names_cannot_inject_keys_into_model_and_greybox_files(
+        tmp_path: Path, name: str) -> None:
+    """The state-space and grey-box writers take the same names and header text."""
+    model = LinearModel.from_matrices([[0.9]], [[0.1]], [[1.0]], dt=DT, input_names=[name],
+                                      output_names=[name + 'o'])
+    out = write_model_file(tmp_path / 'ss.yaml', model, [[1e-4]], [[0.01]],
+                           info={'label': name}, header=[f'fitted on bag {name}'])
+    document = yaml.safe_load(out.read_text(encoding='utf-8'))
+    assert set(document) == {'plant', 'kalman', 'sysid'}
+    assert document['sysid']['ros__parameters'] == {'label': name}
+    for node in ('plant', 'kalman'):
+        params = document[node]['ros__parameters']
+        assert set(params) == {'Ts', 'model', 'noise'}
+        assert params['model']['input_names'] == [name]
+        assert params['model']['output_names'] == [name + 'o']
+    fit = GreyBoxFit(family='tank', parameters={'a': 1.0}, free=('a',), estimate={'a': 1.0},
+                     std={'a': 0.1}, ci={'a': (0.8, 1.2)}, x0=np.array([1.0]), sigma2=1e-4,
+                     n_estimation=10, n_validation=0, nrmse_estimation=90.0,
+                     nrmse_validation=None, rms_validation=None, y_sim=np.zeros(10))
+    out = write_greybox_params(tmp_path / 'gb.yaml', fit, DT, 1, source=f'bag {name}',
+                               entry_point=f'pkg.mod:{name}')
+    document = yaml.safe_load(out.read_text(encoding='utf-8'))
+    assert set(document) == {'plant', 'kalman'}
+    for section in document.values():
+        params = section['ros__parameters']
+        assert set(params) == {'Ts', 'model', 'noise', 'x0'} | \
+            ({'mode', 'P0'} if 'mode' in params else set())
+        assert params['model']['entry_point'] == f'pkg.mod:{name}'
+    for path in (tmp_path / 'ss.yaml', tmp_path / 'gb.yaml'):
+        for line in path.read_text(encoding='utf-8').split('\n'):
+            assert not line.startswith('#') or comment_text(line) == line
