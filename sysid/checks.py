@@ -10,7 +10,8 @@ from sysid.errors import ConfigError, DimensionError
 
 __all__ = ['as_count', 'as_matrix', 'as_nonnegative', 'as_number', 'as_positive',
            'as_time_series', 'as_vector',
-           'check_finite', 'check_pd', 'check_psd', 'check_shape']
+           'check_finite', 'check_pd', 'check_psd', 'check_shape', 'initial_covariance',
+           'initial_state']
 
 Array = NDArray[np.float64]
 
@@ -174,3 +175,13 @@ def as_time_series(name: str, value: Any, columns: int, missing_rows: bool = Fal
     if bad.any():
         raise ConfigError(f'{name} has non-finite entries (NaN or inf)')
     return arr
+
+
+def initial_state(x0: Any, n: int) -> Array:
+    """Return the start state of an estimator or simulator: ``x0`` checked, default zeros."""
+    return np.zeros(n) if x0 is None else as_vector('x0', x0, n)
+
+
+def initial_covariance(P0: Any, n: int) -> Array:
+    """Return the start covariance P(0|-1): ``P0`` checked PSD, default identity."""
+    return np.eye(n) if P0 is None else check_psd('P0', as_matrix('P0', P0, rows=n, cols=n))

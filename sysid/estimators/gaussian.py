@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.checks import as_matrix, as_vector, check_psd
+from sysid.checks import initial_covariance, initial_state
 from sysid.models.nonlinear import NonlinearModel
 from sysid.sim.nonlinear import nonlinear_noise
 
@@ -43,9 +43,8 @@ class GaussianFilter:
     def __init__(self, model: NonlinearModel, Q: Any, R: Any, x0: Any = None,
                  P0: Any = None) -> None:
         self.model = model
-        self._x = np.zeros(model.n) if x0 is None else as_vector('x0', x0, model.n)
-        self._P = np.eye(model.n) if P0 is None else \
-            check_psd('P0', as_matrix('P0', P0, rows=model.n, cols=model.n))
+        self._x = initial_state(x0, model.n)
+        self._P = initial_covariance(P0, model.n)
         self.set_noise(Q, R)
 
     @property

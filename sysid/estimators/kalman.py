@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.checks import as_matrix, as_vector, check_psd
+from sysid.checks import as_matrix, as_vector, check_psd, initial_covariance, initial_state
 from sysid.design.kalman_gains import filter_gain, joseph_update, measurement_gain
 from sysid.errors import ConfigError
 from sysid.estimators.base import run_estimator
@@ -98,9 +98,8 @@ class KalmanFilter:
             raise ConfigError(f'mode must be one of {", ".join(KALMAN_MODES)}; got {mode!r}')
         require_observable(model.A, model.C, 'Kalman filter', delay_states=model.delay_states)
         self._model, self._mode = model, mode
-        self._x = np.zeros(model.n) if x0 is None else as_vector('x0', x0, model.n)
-        self._P = np.eye(model.n) if P0 is None else \
-            check_psd('P0', as_matrix('P0', P0, rows=model.n, cols=model.n))
+        self._x = initial_state(x0, model.n)
+        self._P = initial_covariance(P0, model.n)
         self.set_noise(Q, R)
 
     @property

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.checks import as_vector
+from sysid.checks import as_vector, initial_state
 from sysid.design.placement import luenberger_gain
 from sysid.design.poles import as_poles, check_stable
 from sysid.errors import ConfigError
@@ -72,7 +72,7 @@ class LuenbergerObserver:
         model.require_discrete('the observer')
         require_observable(model.A, model.C, 'observer', delay_states=model.delay_states)
         self._model = model
-        self._x = np.zeros(model.n) if x0 is None else as_vector('x0', x0, model.n)
+        self._x = initial_state(x0, model.n)
         self.set_poles(poles)
 
     def set_poles(self, poles: Any) -> None:

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.checks import as_matrix, as_time_series, as_vector, check_psd
+from sysid.checks import as_matrix, as_time_series, as_vector, check_psd, initial_state
 from sysid.errors import ConfigError
 from sysid.models.nonlinear import NonlinearModel
 from sysid.sim.plant import psd_sqrt, run_simulator, SimulationResult
@@ -58,7 +58,7 @@ class NonlinearPlantSimulator:
                  seed: int | None = 0) -> None:
         self._model = model
         self._rng = np.random.default_rng(seed)
-        self._x = np.zeros(model.n) if x0 is None else as_vector('x0', x0, model.n)
+        self._x = initial_state(x0, model.n)
         self._k = 0
         self.set_noise(Q, R)
 

@@ -13,7 +13,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.checks import as_time_series, as_vector
+from sysid.checks import as_time_series, as_vector, initial_state
 from sysid.errors import ConfigError
 from sysid.models.statespace import LinearModel, noise_covariances
 
@@ -76,7 +76,7 @@ class PlantSimulator:
         model.require_discrete('the plant simulator')
         self._model = model
         self._rng = np.random.default_rng(seed)
-        self._x = np.zeros(model.n) if x0 is None else as_vector('x0', x0, model.n)
+        self._x = initial_state(x0, model.n)
         self._k = 0
         self.set_noise(Q, R)
 
