@@ -401,10 +401,8 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         rate = self.rate_meter.rate(self.counts['samples'], to_seconds(now))
         values['sample_rate_hz'] = f'{rate:.4g}'
         pairer = self.pairer
-        late = 0 if pairer is None else pairer.late
-        values['late'] = late
-        for key in ('duplicates', 'stray', 'late_input', 'off_line_inputs', 'input_timeouts',
-                    'off_grid', 'restarts', 'waiting'):
+        for key in ('late', 'duplicates', 'stray', 'late_input', 'off_line_inputs',
+                    'input_timeouts', 'off_grid', 'restarts', 'waiting'):
             values[key] = 0 if pairer is None else getattr(pairer, key)
         values['missing_measurement'] = 0 if pairer is None else pairer.missing
         values['timing'] = '-' if pairer is None else \

@@ -405,8 +405,7 @@ class StampPairer:
         out: list[StampedSample] = []
         while self._pending:
             head = self._pending[0]
-            covered = bool(self._u_stamps) and \
-                self._u_stamps[-1] >= head.stamp_ns - self._tol_ns
+            covered = self._covered(head.stamp_ns)
             later = not self._periodic and len(self._pending) > 1
             waited = now_ns is not None and head.arrival_ns is not None and \
                 now_ns - head.arrival_ns >= self._wait_ns
@@ -419,10 +418,13 @@ class StampPairer:
 
     def _release_head(self, timed_out: bool) -> list[StampedSample]:
         head = self._pending.pop(0)
-        timed_out = timed_out and self._periodic and not (
-            self._u_stamps and self._u_stamps[-1] >= head.stamp_ns - self._tol_ns)
+        timed_out = timed_out and self._periodic and not self._covered(head.stamp_ns)
         self.input_timeouts += timed_out
         return self._steps_for(head.stamp_ns, head.values, timed_out)
+
+    def _covered(self, stamp_ns: int) -> bool:
+        """Whether an input stamped at or after ``stamp_ns`` (less the tolerance) is in."""
+        return bool(self._u_stamps) and self._u_stamps[-1] >= stamp_ns - self._tol_ns
 
     def _trim_inputs(self) -> None:
         """Forget the inputs before the one that applies to the last measurement used."""
