@@ -22,13 +22,13 @@ import numpy as np
 from numpy.typing import NDArray
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import JointState
 import yaml
 
 from estimation_nodes.conversions import stamp_ns
+from estimation_nodes.executor import make_executor
 from estimation_nodes.qos import DATA_QOS
 from sysid.io.config import load_params
 from sysid.timebase import to_seconds
@@ -141,7 +141,7 @@ class Collector:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = Node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
         self.series: dict[str, Series] = {}
         self._subscriptions: dict[str, object] = {}

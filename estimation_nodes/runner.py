@@ -10,13 +10,14 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos_overriding_options import InvalidQosOverridesError
 from rclpy.utilities import ok, try_shutdown
 import yaml
 
+from estimation_nodes.executor import make_executor
 from sysid.errors import SysidError
 
 __all__ = ['EXIT_BAD_PARAMETERS', 'fail_start', 'run']
@@ -109,7 +110,7 @@ def _run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None) -
         # Made before the node: a node prints its start-up line at the end of its
         # construction, and a SIGINT sent on that line must not land inside the executor's
         # own construction (rclpy then complains from a half-made executor's __del__).
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         try:
             node = _make(make_node, argv)
         except (SysidError, ParameterException, InvalidQosOverridesError) as err:

@@ -1,0 +1,305 @@
+"""
+The executor of every node of the package: rclpy's single-threaded executor, cached.
+
+On every ``spin_once``, rclpy 7.1.6's SingleThreadedExecutor filters every entity of every
+node, enters each handle through an ExitStack, sizes a new rcl wait set and wraps each
+callback in a Task. For an estimator node (a lifecycle node with 2 subscriptions, 2 timers,
+14 services and 16 QoS event handlers) that is 250 to 300 us per message, more than the
+filter step itself (bench/NOTES.md). :class:`CachedExecutor` lists the entities once, and
+again only after its guard condition fired (rclpy triggers it when a node is added or
+removed and when an entity is created or destroyed), reuses the wait set, and calls
+subscription and timer callbacks directly. QoS events are waited on ten times a second
+rather than on every wait. Services, clients, guard conditions, QoS events and coroutine
+callbacks go through rclpy's own handlers (``Executor._make_handler`` and its ``_take_*``
+methods), as in SingleThreadedExecutor; while one of those coroutines is pending, the wait
+set is built afresh each time from the entities that may run, as rclpy does.
+``rclpy.experimental.EventsExecutor`` avoids the rebuild too but keeps a core busy while
+idle in rclpy 7.1.6 (bench/bench_executors.py).
+
+Written by hand, as rclpy offers nothing between the two. It relies on the rclpy 7.1
+executor internals named above; :func:`make_executor` falls back to the
+SingleThreadedExecutor where they are missing.
+"""
+from __future__ import annotations
+
+from collections import deque
+import inspect
+import time
+from typing import Any, Callable, Deque, Iterable, List, Optional, Tuple, Union
+
+from rclpy.context import Context
+from rclpy.event_handler import EventHandler
+from rclpy.exceptions import InvalidHandle
+from rclpy.executors import (
+    Executor,
+    ExternalShutdownException,
+    SingleThreadedExecutor,
+    TimeoutObject,
+)
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.subscription import Subscription
+from rclpy.task import Future
+from rclpy.utilities import timeout_sec_to_nsec
+from rclpy.waitable import NumberOfEntities
+
+__all__ = ['CachedExecutor', 'make_executor']
+
+#: What one ready entity is: its kind, the entity and its node (None: the executor's own).
+Ready = Tuple[str, Any, Optional[Node]]
+_INTERNALS = ('_make_handler', '_take_service', '_take_client', '_take_waitable',
+              '_take_guard_condition', '_take_subscription', '_take_timer', '_tasks',
+              '_guard', '_sigint_gc', '_work_tracker')
+
+
+class _Plan:
+    """The entities one wait waits on, their handles in wait-set order, and the wait sets."""
+
+    def __init__(self, nodes: Iterable[Node], guards: List[Any], context: Context,
+                 may_run: Callable[[Any], bool]) -> None:
+        self.subscriptions: List[Tuple[Any, Node]] = []
+        self.timers: List[Tuple[Any, Node]] = []
+        self.clients: List[Tuple[Any, Node]] = []
+        self.services: List[Tuple[Any, Node]] = []
+        self.guards: List[Tuple[Any, Optional[Node]]] = [(gc, None) for gc in guards]
+        nodes = list(nodes)
+        self.waitables: List[Tuple[Any, Node]] = []
+        self.events: List[Tuple[Any, Node]] = []
+        for node in nodes:
+            for kind, entities in ((self.subscriptions, node.subscriptions),
+                                   (self.timers, node.timers), (self.clients, node.clients),
+                                   (self.services, node.services),
+                                   (self.guards, node.guards)):
+                kind.extend((entity, node) for entity in entities if may_run(entity))
+            for waitable in node.waitables:
+                if may_run(waitable):
+                    group = self.events if isinstance(waitable, EventHandler) else \
+                        self.waitables
+                    group.append((waitable, node))
+        self.by_pointer = {entity.handle.pointer: (entity, node) for group in (
+            self.subscriptions, self.timers, self.clients, self.services, self.guards)
+            for entity, node in group}
+        # Handles to hold while waiting (a destroyed entity's handle then waits for us).
+        self.handles: List[Any] = [entity.handle for group in (
+            self.subscriptions, self.clients, self.services, self.timers, self.guards)
+            for entity, _ in group] + [waitable for waitable, _ in self.waitables]
+        self.adders = [(entity.handle, add) for group, add in (
+            (self.subscriptions, _rclpy.WaitSet.add_subscription),
+            (self.clients, _rclpy.WaitSet.add_client),
+            (self.services, _rclpy.WaitSet.add_service),
+            (self.timers, _rclpy.WaitSet.add_timer),
+            (self.guards, _rclpy.WaitSet.add_guard_condition)) for entity, _ in group]
+        self.wait_set = self._wait_set(context, self.waitables)
+        self.polling_wait_set = self._wait_set(context, self.waitables + self.events) \
+            if self.events else self.wait_set
+
+    def _wait_set(self, context: Context, waitables: List[Tuple[Any, Node]]) -> Any:
+        count = NumberOfEntities(len(self.subscriptions), len(self.guards), len(self.timers),
+                                 len(self.clients), len(self.services))
+        for waitable, _ in waitables:
+            count += waitable.get_num_entities()
+        handle: Any = context.handle
+        with handle:
+            return _rclpy.WaitSet(
+                count.num_subscriptions, count.num_guard_conditions, count.num_timers,
+                count.num_clients, count.num_services, count.num_events, handle)
+
+
+class CachedExecutor(Executor):
+    """
+    A single-threaded executor that keeps its wait set until an entity is added or removed.
+
+    Use it as SingleThreadedExecutor: ``add_node``, ``spin``, ``spin_once(timeout_sec)``,
+    ``spin_until_future_complete``. Callbacks run in the spinning thread, one per
+    ``spin_once``, in rclpy's order (waitables, timers, subscriptions, guard conditions,
+    clients, services). QoS events (incompatible QoS, liveliness and the like: rclpy's
+    EventHandler waitables, two or so per publisher and subscription) are waited on once
+    per ``EVENT_POLL_S``, not on every wait: each entity in a wait set costs every wait
+    time in the middleware, and a QoS event may well be reported a tenth of a second late.
+
+    """
+
+    #: How often the wait includes the QoS events [s].
+    EVENT_POLL_S = 0.1
+
+    def __init__(self, *, context: Optional[Context] = None) -> None:
+        super().__init__(context=context)
+        self._plan: Optional[_Plan] = None
+        self._ready: Deque[Ready] = deque()
+        self._next_poll_ns = 0
+        self._tasks_had_turn = False
+
+    def spin_once(self, timeout_sec: Optional[float] = None) -> None:
+        """Run one ready callback, waiting up to ``timeout_sec`` (None: forever) for one."""
+        self._spin_once(timeout_sec)
+
+    def spin_once_until_future_complete(
+            self, future: Future,
+            timeout_sec: Optional[Union[float, TimeoutObject]] = None) -> None:
+        """Run one ready callback; the wait also ends when ``future`` is done."""
+        future.add_done_callback(lambda _: self.wake())
+        self._spin_once(timeout_sec)
+
+    def _spin_once(self, timeout_sec: Optional[Union[float, TimeoutObject]]) -> None:
+        # Pending coroutines and new work take turns, as in rclpy: a coroutine that waits
+        # for a future another callback completes must not keep the executor from waiting.
+        if self._tasks and not self._tasks_had_turn:
+            self._tasks_had_turn = True
+            if self._run_pending_tasks():
+                return
+        self._tasks_had_turn = False
+        if not self._ready:
+            seconds = timeout_sec.timeout if isinstance(timeout_sec, TimeoutObject) else \
+                timeout_sec
+            self._ready.extend(self._wait(timeout_sec_to_nsec(seconds)))
+        if self._ready and not self._is_shutdown:
+            self._execute(*self._ready.popleft())
+
+    # -- waiting --------------------------------------------------------------------------
+    def _wait(self, timeout_ns: int) -> List[Ready]:
+        """Wait once; return what is ready (nothing on a timeout or a change of entities)."""
+        if self._is_shutdown:
+            return []
+        plan = self._plan
+        if plan is None or self._tasks:
+            plan = self._make_plan()
+        now = time.monotonic_ns()
+        polling = bool(plan.events) and now >= self._next_poll_ns
+        if polling:
+            self._next_poll_ns = now + int(self.EVENT_POLL_S * 1e9)
+        elif plan.events:  # wake up for the next poll of the QoS events
+            until_poll = self._next_poll_ns - now
+            timeout_ns = until_poll if timeout_ns < 0 else min(timeout_ns, until_poll)
+        handles = plan.handles + [event for event, _ in plan.events] if polling else \
+            plan.handles
+        entered: List[Any] = []
+        try:
+            try:
+                for handle in handles:
+                    handle.__enter__()
+                    entered.append(handle)
+            except InvalidHandle:  # destroyed since the plan was made: the guard has fired
+                self._plan = None
+                return []
+            ready = self._wait_on(plan, polling, timeout_ns)
+        finally:
+            for handle in reversed(entered):
+                handle.__exit__(None, None, None)
+        if not self._context.ok():
+            raise ExternalShutdownException()
+        return ready
+
+    def _make_plan(self) -> _Plan:
+        # Guard conditions of the executor itself: a change of entities, and SIGINT.
+        guards = [gc for gc in (self._guard, self._sigint_gc) if gc is not None]
+        if self._tasks:  # a coroutine is pending: only what may run now, as rclpy does
+            plan = _Plan(self.get_nodes(), guards, self._context, self.can_execute)
+        else:
+            plan = self._plan = _Plan(self.get_nodes(), guards, self._context,
+                                      lambda entity: True)
+        for gc, node in plan.guards:
+            if node is not None and gc._executor_triggered:
+                gc.trigger()  # triggered but not handled yet (rclpy does the same)
+        return plan
+
+    def _wait_on(self, plan: _Plan, polling: bool, timeout_ns: int) -> List[Ready]:
+        wait_set = plan.polling_wait_set if polling else plan.wait_set
+        waitables = plan.waitables + plan.events if polling else plan.waitables
+        wait_set.clear_entities()
+        for handle, add in plan.adders:
+            add(wait_set, handle)
+        for waitable, _ in waitables:
+            waitable.add_to_wait_set(wait_set)
+        wait_set.wait(timeout_ns)
+        ready: List[Ready] = [('waitable', waitable, node) for waitable, node in waitables
+                              if waitable.is_ready(wait_set)]
+        by_pointer = plan.by_pointer
+        for pointer in wait_set.get_ready_entities('timer'):
+            tmr, node = by_pointer[pointer]
+            if tmr.handle.is_timer_ready():
+                ready.append(('timer', tmr, node))
+        ready += [('subscription', *by_pointer[pointer])
+                  for pointer in wait_set.get_ready_entities('subscription')]
+        for pointer in wait_set.get_ready_entities('guard_condition'):
+            gc, node = by_pointer[pointer]
+            if node is None:  # the executor's own: entities came or went, or SIGINT
+                if gc is self._guard:
+                    self._plan = None
+            else:
+                gc._executor_triggered = True
+                ready.append(('guard', gc, node))
+        for kind in ('client', 'service'):
+            ready += [(kind, *by_pointer[pointer])
+                      for pointer in wait_set.get_ready_entities(kind)]
+        return ready
+
+    # -- running callbacks ----------------------------------------------------------------
+    def _execute(self, kind: str, entity: Any, node: Optional[Node]) -> None:
+        callback = getattr(entity, 'callback', None)
+        if kind in ('subscription', 'timer') and not inspect.iscoroutinefunction(callback):
+            if not entity.callback_group.beginning_execution(entity):
+                return
+            try:
+                with self._work_tracker:
+                    if kind == 'subscription':
+                        self._call_subscription(entity)
+                    else:
+                        self._call_timer(entity)
+            finally:
+                entity.callback_group.ending_execution(entity)
+            return
+        take = {'subscription': self._take_subscription, 'timer': self._take_timer,
+                'waitable': self._take_waitable, 'guard': self._take_guard_condition,
+                'client': self._take_client, 'service': self._take_service}[kind]
+        self._run_task(self._make_handler(entity, node, take))  # type: ignore[arg-type]
+
+    @staticmethod
+    def _call_subscription(sub: Any) -> None:
+        try:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+        except InvalidHandle:  # destroyed after the wait
+            return
+        if taken is None:
+            return
+        if sub._callback_type is Subscription.CallbackType.MessageOnly:
+            sub.callback(taken[0])
+        else:
+            sub.callback(*taken)
+
+    @staticmethod
+    def _call_timer(tmr: Any) -> None:
+        try:
+            with tmr.handle:
+                tmr.handle.call_timer()
+        except InvalidHandle:
+            return
+        tmr.callback()
+
+    def _run_pending_tasks(self) -> bool:
+        """Resume the coroutines that wait for something (False: there are none)."""
+        with self._tasks_lock:
+            pending = [task for task, _, _ in self._tasks
+                       if not task.executing() and not task.done()]
+        for task in pending:
+            self._run_task(task)
+        return bool(pending)
+
+    def _run_task(self, task: Any) -> None:
+        task()
+        with self._tasks_lock:
+            self._tasks = [entry for entry in self._tasks
+                           if not entry[0].done() and not entry[0].cancelled()]
+        if task.done():
+            error = task.exception()
+            if error is not None:
+                raise error
+
+
+def make_executor(context: Optional[Context] = None) -> Executor:
+    """Return a CachedExecutor (rclpy's SingleThreadedExecutor without its internals)."""
+    executor = CachedExecutor(context=context)
+    if all(hasattr(executor, name) for name in _INTERNALS):
+        return executor
+    executor.shutdown()
+    return SingleThreadedExecutor(context=context)

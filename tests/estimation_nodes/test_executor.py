@@ -1,0 +1,169 @@
+"""The cached executor runs what rclpy's SingleThreadedExecutor runs, over real Fast DDS."""
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any, Callable, Iterator
+
+import pytest
+import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.context import Context
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.executors import Executor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from estimation_nodes.executor import CachedExecutor, make_executor
+
+RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+
+@pytest.fixture
+def context(ros_domain: int) -> Iterator[Context]:
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def spin_until(executor: Executor, done: Callable[[], bool], timeout: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not done() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    return done()
+
+
+def value(x: float) -> Float64:
+    return Float64(data=x)
+
+
+def test_this_rclpy_gets_the_cached_executor(context: Context) -> None:
+    executor = make_executor(context)
+    assert isinstance(executor, CachedExecutor)
+    executor.shutdown()
+
+
+def test_messages_in_order_timers_and_entities_made_while_spinning(context: Context) -> None:
+    node = Node('executor_test', context=context)
+    executor = CachedExecutor(context=context)
+    executor.add_node(node)
+    got: list[float] = []
+    node.create_subscription(Float64, 'a', lambda m: got.append(m.data), RELIABLE)
+    pub = node.create_publisher(Float64, 'a', RELIABLE)
+    assert spin_until(executor, lambda: pub.get_subscription_count() == 1)
+    for i in range(50):
+        pub.publish(value(float(i)))
+    assert spin_until(executor, lambda: len(got) == 50)
+    assert got == [float(i) for i in range(50)]
+    ticks: list[int] = []
+    node.create_timer(0.01, lambda: ticks.append(1))  # made after the wait set was cached
+    late: list[float] = []
+    node.create_subscription(Float64, 'b', lambda m: late.append(m.data), RELIABLE)
+    pub_b = node.create_publisher(Float64, 'b', RELIABLE)
+    assert spin_until(executor, lambda: pub_b.get_subscription_count() == 1)
+    pub_b.publish(value(7.0))
+    assert spin_until(executor, lambda: late == [7.0] and len(ticks) >= 5)
+    executor.shutdown()
+    node.destroy_node()
+
+
+def test_a_destroyed_subscription_is_not_called_again(context: Context) -> None:
+    node = Node('executor_destroy', context=context)
+    executor = CachedExecutor(context=context)
+    executor.add_node(node)
+    got: list[float] = []
+    sub = node.create_subscription(Float64, 'c', lambda m: got.append(m.data), RELIABLE)
+    pub = node.create_publisher(Float64, 'c', RELIABLE)
+    assert spin_until(executor, lambda: pub.get_subscription_count() == 1)
+    pub.publish(value(1.0))
+    assert spin_until(executor, lambda: got == [1.0])
+    node.destroy_subscription(sub)
+    pub.publish(value(2.0))
+    spin_until(executor, lambda: False, timeout=0.5)
+    assert got == [1.0]
+    executor.shutdown()
+    node.destroy_node()
+
+
+def test_services_clients_and_futures(context: Context) -> None:
+    server, client_node = Node('srv', context=context), Node('cli', context=context)
+    calls: list[int] = []
+
+    def answer(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        calls.append(1)
+        response.success, response.message = True, f'call {len(calls)}'
+        return response
+
+    server.create_service(Trigger, 'trigger', answer)
+    client = client_node.create_client(Trigger, 'trigger')
+    executor = CachedExecutor(context=context)
+    executor.add_node(server)
+    executor.add_node(client_node)
+    assert spin_until(executor, client.service_is_ready)
+    for i in range(1, 4):
+        future = client.call_async(Trigger.Request())
+        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        assert future.done() and future.result().message == f'call {i}'
+    executor.shutdown()
+    server.destroy_node()
+    client_node.destroy_node()
+
+
+def test_coroutine_callbacks_wait_for_their_futures(context: Context) -> None:
+    node = Node('executor_async', context=context)
+    executor = CachedExecutor(context=context)
+    executor.add_node(node)
+    gate: Future = Future()
+    done: list[float] = []
+
+    async def slow(msg: Any) -> None:
+        await gate
+        done.append(msg.data)
+
+    node.create_subscription(Float64, 'd', slow, RELIABLE)
+    pub = node.create_publisher(Float64, 'd', RELIABLE)
+    assert spin_until(executor, lambda: pub.get_subscription_count() == 1)
+    pub.publish(value(3.0))
+    spin_until(executor, lambda: False, timeout=0.3)
+    assert done == []
+    # In a group of its own: the subscription's group is busy while its coroutine waits.
+    node.create_timer(0.05, lambda: gate.set_result(True) if not gate.done() else None,
+                      callback_group=MutuallyExclusiveCallbackGroup())
+    assert spin_until(executor, lambda: done == [3.0])
+    executor.shutdown()
+    node.destroy_node()
+
+
+def test_qos_events_are_reported(context: Context) -> None:
+    node = Node('executor_events', context=context)
+    executor = CachedExecutor(context=context)
+    executor.add_node(node)
+    events: list[Any] = []
+    node.create_subscription(
+        Float64, 'e', lambda m: None,
+        QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+        event_callbacks=SubscriptionEventCallbacks(incompatible_qos=events.append))
+    node.create_publisher(Float64, 'e', QoSProfile(depth=10))  # volatile: incompatible
+    assert spin_until(executor, lambda: bool(events))
+    executor.shutdown()
+    node.destroy_node()
+
+
+def test_spin_in_a_thread_stops_on_shutdown(context: Context) -> None:
+    node = Node('executor_thread', context=context)
+    executor = CachedExecutor(context=context)
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    time.sleep(0.2)
+    executor.shutdown()
+    thread.join(5.0)
+    assert not thread.is_alive()
+    node.destroy_node()
+
