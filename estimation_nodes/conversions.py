@@ -7,12 +7,15 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from numpy.typing import NDArray
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
+from sysid.bag.cdr import decode_joint_state
 from sysid.timebase import from_stamp, to_stamp
 
 __all__ = ['RejectedMessage', 'covariance_names', 'covariance_message', 'diagnostic_array',
-           'joint_state', 'stamp_ns', 'vector_from_joint_state']
+           'joint_state', 'joint_state_values', 'ordered_values', 'stamp_ns',
+           'vector_from_joint_state']
 
 Array = NDArray[np.float64]
 
@@ -50,20 +53,50 @@ def vector_from_joint_state(msg: JointState, names: Sequence[str]) -> Array:
     names, and NaN or inf.
 
     """
-    values = np.asarray(msg.position, dtype=float)
+    return ordered_values(msg.name, np.asarray(msg.position, dtype=float), names)
+
+
+def joint_state_values(data: bytes, names: Sequence[str]) -> tuple[int, Array]:
+    """
+    Return the stamp [ns] and the values (in the order of ``names``) of a serialized JointState.
+
+    The little-endian CDR that Fast DDS writes is read straight from the bytes
+    (:func:`sysid.bag.cdr.decode_joint_state`); anything else goes through rclpy's
+    deserialization. Raises RejectedMessage as :func:`vector_from_joint_state` does, and for
+    bytes that are no JointState.
+
+    """
+    decoded = decode_joint_state(data)
+    if decoded is not None:
+        msg_names, values, stamp = decoded
+        return stamp, ordered_values(msg_names, values, names)
+    try:
+        msg = deserialize_message(data, JointState)
+    except Exception as err:  # noqa: BLE001 - rclpy raises a bare RuntimeError here
+        raise RejectedMessage(f'not a JointState: {err}') from err
+    return stamp_ns(msg.header.stamp), vector_from_joint_state(msg, names)
+
+
+def ordered_values(msg_names: Sequence[str], values: Array, names: Sequence[str]) -> Array:
+    """
+    Return ``values``, named ``msg_names`` (or unnamed: empty), in the order of ``names``.
+
+    Raises RejectedMessage for a wrong count, unknown or missing names, and NaN or inf.
+
+    """
     if values.size != len(names):
         raise RejectedMessage(f'{values.size} values where {len(names)} are expected '
                               f'({", ".join(names)})')
-    if len(msg.name):
-        if len(msg.name) != values.size:
-            raise RejectedMessage(f'{len(msg.name)} names for {values.size} values')
-        unknown = sorted(set(msg.name) - set(names))
-        if unknown or len(set(msg.name)) != len(names):
-            raise RejectedMessage(f'names {list(msg.name)!r} do not match the configured '
+    if len(msg_names) and tuple(msg_names) != tuple(names):
+        if len(msg_names) != values.size:
+            raise RejectedMessage(f'{len(msg_names)} names for {values.size} values')
+        unknown = sorted(set(msg_names) - set(names))
+        if unknown or len(set(msg_names)) != len(names):
+            raise RejectedMessage(f'names {list(msg_names)!r} do not match the configured '
                                   f'{list(names)!r}')
-        order = [list(msg.name).index(n) for n in names]
+        order = [list(msg_names).index(n) for n in names]
         values = values[order]
-    if not np.all(np.isfinite(values)):
+    if not np.isfinite(values).all():
         raise RejectedMessage(f'non-finite values {values.tolist()!r}')
     return values
 

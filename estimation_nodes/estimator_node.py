@@ -33,16 +33,11 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
-from estimation_nodes.conversions import (
-    diagnostic_array,
-    RejectedMessage,
-    stamp_ns,
-    vector_from_joint_state,
-)
-from estimation_nodes.fast_messages import JointStateOut
+from estimation_nodes.conversions import diagnostic_array, joint_state_values, RejectedMessage
 from estimation_nodes.params import (
     check_overrides,
     declare_all,
@@ -51,6 +46,7 @@ from estimation_nodes.params import (
     Spec,
 )
 from estimation_nodes.qos import DATA_QOS, IncompatibleQosLog, INPUT_QOS, overriding
+from sysid.bag.cdr import JointStateEncoder
 from sysid.errors import SysidError
 from sysid.estimators.guard import check_start
 from sysid.estimators.monitor import RateMeter
@@ -105,7 +101,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self.enabled = True
         self.finished = False
         self.u0 = self.y0 = np.zeros(0)
-        self._outgoing: dict[str, JointStateOut] = {}
+        self._outgoing: dict[str, JointStateEncoder] = {}
         self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
                        'missing_input': 0, 'callback_errors': 0}
         self.rate_meter = RateMeter()
@@ -113,11 +109,16 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self.add_on_set_parameters_callback(self._check_update)
         self.add_post_set_parameters_callback(self._apply_update)
         self.pubs = {topic: self._publisher(f'~/{topic}') for topic in self.outputs}
+        self._volatile = {topic for topic, publisher in self.pubs.items()
+                          if publisher.qos_profile.durability == DurabilityPolicy.VOLATILE}
         for topic, callback in (('plant/input', self._on_input),
                                 ('plant/measurement', self._on_measurement)):
             resolved = self.resolve_topic_name(topic)
+            # raw: the node reads the CDR bytes itself (conversions.joint_state_values),
+            # which takes a tenth of the time of rclpy's message objects.
             self.create_subscription(
                 JointState, topic, callback, INPUT_QOS, qos_overriding_options=overriding(),
+                raw=True,
                 event_callbacks=SubscriptionEventCallbacks(
                     incompatible_qos=self.qos_log.callback(resolved, 'requests')))
         check_overrides(self, self.specs, files)
@@ -246,22 +247,22 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         return response
 
     # -- inputs --------------------------------------------------------------------------
-    def _on_input(self, msg: JointState) -> None:
-        self._on_part('u', msg, 'rejected_input', 'plant/input')
+    def _on_input(self, data: bytes) -> None:
+        self._on_part('u', data, 'rejected_input', 'plant/input')
 
-    def _on_measurement(self, msg: JointState) -> None:
-        self._on_part('y', msg, 'rejected_measurement', 'plant/measurement')
+    def _on_measurement(self, data: bytes) -> None:
+        self._on_part('y', data, 'rejected_measurement', 'plant/measurement')
 
-    def _on_part(self, part: str, msg: JointState, counter: str, topic: str) -> None:
+    def _on_part(self, part: str, data: bytes, counter: str, topic: str) -> None:
         try:
-            self._take(part, msg, counter, topic)
+            self._take(part, data, counter, topic)
         except Exception as err:  # noqa: BLE001 - a callback must never end the node
             self.counts['callback_errors'] += 1
             self.get_logger().error(f'a message on {topic} could not be processed: '
                                     f'{type(err).__name__}: {err}',
                                     throttle_duration_sec=WARN_EVERY_S)
 
-    def _take(self, part: str, msg: JointState, counter: str, topic: str) -> None:
+    def _take(self, part: str, data: bytes, counter: str, topic: str) -> None:
         # Inactive (lifecycle): measurements are ignored, inputs still kept, so that one
         # published only on change applies once the node is active again.
         if self.pairer is None or self.model is None or self.runner is None or \
@@ -269,7 +270,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
             return
         names = self.model.input_names if part == 'u' else self.model.output_names
         try:
-            values = vector_from_joint_state(msg, names)
+            stamp, values = joint_state_values(data, names)
             problem = self.runner.guard.check_value(part, values)
             if problem:
                 raise RejectedMessage(problem)
@@ -278,7 +279,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
             self.get_logger().warn(f'dropped a message on {topic}: {err}',
                                    throttle_duration_sec=WARN_EVERY_S)
             return
-        stamp, now = stamp_ns(msg.header.stamp), time.monotonic_ns()
+        now = time.monotonic_ns()
         ready = self.pairer.add_input(stamp, values, now) if part == 'u' else \
             self.pairer.add_measurement(stamp, values, now)
         for sample in ready:
@@ -332,8 +333,10 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self.counts['missing_input'] += sample.u_held
         self.counts['samples'] += 1
         # The model describes deviations from the operating point (model.u0, model.y0).
-        guarded = self.runner.step(replace(sample, u=sample.u - self.u0,
-                                           y=None if sample.y is None else sample.y - self.y0))
+        if self.u0.any() or self.y0.any():
+            sample = replace(sample, u=sample.u - self.u0,
+                             y=None if sample.y is None else sample.y - self.y0)
+        guarded = self.runner.step(sample)
         if guarded.message:
             self.get_logger().warn(f'at stamp {sample.stamp_ns} ns: {guarded.message}',
                                    throttle_duration_sec=WARN_EVERY_S)
@@ -341,27 +344,40 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         if result is None or not self.enabled or not self.active:
             return  # nothing to publish (counted by the guard), or paused
         names = self.model.state_names
-        self.pubs['estimate'].publish(self.outgoing('estimate', names).fill(
-            result.x_post, sample.stamp_ns))
-        self.pubs['prediction'].publish(self.outgoing('prediction', names).fill(
-            result.x_pred, sample.prediction_ns))
+        self.send('estimate', names, result.x_post, sample.stamp_ns)
+        self.send('prediction', names, result.x_pred, sample.prediction_ns)
         if corrected:
-            self.pubs['innovation'].publish(self.outgoing(
-                'innovation', self.model.output_names).fill(result.innovation, sample.stamp_ns))
+            self.send('innovation', self.model.output_names, result.innovation,
+                      sample.stamp_ns)
         self.published(result, sample.stamp_ns, corrected)
 
-    def outgoing(self, key: str, names: Sequence[str]) -> JointStateOut:
+    def send(self, key: str, names: Sequence[str], values: Array, stamp: int) -> None:
         """
-        Return the reusable outgoing message of one output, built on its first use.
+        Publish ``values`` (1-D) on output ``key`` at ``stamp`` [ns], if anybody listens.
+
+        An output without subscribers is skipped, unless its durability keeps messages
+        for late subscribers (a QoS override to transient_local).
+
+        """
+        publisher = self.pubs[key]
+        if key in self._volatile and not publisher.get_subscription_count():
+            return
+        publisher.publish(self.outgoing(key, names, values.size).encode(values, stamp))
+
+    def outgoing(self, key: str, names: Sequence[str], count: int) -> JointStateEncoder:
+        """
+        Return the encoder of one output's messages, built on its first use.
 
         The names and the frame are taken then: the model (and so every name) and
-        ``frame_id`` are fixed while the node is configured; cleanup drops the messages.
+        ``frame_id`` are fixed while the node is configured; cleanup drops the encoders.
+        The node publishes the serialized bytes: rclpy's message objects took about a
+        third of a callback.
 
         """
         out = self._outgoing.get(key)
         if out is None:
-            out = self._outgoing[key] = JointStateOut(
-                names, str(self.params.get('frame_id') or ''))
+            out = self._outgoing[key] = JointStateEncoder(
+                names, count, str(self.params.get('frame_id') or ''))
         return out
 
     # -- runtime changes -----------------------------------------------------------------

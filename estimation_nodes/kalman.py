@@ -44,11 +44,13 @@ class KalmanNode(EstimatorNode[Any]):
 
     def __init__(self, argv: Sequence[str] = ()) -> None:
         self.nis: NisMonitor | None = None
+        self.covariance_labels: list[str] = []
         super().__init__('kalman', argv)
 
     def configured(self) -> None:
         assert self.model is not None
         self.nis = NisMonitor(self.model.p)
+        self.covariance_labels = covariance_names(self.model.state_names)
         self.get_logger().info(
             f'{self.params["mode"]} Kalman filter ({self.params["model.type"]} model) on '
             f'{self.model.n} states '
@@ -80,8 +82,7 @@ class KalmanNode(EstimatorNode[Any]):
     def published(self, result: Any, stamp: int, corrected: bool) -> None:
         assert self.model is not None and self.nis is not None
         step: KalmanStep = result
-        self.pubs['covariance'].publish(self.outgoing(
-            'covariance', covariance_names(self.model.state_names)).fill(step.P_post, stamp))
+        self.send('covariance', self.covariance_labels, step.P_post.reshape(-1), stamp)
         if corrected:
             self.nis.add(step.nis)
 

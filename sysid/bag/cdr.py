@@ -1,5 +1,5 @@
 """
-Decode the CDR bytes of the message types sysid reads, straight from the raw bytes.
+CDR bytes of the message types sysid reads, decoded (and JointState encoded) directly.
 
 rosbags' ``deserialize_cdr`` builds a Python message object per message; for the usable
 types (JointState, std_msgs scalars, Float32/Float64MultiArray, ROS 2 Jazzy definitions)
@@ -10,16 +10,19 @@ alignment for the elements of an empty sequence). When every message of a topic 
 same byte layout (same names, same array lengths: a recorder's usual output), the whole
 topic is one (N, L) byte matrix and its stamps and positions are numpy views of columns.
 Big-endian payloads and anything that does not parse return None, and the caller falls
-back to rosbags.
+back to rosbags. :class:`JointStateEncoder` writes those same bytes (the padding zeroed)
+for a node's outgoing estimates: names and frame once, stamp and values per message.
 """
 from __future__ import annotations
 
 import struct
+from typing import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['JointStateColumns', 'decode_joint_state', 'decode_joint_states', 'decode_numbers']
+__all__ = ['JointStateColumns', 'JointStateEncoder', 'decode_joint_state', 'decode_joint_states',
+           'decode_numbers']
 
 Array = NDArray[np.float64]
 _LE = b'\x00\x01'
@@ -33,6 +36,8 @@ _SCALARS = {
 _ARRAYS = {'std_msgs/msg/Float64MultiArray': ('<f8', 8),
            'std_msgs/msg/Float32MultiArray': ('<f4', 4)}
 _U32 = struct.Struct('<I')
+_STAMP = struct.Struct('<iI')
+_NS_PER_S = 1_000_000_000
 
 
 class _Reader:
@@ -222,3 +227,68 @@ def decode_numbers(data: bytes, msgtype: str) -> Array | None:
     except (ValueError, struct.error, UnicodeDecodeError):
         return None
     return None
+
+
+class JointStateEncoder:
+    """
+    CDR bytes of JointState messages whose names and frame id do not change.
+
+    The bytes before and after the positions are built once; :meth:`encode` writes the
+    stamp and the positions into them. Velocity and effort are empty.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The names of the values, in order (empty: values without names).
+    count : int
+        How many positions each message has.
+    frame_id : str
+        The header's frame id.
+
+    """
+
+    def __init__(self, names: Sequence[str], count: int, frame_id: str = '') -> None:
+        if names and len(names) != count:
+            raise ValueError(f'{len(names)} names for {count} values')
+        buffer = bytearray(_LE + b'\x00\x00') + bytearray(8)  # encapsulation, stamp
+        _put_string(buffer, frame_id)
+        _put_u32(buffer, len(names))
+        for name in names:
+            _put_string(buffer, name)
+        _put_u32(buffer, count)
+        if count:
+            buffer += bytearray(-(len(buffer) - 4) % 8)
+        self._offset, self._count = len(buffer), count
+        buffer += bytearray(8 * count)
+        _put_u32(buffer, 0)  # velocity
+        _put_u32(buffer, 0)  # effort
+        self._buffer = buffer
+        self._values = struct.Struct(f'<{count}d')
+
+    def encode(self, values: Sequence[float] | Array, stamp_ns: int) -> bytes:
+        """
+        Return the serialized message (with its encapsulation header).
+
+        Parameters
+        ----------
+        values : (count,) array_like
+            The positions.
+        stamp_ns : int
+            The header stamp [ns].
+
+        """
+        sec, nanosec = divmod(int(stamp_ns), _NS_PER_S)
+        _STAMP.pack_into(self._buffer, 4, sec, nanosec)
+        self._values.pack_into(self._buffer, self._offset, *values)
+        return bytes(self._buffer)
+
+
+def _put_u32(buffer: bytearray, value: int) -> None:
+    buffer += bytearray(-(len(buffer) - 4) % 4)
+    buffer += _U32.pack(value)
+
+
+def _put_string(buffer: bytearray, text: str) -> None:
+    data = text.encode() + b'\x00'
+    _put_u32(buffer, len(data))
+    buffer += data

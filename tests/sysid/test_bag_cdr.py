@@ -9,7 +9,12 @@ import pytest
 from rosbags.typesys import get_typestore, Stores
 
 from sysid import read_signal, write_joint_state_bag
-from sysid.bag.cdr import decode_joint_state, decode_joint_states, decode_numbers
+from sysid.bag.cdr import (
+    decode_joint_state,
+    decode_joint_states,
+    decode_numbers,
+    JointStateEncoder,
+)
 from sysid.bag.records import JOINT_STATE, SCALAR_TYPES, USABLE_TYPES
 from sysid.bag.scan import scan_bag
 from sysid.bag.signals import _build_signal, _sample
@@ -141,3 +146,28 @@ def test_bad_bytes_fall_back_to_rosbags(tmp_path: Path) -> None:
     assert decode_numbers(b'\x00\x01', 'std_msgs/msg/Float64') is None
     bag = write_joint_state_bag(tmp_path / 'b', {'/s': ([0.0, 0.1], ['a'], [[1.0], [2.0]])})
     np.testing.assert_array_equal(read_signal(bag, 's').values, [[1.0], [2.0]])
+
+
+def test_the_encoder_writes_what_rosbags_writes() -> None:
+    rng = np.random.default_rng(11)
+    js, hdr = STORE.types[JOINT_STATE], STORE.types['std_msgs/msg/Header']
+    for _ in range(300):
+        count = int(rng.integers(0, 7))
+        names = random_names(rng, count) if rng.random() < 0.8 else []
+        frame = ''.join(rng.choice(list('frame/é'), size=int(rng.integers(0, 6))))
+        encoder = JointStateEncoder(names, count, frame)
+        for _ in range(3):  # the same encoder, refilled
+            values = rng.standard_normal(count) * 10.0 ** rng.integers(-300, 300)
+            ns = int(rng.integers(-2**62, 2**62))
+            sec, nanosec = divmod(ns, 10**9)
+            if not -2**31 <= sec < 2**31:
+                continue
+            stamp = STORE.types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec)
+            want = js(header=hdr(stamp=stamp, frame_id=frame), name=names, position=values,
+                      velocity=np.zeros(0), effort=np.zeros(0))
+            assert encoder.encode(values, ns) == bytes(STORE.serialize_cdr(want, JOINT_STATE))
+
+
+def test_the_encoder_refuses_names_that_do_not_fit_the_values() -> None:
+    with pytest.raises(ValueError, match='2 names for 3 values'):
+        JointStateEncoder(['a', 'b'], 3)
