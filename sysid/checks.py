@@ -54,7 +54,7 @@ def as_count(name: str, value: Any, low: int = 0) -> int:
 
 def check_finite(name: str, value: Array) -> Array:
     """Raise ConfigError unless every entry of value is finite."""
-    if not np.all(np.isfinite(value)):
+    if not np.isfinite(value).all():
         raise ConfigError(f'{name} has non-finite entries (NaN or inf): {value.tolist()!r}')
     return value
 

@@ -23,7 +23,7 @@ from sysid.errors import ConfigError
 from sysid.models.statespace import LinearModel, noise_covariances, require_observable
 
 __all__ = ['continuous_kalman_gain', 'filter_gain', 'joseph_update', 'measurement_gain',
-           'predictor_gain']
+           'predictor_gain', 'solve_small']
 
 Array = NDArray[np.float64]
 
@@ -149,12 +149,25 @@ def continuous_kalman_gain(A: Any, G: Any, C: Any, Q: Any, R: Any) -> tuple[Arra
     return np.asarray(L, dtype=float), np.asarray(P, dtype=float)
 
 
-def measurement_gain(P: Array, C: Array, R: Array) -> Array:
-    """Filter gain M = P C^T (C P C^T + R)^-1 for the a-priori covariance P."""
-    S = C @ P @ C.T + R
-    # numpy's solve: for the few-state models here scipy's checks and LAPACK set-up cost
-    # ten times the solve itself, once per sample in a node.
-    return np.asarray(np.linalg.solve(S, C @ P).T, dtype=float)
+def measurement_gain(P: Array, C: Array, R: Array, S: Array | None = None) -> Array:
+    """Filter gain M = P C^T S^-1 for the a-priori covariance P; S = C P C^T + R if not given."""
+    if S is None:
+        S = C @ P @ C.T + R
+    return np.asarray(solve_small(S, C @ P).T, dtype=float)
+
+
+def solve_small(S: Array, b: Array) -> Array:
+    """
+    S^-1 b for the small innovation covariance S, once per sample in a node.
+
+    numpy's solve, not scipy's: for the few-state models here scipy's checks and LAPACK
+    set-up cost ten times the solve itself; and a division for one output, where numpy's
+    wrapper costs as much again as the step's other arithmetic.
+
+    """
+    if S.shape == (1, 1):
+        return np.asarray(b / S[0, 0], dtype=float)
+    return np.asarray(np.linalg.solve(S, b), dtype=float)
 
 
 def joseph_update(P: Array, M: Array, C: Array, R: Array) -> Array:

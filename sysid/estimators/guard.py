@@ -276,7 +276,7 @@ class GuardedEstimator(Generic[EstimatorT]):
         Counts the rejection as ``rejected_magnitude``.
 
         """
-        largest = float(np.max(np.abs(values), initial=0.0))
+        largest = float(np.abs(values).max()) if values.size else 0.0
         if largest <= self.limit:
             return None
         self.counts['rejected_magnitude'] += 1
@@ -344,13 +344,16 @@ class GuardedEstimator(Generic[EstimatorT]):
         except _NUMERICAL_ERRORS as err:
             return None, f'{type(err).__name__}: {" ".join(str(err).split())}'
         for name in ('x_post', 'x_pred'):
-            if getattr(result, name, None) is None:
+            value = getattr(result, name, None)
+            if value is None:
                 continue
-            value = np.asarray(getattr(result, name), dtype=float)
-            if not np.all(np.isfinite(value)):
-                return None, f'{name} not finite'
-            if float(np.max(np.abs(value), initial=0.0)) > self.limit:
-                return None, f'{name} beyond {self.limit:.3g}'
+            value = np.asarray(value, dtype=float)
+            if not value.size:
+                continue
+            # One reduction per sample: NaN fails the comparison too (the node's hot path).
+            if not float(np.abs(value).max()) <= self.limit:
+                return None, (f'{name} not finite' if not np.isfinite(value).all() else
+                              f'{name} beyond {self.limit:.3g}')
         return result, None
 
     def _predict_through(self, u: Array, event: str, message: str) -> GuardedStep:

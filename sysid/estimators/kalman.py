@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sysid.checks import as_matrix, as_vector, check_psd, initial_covariance, initial_state
-from sysid.design.kalman_gains import filter_gain, joseph_update, measurement_gain
+from sysid.design.kalman_gains import filter_gain, joseph_update, measurement_gain, solve_small
 from sysid.errors import ConfigError
 from sysid.estimators.base import run_estimator
 from sysid.estimators.fast import (
@@ -199,7 +199,7 @@ class KalmanFilter:
                                  P_pred)
         y_k = as_vector('y', y, mdl.p)
         e = y_k - mdl.C @ self._x - mdl.D @ u_k
-        nis = float(e @ np.linalg.solve(S, e))  # numpy: cheaper per sample than scipy's
+        nis = float(e @ solve_small(S, e))
         return self._predict(u_k, self._x + M @ e, P_post, e, S, nis, P_pred)
 
     def covariance_step(self, P: Array, corrected: bool) -> tuple[Array, Array, Array, Array]:
@@ -227,7 +227,7 @@ class KalmanFilter:
         S = mdl.C @ P @ mdl.C.T + self._R
         S = 0.5 * (S + S.T)
         if corrected:
-            M = measurement_gain(P, mdl.C, self._R)
+            M = measurement_gain(P, mdl.C, self._R, S)
             P_post = joseph_update(P, M, mdl.C, self._R)
         else:
             M, P_post = np.zeros((mdl.n, mdl.p)), P
