@@ -10,10 +10,25 @@ from pathlib import Path
 import signal
 import sys
 import threading
+from typing import Any
 
 
-def _stop_during_start_up(signum: int, frame: object) -> None:
+def _stop_during_start_up(signum: int, frame: Any) -> None:
+    if _importing(frame):
+        # Raised inside a C extension's initialization (rclpy's, numpy's), the exit would
+        # become an ImportError with a traceback: leave once that import is done.
+        signal.signal(signal.SIGALRM, _stop_during_start_up)
+        signal.setitimer(signal.ITIMER_REAL, 0.05)
+        return
     sys.exit(0)
+
+
+def _importing(frame: Any) -> bool:
+    while frame is not None:
+        if frame.f_code.co_filename.startswith('<frozen importlib'):
+            return True
+        frame = frame.f_back
+    return False
 
 
 # Only in the installed executables (<prefix>/lib/estimation_nodes/NAME), not in a program
