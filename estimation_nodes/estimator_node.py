@@ -350,6 +350,9 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
             self.send('innovation', self.model.output_names, result.innovation,
                       sample.stamp_ns)
         self.published(result, sample.stamp_ns, corrected)
+        prepare = getattr(self.estimator, 'prepare', None)
+        if prepare is not None:  # the next sample's covariance update, before its data
+            prepare()
 
     def send(self, key: str, names: Sequence[str], values: Array, stamp: int) -> None:
         """

@@ -100,6 +100,7 @@ class KalmanFilter:
         self._model, self._mode = model, mode
         self._x = initial_state(x0, model.n)
         self._P = initial_covariance(P0, model.n)
+        self._prepared: tuple[Array, tuple[Array, Array, Array, Array]] | None = None
         self.set_noise(Q, R)
 
     @property
@@ -158,6 +159,7 @@ class KalmanFilter:
 
         """
         q, r = noise_covariances(self._model, Q, R, r_definite=True)
+        self._prepared = None
         mdl = self._model
         if self._mode == 'steady_state':
             M, P_prior, P_post = filter_gain(mdl, q, r)
@@ -193,7 +195,11 @@ class KalmanFilter:
             if y is None:
                 P_post = P
         else:
-            M, P_post, P_pred, S = self.covariance_step(P, y is not None)
+            prepared, self._prepared = self._prepared, None
+            if prepared is not None and prepared[0] is P and y is not None:
+                M, P_post, P_pred, S = prepared[1]
+            else:
+                M, P_post, P_pred, S = self.covariance_step(P, y is not None)
         if y is None:
             return self._predict(u_k, self._x, P_post, np.full(mdl.p, np.nan), S, np.nan,
                                  P_pred)
@@ -201,6 +207,25 @@ class KalmanFilter:
         e = y_k - mdl.C @ self._x - mdl.D @ u_k
         nis = float(e @ solve_small(S, e))
         return self._predict(u_k, self._x + M @ e, P_post, e, S, nis, P_pred)
+
+    def prepare(self) -> None:
+        """
+        Compute the next step's covariance update before its data arrive (time-varying).
+
+        Gains and covariances do not depend on the data: a node calls this after it has
+        published a sample, so that the next measurement costs only the data update. The
+        next :meth:`step` uses the result if P(k|k-1) is still the one it was prepared
+        from and the measurement is there, and computes afresh otherwise. A numerical
+        failure here prepares nothing (the step then meets it under its guard).
+
+        """
+        if self._mode != 'time_varying':
+            return
+        try:
+            with np.errstate(over='raise', invalid='raise', divide='raise'):
+                self._prepared = (self._P, self.covariance_step(self._P, True))
+        except (FloatingPointError, np.linalg.LinAlgError):
+            self._prepared = None
 
     def covariance_step(self, P: Array, corrected: bool) -> tuple[Array, Array, Array, Array]:
         """

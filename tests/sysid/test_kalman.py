@@ -266,3 +266,27 @@ def test_missing_measurement_predicts_without_correction() -> None:
     kf = KalmanFilter(model, Q, R)
     by_hand = [kf.step([1.0], row if not np.isnan(row).any() else None) for row in y]
     np.testing.assert_array_equal(run.x_post, [s.x_post for s in by_hand])
+
+
+def test_a_prepared_covariance_step_gives_the_same_numbers() -> None:
+    """prepare() between steps (what the node does while it waits) changes no number."""
+    model = fopdt()
+    rng = np.random.default_rng(5)
+    u = rng.standard_normal((300, model.m))
+    y = rng.standard_normal((300, model.p))
+    plain, prepared = (KalmanFilter(model, 1e-3 * np.eye(model.G.shape[1]), 0.01 * np.eye(model.p))
+                       for _ in range(2))
+    for k in range(300):
+        y_k = None if k % 17 == 5 else y[k]  # missing measurements: not what was prepared
+        if k % 3:  # prepared before a change of noise (k = 100) and of the prior (k = 200)
+            prepared.prepare()
+        if k == 100:
+            for kf in (plain, prepared):
+                kf.set_noise(2e-3 * np.eye(model.G.shape[1]), 0.02 * np.eye(model.p))
+        if k == 200:
+            for kf in (plain, prepared):
+                kf.set_prior(np.ones(model.n), 0.5 * np.eye(model.n))
+        a, b = plain.step(u[k], y_k), prepared.step(u[k], y_k)
+        for field in ('x_post', 'P_post', 'x_pred', 'P_pred', 'innovation', 'S'):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+        assert a.nis == b.nis or (np.isnan(a.nis) and np.isnan(b.nis))
