@@ -14,7 +14,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 rclpy.init()
 node = Node('idle')
-executor = {'events': EventsExecutor, 'single': SingleThreadedExecutor}[os.environ['EX']]()
+from estimation_nodes.executor import CachedExecutor
+executor = {'events': EventsExecutor, 'single': SingleThreadedExecutor,
+            'cached': CachedExecutor}[os.environ['EX']]()
 executor.add_node(node)
 t0 = time.process_time()
 def stop():
@@ -28,7 +30,7 @@ executor.spin()
 
 def main() -> int:
     res = {}
-    for name in ('single', 'events'):
+    for name in ('single', 'cached', 'events'):
         env = {**ros_env(), 'EX': name}
         out = subprocess.run([sys.executable, '-c', CHILD], capture_output=True, text=True,
                              env=env, timeout=60, start_new_session=True)

@@ -16,7 +16,7 @@ REPS = 2
 STARTUP_REPS = 7
 RATES = (100, 500, 1000)
 SECONDS = 3.0             # per latency phase
-SUSTAIN_RATES = (500, 1000, 2000)
+SUSTAIN_RATES = (500, 1000, 1500, 2000, 2500, 3000, 4000)
 SUSTAIN_SECONDS = 10.0
 
 
@@ -41,10 +41,54 @@ def sustained(node: rd.NodeUnderTest) -> tuple[float, list[dict[str, Any]]]:
     return best, log
 
 
+def latency_run(name: str, lat: dict[int, dict[str, list[float]]],
+                entry: dict[str, Any], sustain: bool) -> None:
+    """Start the node, measure each rate of RATES into ``lat`` (and the sustained rate)."""
+    node = rd.NodeUnderTest(name)
+    try:
+        entry['startup_s'].append(node.startup_s)
+        entry['rss_mb'].append(node.rss_mb)
+        node.driver.run(100, 200)  # warm-up
+        for rate in RATES:
+            count = int(rate * SECONDS)
+            cpu_before = rd.cpu_s(node.proc.pid)
+            phase = node.driver.run(rate, count)
+            lat[rate]['cpu_us'].append((rd.cpu_s(node.proc.pid) - cpu_before) / count * 1e6)
+            stats = rd.describe(rd.latency_ms(phase))
+            lat[rate]['p50'].append(stats['p50'])
+            lat[rate]['p99'].append(stats['p99'])
+            lat[rate]['lost'].append(count - len(phase.received))
+            if phase.refused:
+                break  # the node fell behind; it would refuse faster rates too
+            time.sleep(0.5)
+        if sustain:
+            entry['sustained_hz'], entry['sustain_log'] = sustained(node)
+    finally:
+        node.stop()
+
+
+def empty_latency() -> dict[int, dict[str, list[float]]]:
+    return {r: {'p50': [], 'p99': [], 'lost': [], 'cpu_us': []} for r in RATES}
+
+
+def figures(lat: dict[int, dict[str, list[float]]], prefix: str = '') -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for rate in RATES:
+        for q in ('p50', 'p99', 'cpu_us'):
+            # No figure where every repetition stopped earlier (refused at a lower rate:
+            # the node cannot keep up).
+            unit = 'us' if q == 'cpu_us' else 'ms'
+            out[f'{prefix}{q}_{rate}'] = figure(lat[rate][q], unit) if lat[rate][q] else None
+        out[f'{prefix}lost_{rate}'] = lat[rate]['lost']
+    return out
+
+
 def main() -> int:
     names = sys.argv[1:] or list(rd.NODES)
     rd.init()
     res: dict[str, Any] = {}
+    relay_all = empty_latency()
+    relay_entry: dict[str, Any] = {'startup_s': [], 'rss_mb': []}
     try:
         for name in names:
             entry: dict[str, Any] = {'startup_s': [], 'rss_mb': []}
@@ -54,41 +98,29 @@ def main() -> int:
                 entry['startup_s'].append(node.startup_s)
                 entry['rss_mb'].append(node.rss_mb)
                 time.sleep(0.3)
-            lat: dict[int, dict[str, list[float]]] = {r: {'p50': [], 'p99': [], 'lost': []}
-                                                      for r in RATES}
+            lat, paired = empty_latency(), empty_latency()
             for rep in range(REPS):
-                node = rd.NodeUnderTest(name)
-                try:
-                    entry['startup_s'].append(node.startup_s)
-                    entry['rss_mb'].append(node.rss_mb)
-                    node.driver.run(100, 200)  # warm-up
-                    for rate in RATES:
-                        count = int(rate * SECONDS)
-                        phase = node.driver.run(rate, count)
-                        stats = rd.describe(rd.latency_ms(phase))
-                        lat[rate]['p50'].append(stats['p50'])
-                        lat[rate]['p99'].append(stats['p99'])
-                        lat[rate]['lost'].append(count - len(phase.received))
-                        if phase.refused:
-                            break  # the node fell behind; it would refuse faster rates too
-                        time.sleep(0.5)
-                    if rep == 0:
-                        entry['sustained_hz'], entry['sustain_log'] = sustained(node)
-                finally:
-                    node.stop()
+                # The relay again right before each repetition of a node: the shared
+                # machine drifts within minutes, and a ratio is only as good as its pair.
+                if name != 'relay':
+                    latency_run('relay', paired, relay_entry, sustain=False)
+                latency_run(name, lat, entry, sustain=rep == 0)
+            for rate in RATES:
+                for q in relay_all[rate]:
+                    relay_all[rate][q] += paired[rate][q] + (lat[rate][q] if name == 'relay'
+                                                             else [])
             out = {'startup_s': figure(entry['startup_s'], 's'),
                    'rss_mb': figure(entry['rss_mb'], 'MB'),
-                   'sustained_hz': entry['sustained_hz'], 'sustain_log': entry['sustain_log']}
-            for rate in RATES:
-                for q in ('p50', 'p99'):
-                    # No figure where every repetition stopped earlier (refused at a lower
-                    # rate: the node cannot keep up).
-                    out[f'{q}_{rate}'] = figure(lat[rate][q], 'ms') if lat[rate][q] else None
-                out[f'lost_{rate}'] = lat[rate]['lost']
+                   'sustained_hz': entry['sustained_hz'], 'sustain_log': entry['sustain_log'],
+                   **figures(lat)}
+            if name != 'relay':
+                out.update(figures(paired, 'relay_'))
             res[name] = out
             print(name, json.dumps({k: (v['median'] if isinstance(v, dict) else v)
                                     for k, v in out.items() if k != 'sustain_log'}),
                   file=sys.stderr)
+        if 'relay' in res:  # every relay repetition of the run
+            res['relay'].update(figures(relay_all))
     finally:
         rd.shutdown()
     save_results('nodes', res)

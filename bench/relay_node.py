@@ -19,11 +19,18 @@ def main() -> int:
     node = Node('relay')
     pub = node.create_publisher(JointState, 'relay/estimate', QOS)
     node.create_subscription(JointState, 'plant/measurement', pub.publish, QOS)
-    # RELAY_EXECUTOR=events picks rclpy.experimental.EventsExecutor; it is not the default
-    # because in rclpy 7.1.6 it spins at 100 % CPU when idle (bench_executors.py).
-    if os.environ.get('RELAY_EXECUTOR') == 'events':
+    # The baseline spins rclpy's SingleThreadedExecutor. RELAY_EXECUTOR=events picks
+    # rclpy.experimental.EventsExecutor, which in rclpy 7.1.6 spins at 100 % CPU when idle
+    # (bench_executors.py); --cached (or RELAY_EXECUTOR=cached) the executor of this
+    # package's nodes (estimation_nodes.executor), to tell what the executor saves from
+    # what the estimators cost.
+    choice = 'cached' if '--cached' in sys.argv else os.environ.get('RELAY_EXECUTOR')
+    if choice == 'events':
         from rclpy.experimental import EventsExecutor
         executor: Executor = EventsExecutor()
+    elif choice == 'cached':
+        from estimation_nodes.executor import CachedExecutor
+        executor = CachedExecutor()
     else:
         executor = SingleThreadedExecutor()
     executor.add_node(node)

@@ -121,18 +121,29 @@ def main() -> int:
     relay = nodes.get('relay', {})
     b_nodes = before.get('nodes', {})
     names = (('kalman_tv', 'kalman time-varying'), ('kalman_ss', 'kalman steady-state'),
-             ('observer', 'observer'), ('kalman_fopdt31', 'kalman FOPDT 31 states'))
+             ('observer', 'observer'), ('kalman_fopdt31', 'kalman FOPDT 31 states'),
+             ('relay_cached', 'the relay on the nodes\' executor'))
+    # The issue sets goals for the kalman (both modes) and the observer; the 31-state
+    # FOPDT filter and the relay on the nodes' executor are measured alongside.
+    measured_only = ('kalman_fopdt31', 'relay_cached')
+
+    def goal_text(key: str, r: float, goal: float, higher: bool) -> str:
+        return '- (measured)' if key in measured_only else \
+            f'{">=" if higher else "<="} {goal}x: {verdict(r, goal, higher)}'
+
     for rate in (100, 500, 1000):
         for key, label in names:
             node = nodes.get(key, {})
             for q, goal in (('p50', 1.1), ('p99', 1.2)):
-                r = ratio(node.get(f'{q}_{rate}'), relay.get(f'{q}_{rate}'))
+                # The relay repetitions run right before this node's (bench_nodes.py).
+                base = node.get(f'relay_{q}_{rate}') or relay.get(f'{q}_{rate}')
+                r = ratio(node.get(f'{q}_{rate}'), base)
                 lost = node.get(f'lost_{rate}')
                 lines.append(
                     f'| latency publish -> estimate, {rate} Hz, {q}, {label} | relay '
-                    f'{fmt(relay.get(f"{q}_{rate}"))} | {fmt(node.get(f"{q}_{rate}"))}'
+                    f'{fmt(base)} | {fmt(node.get(f"{q}_{rate}"))}'
                     f'{f" (lost {lost})" if lost and any(lost) else ""} | {r:.2f}x | '
-                    f'<= {goal}x: {verdict(r, goal, False)} | '
+                    f'{goal_text(key, r, goal, False)} | '
                     f'{fmt(b_nodes.get(key, {}).get(f"{q}_{rate}"))} |')
     for key, label in names:
         node = nodes.get(key, {})
@@ -140,8 +151,16 @@ def main() -> int:
              if relay.get('sustained_hz') else float('nan'))
         lines.append(f'| highest rate sustained 10 s, nothing lost, no backlog, {label} | '
                      f'relay {hz(relay.get("sustained_hz"))} | {hz(node.get("sustained_hz"))} '
-                     f'| {r:.2f}x | >= 0.9x: {verdict(r, 0.9, True)} | '
+                     f'| {r:.2f}x | {goal_text(key, r, 0.9, True)} | '
                      f'{hz(b_nodes.get(key, {}).get("sustained_hz"))} |')
+    for rate in (500, 1000):
+        for key, label in names:
+            node = nodes.get(key, {})
+            base = node.get(f'relay_cpu_us_{rate}') or relay.get(f'cpu_us_{rate}')
+            r = ratio(node.get(f'cpu_us_{rate}'), base)
+            lines.append(f'| CPU of the node process per sample, {rate} Hz, {label} | relay '
+                         f'{fmt(base)} | '
+                         f'{fmt(nodes.get(key, {}).get(f"cpu_us_{rate}"))} | {r:.2f}x | - | - |')
     fp = off.get('filterpy')
     for key, label, goal in (('run_kalman_time_varying', 'offline time-varying Kalman, tank', 10),
                              ('run_kalman_steady_state', 'offline steady-state Kalman, tank',
@@ -193,7 +212,7 @@ def main() -> int:
             if goal else '-'
         lines.append(f'| {label} on a 10^6-message bag | - | {fmt(f)}, {peak} | - | {gtext} | '
                      f'{fmt(bf)}, {bpeak} |')
-    for key, label in names:
+    for key, label in names[:4]:
         node = nodes.get(key, {})
         for what, goal in (('startup_s', 1.5), ('rss_mb', 1.5)):
             r = ratio(node.get(what), relay.get(what))
@@ -226,6 +245,8 @@ def main() -> int:
                   'CPU time an idle node takes in 3 s of `executor.spin()` (rclpy '
                   f'{version("ros-jazzy-rclpy")}): SingleThreadedExecutor '
                   f'{execs["single"]["cpu_s_per_3s_idle"]:.3f} s, '
+                  'estimation_nodes.executor.CachedExecutor (the nodes\') '
+                  f'{execs.get("cached", {}).get("cpu_s_per_3s_idle", float("nan")):.3f} s, '
                   'rclpy.experimental.EventsExecutor '
                   f'{execs["events"]["cpu_s_per_3s_idle"]:.3f} s.']
     notes = BENCH_DIR / 'NOTES.md'

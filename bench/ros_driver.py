@@ -26,6 +26,8 @@ LIB = Path(sys.prefix) / 'lib' / 'estimation_nodes'
 
 NODES: dict[str, tuple[list[str], str]] = {
     'relay': ([sys.executable, str(BENCH_DIR / 'relay_node.py')], 'relay/estimate'),
+    'relay_cached': ([sys.executable, str(BENCH_DIR / 'relay_node.py'), '--cached'],
+                     'relay/estimate'),
     'kalman_tv': ([str(LIB / 'kalman'), '--ros-args', '--params-file',
                    str(ROOT / 'config/kalman.yaml')], 'kalman/estimate'),
     'kalman_ss': ([str(LIB / 'kalman'), '--ros-args', '--params-file',
@@ -116,6 +118,12 @@ class Driver:
 def latency_ms(phase: Phase) -> np.ndarray:
     keys = [k for k in phase.sent if k in phase.received]
     return np.array([(phase.received[k] - phase.sent[k]) * 1e3 for k in keys])
+
+
+def cpu_s(pid: int) -> float:
+    """User plus system CPU time of a process, all its threads [s]."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def rss_mb(pid: int) -> float:
