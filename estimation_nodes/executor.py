@@ -116,6 +116,9 @@ class CachedExecutor(Executor):
     EventHandler waitables, two or so per publisher and subscription) are waited on once
     per ``EVENT_POLL_S``, not on every wait: each entity in a wait set costs every wait
     time in the middleware, and a QoS event may well be reported a tenth of a second late.
+    After a subscription's callback, when nothing else is ready, every subscription is
+    tried once before the next wait: a message that came meanwhile costs a take (about
+    3 us) instead of a wait.
 
     """
 
@@ -128,6 +131,8 @@ class CachedExecutor(Executor):
         self._ready: Deque[Ready] = deque()
         self._next_poll_ns = 0
         self._tasks_had_turn = False
+        self._drained = False
+        self._sync: dict[int, bool] = {}
 
     def spin_once(self, timeout_sec: Optional[float] = None) -> None:
         """Run one ready callback, waiting up to ``timeout_sec`` (None: forever) for one."""
@@ -152,8 +157,18 @@ class CachedExecutor(Executor):
             seconds = timeout_sec.timeout if isinstance(timeout_sec, TimeoutObject) else \
                 timeout_sec
             self._ready.extend(self._wait(timeout_sec_to_nsec(seconds)))
+            self._drained = False
         if self._ready and not self._is_shutdown:
-            self._execute(*self._ready.popleft())
+            kind, entity, node = self._ready.popleft()
+            self._execute(kind, entity, node)
+            if kind == 'subscription' and not self._ready and not self._drained and \
+                    self._plan is not None:
+                # What came while that callback ran (the measurement right behind its
+                # input) is taken now rather than after another wait; once per wait, so
+                # that a steady stream does not keep timers and services waiting.
+                self._drained = True
+                self._ready.extend(('subscription', sub, n)
+                                   for sub, n in self._plan.subscriptions if self._direct(sub))
 
     # -- waiting --------------------------------------------------------------------------
     def _wait(self, timeout_ns: int) -> List[Ready]:
@@ -192,6 +207,7 @@ class CachedExecutor(Executor):
     def _make_plan(self) -> _Plan:
         # Guard conditions of the executor itself: a change of entities, and SIGINT.
         guards = [gc for gc in (self._guard, self._sigint_gc) if gc is not None]
+        self._sync.clear()  # ids of destroyed entities may come again
         if self._tasks:  # a coroutine is pending: only what may run now, as rclpy does
             plan = _Plan(self.get_nodes(), guards, self._context, self.can_execute)
         else:
@@ -234,9 +250,15 @@ class CachedExecutor(Executor):
         return ready
 
     # -- running callbacks ----------------------------------------------------------------
+    def _direct(self, entity: Any) -> bool:
+        """Whether a subscription's or timer's callback is a plain function (called here)."""
+        sync = self._sync.get(id(entity))
+        if sync is None:
+            sync = self._sync[id(entity)] = not inspect.iscoroutinefunction(entity.callback)
+        return sync
+
     def _execute(self, kind: str, entity: Any, node: Optional[Node]) -> None:
-        callback = getattr(entity, 'callback', None)
-        if kind in ('subscription', 'timer') and not inspect.iscoroutinefunction(callback):
+        if kind in ('subscription', 'timer') and self._direct(entity):
             if not entity.callback_group.beginning_execution(entity):
                 return
             try:
