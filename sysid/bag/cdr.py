@@ -77,19 +77,42 @@ class _Reader:
 
 def _joint_state_layout(data: bytes) -> tuple[tuple[str, ...], int, int, int] | None:
     """Parse one JointState: names, position offset and count, end of the payload."""
-    if len(data) < 12 or data[:2] != _LE:
+    size = len(data)
+    if size < 16 or data[:2] != _LE:
         return None
+    # Written out rather than through _Reader: a node decodes every message it gets.
+    unpack = _U32.unpack_from
     try:
-        reader = _Reader(data)
-        reader.pos = 12  # stamp: int32 sec, uint32 nanosec
-        reader.string()  # frame_id
-        names = tuple(reader.string() for _ in range(reader.u32()))
-        position, count = reader.doubles()
-        reader.doubles()  # velocity
-        reader.doubles()  # effort
-    except (ValueError, struct.error, UnicodeDecodeError):
+        (length,) = unpack(data, 12)  # frame_id, after the stamp (int32 sec, uint32 nanosec)
+        if length == 0 or 16 + length > size:
+            return None
+        pos = 16 + length
+        pos += -(pos - 4) % 4
+        (count,) = unpack(data, pos)
+        pos += 4
+        names = []
+        for _ in range(count):
+            pos += -(pos - 4) % 4
+            (length,) = unpack(data, pos)
+            pos += 4
+            if length == 0 or pos + length > size:
+                return None
+            names.append(data[pos:pos + length - 1].decode())
+            pos += length
+        arrays = []
+        for _ in range(3):  # position, velocity, effort
+            pos += -(pos - 4) % 4
+            (length,) = unpack(data, pos)
+            pos += 4
+            if length:
+                pos += -(pos - 4) % 8
+            arrays.append((pos, length))
+            pos += 8 * length
+            if pos > size:
+                return None
+    except (struct.error, UnicodeDecodeError):
         return None
-    return names, position, count, reader.pos
+    return tuple(names), arrays[0][0], arrays[0][1], pos
 
 
 def decode_joint_state(data: bytes) -> tuple[tuple[str, ...], Array, int] | None:
