@@ -128,6 +128,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(EXPIRE_EVERY_S, self._expire)
         self._warned: dict[str, tuple[int, float]] = {}
+        self._stamp_counts: tuple[int, ...] = (0, 0, 0)
         if not self.managed:
             self._configure()  # bad parameters raise here: exit code 2, one line
             self.trigger_configure()
@@ -303,6 +304,9 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
     def _warn_about_stamps(self, stamp: int) -> None:
         """Say once per WARN_EVERY_S when a measurement stamp was dropped (counted)."""
         assert self.pairer is not None
+        counts = (self.pairer.duplicates, self.pairer.late, self.pairer.stray)
+        if counts == self._stamp_counts:  # the usual case: every drop has been said
+            return
         for key, what in (('duplicates', 'a stamp already taken (duplicate)'),
                           ('late', 'a stamp at or before the last one used (late)'),
                           ('stray', 'stray stamps off the time line, not followed by '
@@ -313,6 +317,8 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
                 self._warned[key] = (count, now)
                 self.get_logger().warn(f'dropped measurement(s) with {what}, near stamp '
                                        f'{stamp} ns ({key}: {count})')
+        self._stamp_counts = tuple(self._warned.get(key, (0, 0.0))[0]
+                                   for key in ('duplicates', 'late', 'stray'))
 
     def _process(self, sample: StampedSample) -> None:
         assert self.runner is not None and self.model is not None
