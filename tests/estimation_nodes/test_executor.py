@@ -32,6 +32,29 @@ def context(ros_domain: int) -> Iterator[Context]:
         rclpy.try_shutdown(context=ctx)
 
 
+@pytest.fixture
+def spun(context: Context) -> Iterator[tuple[Node, CachedExecutor]]:
+    """A node on the test's context and the cached executor that spins it."""
+    node = Node('executor_test', context=context)
+    executor = CachedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        yield node, executor
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
+def subscribed(executor: Executor, node: Node, topic: str, qos: QoSProfile = RELIABLE,
+               **kwargs: Any) -> tuple[list[Any], Any, Any]:
+    """A subscription that keeps what it gets, a publisher to it, both matched."""
+    got: list[Any] = []
+    sub = node.create_subscription(Float64, topic, lambda m: got.append(m.data), qos, **kwargs)
+    pub = node.create_publisher(Float64, topic, qos)
+    assert spin_until(executor, lambda: pub.get_subscription_count() == 1)
+    return got, sub, pub
+
+
 def spin_until(executor: Executor, done: Callable[[], bool], timeout: float = 10.0) -> bool:
     deadline = time.monotonic() + timeout
     while not done() and time.monotonic() < deadline:
@@ -49,46 +72,30 @@ def test_this_rclpy_gets_the_cached_executor(context: Context) -> None:
     executor.shutdown()
 
 
-def test_messages_in_order_timers_and_entities_made_while_spinning(context: Context) -> None:
-    node = Node('executor_test', context=context)
-    executor = CachedExecutor(context=context)
-    executor.add_node(node)
-    got: list[float] = []
-    node.create_subscription(Float64, 'a', lambda m: got.append(m.data), RELIABLE)
-    pub = node.create_publisher(Float64, 'a', RELIABLE)
-    assert spin_until(executor, lambda: pub.get_subscription_count() == 1)
+def test_messages_in_order_timers_and_entities_made_while_spinning(
+        spun: tuple[Node, CachedExecutor]) -> None:
+    node, executor = spun
+    got, _, pub = subscribed(executor, node, 'a')
     for i in range(50):
         pub.publish(value(float(i)))
     assert spin_until(executor, lambda: len(got) == 50)
     assert got == [float(i) for i in range(50)]
     ticks: list[int] = []
     node.create_timer(0.01, lambda: ticks.append(1))  # made after the wait set was cached
-    late: list[float] = []
-    node.create_subscription(Float64, 'b', lambda m: late.append(m.data), RELIABLE)
-    pub_b = node.create_publisher(Float64, 'b', RELIABLE)
-    assert spin_until(executor, lambda: pub_b.get_subscription_count() == 1)
+    late, _, pub_b = subscribed(executor, node, 'b')
     pub_b.publish(value(7.0))
     assert spin_until(executor, lambda: late == [7.0] and len(ticks) >= 5)
-    executor.shutdown()
-    node.destroy_node()
 
 
-def test_a_destroyed_subscription_is_not_called_again(context: Context) -> None:
-    node = Node('executor_destroy', context=context)
-    executor = CachedExecutor(context=context)
-    executor.add_node(node)
-    got: list[float] = []
-    sub = node.create_subscription(Float64, 'c', lambda m: got.append(m.data), RELIABLE)
-    pub = node.create_publisher(Float64, 'c', RELIABLE)
-    assert spin_until(executor, lambda: pub.get_subscription_count() == 1)
+def test_a_destroyed_subscription_is_not_called_again(spun: tuple[Node, CachedExecutor]) -> None:
+    node, executor = spun
+    got, sub, pub = subscribed(executor, node, 'c')
     pub.publish(value(1.0))
     assert spin_until(executor, lambda: got == [1.0])
     node.destroy_subscription(sub)
     pub.publish(value(2.0))
     spin_until(executor, lambda: False, timeout=0.5)
     assert got == [1.0]
-    executor.shutdown()
-    node.destroy_node()
 
 
 def test_services_clients_and_futures(context: Context) -> None:
@@ -115,10 +122,8 @@ def test_services_clients_and_futures(context: Context) -> None:
     client_node.destroy_node()
 
 
-def test_coroutine_callbacks_wait_for_their_futures(context: Context) -> None:
-    node = Node('executor_async', context=context)
-    executor = CachedExecutor(context=context)
-    executor.add_node(node)
+def test_coroutine_callbacks_wait_for_their_futures(spun: tuple[Node, CachedExecutor]) -> None:
+    node, executor = spun
     gate: Future = Future()
     done: list[float] = []
 
@@ -136,14 +141,10 @@ def test_coroutine_callbacks_wait_for_their_futures(context: Context) -> None:
     node.create_timer(0.05, lambda: gate.set_result(True) if not gate.done() else None,
                       callback_group=MutuallyExclusiveCallbackGroup())
     assert spin_until(executor, lambda: done == [3.0])
-    executor.shutdown()
-    node.destroy_node()
 
 
-def test_qos_events_are_reported(context: Context) -> None:
-    node = Node('executor_events', context=context)
-    executor = CachedExecutor(context=context)
-    executor.add_node(node)
+def test_qos_events_are_reported(spun: tuple[Node, CachedExecutor]) -> None:
+    node, executor = spun
     events: list[Any] = []
     node.create_subscription(
         Float64, 'e', lambda m: None,
@@ -151,19 +152,13 @@ def test_qos_events_are_reported(context: Context) -> None:
         event_callbacks=SubscriptionEventCallbacks(incompatible_qos=events.append))
     node.create_publisher(Float64, 'e', QoSProfile(depth=10))  # volatile: incompatible
     assert spin_until(executor, lambda: bool(events))
-    executor.shutdown()
-    node.destroy_node()
 
 
-def test_spin_in_a_thread_stops_on_shutdown(context: Context) -> None:
-    node = Node('executor_thread', context=context)
-    executor = CachedExecutor(context=context)
-    executor.add_node(node)
+def test_spin_in_a_thread_stops_on_shutdown(spun: tuple[Node, CachedExecutor]) -> None:
+    _, executor = spun
     thread = threading.Thread(target=executor.spin, daemon=True)
     thread.start()
     time.sleep(0.2)
     executor.shutdown()
     thread.join(5.0)
     assert not thread.is_alive()
-    node.destroy_node()
-

@@ -78,6 +78,9 @@ def test_replay_ten_thousand_times_faster_than_real_time_uses_each_sample_once_w
     series = graph.collector.series['kalman/estimate']
     graph.spin_until(lambda: len(series.stamps) >= 4000, '4000 estimates', timeout=90.0)
     graph.wait_diagnostics('/kalman', 'samples', '4000')
+    # The replay ends by itself once the acknowledgements are in (they come with the
+    # writer's next heartbeat); a SIGINT before would cut its closing line.
+    graph.spin_until(lambda: graph.procs['replay'].poll() is not None, 'the replay to end')
     assert graph.stop('replay') == 0
     graph.spin(1.0)
     u_stamps, u = _bag_topic(bag, '/plant/input')
