@@ -12,9 +12,9 @@ import time
 from typing import Any
 
 from common import BENCH_DIR, ROOT, ros_env
+from estimation_nodes.executor import CachedExecutor
 import numpy as np
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -64,8 +64,11 @@ class Driver:
         self.k = 1
         self.first_receipt: float | None = None
         # Not the EventsExecutor: in rclpy 7.1.6 it spins at 100 % CPU while idle (see
-        # bench_executors.py), which on two cores starves the node under test.
-        self.executor = SingleThreadedExecutor()
+        # bench_executors.py), which on two cores starves the node under test. The cached
+        # executor of the nodes takes about half the SingleThreadedExecutor's CPU per
+        # estimate received, which leaves more of the two cores to the node under test
+        # (the relay's and the nodes' runs use the same driver).
+        self.executor = CachedExecutor()
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
