@@ -42,12 +42,17 @@ def sustained(node: rd.NodeUnderTest) -> tuple[float, list[dict[str, Any]]]:
 
 
 def latency_run(name: str, lat: dict[int, dict[str, list[float]]],
-                entry: dict[str, Any], sustain: bool) -> None:
-    """Start the node, measure each rate of RATES into ``lat`` (and the sustained rate)."""
+                entry: dict[str, Any] | None) -> None:
+    """
+    Start the node and measure each rate of RATES into ``lat``.
+
+    With ``entry``, also its start-up and RSS, and the sustained rate on its first run.
+    """
     node = rd.NodeUnderTest(name)
     try:
-        entry['startup_s'].append(node.startup_s)
-        entry['rss_mb'].append(node.rss_mb)
+        if entry is not None:
+            entry['startup_s'].append(node.startup_s)
+            entry['rss_mb'].append(node.rss_mb)
         node.driver.run(100, 200)  # warm-up
         for rate in RATES:
             count = int(rate * SECONDS)
@@ -61,7 +66,7 @@ def latency_run(name: str, lat: dict[int, dict[str, list[float]]],
             if phase.refused:
                 break  # the node fell behind; it would refuse faster rates too
             time.sleep(0.5)
-        if sustain:
+        if entry is not None and 'sustained_hz' not in entry:
             entry['sustained_hz'], entry['sustain_log'] = sustained(node)
     finally:
         node.stop()
@@ -88,7 +93,6 @@ def main() -> int:
     rd.init()
     res: dict[str, Any] = {}
     relay_all = empty_latency()
-    relay_entry: dict[str, Any] = {'startup_s': [], 'rss_mb': []}
     try:
         for name in names:
             entry: dict[str, Any] = {'startup_s': [], 'rss_mb': []}
@@ -99,12 +103,12 @@ def main() -> int:
                 entry['rss_mb'].append(node.rss_mb)
                 time.sleep(0.3)
             lat, paired = empty_latency(), empty_latency()
-            for rep in range(REPS):
+            for _ in range(REPS):
                 # The relay again right before each repetition of a node: the shared
                 # machine drifts within minutes, and a ratio is only as good as its pair.
                 if name != 'relay':
-                    latency_run('relay', paired, relay_entry, sustain=False)
-                latency_run(name, lat, entry, sustain=rep == 0)
+                    latency_run('relay', paired, None)
+                latency_run(name, lat, entry)
             for rate in RATES:
                 for q in relay_all[rate]:
                     relay_all[rate][q] += paired[rate][q] + (lat[rate][q] if name == 'relay'

@@ -70,6 +70,11 @@ EstimatorT = TypeVar('EstimatorT')
 WARN_EVERY_S = 5.0
 #: How often measurements that waited ``input_wait`` for their input are released.
 EXPIRE_EVERY_S = 0.05
+#: Pairing counters of dropped measurement stamps, with what the warning says of them.
+STAMP_DROPS = (('duplicates', 'a stamp already taken (duplicate)'),
+               ('late', 'a stamp at or before the last one used (late)'),
+               ('stray', 'stray stamps off the time line, not followed by {restart_after} '
+                         'consecutive ones'))
 #: Pairing counters that make diagnostics WARN, with what the message says.
 PAIRING_PROBLEMS = (('late', 'late'), ('duplicates', 'duplicate stamps'),
                     ('stray', 'stray stamps'),
@@ -115,7 +120,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
                                 ('plant/measurement', self._on_measurement)):
             resolved = self.resolve_topic_name(topic)
             # raw: the node reads the CDR bytes itself (conversions.joint_state_values),
-            # which takes a tenth of the time of rclpy's message objects.
+            # in a sixth of the time rclpy takes to build its message objects.
             self.create_subscription(
                 JointState, topic, callback, INPUT_QOS, qos_overriding_options=overriding(),
                 raw=True,
@@ -303,22 +308,20 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
 
     def _warn_about_stamps(self, stamp: int) -> None:
         """Say once per WARN_EVERY_S when a measurement stamp was dropped (counted)."""
-        assert self.pairer is not None
-        counts = (self.pairer.duplicates, self.pairer.late, self.pairer.stray)
+        pairer = self.pairer
+        assert pairer is not None
+        counts = tuple(getattr(pairer, key) for key, _ in STAMP_DROPS)
         if counts == self._stamp_counts:  # the usual case: every drop has been said
             return
-        for key, what in (('duplicates', 'a stamp already taken (duplicate)'),
-                          ('late', 'a stamp at or before the last one used (late)'),
-                          ('stray', 'stray stamps off the time line, not followed by '
-                                    f'{self.pairer.timing.restart_after} consecutive ones')):
-            count, now = getattr(self.pairer, key), time.monotonic()
+        for (key, what), count in zip(STAMP_DROPS, counts):
+            what = what.format(restart_after=pairer.timing.restart_after)
+            now = time.monotonic()
             said, at = self._warned.get(key, (0, -WARN_EVERY_S))
             if count > said and now - at >= WARN_EVERY_S:  # throttled per kind
                 self._warned[key] = (count, now)
                 self.get_logger().warn(f'dropped measurement(s) with {what}, near stamp '
                                        f'{stamp} ns ({key}: {count})')
-        self._stamp_counts = tuple(self._warned.get(key, (0, 0.0))[0]
-                                   for key in ('duplicates', 'late', 'stray'))
+        self._stamp_counts = tuple(self._warned.get(key, (0, 0.0))[0] for key, _ in STAMP_DROPS)
 
     def _process(self, sample: StampedSample) -> None:
         assert self.runner is not None and self.model is not None

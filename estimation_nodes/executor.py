@@ -62,7 +62,6 @@ class _Plan:
         self.clients: List[Tuple[Any, Node]] = []
         self.services: List[Tuple[Any, Node]] = []
         self.guards: List[Tuple[Any, Optional[Node]]] = [(gc, None) for gc in guards]
-        nodes = list(nodes)
         self.waitables: List[Tuple[Any, Node]] = []
         self.events: List[Tuple[Any, Node]] = []
         for node in nodes:
@@ -83,6 +82,7 @@ class _Plan:
         self.handles: List[Any] = [entity.handle for group in (
             self.subscriptions, self.clients, self.services, self.timers, self.guards)
             for entity, _ in group] + [waitable for waitable, _ in self.waitables]
+        self.polling_handles = self.handles + [event for event, _ in self.events]
         self.adders = [(entity.handle, add) for group, add in (
             (self.subscriptions, _rclpy.WaitSet.add_subscription),
             (self.clients, _rclpy.WaitSet.add_client),
@@ -185,8 +185,7 @@ class CachedExecutor(Executor):
         elif plan.events:  # wake up for the next poll of the QoS events
             until_poll = self._next_poll_ns - now
             timeout_ns = until_poll if timeout_ns < 0 else min(timeout_ns, until_poll)
-        handles = plan.handles + [event for event, _ in plan.events] if polling else \
-            plan.handles
+        handles = plan.polling_handles if polling else plan.handles
         entered: List[Any] = []
         try:
             try:

@@ -281,7 +281,7 @@ class JointStateEncoder:
         _put_u32(buffer, count)
         if count:
             buffer += bytearray(-(len(buffer) - 4) % 8)
-        self._offset, self._count = len(buffer), count
+        self._offset = len(buffer)
         buffer += bytearray(8 * count)
         _put_u32(buffer, 0)  # velocity
         _put_u32(buffer, 0)  # effort
