@@ -116,14 +116,14 @@ def _run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None) -
         except (SysidError, ParameterException, InvalidQosOverridesError) as err:
             print(f'{name}: error: {_one_line(err)}', file=sys.stderr)
             return EXIT_BAD_PARAMETERS
+        except _rclpy.RCLError as err:  # before RuntimeError, of which it is a subclass
+            if not ok():  # SIGINT during construction: the context is shut down
+                return 0
+            print(f'{name}: error: {_one_line(err)}', file=sys.stderr)
+            return EXIT_BAD_PARAMETERS
         except RuntimeError as err:  # rclpy's message for a qos_overrides value it cannot read
             if 'QoS override' not in str(err):
                 raise
-            print(f'{name}: error: {_one_line(err)}', file=sys.stderr)
-            return EXIT_BAD_PARAMETERS
-        except _rclpy.RCLError as err:
-            if not ok():  # SIGINT during construction: the context is shut down
-                return 0
             print(f'{name}: error: {_one_line(err)}', file=sys.stderr)
             return EXIT_BAD_PARAMETERS
         except (np.linalg.LinAlgError, FloatingPointError, OverflowError, MemoryError) as err:
