@@ -1,6 +1,7 @@
 """Shape and value checks with messages that name the offending argument."""
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -8,12 +9,43 @@ from numpy.typing import NDArray
 
 from sysid.errors import ConfigError, DimensionError
 
-__all__ = ['as_count', 'as_matrix', 'as_nonnegative', 'as_number', 'as_positive',
-           'as_time_series', 'as_vector',
+__all__ = ['all_finite', 'as_count', 'as_matrix', 'as_nonnegative', 'as_number',
+           'as_positive', 'as_time_series', 'as_vector',
            'check_finite', 'check_pd', 'check_psd', 'check_shape', 'initial_covariance',
            'initial_state']
 
 Array = NDArray[np.float64]
+
+#: Up to this size a vector is checked in Python: a node checks a few values per message,
+#: where each numpy reduction costs about 2 us and the Python sum a tenth of that.
+_SMALL = 64
+
+
+def all_finite(value: Array) -> bool:
+    """
+    Whether every entry of ``value`` is finite.
+
+    A small array is summed in Python first: a NaN or inf carries through the sum, so a
+    finite sum means finite entries; only a sum that is not finite (which finite entries
+    give when they overflow) is decided by numpy.
+
+    """
+    if value.size <= _SMALL and math.isfinite(sum(value.ravel().tolist())):
+        return True
+    return bool(np.isfinite(value).all())
+
+
+def within(value: Array, limit: float) -> bool:
+    """
+    Whether every entry of ``value`` is finite and at most ``limit`` in magnitude.
+
+    As :func:`all_finite`: a small array whose sum of magnitudes is within the limit
+    passes without numpy; any other is decided entry by entry.
+
+    """
+    if value.size <= _SMALL and sum(map(abs, value.ravel().tolist())) <= limit:
+        return True
+    return bool(value.size == 0 or float(np.abs(value).max()) <= limit)
 
 
 def as_number(name: str, value: Any) -> float:
@@ -54,7 +86,7 @@ def as_count(name: str, value: Any, low: int = 0) -> int:
 
 def check_finite(name: str, value: Array) -> Array:
     """Raise ConfigError unless every entry of value is finite."""
-    if not np.isfinite(value).all():
+    if not all_finite(value):
         raise ConfigError(f'{name} has non-finite entries (NaN or inf): {value.tolist()!r}')
     return value
 
@@ -118,8 +150,19 @@ def check_shape(name: str, arr: Array, rows: int | None = None, cols: int | None
     return arr
 
 
-def as_vector(name: str, value: Any, size: int | None = None) -> Array:
-    """Convert value to a finite 1-D float array of the given size."""
+def as_vector(name: str, value: Any, size: int | None = None, copy: bool = True) -> Array:
+    """
+    Convert value to a finite 1-D float array of the given size.
+
+    With ``copy=False`` a 1-D float64 array comes back itself (checked), not a copy: for a
+    caller that only reads it, once per sample.
+
+    """
+    if not copy and type(value) is np.ndarray and value.ndim == 1 and \
+            value.dtype == np.float64:
+        if size is not None and value.size != size:
+            raise DimensionError(f'{name} must have {size} entries; got {value.size}')
+        return check_finite(name, value)
     try:
         arr = np.array(value, dtype=float).reshape(-1)
     except (TypeError, ValueError) as err:

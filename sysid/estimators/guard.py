@@ -49,7 +49,7 @@ from typing import Any, Callable, Generic, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.checks import as_count, as_nonnegative
+from sysid.checks import as_count, as_nonnegative, within
 from sysid.errors import ConfigError
 from sysid.estimators.base import Estimator
 from sysid.estimators.chisquare import chi2_isf
@@ -276,9 +276,9 @@ class GuardedEstimator(Generic[EstimatorT]):
         Counts the rejection as ``rejected_magnitude``.
 
         """
-        largest = float(np.abs(values).max()) if values.size else 0.0
-        if largest <= self.limit:
+        if within(values, self.limit):
             return None
+        largest = float(np.abs(values).max())
         self.counts['rejected_magnitude'] += 1
         what = 'input' if part == 'u' else 'measurement'
         return (f'{what} magnitude {largest:.3g} beyond {self.limit:.3g} (1e100 / the model '
@@ -348,10 +348,7 @@ class GuardedEstimator(Generic[EstimatorT]):
             if value is None:
                 continue
             value = np.asarray(value, dtype=float)
-            if not value.size:
-                continue
-            # One reduction per sample: NaN fails the comparison too (the node's hot path).
-            if not float(np.abs(value).max()) <= self.limit:
+            if not within(value, self.limit):
                 return None, (f'{name} not finite' if not np.isfinite(value).all() else
                               f'{name} beyond {self.limit:.3g}')
         return result, None
