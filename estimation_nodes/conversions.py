@@ -10,7 +10,8 @@ from numpy.typing import NDArray
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
-from sysid.bag.cdr import decode_joint_state
+from sysid.bag.cdr import decode_joint_state, JointStateDecoder
+from sysid.checks import all_finite
 from sysid.timebase import from_stamp, to_stamp
 
 __all__ = ['RejectedMessage', 'covariance_names', 'covariance_message', 'diagnostic_array',
@@ -56,17 +57,19 @@ def vector_from_joint_state(msg: JointState, names: Sequence[str]) -> Array:
     return ordered_values(msg.name, np.asarray(msg.position, dtype=float), names)
 
 
-def joint_state_values(data: bytes, names: Sequence[str]) -> tuple[int, Array]:
+def joint_state_values(data: bytes, names: Sequence[str],
+                       decoder: JointStateDecoder | None = None) -> tuple[int, Array]:
     """
     Return the stamp [ns] and the values (in the order of ``names``) of a serialized JointState.
 
     The little-endian CDR that Fast DDS writes is read straight from the bytes
-    (:func:`sysid.bag.cdr.decode_joint_state`); anything else goes through rclpy's
+    (:func:`sysid.bag.cdr.decode_joint_state`, or the ``decoder`` of a subscription, which
+    reuses the layout of the topic's last message); anything else goes through rclpy's
     deserialization. Raises RejectedMessage as :func:`vector_from_joint_state` does, and for
     bytes that are no JointState.
 
     """
-    decoded = decode_joint_state(data)
+    decoded = decode_joint_state(data) if decoder is None else decoder.decode(data)
     if decoded is not None:
         msg_names, values, stamp = decoded
         return stamp, ordered_values(msg_names, values, names)
@@ -96,7 +99,7 @@ def ordered_values(msg_names: Sequence[str], values: Array, names: Sequence[str]
                                   f'{list(names)!r}')
         order = [list(msg_names).index(n) for n in names]
         values = values[order]
-    if not np.isfinite(values).all():
+    if not all_finite(values):
         raise RejectedMessage(f'non-finite values {values.tolist()!r}')
     return values
 

@@ -21,8 +21,8 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['JointStateColumns', 'JointStateEncoder', 'decode_joint_state', 'decode_joint_states',
-           'decode_numbers']
+__all__ = ['JointStateColumns', 'JointStateDecoder', 'JointStateEncoder', 'decode_joint_state',
+           'decode_joint_states', 'decode_numbers']
 
 Array = NDArray[np.float64]
 _LE = b'\x00\x01'
@@ -134,9 +134,49 @@ def decode_joint_state(data: bytes) -> tuple[tuple[str, ...], Array, int] | None
     if layout is None:
         return None
     names, offset, count, _ = layout
-    sec, nanosec = struct.unpack_from('<iI', data, 4)
-    position = np.frombuffer(data, '<f8', count, offset).astype(np.float64)
-    return names, position, sec * 1_000_000_000 + nanosec
+    return names, _positions(data, offset, count), _stamp_ns(data)
+
+
+def _positions(data: bytes, offset: int, count: int) -> Array:
+    return np.frombuffer(data, '<f8', count, offset).astype(np.float64)
+
+
+def _stamp_ns(data: bytes) -> int:
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    return int(sec * _NS_PER_S + nanosec)
+
+
+class JointStateDecoder:
+    """
+    :func:`decode_joint_state` for a stream of messages, such as a node's subscription.
+
+    The layout of the last message parsed is kept with the bytes around its stamp and its
+    positions; a message of the same length whose bytes there are the same has the same
+    layout (every length and count the parse reads lies in them), and is read without
+    parsing it again. Messages of a topic usually share one layout: a publisher's names and
+    frame do not change.
+
+    """
+
+    def __init__(self) -> None:
+        self._size = -1
+        self._encapsulation = self._head = self._tail = b''
+        self._layout: tuple[tuple[str, ...], int, int] = ((), 0, 0)
+
+    def decode(self, data: bytes) -> tuple[tuple[str, ...], Array, int] | None:
+        """Return what :func:`decode_joint_state` returns for ``data``."""
+        names, offset, count = self._layout
+        end = offset + 8 * count
+        if len(data) != self._size or data[12:offset] != self._head or \
+                data[end:] != self._tail or data[:4] != self._encapsulation:
+            layout = _joint_state_layout(data)
+            if layout is None:
+                return None
+            names, offset, count, _ = layout
+            end = offset + 8 * count
+            self._size, self._layout = len(data), (names, offset, count)
+            self._encapsulation, self._head, self._tail = data[:4], data[12:offset], data[end:]
+        return names, _positions(data, offset, count), _stamp_ns(data)
 
 
 class JointStateColumns:
