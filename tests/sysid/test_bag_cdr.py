@@ -13,6 +13,7 @@ from sysid.bag.cdr import (
     decode_joint_state,
     decode_joint_states,
     decode_numbers,
+    JointStateDecoder,
     JointStateEncoder,
 )
 from sysid.bag.records import JOINT_STATE, SCALAR_TYPES, USABLE_TYPES
@@ -88,6 +89,25 @@ def test_random_joint_states() -> None:
         sizes = tuple(int(rng.choice([0, k, int(rng.integers(0, 7))])) for _ in range(3))
         frame = ''.join(rng.choice(list('frame/'), size=int(rng.integers(0, 6))))
         check(joint_state(rng, random_names(rng, k), sizes, frame), JOINT_STATE)  # type: ignore
+
+
+def test_a_stream_decoder_follows_every_change_of_layout() -> None:
+    """A subscription's decoder equals rosbags on runs of one layout and at every change."""
+    rng = np.random.default_rng(7)
+    decoder = JointStateDecoder()
+    names = random_names(rng, 2)
+    for i in range(600):
+        if i % 7 == 0:  # a new layout now and then: names, frame, array lengths
+            names = random_names(rng, int(rng.integers(0, 4)))
+        k = len(names) or int(rng.integers(0, 3))
+        frame = 'base' if i % 5 else ''.join(rng.choice(list('ab/'), size=int(rng.integers(0, 4))))
+        sizes = (k, int(rng.integers(0, 2)) * k, 0)
+        data = joint_state(rng, names, sizes, frame)  # type: ignore[arg-type]
+        want = expected(data, JOINT_STATE)
+        got = decoder.decode(data)
+        assert got is not None and got[0] == want[0] and got[2] == want[2]
+        np.testing.assert_array_equal(got[1], want[1])
+    assert decoder.decode(b'\x00\x00\x00\x00' + bytes(40)) is None  # big-endian: rosbags
 
 
 @pytest.mark.parametrize('sizes', [(0, 0, 0), (20000, 0, 0), (3, 3, 3), (0, 5, 0), (0, 0, 7)])
