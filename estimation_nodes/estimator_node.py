@@ -23,6 +23,7 @@ as it was.
 from __future__ import annotations
 
 from dataclasses import replace
+import operator
 import time
 from typing import Any, Generic, Sequence, TypeVar
 
@@ -46,7 +47,8 @@ from estimation_nodes.params import (
     Spec,
 )
 from estimation_nodes.qos import DATA_QOS, IncompatibleQosLog, INPUT_QOS, overriding
-from sysid.bag.cdr import JointStateEncoder
+from estimation_nodes.throttle import Throttle
+from sysid.bag.cdr import JointStateDecoder, JointStateEncoder
 from sysid.errors import SysidError
 from sysid.estimators.guard import check_start
 from sysid.estimators.monitor import RateMeter
@@ -75,6 +77,7 @@ STAMP_DROPS = (('duplicates', 'a stamp already taken (duplicate)'),
                ('late', 'a stamp at or before the last one used (late)'),
                ('stray', 'stray stamps off the time line, not followed by {restart_after} '
                          'consecutive ones'))
+_stamp_drop_counts = operator.attrgetter(*(key for key, _ in STAMP_DROPS))
 #: Pairing counters that make diagnostics WARN, with what the message says.
 PAIRING_PROBLEMS = (('late', 'late'), ('duplicates', 'duplicate stamps'),
                     ('stray', 'stray stamps'),
@@ -99,6 +102,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self.params = declare_all(self, self.specs)
         self.managed = bool(self.params.get('lifecycle'))
         self.qos_log = IncompatibleQosLog(self.get_logger().warning)
+        self.throttle = Throttle(WARN_EVERY_S)
         self.model: Any = None
         self.runner: StampedEstimator | None = None
         self.pairer: StampPairer | None = None
@@ -106,7 +110,9 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self.enabled = True
         self.finished = False
         self.u0 = self.y0 = np.zeros(0)
+        self._offset = False  # an operating point other than zero
         self._outgoing: dict[str, JointStateEncoder] = {}
+        self._decoders = {'u': JointStateDecoder(), 'y': JointStateDecoder()}
         self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
                        'missing_input': 0, 'callback_errors': 0}
         self.rate_meter = RateMeter()
@@ -192,6 +198,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self.params = parameter_values(self, (spec.name for spec in self.specs))
         model = self.model_for(self.params)
         self.u0, self.y0 = operating_point(self.params, model)
+        self._offset = bool(self.u0.any() or self.y0.any())
         timing = timing_from_params(self.params, model)
         runner = StampedEstimator(lambda: self.build(self.params), timing,
                                   continuous_model_from_params(self.params),
@@ -264,9 +271,9 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
             self._take(part, data, counter, topic)
         except Exception as err:  # noqa: BLE001 - a callback must never end the node
             self.counts['callback_errors'] += 1
-            self.get_logger().error(f'a message on {topic} could not be processed: '
-                                    f'{type(err).__name__}: {err}',
-                                    throttle_duration_sec=WARN_EVERY_S)
+            self.throttle(f'error {topic}', self.get_logger().error,
+                          f'a message on {topic} could not be processed: '
+                          f'{type(err).__name__}: {err}')
 
     def _take(self, part: str, data: bytes, counter: str, topic: str) -> None:
         # Inactive (lifecycle): measurements are ignored, inputs still kept, so that one
@@ -276,14 +283,14 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
             return
         names = self.model.input_names if part == 'u' else self.model.output_names
         try:
-            stamp, values = joint_state_values(data, names)
+            stamp, values = joint_state_values(data, names, self._decoders[part])
             problem = self.runner.guard.check_value(part, values)
             if problem:
                 raise RejectedMessage(problem)
         except RejectedMessage as err:
             self.counts[counter] += 1
-            self.get_logger().warn(f'dropped a message on {topic}: {err}',
-                                   throttle_duration_sec=WARN_EVERY_S)
+            self.throttle(f'dropped {topic}', self.get_logger().warning,
+                          f'dropped a message on {topic}: {err}')
             return
         now = time.monotonic_ns()
         ready = self.pairer.add_input(stamp, values, now) if part == 'u' else \
@@ -302,15 +309,15 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
                 self._process(sample)
         except Exception as err:  # noqa: BLE001 - a callback must never end the node
             self.counts['callback_errors'] += 1
-            self.get_logger().error(f'waiting measurements could not be processed: '
-                                    f'{type(err).__name__}: {err}',
-                                    throttle_duration_sec=WARN_EVERY_S)
+            self.throttle('error expire', self.get_logger().error,
+                          f'waiting measurements could not be processed: '
+                          f'{type(err).__name__}: {err}')
 
     def _warn_about_stamps(self, stamp: int) -> None:
         """Say once per WARN_EVERY_S when a measurement stamp was dropped (counted)."""
         pairer = self.pairer
         assert pairer is not None
-        counts = tuple(getattr(pairer, key) for key, _ in STAMP_DROPS)
+        counts = _stamp_drop_counts(pairer)
         if counts == self._stamp_counts:  # the usual case: every drop has been said
             return
         for (key, what), count in zip(STAMP_DROPS, counts):
@@ -333,22 +340,22 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
                 f'{timing.max_gap} Ts after the last ones; restarting the estimator from the '
                 'initial state')
         if sample.input_timeout:
-            self.get_logger().warn(
+            self.throttle(
+                'input timeout', self.get_logger().warning,
                 f'the measurement at stamp {sample.stamp_ns} ns was used without its input '
                 f'(none stamped at or after it within input_wait '
                 f'{self.runner.timing.input_wait:g} s); the last input before it applies; for '
-                'an input published only on change set input_mode: on_change',
-                throttle_duration_sec=WARN_EVERY_S)
+                'an input published only on change set input_mode: on_change')
         self.counts['missing_input'] += sample.u_held
         self.counts['samples'] += 1
         # The model describes deviations from the operating point (model.u0, model.y0).
-        if self.u0.any() or self.y0.any():
+        if self._offset:
             sample = replace(sample, u=sample.u - self.u0,
                              y=None if sample.y is None else sample.y - self.y0)
         guarded = self.runner.step(sample)
         if guarded.message:
-            self.get_logger().warn(f'at stamp {sample.stamp_ns} ns: {guarded.message}',
-                                   throttle_duration_sec=WARN_EVERY_S)
+            self.throttle(f'guard {guarded.event}', self.get_logger().warning,
+                          f'at stamp {sample.stamp_ns} ns: {guarded.message}')
         result, corrected = guarded.result, guarded.corrected
         if result is None or not self.enabled or not self.active:
             return  # nothing to publish (counted by the guard), or paused

@@ -34,6 +34,7 @@ from estimation_nodes.params import (
 )
 from estimation_nodes.qos import DATA_QOS, INPUT_QOS, overriding
 from estimation_nodes.runner import run
+from estimation_nodes.throttle import Throttle
 from sysid.checks import as_count, as_nonnegative, as_positive
 from sysid.errors import SysidError
 from sysid.io.config import excitation_from_params, noise_from_params, operating_point
@@ -52,6 +53,7 @@ class PlantNode(Node):
         super().__init__('plant')
         files = params_files_from_args(argv, self.get_fully_qualified_name())
         self.params = declare_all(self, PLANT)
+        self.throttle = Throttle(WARN_EVERY_S)
         self.model = plant_model_from_params(self.params)
         self.simulator = simulator_from_params(self.params, self.model, self._count('seed'))
         self.u0, self.y0 = operating_point(self.params, self.model)
@@ -95,8 +97,8 @@ class PlantNode(Node):
         try:
             self.command = vector_from_joint_state(msg, self.model.input_names)
         except RejectedMessage as err:
-            self.get_logger().warn(f'dropped a message on plant/command: {err}',
-                                   throttle_duration_sec=WARN_EVERY_S)
+            self.throttle('dropped plant/command', self.get_logger().warning,
+                          f'dropped a message on plant/command: {err}')
 
     def _check_noise(self, parameters: list[Parameter]) -> SetParametersResult:
         merged = dict(self.params)

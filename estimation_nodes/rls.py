@@ -130,8 +130,9 @@ class RlsNode(EstimatorNode[Any]):
         if first is None:
             return
         if not self.client.services_are_ready():
-            self.get_logger().warn(f'{self.params["adapt.target"]} has no parameter services; '
-                                   'model not sent', throttle_duration_sec=5.0)
+            self.throttle('no target', self.get_logger().warning,
+                          f'{self.params["adapt.target"]} has no parameter services; model '
+                          'not sent')
             return
         future = self.client.set_parameters_atomically(
             [Parameter('model.T', value=first.T), Parameter('model.K', value=first.K)])
