@@ -316,10 +316,11 @@ class StampPairer:
 
     # -- the time line --------------------------------------------------------------------
     def _newest_ns(self) -> int | None:
-        stamps = [w.stamp_ns for w in self._pending[-1:]]
-        if self._last_ns is not None:
-            stamps.append(self._last_ns)
-        return max(stamps, default=None)
+        last = self._last_ns
+        if not self._pending:
+            return last
+        newest = self._pending[-1].stamp_ns
+        return newest if last is None else max(newest, last)
 
     def _measurement_in_line(self, stamp_ns: int) -> bool:
         newest = self._newest_ns()

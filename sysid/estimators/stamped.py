@@ -99,7 +99,7 @@ class StampedEstimator:
         # Every step goes through the guard (sysid.estimators.guard): a numerical failure is
         # undone and counted, a measurement far outside its innovation covariance is gated.
         self.guard = GuardedEstimator(make(), make, guard or GuardSettings(gate_false_alarm=0.0))
-        self._post: tuple[Array, Array | None, Array] | None = None
+        self._post: tuple[Any, Array] | None = None  # the last step result and its input
 
     @property
     def estimator(self) -> Any:
@@ -124,25 +124,24 @@ class StampedEstimator:
                 abs(interval - self.timing.dt_ns) > SNAP_NS:
             self._repredict(interval)
         guarded = self.guard.step(sample.u, sample.y)
-        result = guarded.result
-        if result is not None:
-            P_post = getattr(result, 'P_post', None)
-            self._post = (np.asarray(result.x_post), None if P_post is None else
-                          np.asarray(P_post), np.asarray(sample.u, dtype=float))
+        if guarded.result is not None:
+            self._post = (guarded.result, sample.u)
         return guarded
 
     def _repredict(self, interval_ns: int) -> None:
         """Replace the estimator's prediction over Ts by one over the real interval."""
         assert self.models is not None and self._post is not None
-        x_post, P_post, u = self._post
+        result, u = self._post
+        x_post = np.asarray(result.x_post)
+        P_post = getattr(result, 'P_post', None)
         model = self.models.at(interval_ns)
-        x_prior = model.A @ x_post + model.B @ u
+        x_prior = model.A @ x_post + model.B @ np.asarray(u, dtype=float)
         if P_post is None:
             self.estimator.set_prior(x_prior)
             return
         scale = interval_ns / self.timing.dt_ns
         GQG = model.G @ self.estimator.Q @ model.G.T
-        P_prior = model.A @ P_post @ model.A.T + scale * GQG
+        P_prior = model.A @ np.asarray(P_post) @ model.A.T + scale * GQG
         self.estimator.set_prior(x_prior, 0.5 * (P_prior + P_prior.T))
 
 
