@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['CONVERGED_RTOL', 'FROZEN', 'KalmanSchedule', 'MISSING', 'filter_record',
+__all__ = ['CONVERGED_RTOL', 'FROZEN', 'KalmanSchedule', 'MISSING', 'converged', 'filter_record',
            'lti_states', 'normalized_innovations', 'steady_cholesky_nis']
 
 Array = NDArray[np.float64]
@@ -39,6 +39,11 @@ IntArray = NDArray[np.int64]
 #: max|P(k|k-1)|, i.e. P has reached its floating-point fixed point up to ~50 ulp; the gain
 #: error left is then below 1e-14 relative, far inside the 1e-9 agreement with stepping.
 CONVERGED_RTOL = 1e-14
+
+
+def converged(P_next: Array, P: Array) -> bool:
+    """Whether the covariance recursion has converged from P(k|k-1) to P(k+1|k)."""
+    return bool(np.max(np.abs(P_next - P)) <= CONVERGED_RTOL * np.max(np.abs(P)))
 # Stretches shorter than this many blocks are stepped directly (the set-up costs more).
 _MIN_BLOCKS = 2
 

@@ -18,7 +18,7 @@ from sysid.design.kalman_gains import filter_gain, joseph_update, measurement_ga
 from sysid.errors import ConfigError
 from sysid.estimators.base import run_estimator
 from sysid.estimators.fast import (
-    CONVERGED_RTOL,
+    converged,
     filter_record,
     FROZEN,
     KalmanSchedule,
@@ -26,6 +26,7 @@ from sysid.estimators.fast import (
     normalized_innovations,
     steady_cholesky_nis,
 )
+from sysid.estimators.update import DataUpdate
 from sysid.models.statespace import LinearModel, noise_covariances, require_observable
 
 __all__ = ['KALMAN_MODES', 'KalmanFilter', 'KalmanRun', 'KalmanStep', 'kalman_schedule',
@@ -34,6 +35,10 @@ __all__ = ['KALMAN_MODES', 'KalmanFilter', 'KalmanRun', 'KalmanStep', 'kalman_sc
 Array = NDArray[np.float64]
 
 KALMAN_MODES = ('time_varying', 'steady_state')
+
+
+#: M, P(k|k), P(k+1|k) and S of one covariance step.
+Covariances = tuple[Array, Array, Array, Array]
 
 
 @dataclass(frozen=True)
@@ -100,7 +105,9 @@ class KalmanFilter:
         self._model, self._mode = model, mode
         self._x = initial_state(x0, model.n)
         self._P = initial_covariance(P0, model.n)
-        self._prepared: tuple[Array, tuple[Array, Array, Array, Array]] | None = None
+        self._update = DataUpdate(model)
+        self._prepared: tuple[Array, Covariances] | None = None
+        self._frozen: tuple[Array, Covariances] | None = None
         self.set_noise(Q, R)
 
     @property
@@ -159,7 +166,7 @@ class KalmanFilter:
 
         """
         q, r = noise_covariances(self._model, Q, R, r_definite=True)
-        self._prepared = None
+        self._prepared = self._frozen = None
         mdl = self._model
         if self._mode == 'steady_state':
             M, P_prior, P_post = filter_gain(mdl, q, r)
@@ -188,7 +195,7 @@ class KalmanFilter:
 
         """
         mdl = self._model
-        u_k = as_vector('u', u, mdl.m)
+        u_k = as_vector('u', u, mdl.m, copy=False)
         P = self._P
         if self._mode == 'steady_state':
             M, P_post, P_pred, S = self._M, self._P_post_ss, P, self._S_ss
@@ -199,14 +206,15 @@ class KalmanFilter:
             if prepared is not None and prepared[0] is P and y is not None:
                 M, P_post, P_pred, S = prepared[1]
             else:
-                M, P_post, P_pred, S = self.covariance_step(P, y is not None)
+                M, P_post, P_pred, S = self._covariances(P, y is not None)
         if y is None:
-            return self._predict(u_k, self._x, P_post, np.full(mdl.p, np.nan), S, np.nan,
-                                 P_pred)
-        y_k = as_vector('y', y, mdl.p)
-        e = y_k - mdl.C @ self._x - mdl.D @ u_k
+            x_post = self._x
+            x_pred = mdl.A @ x_post + mdl.B @ u_k
+            return self._result(x_post, P_post, x_pred, P_pred, np.full(mdl.p, np.nan), S,
+                                np.nan)
+        e, x_post, x_pred = self._update(M, self._x, u_k, as_vector('y', y, mdl.p, copy=False))
         nis = float(e @ solve_small(S, e))
-        return self._predict(u_k, self._x + M @ e, P_post, e, S, nis, P_pred)
+        return self._result(x_post, P_post, x_pred, P_pred, e, S, nis)
 
     def prepare(self) -> None:
         """
@@ -223,11 +231,29 @@ class KalmanFilter:
             return
         try:
             with np.errstate(over='raise', invalid='raise', divide='raise'):
-                self._prepared = (self._P, self.covariance_step(self._P, True))
+                self._prepared = (self._P, self._covariances(self._P, True))
+                self._update.prepare(self._prepared[1][0])
         except (FloatingPointError, np.linalg.LinAlgError):
             self._prepared = None
 
-    def covariance_step(self, P: Array, corrected: bool) -> tuple[Array, Array, Array, Array]:
+    def _covariances(self, P: Array, corrected: bool) -> Covariances:
+        """
+        Return the covariance step from P(k|k-1), frozen once converged (kalman_schedule).
+
+        Once P(k+1|k) has converged, the step from it is computed once and used while
+        measurements come (its own P(k+1|k) is the next P(k|k-1)); a missing measurement
+        or a new prior runs the recursion again.
+
+        """
+        frozen = self._frozen
+        if corrected and frozen is not None and (P is frozen[0] or P is frozen[1][2]):
+            return frozen[1]
+        step = self.covariance_step(P, corrected)
+        if corrected and converged(step[2], P):
+            self._frozen = (step[2], self.covariance_step(step[2], True))
+        return step
+
+    def covariance_step(self, P: Array, corrected: bool) -> Covariances:
         """
         One time-varying covariance step from P(k|k-1); the data do not enter.
 
@@ -259,10 +285,8 @@ class KalmanFilter:
         P_pred = mdl.A @ P_post @ mdl.A.T + self._GQG
         return M, P_post, 0.5 * (P_pred + P_pred.T), S
 
-    def _predict(self, u_k: Array, x_post: Array, P_post: Array, e: Array, S: Array,
-                 nis: float, P_pred: Array) -> KalmanStep:
-        mdl = self._model
-        x_pred = mdl.A @ x_post + mdl.B @ u_k
+    def _result(self, x_post: Array, P_post: Array, x_pred: Array, P_pred: Array, e: Array,
+                S: Array, nis: float) -> KalmanStep:
         self._x, self._P = x_pred, P_pred
         return KalmanStep(x_post=x_post, P_post=P_post.copy(), x_pred=x_pred.copy(),
                           P_pred=P_pred.copy(), innovation=e, S=S, nis=nis)
@@ -387,9 +411,9 @@ def kalman_schedule(kf: KalmanFilter, present: NDArray[np.bool_]) -> KalmanSched
 
     The covariance recursion does not depend on the data, so it is run here alone, with
     :meth:`KalmanFilter.covariance_step` (the filter's own step). Once P(k+1|k) has
-    converged (max|P(k+1|k) - P(k|k-1)| <= :data:`sysid.estimators.fast.CONVERGED_RTOL` times
-    max|P(k|k-1)|) the gain is frozen until the next missing measurement, from which the
-    recursion runs again. Steady-state mode uses its fixed gain throughout.
+    converged (:func:`sysid.estimators.fast.converged`) the gain is frozen until the next
+    missing measurement, from which the recursion runs again, as in
+    :meth:`KalmanFilter.step`. Steady-state mode uses its fixed gain throughout.
 
     Parameters
     ----------
@@ -430,8 +454,7 @@ def kalman_schedule(kf: KalmanFilter, present: NDArray[np.bool_]) -> KalmanSched
             gains.append(M)
             label[k] = len(gains) - 1
         k += 1
-        if present[k - 1] and np.max(np.abs(P_k_pred - P)) <= \
-                CONVERGED_RTOL * np.max(np.abs(P)):
+        if present[k - 1] and converged(P_k_pred, P):
             # Frozen from sample k to the next missing measurement.
             M_inf, post_inf, pred_inf, S_inf = kf.covariance_step(P_k_pred, True)
             gains[0] = M_inf

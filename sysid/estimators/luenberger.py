@@ -19,6 +19,7 @@ from sysid.design.poles import as_poles, check_stable
 from sysid.errors import ConfigError
 from sysid.estimators.base import run_estimator
 from sysid.estimators.fast import filter_record, FROZEN, MISSING
+from sysid.estimators.update import DataUpdate
 from sysid.models.statespace import LinearModel, require_observable
 
 __all__ = ['LuenbergerObserver', 'ObserverRun', 'ObserverStep', 'run_observer']
@@ -72,6 +73,7 @@ class LuenbergerObserver:
         model.require_discrete('the observer')
         require_observable(model.A, model.C, 'observer', delay_states=model.delay_states)
         self._model = model
+        self._update = DataUpdate(model)
         self._x = initial_state(x0, model.n)
         self.set_poles(poles)
 
@@ -158,14 +160,14 @@ class LuenbergerObserver:
 
         """
         mdl = self._model
-        u_k = as_vector('u', u, mdl.m)
+        u_k = as_vector('u', u, mdl.m, copy=False)
         if y is None:
             e = np.full(mdl.p, np.nan)
             x_post = self._x.copy()
+            x_pred = mdl.A @ x_post + mdl.B @ u_k
         else:
-            e = as_vector('y', y, mdl.p) - mdl.C @ self._x - mdl.D @ u_k
-            x_post = self._x + self._M @ e
-        x_pred = mdl.A @ x_post + mdl.B @ u_k
+            e, x_post, x_pred = self._update(self._M, self._x, u_k,
+                                             as_vector('y', y, mdl.p, copy=False))
         self._x = x_pred
         return ObserverStep(x_post=x_post, x_pred=x_pred.copy(), innovation=e)
 

@@ -9,7 +9,8 @@ import scipy.linalg
 
 from sysid.design.kalman_gains import continuous_kalman_gain, filter_gain, predictor_gain
 from sysid.errors import ConfigError, DimensionError
-from sysid.estimators.kalman import KalmanFilter, run_kalman
+from sysid.estimators.fast import FROZEN
+from sysid.estimators.kalman import kalman_schedule, KalmanFilter, run_kalman
 from sysid.models.fopdt import first_order_plus_dead_time
 from sysid.models.statespace import LinearModel
 from sysid.sim.excitation import make_excitation
@@ -265,7 +266,8 @@ def test_missing_measurement_predicts_without_correction() -> None:
     run = run_kalman(model, Q, R, np.ones((3, 1)), y)
     kf = KalmanFilter(model, Q, R)
     by_hand = [kf.step([1.0], row if not np.isnan(row).any() else None) for row in y]
-    np.testing.assert_array_equal(run.x_post, [s.x_post for s in by_hand])
+    # The record's vectorized pass and the steps round differently (an ulp).
+    np.testing.assert_allclose(run.x_post, [s.x_post for s in by_hand], rtol=1e-12, atol=0)
 
 
 def test_a_prepared_covariance_step_gives_the_same_numbers() -> None:
@@ -290,3 +292,22 @@ def test_a_prepared_covariance_step_gives_the_same_numbers() -> None:
         for field in ('x_post', 'P_post', 'x_pred', 'P_pred', 'innovation', 'S'):
             np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
         assert a.nis == b.nis or (np.isnan(a.nis) and np.isnan(b.nis))
+
+
+def test_the_stepped_filter_freezes_its_covariance_where_the_schedule_does() -> None:
+    """Once P has converged, a step's covariances are the offline schedule's, bit for bit."""
+    model = tank()
+    present = np.ones(400, dtype=bool)
+    present[[150, 151, 300]] = False  # the recursion runs again after each, then freezes
+    kf = KalmanFilter(model, 1e-4 * np.eye(model.G.shape[1]), 0.01 * np.eye(model.p))
+    schedule = kalman_schedule(kf, present)
+    frozen = schedule.label == FROZEN
+    assert frozen[100:150].all() and not frozen[150:152].any() and frozen[250:300].all()
+    u = np.ones(model.m)
+    for k in range(present.size):
+        if k % 2:
+            kf.prepare()  # what the node does between samples: the same numbers
+        step = kf.step(u, np.zeros(model.p) if present[k] else None)
+        np.testing.assert_array_equal(step.P_post, schedule.P_post[k])
+        np.testing.assert_array_equal(step.P_pred, schedule.P_pred[k])
+        np.testing.assert_array_equal(step.S, schedule.S[k])
