@@ -117,8 +117,8 @@ class CachedExecutor(Executor):
     per ``EVENT_POLL_S``, not on every wait: each entity in a wait set costs every wait
     time in the middleware, and a QoS event may well be reported a tenth of a second late.
     After a subscription's callback, when nothing else is ready, every subscription is
-    tried once before the next wait: a message that came meanwhile costs a take (about
-    3 us) instead of a wait.
+    tried once before the next wait, the one that ran last: a message that came meanwhile
+    costs a take (about 3 us) instead of a wait.
 
     """
 
@@ -166,9 +166,12 @@ class CachedExecutor(Executor):
                 # What came while that callback ran (the measurement right behind its
                 # input) is taken now rather than after another wait; once per wait, so
                 # that a steady stream does not keep timers and services waiting.
+                # The one that just ran goes last: its next message is the least likely.
                 self._drained = True
-                self._ready.extend(('subscription', sub, n)
-                                   for sub, n in self._plan.subscriptions if self._direct(sub))
+                subs = self._plan.subscriptions
+                at = next((i for i, (sub, _) in enumerate(subs) if sub is entity), -1) + 1
+                self._ready.extend(('subscription', sub, n) for sub, n in subs[at:] + subs[:at]
+                                   if self._direct(sub))
 
     # -- waiting --------------------------------------------------------------------------
     def _wait(self, timeout_ns: int) -> List[Ready]:
