@@ -8,11 +8,12 @@ callback in a Task. For an estimator node (a lifecycle node with 2 subscriptions
 filter step itself (bench/NOTES.md). :class:`CachedExecutor` lists the entities once, and
 again only after its guard condition fired (rclpy triggers it when a node is added or
 removed and when an entity is created or destroyed), reuses the wait set, and calls
-subscription and timer callbacks directly. QoS events are waited on ten times a second
-rather than on every wait. Services, clients, guard conditions, QoS events and coroutine
-callbacks go through rclpy's own handlers (``Executor._make_handler`` and its ``_take_*``
-methods), as in SingleThreadedExecutor; while one of those coroutines is pending, the wait
-set is built afresh each time from the entities that may run, as rclpy does.
+subscription and timer callbacks directly. Services and QoS events are waited on once
+every 20 ms while messages keep the executor busy, not on every wait. Services,
+clients, guard conditions, QoS events and coroutine callbacks go through rclpy's own
+handlers (``Executor._make_handler`` and its ``_take_*`` methods), as in
+SingleThreadedExecutor; while one of those coroutines is pending, the wait set is built
+afresh each time from the entities that may run, as rclpy does.
 ``rclpy.experimental.EventsExecutor`` avoids the rebuild too but keeps a core busy while
 idle in rclpy 7.1.6 (bench/bench_executors.py).
 
@@ -80,22 +81,27 @@ class _Plan:
             for entity, node in group}
         # Handles to hold while waiting (a destroyed entity's handle then waits for us).
         self.handles: List[Any] = [entity.handle for group in (
-            self.subscriptions, self.clients, self.services, self.timers, self.guards)
+            self.subscriptions, self.clients, self.timers, self.guards)
             for entity, _ in group] + [waitable for waitable, _ in self.waitables]
-        self.polling_handles = self.handles + [event for event, _ in self.events]
+        self.polling_handles = self.handles + [service.handle for service, _ in self.services] \
+            + [event for event, _ in self.events]
         self.adders = [(entity.handle, add) for group, add in (
             (self.subscriptions, _rclpy.WaitSet.add_subscription),
             (self.clients, _rclpy.WaitSet.add_client),
-            (self.services, _rclpy.WaitSet.add_service),
             (self.timers, _rclpy.WaitSet.add_timer),
             (self.guards, _rclpy.WaitSet.add_guard_condition)) for entity, _ in group]
-        self.wait_set = self._wait_set(context, self.waitables)
-        self.polling_wait_set = self._wait_set(context, self.waitables + self.events) \
-            if self.events else self.wait_set
+        self.service_adders = [(service.handle, _rclpy.WaitSet.add_service)
+                               for service, _ in self.services]
+        self.polled = bool(self.services or self.events)
+        self.wait_set = self._wait_set(context, self.waitables, 0)
+        self.polling_wait_set = self._wait_set(context, self.waitables + self.events,
+                                               len(self.services)) \
+            if self.polled else self.wait_set
 
-    def _wait_set(self, context: Context, waitables: List[Tuple[Any, Node]]) -> Any:
+    def _wait_set(self, context: Context, waitables: List[Tuple[Any, Node]],
+                  services: int) -> Any:
         count = NumberOfEntities(len(self.subscriptions), len(self.guards), len(self.timers),
-                                 len(self.clients), len(self.services))
+                                 len(self.clients), services)
         for waitable, _ in waitables:
             count += waitable.get_num_entities()
         handle: Any = context.handle
@@ -112,18 +118,21 @@ class CachedExecutor(Executor):
     Use it as SingleThreadedExecutor: ``add_node``, ``spin``, ``spin_once(timeout_sec)``,
     ``spin_until_future_complete``. Callbacks run in the spinning thread, one per
     ``spin_once``, in rclpy's order (waitables, timers, subscriptions, guard conditions,
-    clients, services). QoS events (incompatible QoS, liveliness and the like: rclpy's
-    EventHandler waitables, two or so per publisher and subscription) are waited on once
-    per ``EVENT_POLL_S``, not on every wait: each entity in a wait set costs every wait
-    time in the middleware, and a QoS event may well be reported a tenth of a second late.
+    clients, services). Services (14 on a lifecycle estimator node: parameters, lifecycle,
+    reset, enable) and QoS events (incompatible QoS, liveliness and the like: rclpy's
+    EventHandler waitables, two or so per publisher and subscription) are in the waits of
+    once per ``POLL_S`` only: each entity in a wait set costs every wait time in the
+    middleware, and a parameter request or a QoS event may well wait 20 ms. An idle
+    executor's waits include them all (each wait then lasts longer than ``POLL_S``),
+    so only a busy one answers a service later, by at most ``POLL_S``.
     After a subscription's callback, when nothing else is ready, every subscription is
     tried once before the next wait, the one that ran last: a message that came meanwhile
     costs a take (about 3 us) instead of a wait.
 
     """
 
-    #: How often the wait includes the QoS events [s].
-    EVENT_POLL_S = 0.1
+    #: How often the wait includes the services and QoS events [s].
+    POLL_S = 0.02
 
     def __init__(self, *, context: Optional[Context] = None) -> None:
         super().__init__(context=context)
@@ -182,10 +191,10 @@ class CachedExecutor(Executor):
         if plan is None or self._tasks:
             plan = self._make_plan()
         now = time.monotonic_ns()
-        polling = bool(plan.events) and now >= self._next_poll_ns
+        polling = plan.polled and now >= self._next_poll_ns
         if polling:
-            self._next_poll_ns = now + int(self.EVENT_POLL_S * 1e9)
-        elif plan.events:  # wake up for the next poll of the QoS events
+            self._next_poll_ns = now + int(self.POLL_S * 1e9)
+        elif plan.polled:  # wake up for the next poll of the services and QoS events
             until_poll = self._next_poll_ns - now
             timeout_ns = until_poll if timeout_ns < 0 else min(timeout_ns, until_poll)
         handles = plan.polling_handles if polling else plan.handles
@@ -224,7 +233,7 @@ class CachedExecutor(Executor):
         wait_set = plan.polling_wait_set if polling else plan.wait_set
         waitables = plan.waitables + plan.events if polling else plan.waitables
         wait_set.clear_entities()
-        for handle, add in plan.adders:
+        for handle, add in plan.service_adders + plan.adders if polling else plan.adders:
             add(wait_set, handle)
         for waitable, _ in waitables:
             waitable.add_to_wait_set(wait_set)

@@ -162,3 +162,50 @@ def test_spin_in_a_thread_stops_on_shutdown(spun: tuple[Node, CachedExecutor]) -
     executor.shutdown()
     thread.join(5.0)
     assert not thread.is_alive()
+
+
+def test_services_are_answered_while_messages_keep_the_executor_busy(context: Context) -> None:
+    """A busy executor waits on its services once per POLL_S: calls are answered meanwhile."""
+    server = Node('busy_srv', context=context)
+    server.create_service(Trigger, 'busy', lambda _req, res: setattr(res, 'success', True) or res)
+    got: list[float] = []
+    server.create_subscription(Float64, 'flood', lambda m: got.append(m.data), RELIABLE)
+    executor = CachedExecutor(context=context)
+    executor.add_node(server)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    # The flood and the client on a context of their own, as another process would be.
+    other = Context()
+    rclpy.init(context=other, domain_id=context.get_domain_id())
+    try:
+        client_node = Node('busy_cli', context=other)
+        pub = client_node.create_publisher(Float64, 'flood', RELIABLE)
+        client = client_node.create_client(Trigger, 'busy')
+        client_executor = CachedExecutor(context=other)
+        client_executor.add_node(client_node)
+        assert spin_until(client_executor, lambda: client.service_is_ready() and
+                          pub.get_subscription_count() == 1)
+
+        def flood() -> None:  # about 1 kHz for 3 s
+            for i in range(3000):
+                pub.publish(value(float(i)))
+                time.sleep(0.001)
+
+        flooding = threading.Thread(target=flood, daemon=True)
+        flooding.start()
+        answered_while_flooding = 0
+        for _ in range(10):
+            future = client.call_async(Trigger.Request())
+            client_executor.spin_until_future_complete(future, timeout_sec=5.0)
+            answered_while_flooding += bool(future.done() and future.result().success and
+                                            flooding.is_alive())
+        flooding.join(10.0)
+        assert answered_while_flooding == 10
+        assert spin_until(client_executor, lambda: len(got) == 3000)
+        client_executor.shutdown()
+        client_node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=other)
+        executor.shutdown()
+        thread.join(5.0)
+        server.destroy_node()
