@@ -295,7 +295,21 @@ class StampPairer:
     def add_measurement(self, stamp_ns: int, values: Array,
                         now_ns: int | None = None) -> list[StampedSample]:
         """Add one measurement; return the steps that are now ready, oldest first."""
-        waiting = _Waiting(stamp_ns, np.asarray(values, dtype=float), now_ns)
+        values = np.asarray(values, dtype=float)
+        last = self._last_ns
+        if last is not None and not self._pending and not self._candidates and \
+                not self.timing.grid and self._covered(stamp_ns) and \
+                last < stamp_ns <= last + self.timing.max_gap * self._dt_ns:
+            # The usual measurement (after the last, nothing waiting, its input in): the
+            # step that queueing it would release at once, without the queue.
+            out = self._steps_for(stamp_ns, values, False)
+            self._trim_inputs()
+            return out
+        return self._queue_measurement(stamp_ns, values, now_ns)
+
+    def _queue_measurement(self, stamp_ns: int, values: Array,
+                           now_ns: int | None) -> list[StampedSample]:
+        waiting = _Waiting(stamp_ns, values, now_ns)
         if not self._measurement_in_line(stamp_ns):
             return self._hold_apart(waiting) + self.expire(now_ns)
         self.stray += len(self._candidates)  # an in-line one came: those were stray stamps
