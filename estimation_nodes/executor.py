@@ -90,8 +90,8 @@ class _Plan:
             (self.clients, _rclpy.WaitSet.add_client),
             (self.timers, _rclpy.WaitSet.add_timer),
             (self.guards, _rclpy.WaitSet.add_guard_condition)) for entity, _ in group]
-        self.service_adders = [(service.handle, _rclpy.WaitSet.add_service)
-                               for service, _ in self.services]
+        self.polling_adders = [(service.handle, _rclpy.WaitSet.add_service)
+                               for service, _ in self.services] + self.adders
         self.polled = bool(self.services or self.events)
         self.wait_set = self._wait_set(context, self.waitables, 0)
         self.polling_wait_set = self._wait_set(context, self.waitables + self.events,
@@ -233,7 +233,7 @@ class CachedExecutor(Executor):
         wait_set = plan.polling_wait_set if polling else plan.wait_set
         waitables = plan.waitables + plan.events if polling else plan.waitables
         wait_set.clear_entities()
-        for handle, add in plan.service_adders + plan.adders if polling else plan.adders:
+        for handle, add in plan.polling_adders if polling else plan.adders:
             add(wait_set, handle)
         for waitable, _ in waitables:
             waitable.add_to_wait_set(wait_set)

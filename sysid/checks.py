@@ -160,13 +160,12 @@ def as_vector(name: str, value: Any, size: int | None = None, copy: bool = True)
     """
     if not copy and type(value) is np.ndarray and value.ndim == 1 and \
             value.dtype == np.float64:
-        if size is not None and value.size != size:
-            raise DimensionError(f'{name} must have {size} entries; got {value.size}')
-        return check_finite(name, value)
-    try:
-        arr = np.array(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as err:
-        raise ConfigError(f'{name} must be a list of numbers; got {value!r}') from err
+        arr = value
+    else:
+        try:
+            arr = np.array(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f'{name} must be a list of numbers; got {value!r}') from err
     if size is not None and arr.size != size:
         raise DimensionError(f'{name} must have {size} entries; got {arr.size}')
     return check_finite(name, arr)

@@ -44,6 +44,8 @@ CONVERGED_RTOL = 1e-14
 def converged(P_next: Array, P: Array) -> bool:
     """Whether the covariance recursion has converged from P(k|k-1) to P(k+1|k)."""
     return bool(np.max(np.abs(P_next - P)) <= CONVERGED_RTOL * np.max(np.abs(P)))
+
+
 # Stretches shorter than this many blocks are stepped directly (the set-up costs more).
 _MIN_BLOCKS = 2
 
