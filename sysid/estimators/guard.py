@@ -35,10 +35,11 @@ Rules, in the order they apply:
   way: from its initial state a filter may be far off (a steady-state filter's S knows
   nothing of P0), and gating that transient would refuse the very data it needs.
 
-The snapshot of a step is the estimator's attribute dictionary, copied shallowly: the
-estimators here (Kalman filter, observer) rebind their state arrays each step instead of
-writing into them, so the copy holds the state before the step. An estimator that
-updates its arrays in place provides ``snapshot() -> object`` and ``restore(object)``.
+The snapshot of a step is what the estimator's ``snapshot()`` returns, handed back to its
+``restore(object)`` to undo the step (the Kalman filter and the observer keep the few
+attributes a step rebinds: a tenth of the cost of copying them all). Without those
+methods it is the estimator's attribute dictionary, copied shallowly: enough for an
+estimator that rebinds its state arrays each step instead of writing into them.
 """
 from __future__ import annotations
 
@@ -75,6 +76,13 @@ DEFAULT_REINIT_AFTER = 10
 
 _NUMERICAL_ERRORS = (np.linalg.LinAlgError, FloatingPointError, OverflowError,
                      ZeroDivisionError, ValueError)
+
+
+# errstate as a decorator, made once: half the cost of a ``with np.errstate(...)`` per step.
+@np.errstate(over='raise', invalid='raise', divide='raise')
+def _step_raising(estimator: Any, u: Array, y: Array | None) -> Any:
+    """Step ``estimator``; floating-point overflow, invalid and divide errors raise."""
+    return estimator.step(u, y)
 
 
 def _matrices(model: Any, names: str) -> list[tuple[str, Array]]:
@@ -339,15 +347,15 @@ class GuardedEstimator(Generic[EstimatorT]):
     # -- internals --------------------------------------------------------------------
     def _try(self, u: Array, y: Array | None) -> tuple[Any, str | None]:
         try:
-            with np.errstate(over='raise', invalid='raise', divide='raise'):
-                result = self.estimator.step(u, y)
+            result = _step_raising(self.estimator, u, y)
         except _NUMERICAL_ERRORS as err:
             return None, f'{type(err).__name__}: {" ".join(str(err).split())}'
         for name in ('x_post', 'x_pred'):
             value = getattr(result, name, None)
             if value is None:
                 continue
-            value = np.asarray(value, dtype=float)
+            if type(value) is not np.ndarray or value.dtype != np.float64:
+                value = np.asarray(value, dtype=float)
             if not within(value, self.limit):
                 return None, (f'{name} not finite' if not np.isfinite(value).all() else
                               f'{name} beyond {self.limit:.3g}')

@@ -151,6 +151,14 @@ class KalmanFilter:
         if P is not None and self._mode == 'time_varying':
             self._P = check_psd('P', as_matrix('P', P, rows=self._model.n, cols=self._model.n))
 
+    def snapshot(self) -> tuple[Any, ...]:
+        """Return what a step changes, for :meth:`restore` (the guard undoes a failed step)."""
+        return self._x, self._P, self._prepared, self._frozen
+
+    def restore(self, state: tuple[Any, ...]) -> None:
+        """Go back to the state a :meth:`snapshot` returned (steps rebind, never write into)."""
+        self._x, self._P, self._prepared, self._frozen = state
+
     def set_noise(self, Q: Any, R: Any) -> None:
         """
         Replace Q and R from the next step on; the estimate is kept.

@@ -107,6 +107,14 @@ class LuenbergerObserver:
         """The discrete model the observer runs on."""
         return self._model
 
+    def snapshot(self) -> Array:
+        """Return what a step changes, for :meth:`restore` (the guard undoes a failed step)."""
+        return self._x
+
+    def restore(self, state: Array) -> None:
+        """Go back to the state a :meth:`snapshot` returned (steps rebind, never write into)."""
+        self._x = state
+
     def set_prior(self, x: Any, P: Any = None) -> None:
         """
         Replace the prior x(k|k-1) used by the next step.

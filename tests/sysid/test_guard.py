@@ -190,3 +190,49 @@ def test_the_guard_needs_only_the_contract() -> None:
     failed = guarded.step(np.array([1e3]), np.array([2.0]))  # exp(1000) overflows
     assert failed.event in ('numerical_failure', 'reinitialized')
     assert np.all(np.isfinite(guarded.estimator.x)) and guarded.counts['numerical_failures'] >= 1
+
+
+def _state(estimator: Any) -> dict[str, list[Any]]:
+    """Every attribute but the data update's cache, flattened, its arrays copied."""
+    return {key: [item.copy() if isinstance(item, np.ndarray) else item
+                  for item in _flatten(value)]
+            for key, value in vars(estimator).items() if key != '_update'}
+
+
+def _assert_same_state(got: dict[str, list[Any]], want: dict[str, list[Any]]) -> None:
+    assert got.keys() == want.keys()
+    for key in want:
+        assert len(got[key]) == len(want[key]), key
+        for a, b in zip(got[key], want[key]):
+            if isinstance(b, np.ndarray):
+                np.testing.assert_array_equal(a, b, err_msg=key)
+            else:
+                assert a is b or a == b, key
+
+
+def _flatten(value: Any) -> list[Any]:
+    if isinstance(value, tuple):
+        return [item for part in value for item in _flatten(part)]
+    return [value]
+
+
+@pytest.mark.parametrize('make', [
+    lambda: kalman_from_params(_tank_params()),
+    lambda: kalman_from_params(_tank_params(mode='steady_state')),
+    lambda: LuenbergerObserver(kalman_from_params(_tank_params()).model, [0.5, 0.6])],
+    ids=['kalman time-varying', 'kalman steady-state', 'observer'])
+def test_restoring_a_snapshot_undoes_every_change_of_a_step(make: Any) -> None:
+    """The filters' own snapshots hold all a step changes: P converging, prepared, frozen."""
+    estimator = make()
+    prepare = getattr(estimator, 'prepare', lambda: None)
+    # The time-varying covariances freeze at sample 451; the missing measurement at 550
+    # thaws them.
+    for k in range(600):
+        y = None if k in (5, 550) else np.array([1.0 + 0.01 * k])
+        before, state = _state(estimator), estimator.snapshot()
+        estimator.step(U0, y)
+        prepare()
+        estimator.restore(state)
+        _assert_same_state(_state(estimator), before)
+        estimator.step(U0, y)
+        prepare()
