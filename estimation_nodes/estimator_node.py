@@ -25,7 +25,7 @@ from __future__ import annotations
 from dataclasses import replace
 import operator
 import time
-from typing import Any, Generic, Sequence, TypeVar
+from typing import Any, Callable, Generic, Sequence, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
@@ -119,9 +119,13 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self._candidate: Any = None
         self.add_on_set_parameters_callback(self._check_update)
         self.add_post_set_parameters_callback(self._apply_update)
-        self.pubs = {topic: self._publisher(f'~/{topic}') for topic in self.outputs}
+        self.pubs = {topic: self._publisher(topic) for topic in self.outputs}
         self._volatile = {topic for topic, publisher in self.pubs.items()
                           if publisher.qos_profile.durability == DurabilityPolicy.VOLATILE}
+        # The outputs published: those with subscribers (kept by the publishers' matched
+        # events, which cost nothing per message), and every one whose durability keeps
+        # messages for late subscribers.
+        self._audience = set(self.pubs) - self._volatile
         for topic, callback in (('plant/input', self._on_input),
                                 ('plant/measurement', self._on_measurement)):
             resolved = self.resolve_topic_name(topic)
@@ -156,12 +160,23 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         assert self.runner is not None
         self.runner.estimator = estimator
 
-    def _publisher(self, topic: str) -> Any:
+    def _publisher(self, key: str) -> Any:
+        topic = f'~/{key}'
         resolved = self.resolve_topic_name(topic)
         return self.create_publisher(
             JointState, topic, DATA_QOS, qos_overriding_options=overriding(),
             event_callbacks=PublisherEventCallbacks(
-                incompatible_qos=self.qos_log.callback(resolved, 'offers')))
+                incompatible_qos=self.qos_log.callback(resolved, 'offers'),
+                matched=self._matched_callback(key)))
+
+    def _matched_callback(self, key: str) -> Callable[[Any], None]:
+        """Return the matched-event callback of output ``key``: keeps ``_audience``."""
+        def on_matched(status: Any) -> None:  # rmw_matched_status_t
+            if status.current_count or key not in self._volatile:
+                self._audience.add(key)
+            else:
+                self._audience.discard(key)
+        return on_matched
 
     # -- to implement --------------------------------------------------------------------
     def model_for(self, params: dict[str, Any]) -> Any:
@@ -375,13 +390,13 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         Publish ``values`` (1-D) on output ``key`` at ``stamp`` [ns], if anybody listens.
 
         An output without subscribers is skipped, unless its durability keeps messages
-        for late subscribers (a QoS override to transient_local).
+        for late subscribers (a QoS override to transient_local). A new subscriber is
+        known from its matched event: at once when the node is idle, within the
+        executor's ``POLL_S`` (20 ms) when messages keep it busy.
 
         """
-        publisher = self.pubs[key]
-        if key in self._volatile and not publisher.get_subscription_count():
-            return
-        publisher.publish(self.outgoing(key, names, values.size).encode(values, stamp))
+        if key in self._audience:
+            self.pubs[key].publish(self.outgoing(key, names, values.size).encode(values, stamp))
 
     def outgoing(self, key: str, names: Sequence[str], count: int) -> JointStateEncoder:
         """

@@ -159,6 +159,36 @@ def test_bad_messages_are_dropped_counted_and_leave_the_state_alone(kalman_feed:
     assert 'Traceback' not in log
 
 
+def test_an_output_subscribed_later_is_published_from_then_on(kalman_feed: Feed) -> None:
+    """
+    Outputs nobody reads are skipped; a reader that comes later gets them.
+
+    The node learns of the new reader from its publisher's matched event; this test fails
+    when that event is not followed (the prediction then never comes).
+    """
+    feed = kalman_feed
+    u, y = _signals(80, seed=7)
+    offline = kalman_from_params(load_params(config_file('kalman.yaml'), 'kalman'))
+    expected = np.array([offline.step(u[k], y[k]).x_pred for k in range(80)])
+    for k in range(40):
+        feed.publish(k, list(u[k]), list(y[k]), ('pump',), ('level',))
+        feed.collector.spin_until(lambda: False, 0.005)
+    feed.wait_estimates(40)
+    feed.collector.subscribe(['kalman/prediction'])
+    feed.collector.wait_matched(['kalman/prediction'], timeout=30.0)
+    predictions = feed.collector.series['kalman/prediction']
+    for k in range(40, 80):
+        feed.publish(k, list(u[k]), list(y[k]), ('pump',), ('level',))
+        feed.collector.spin_until(lambda: False, 0.005)
+    feed.wait_estimates(80)
+    # The node's side of the match may lag ours by the first few samples, not by 10 of 40.
+    assert feed.collector.spin_until(lambda: len(predictions.stamps) >= 30, 10.0), \
+        f'{len(predictions.stamps)} predictions of the last 40 samples'
+    got = [round(stamp / (DT * 1e9)) - 1 for stamp in predictions.stamps]  # x(k+1|k) at k+1
+    assert min(got) >= 40
+    np.testing.assert_allclose(predictions.values(), expected[got], rtol=0, atol=1e-9)
+
+
 def test_runtime_noise_change_is_checked_and_applies_from_the_next_sample(
         kalman_feed: Feed) -> None:
     feed = kalman_feed
