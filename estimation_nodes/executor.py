@@ -26,7 +26,7 @@ from __future__ import annotations
 from collections import deque
 import inspect
 import time
-from typing import Any, Callable, Deque, Iterable, List, Optional, Tuple, Union
+from typing import Any, Callable, cast, Deque, Iterable, List, Optional, Tuple, Union
 
 from rclpy.context import Context
 from rclpy.event_handler import EventHandler
@@ -44,7 +44,7 @@ from rclpy.task import Future
 from rclpy.utilities import timeout_sec_to_nsec
 from rclpy.waitable import NumberOfEntities
 
-__all__ = ['CachedExecutor', 'make_executor']
+__all__ = ['CachedExecutor', 'make_executor', 'take_message']
 
 #: What one ready entity is: its kind, the entity and its node (None: the executor's own).
 Ready = Tuple[str, Any, Optional[Node]]
@@ -288,11 +288,7 @@ class CachedExecutor(Executor):
 
     @staticmethod
     def _call_subscription(sub: Any) -> None:
-        try:
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
-        except InvalidHandle:  # destroyed after the wait
-            return
+        taken = take_message(sub)
         if taken is None:
             return
         if sub._callback_type is Subscription.CallbackType.MessageOnly:
@@ -327,6 +323,25 @@ class CachedExecutor(Executor):
             error = task.exception()
             if error is not None:
                 raise error
+
+
+def take_message(subscription: Subscription) -> Optional[Tuple[Any, Any]]:
+    """
+    Take one message of ``subscription`` now, as an executor does before its callback.
+
+    Returns (message, message info), the message as bytes for a raw subscription, or None
+    when there is none or the subscription was destroyed. For a callback that needs the
+    message another subscription received with its own (an estimator: the input of the
+    sample whose measurement came), without waiting for the executor's turn of the other
+    callback.
+
+    """
+    try:
+        with subscription.handle:
+            taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+    except InvalidHandle:  # destroyed meanwhile
+        return None
+    return cast(Optional[Tuple[Any, Any]], taken)
 
 
 def make_executor(context: Optional[Context] = None) -> Executor:

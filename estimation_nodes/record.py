@@ -21,6 +21,7 @@ from rclpy.exceptions import NameValidationException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
+from estimation_nodes.executor import take_message
 from estimation_nodes.interfaces import check_registered
 from estimation_nodes.params import check_overrides, declare_all, params_files_from_args, RECORD
 from estimation_nodes.qos import DATA_QOS
@@ -157,8 +158,7 @@ class RecordNode(Node):
         callback (what the executor's own take does, repeated) removes that cap.
         """
         while not self.finished:
-            with subscription.handle:
-                taken = subscription.handle.take_message(subscription.msg_type, True)
+            taken = take_message(subscription)
             if taken is None:
                 return
             self._on_message(topic, taken[0])
