@@ -10,7 +10,7 @@ from common import figure, save_results
 import numpy as np
 import ros_driver as rd
 
-REPS = 2
+REPS = 3
 # Start-ups per node besides those of REPS: one start in a few waits about 3 s longer for
 # Fast DDS discovery (the relay's too; bench/NOTES.md), so the median needs more than two.
 STARTUP_REPS = 7

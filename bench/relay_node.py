@@ -1,4 +1,10 @@
-"""The baseline: a bare rclpy relay node (subscribe plant/measurement, republish it)."""
+"""
+The baseline: a bare rclpy relay node (subscribe plant/measurement, republish it).
+
+With ``--take-input`` it also takes every plant/input message (raw; it keeps the last):
+the least a node that needs both of the driver's messages per sample must do, to tell
+what the second message costs from what the estimators cost.
+"""
 from __future__ import annotations
 
 import os
@@ -18,6 +24,12 @@ def main() -> int:
     rclpy.init(args=sys.argv)
     node = Node('relay')
     pub = node.create_publisher(JointState, 'relay/estimate', QOS)
+    if '--take-input' in sys.argv:
+        # Subscribed first, so that an input and a measurement ready together are taken in
+        # the order the estimators need them (the input of a sample, then its measurement).
+        last_input: list[bytes] = [b'']
+        node.create_subscription(JointState, 'plant/input',
+                                 lambda data: last_input.__setitem__(0, data), QOS, raw=True)
     node.create_subscription(JointState, 'plant/measurement', pub.publish, QOS)
     # The baseline spins rclpy's SingleThreadedExecutor. RELAY_EXECUTOR=events picks
     # rclpy.experimental.EventsExecutor, which in rclpy 7.1.6 spins at 100 % CPU when idle

@@ -85,6 +85,28 @@ def subspace_rows(sub: dict[str, Any]) -> list[str]:
     return lines
 
 
+def two_message_rows(nodes: dict[str, Any], names: Any) -> list[str]:
+    """Return the latencies of the estimators over those of the relay that takes both topics."""
+    base = nodes.get('relay_input', {})
+    if not base:
+        return []
+    lines = ['', '## The estimators against a relay that also takes plant/input', '',
+             'The relay of the table above takes one message per sample; the estimators take '
+             'two (the input, then the measurement). `relay_node.py --take-input` also takes '
+             'each input (raw, keeping the last) on the same SingleThreadedExecutor: the least '
+             'an rclpy node that needs both messages does. Its figures are from its own '
+             'repetitions in this run (no goal; it tells what the second message costs).', '',
+             '| what | relay taking both topics | this package | ratio |', '|---|---|---|---|']
+    for rate in (100, 500, 1000):
+        for key, label in names:
+            for q in ('p50', 'p99'):
+                fig = nodes.get(key, {}).get(f'{q}_{rate}')
+                ref = base.get(f'{q}_{rate}')
+                lines.append(f'| latency, {rate} Hz, {q}, {label} | {fmt(ref)} | {fmt(fig)} | '
+                             f'{ratio(fig, ref):.2f}x |')
+    return lines
+
+
 def main() -> int:
     seconds = sys.argv[1] if len(sys.argv) > 1 else '?'
     failed = sys.argv[2:]
@@ -122,10 +144,11 @@ def main() -> int:
     b_nodes = before.get('nodes', {})
     names = (('kalman_tv', 'kalman time-varying'), ('kalman_ss', 'kalman steady-state'),
              ('observer', 'observer'), ('kalman_fopdt31', 'kalman FOPDT 31 states'),
-             ('relay_cached', 'the relay on the nodes\' executor'))
+             ('relay_cached', 'the relay on the nodes\' executor'),
+             ('relay_input', 'the relay, also taking plant/input'))
     # The issue sets goals for the kalman (both modes) and the observer; the 31-state
-    # FOPDT filter and the relay on the nodes' executor are measured alongside.
-    measured_only = ('kalman_fopdt31', 'relay_cached')
+    # FOPDT filter and the two other relays are measured alongside.
+    measured_only = ('kalman_fopdt31', 'relay_cached', 'relay_input')
 
     def goal_text(key: str, r: float, goal: float, higher: bool) -> str:
         return '- (measured)' if key in measured_only else \
@@ -232,6 +255,7 @@ def main() -> int:
         lines.append(f'| `sysid fit` on {w1["bags"]} bags of {w1["samples"]} samples{load} | '
                      f'one process {fmt(w1)} | 2 worker processes {fmt(w2)} | speed-up '
                      f'{w1["median"] / w2["median"]:.2f}x | - | {was} |')
+    lines += two_message_rows(nodes, names[:3])
     lines += subspace_rows(res.get('subspace', {}))
     lines += ['', '## Start-up imports', '',
               '| module | import time | RSS after import | modules | heavy modules loaded |',

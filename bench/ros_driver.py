@@ -28,6 +28,8 @@ NODES: dict[str, tuple[list[str], str]] = {
     'relay': ([sys.executable, str(BENCH_DIR / 'relay_node.py')], 'relay/estimate'),
     'relay_cached': ([sys.executable, str(BENCH_DIR / 'relay_node.py'), '--cached'],
                      'relay/estimate'),
+    'relay_input': ([sys.executable, str(BENCH_DIR / 'relay_node.py'), '--take-input'],
+                    'relay/estimate'),
     'kalman_tv': ([str(LIB / 'kalman'), '--ros-args', '--params-file',
                    str(ROOT / 'config/kalman.yaml')], 'kalman/estimate'),
     'kalman_ss': ([str(LIB / 'kalman'), '--ros-args', '--params-file',
