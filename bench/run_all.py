@@ -12,7 +12,7 @@ from common import BENCH_DIR, ROOT
 SCRIPTS = (('bench_offline.py', 600), ('bench_fopdt.py', 600), ('bench_bags.py', 900),
            ('bench_batch.py', 600), ('bench_subspace.py', 1500), ('bench_imports.py', 300),
            ('bench_executors.py', 120),
-           ('bench_nodes.py', 1500))
+           ('bench_nodes.py', 2400))
 
 
 def main() -> int:
