@@ -330,10 +330,8 @@ def take_message(subscription: Subscription) -> Optional[Tuple[Any, Any]]:
     Take one message of ``subscription`` now, as an executor does before its callback.
 
     Returns (message, message info), the message as bytes for a raw subscription, or None
-    when there is none or the subscription was destroyed. For a callback that needs the
-    message another subscription received with its own (an estimator: the input of the
-    sample whose measurement came), without waiting for the executor's turn of the other
-    callback.
+    when there is none or the subscription was destroyed. The executor takes with it, and
+    so does a callback that takes the rest of its queue at once (the recorder's).
 
     """
     try:

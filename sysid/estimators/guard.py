@@ -37,7 +37,7 @@ Rules, in the order they apply:
 
 The snapshot of a step is what the estimator's ``snapshot()`` returns, handed back to its
 ``restore(object)`` to undo the step (the Kalman filter and the observer keep the few
-attributes a step rebinds: a tenth of the cost of copying them all). Without those
+attributes a step rebinds, at a fraction of the cost of copying them all). Without those
 methods it is the estimator's attribute dictionary, copied shallowly: enough for an
 estimator that rebinds its state arrays each step instead of writing into them.
 """
