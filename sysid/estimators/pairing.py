@@ -297,9 +297,9 @@ class StampPairer:
         """Add one measurement; return the steps that are now ready, oldest first."""
         values = np.asarray(values, dtype=float)
         last = self._last_ns
-        if last is not None and not self._pending and not self._candidates and \
-                not self.timing.grid and self._covered(stamp_ns) and \
-                last < stamp_ns <= last + self.timing.max_gap * self._dt_ns:
+        if last is not None and last < stamp_ns and not self._pending and \
+                not self._candidates and not self.timing.grid and self._covered(stamp_ns) and \
+                self._measurement_in_line(stamp_ns):
             # The usual measurement (after the last, nothing waiting, its input in): the
             # step that queueing it would release at once, without the queue.
             out = self._steps_for(stamp_ns, values, False)
