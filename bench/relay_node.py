@@ -24,13 +24,13 @@ def main() -> int:
     rclpy.init(args=sys.argv)
     node = Node('relay')
     pub = node.create_publisher(JointState, 'relay/estimate', QOS)
+    # The measurement first, as the estimators subscribe (an input and a measurement
+    # ready together: the measurement is served first).
+    node.create_subscription(JointState, 'plant/measurement', pub.publish, QOS)
     if '--take-input' in sys.argv:
-        # Subscribed first, so that an input and a measurement ready together are taken in
-        # the order the estimators need them (the input of a sample, then its measurement).
         last_input: list[bytes] = [b'']
         node.create_subscription(JointState, 'plant/input',
                                  lambda data: last_input.__setitem__(0, data), QOS, raw=True)
-    node.create_subscription(JointState, 'plant/measurement', pub.publish, QOS)
     # The baseline spins rclpy's SingleThreadedExecutor. RELAY_EXECUTOR=events picks
     # rclpy.experimental.EventsExecutor, which in rclpy 7.1.6 spins at 100 % CPU when idle
     # (bench_executors.py); --cached (or RELAY_EXECUTOR=cached) the executor of this

@@ -113,8 +113,10 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self._offset = False  # an operating point other than zero
         self._outgoing: dict[str, JointStateEncoder] = {}
         self._decoders = {'u': JointStateDecoder(), 'y': JointStateDecoder()}
+        self._early_ns: int | None = None  # the stamp whose x(k|k) went out before its input
+        self._deferred_changes: list[tuple[Any, str]] = []  # runtime changes for after it
         self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
-                       'missing_input': 0, 'callback_errors': 0}
+                       'missing_input': 0, 'callback_errors': 0, 'estimates_before_input': 0}
         self.rate_meter = RateMeter()
         self._candidate: Any = None
         self.add_on_set_parameters_callback(self._check_update)
@@ -126,8 +128,10 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         # events, which cost nothing per message), and every one whose durability keeps
         # messages for late subscribers.
         self._audience = set(self.pubs) - self._volatile
-        for topic, callback in (('plant/input', self._on_input),
-                                ('plant/measurement', self._on_measurement)):
+        # The measurement first: when both are waiting, the executor takes it first, and
+        # x(k|k) goes out before the input is even taken (see _begin).
+        for topic, callback in (('plant/measurement', self._on_measurement),
+                                ('plant/input', self._on_input)):
             resolved = self.resolve_topic_name(topic)
             # raw: the node reads the CDR bytes itself (conversions.joint_state_values),
             # in a sixth of the time rclpy takes to build its message objects.
@@ -245,6 +249,8 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Clean up: drop the estimator (configure builds it again from x0, P0)."""
         self.runner = self.pairer = self.model = None
+        self._early_ns = None
+        self._deferred_changes.clear()
         self._outgoing.clear()
         return TransitionCallbackReturn.SUCCESS
 
@@ -260,6 +266,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
             response.success, response.message = False, 'not configured'
             return response
         self.runner.reset()
+        self._early_ns = None
         self.pairer.reset(keep_inputs=True)  # an input published only on change still holds
         response.success = True
         response.message = 'estimator back to x0 (and P0); the next measurement starts a new run'
@@ -312,8 +319,42 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
             self.pairer.add_measurement(stamp, values, now)
         for sample in ready:
             self._process(sample)
+        self._begin_next()
         if part == 'y':
             self._warn_about_stamps(stamp)
+
+    def _begin_next(self) -> None:
+        """Begin the next waiting measurement's step before its input, if it can be."""
+        assert self.pairer is not None and self.runner is not None
+        if self.runner.can_begin:
+            begun = self.pairer.begin()
+            if begun is not None:
+                self._begin(*begun)
+
+    def _begin(self, stamp: int, values: Array, interval: int) -> None:
+        """
+        Correct with a measurement whose input has not come yet, and publish x(k|k).
+
+        Without feedthrough x(k|k) does not depend on u_k: a controller that computes u_k
+        from the estimate gets it now, not after the input it is about to send. The
+        sample's step is finished (x(k+1|k), ~/prediction) when the pairer releases it.
+
+        """
+        assert self.runner is not None and self.model is not None
+        y = values - self.y0 if self._offset else values
+        guarded = self.runner.begin(stamp, y, interval)
+        self._early_ns = stamp
+        self.counts['estimates_before_input'] += 1
+        if guarded.message:
+            self.throttle(f'guard {guarded.event}', self.get_logger().warning,
+                          f'at stamp {stamp} ns: {guarded.message}')
+        result = guarded.result
+        if result is None or not self.enabled or not self.active:
+            return
+        self.send('estimate', self.model.state_names, result.x_post, stamp)
+        if guarded.corrected:
+            self.send('innovation', self.model.output_names, result.innovation, stamp)
+        self.published(result, stamp, guarded.corrected)
 
     def _expire(self) -> None:
         """Use the measurements that waited ``input_wait`` for their input."""
@@ -322,6 +363,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         try:
             for sample in self.pairer.expire(time.monotonic_ns()):
                 self._process(sample)
+            self._begin_next()
         except Exception as err:  # noqa: BLE001 - a callback must never end the node
             self.counts['callback_errors'] += 1
             self.throttle('error expire', self.get_logger().error,
@@ -368,6 +410,9 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
             sample = replace(sample, u=sample.u - self.u0,
                              y=None if sample.y is None else sample.y - self.y0)
         guarded = self.runner.step(sample)
+        early, self._early_ns = sample.stamp_ns == self._early_ns, None
+        while self._deferred_changes:
+            self._apply_change(*self._deferred_changes.pop(0))
         if guarded.message:
             self.throttle(f'guard {guarded.event}', self.get_logger().warning,
                           f'at stamp {sample.stamp_ns} ns: {guarded.message}')
@@ -375,12 +420,14 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         if result is None or not self.enabled or not self.active:
             return  # nothing to publish (counted by the guard), or paused
         names = self.model.state_names
-        self.send('estimate', names, result.x_post, sample.stamp_ns)
+        if not early:  # else x(k|k) went out when the measurement came (_begin)
+            self.send('estimate', names, result.x_post, sample.stamp_ns)
         self.send('prediction', names, result.x_pred, sample.prediction_ns)
-        if corrected:
+        if corrected and not early:
             self.send('innovation', self.model.output_names, result.innovation,
                       sample.stamp_ns)
-        self.published(result, sample.stamp_ns, corrected)
+        if not early:
+            self.published(result, sample.stamp_ns, corrected)
         prepare = getattr(self.estimator, 'prepare', None)
         if prepare is not None:  # the next sample's covariance update, before its data
             prepare()
@@ -439,8 +486,14 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self.params = merged
         if candidate is None or self.runner is None:
             return
-        self.apply(candidate)
         changed = ', '.join(p.name for p in parameters)
+        if self.runner.begun_ns is not None:  # a sample half done: the change is for the next
+            self._deferred_changes.append((candidate, changed))
+            return
+        self._apply_change(candidate, changed)
+
+    def _apply_change(self, candidate: Any, changed: str) -> None:
+        self.apply(candidate)
         self.get_logger().info(f'{changed} changed; in effect from the next sample '
                                '(x0, P0: from the next ~/reset)')
 

@@ -35,6 +35,12 @@ Rules, in the order they apply:
   way: from its initial state a filter may be far off (a steady-state filter's S knows
   nothing of P0), and gating that transient would refuse the very data it needs.
 
+- **Steps begun before their input** (:meth:`GuardedEstimator.begin`, a model without
+  feedthrough): everything above is decided when the measurement comes; when the
+  prediction with the input then fails, the begin is undone (the estimator's state and
+  the guard's counters and gating state) and the sample is predicted through, which is
+  what one whole step with both decides.
+
 The snapshot of a step is what the estimator's ``snapshot()`` returns, handed back to its
 ``restore(object)`` to undo the step (the Kalman filter and the observer keep the few
 attributes a step rebinds, at a fraction of the cost of copying them all). Without those
@@ -80,7 +86,7 @@ _NUMERICAL_ERRORS = (np.linalg.LinAlgError, FloatingPointError, OverflowError,
 
 # errstate as a decorator, made once: half the cost of a ``with np.errstate(...)`` per step.
 @np.errstate(over='raise', invalid='raise', divide='raise')
-def _step_raising(estimator: Any, u: Array, y: Array | None) -> Any:
+def _step_raising(estimator: Any, u: Array | None, y: Array | None) -> Any:
     """Step ``estimator``; floating-point overflow, invalid and divide errors raise."""
     return estimator.step(u, y)
 
@@ -276,6 +282,20 @@ class GuardedEstimator(Generic[EstimatorT]):
         # suspended: from its initial state a filter may be far off (a steady-state gain's S
         # knows nothing of P0), and gating that transient would refuse the data it needs.
         self._suspended = self.settings.reinit_after
+        # A step begun without its input: the estimator, its state and the guard's before
+        # it (a begin may gate and re-initialize), and what it gave.
+        self._begun: tuple[EstimatorT, Any, tuple[dict[str, int], int, int], GuardedStep] | \
+            None = None
+
+    @property
+    def can_begin(self) -> bool:
+        """Whether the estimator can correct before the input is known (:meth:`begin`)."""
+        return bool(getattr(self.estimator, 'defers_input', False))
+
+    @property
+    def begun(self) -> bool:
+        """Whether a step begun by :meth:`begin` waits for its input."""
+        return self._begun is not None
 
     def check_value(self, part: str, values: Array) -> str | None:
         """
@@ -294,18 +314,19 @@ class GuardedEstimator(Generic[EstimatorT]):
 
     def reset(self) -> None:
         """Re-initialize the estimator to its initial state; gating restarts."""
+        self._begun = None
         self.estimator = self._rebuild()
         self._consecutive_gated = 0
         self._suspended = self.settings.reinit_after
 
-    def step(self, u: Array, y: Array | None) -> GuardedStep:
+    def step(self, u: Array | None, y: Array | None) -> GuardedStep:
         """
         Step the estimator on sample (u, y) under the guard.
 
         Parameters
         ----------
-        u : (m,) ndarray
-            Input of the sample (finite, within the limit).
+        u : (m,) ndarray or None
+            Input of the sample (finite, within the limit); None: see :meth:`begin`.
         y : (p,) ndarray or None
             Measurement, None when missing.
 
@@ -344,8 +365,68 @@ class GuardedEstimator(Generic[EstimatorT]):
                                      f'measurement gated: NIS {nis:.4g} > {self.threshold:.4g} '
                                      f'(false-alarm rate {self.settings.gate_false_alarm:g})')
 
+    def begin(self, y: Array | None) -> GuardedStep:
+        """
+        Correct with ``y`` before the input is known (:attr:`can_begin`); see :meth:`finish`.
+
+        Everything :meth:`step` decides (gating, numerical failures, re-initialization)
+        is decided here, for x(k|k); the result's ``x_pred`` is None.
+
+        """
+        estimator, before = self.estimator, self._snapshot()
+        decided = (dict(self.counts), self._consecutive_gated, self._suspended)
+        guarded = self.step(None, y)
+        self._begun = (estimator, before, decided, guarded)
+        return guarded
+
+    def finish(self, u: Array) -> GuardedStep:
+        """
+        Predict the step :meth:`begin` began, with its input ``u``.
+
+        Returns
+        -------
+        GuardedStep
+            The begun step's result with ``x_pred``; its ``message`` is only about the
+            prediction (what the begin decided was said with it). When predicting fails
+            numerically, the whole step is undone and predicted through without its
+            measurement, as :meth:`step` does.
+
+        """
+        assert self._begun is not None, 'finish without begin'
+        begun = self._begun[3]
+        if begun.result is None:
+            self._begun = None
+            return begun
+        # A x(k|k) + B u within the limits cannot overflow (the magnitude rule), so no
+        # errstate here: what is not finite or beyond the limit is caught after.
+        try:
+            x_pred = getattr(self.estimator, 'finish')(u)  # can_begin: it has one
+            problem = None if within(x_pred, self.limit) else (
+                'x_pred not finite' if not np.isfinite(x_pred).all() else
+                f'x_pred beyond {self.limit:.3g}')
+        except _NUMERICAL_ERRORS as err:
+            problem = f'{type(err).__name__}: {" ".join(str(err).split())}'
+        if problem is None:
+            self._begun = None
+            return GuardedStep(begun.result.with_prediction(x_pred), begun.corrected,
+                               begun.event)
+        self.abandon()
+        self.counts['numerical_failures'] += 1
+        return self._predict_through(u, 'numerical_failure',
+                                     f'numerical failure ({problem}); the sample was '
+                                     'predicted through without its measurement')
+
+    def abandon(self) -> None:
+        """Undo a step :meth:`begin` began: the estimator's state and the guard's come back."""
+        if self._begun is not None:
+            self.estimator, before, decided, _ = self._begun
+            self._restore(before)
+            counts, self._consecutive_gated, self._suspended = decided
+            self.counts.update(counts)
+            self._begun = None
+
     # -- internals --------------------------------------------------------------------
-    def _try(self, u: Array, y: Array | None) -> tuple[Any, str | None]:
+    def _try(self, u: Array | None, y: Array | None) -> tuple[Any, str | None]:
         try:
             result = _step_raising(self.estimator, u, y)
         except _NUMERICAL_ERRORS as err:
@@ -361,7 +442,7 @@ class GuardedEstimator(Generic[EstimatorT]):
                               f'{name} beyond {self.limit:.3g}')
         return result, None
 
-    def _predict_through(self, u: Array, event: str, message: str) -> GuardedStep:
+    def _predict_through(self, u: Array | None, event: str, message: str) -> GuardedStep:
         before = self._snapshot()
         result, failure = self._try(u, None)
         if failure is None:
@@ -382,7 +463,7 @@ class GuardedEstimator(Generic[EstimatorT]):
                            message=f'{message}; predicting failed too ({failure}): the '
                                    'estimator was re-initialized from its initial state')
 
-    def _reinitialize_and_step(self, u: Array, y: Array, nis: float) -> GuardedStep:
+    def _reinitialize_and_step(self, u: Array | None, y: Array, nis: float) -> GuardedStep:
         count = self._consecutive_gated - 1  # this sample is used after the re-initialization
         self.counts['reinitializations'] += 1
         self.reset()

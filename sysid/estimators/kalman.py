@@ -26,7 +26,7 @@ from sysid.estimators.fast import (
     normalized_innovations,
     steady_cholesky_nis,
 )
-from sysid.estimators.update import DataUpdate
+from sysid.estimators.update import check_step_order, DataUpdate, Deferred, DeferredPrediction
 from sysid.models.statespace import LinearModel, noise_covariances, require_observable
 
 __all__ = ['KALMAN_MODES', 'KalmanFilter', 'KalmanRun', 'KalmanStep', 'kalman_schedule',
@@ -52,8 +52,9 @@ class KalmanStep:
         Corrected estimate x(k|k).
     P_post : (n, n) ndarray
         Its error covariance P(k|k).
-    x_pred : (n,) ndarray
-        Prediction x(k+1|k).
+    x_pred : (n,) ndarray or None
+        Prediction x(k+1|k); None for a step begun without its input (see
+        :meth:`KalmanFilter.finish`).
     P_pred : (n, n) ndarray
         Its error covariance P(k+1|k).
     innovation : (p,) ndarray
@@ -67,14 +68,19 @@ class KalmanStep:
 
     x_post: Array
     P_post: Array
-    x_pred: Array
+    x_pred: Array | None
     P_pred: Array
     innovation: Array
     S: Array
     nis: float
 
+    def with_prediction(self, x_pred: Array) -> KalmanStep:
+        """Return this step with x(k+1|k) (of a step begun without its input)."""
+        return KalmanStep(self.x_post, self.P_post, x_pred, self.P_pred, self.innovation,
+                          self.S, self.nis)
 
-class KalmanFilter:
+
+class KalmanFilter(DeferredPrediction):
     """
     Discrete Kalman filter, one correct-then-predict step per sample.
 
@@ -108,6 +114,7 @@ class KalmanFilter:
         self._update = DataUpdate(model)
         self._prepared: tuple[Array, Covariances] | None = None
         self._frozen: tuple[Array, Covariances] | None = None
+        self._deferred: Deferred | None = None  # a step begun without its input
         self.set_noise(Q, R)
 
     @property
@@ -153,11 +160,11 @@ class KalmanFilter:
 
     def snapshot(self) -> tuple[Any, ...]:
         """Return what a step changes, for :meth:`restore` (the guard undoes a failed step)."""
-        return self._x, self._P, self._prepared, self._frozen
+        return self._x, self._P, self._prepared, self._frozen, self._deferred
 
     def restore(self, state: tuple[Any, ...]) -> None:
         """Go back to the state a :meth:`snapshot` returned (steps rebind, never write into)."""
-        self._x, self._P, self._prepared, self._frozen = state
+        self._x, self._P, self._prepared, self._frozen, self._deferred = state
 
     def set_noise(self, Q: Any, R: Any) -> None:
         """
@@ -190,8 +197,10 @@ class KalmanFilter:
 
         Parameters
         ----------
-        u : (m,) array_like
-            Input u_k of the same sample as y_k.
+        u : (m,) array_like or None
+            Input u_k of the same sample as y_k. None: not known yet (a model without
+            feedthrough only, :attr:`defers_input`); the step corrects and leaves x_pred
+            None until :meth:`finish` predicts with the input.
         y : (p,) array_like or None
             Measurement y_k; None when it is missing: no correction, x(k|k) = x(k|k-1),
             P(k|k) = P(k|k-1), innovation and NIS are NaN.
@@ -203,7 +212,8 @@ class KalmanFilter:
 
         """
         mdl = self._model
-        u_k = as_vector('u', u, mdl.m, copy=False)
+        check_step_order(mdl, self._deferred, u)
+        u_k = None if u is None else as_vector('u', u, mdl.m, copy=False)
         P = self._P
         if self._mode == 'steady_state':
             M, P_post, P_pred, S = self._M, self._P_post_ss, P, self._S_ss
@@ -215,13 +225,18 @@ class KalmanFilter:
                 M, P_post, P_pred, S = prepared[1]
             else:
                 M, P_post, P_pred, S = self._covariances(P, y is not None)
-        if y is None:
-            x_post = self._x
+        y_k = None if y is None else as_vector('y', y, mdl.p, copy=False)
+        if u_k is None:
+            self._deferred = Deferred(self._x, y_k, M)
+            e, x_post = (np.full(mdl.p, np.nan), self._x) if y_k is None else \
+                self._update.correct(M, self._x, y_k)
+            x_pred = None
+        elif y_k is None:
+            x_post, e = self._x, np.full(mdl.p, np.nan)
             x_pred = mdl.A @ x_post + mdl.B @ u_k
-            return self._result(x_post, P_post, x_pred, P_pred, np.full(mdl.p, np.nan), S,
-                                np.nan)
-        e, x_post, x_pred = self._update(M, self._x, u_k, as_vector('y', y, mdl.p, copy=False))
-        nis = float(e @ solve_small(S, e))
+        else:
+            e, x_post, x_pred = self._update(M, self._x, u_k, y_k)
+        nis = np.nan if y_k is None else float(e @ solve_small(S, e))
         return self._result(x_post, P_post, x_pred, P_pred, e, S, nis)
 
     def prepare(self) -> None:
@@ -293,8 +308,12 @@ class KalmanFilter:
         P_pred = mdl.A @ P_post @ mdl.A.T + self._GQG
         return M, P_post, 0.5 * (P_pred + P_pred.T), S
 
-    def _result(self, x_post: Array, P_post: Array, x_pred: Array, P_pred: Array, e: Array,
+    def _result(self, x_post: Array, P_post: Array, x_pred: Array | None, P_pred: Array, e: Array,
                 S: Array, nis: float) -> KalmanStep:
+        if x_pred is None:  # x(k|k-1) stays until finish predicts
+            self._P = P_pred
+            return KalmanStep(x_post=x_post.copy(), P_post=P_post.copy(), x_pred=None,
+                              P_pred=P_pred.copy(), innovation=e, S=S, nis=nis)
         self._x, self._P = x_pred, P_pred
         return KalmanStep(x_post=x_post, P_post=P_post.copy(), x_pred=x_pred.copy(),
                           P_pred=P_pred.copy(), innovation=e, S=S, nis=nis)

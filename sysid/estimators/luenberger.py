@@ -19,7 +19,7 @@ from sysid.design.poles import as_poles, check_stable
 from sysid.errors import ConfigError
 from sysid.estimators.base import run_estimator
 from sysid.estimators.fast import filter_record, FROZEN, MISSING
-from sysid.estimators.update import DataUpdate
+from sysid.estimators.update import check_step_order, DataUpdate, Deferred, DeferredPrediction
 from sysid.models.statespace import LinearModel, require_observable
 
 __all__ = ['LuenbergerObserver', 'ObserverRun', 'ObserverStep', 'run_observer']
@@ -37,19 +37,24 @@ class ObserverStep:
     ----------
     x_post : (n,) ndarray
         Corrected estimate x(k|k).
-    x_pred : (n,) ndarray
-        Prediction x(k+1|k).
+    x_pred : (n,) ndarray or None
+        Prediction x(k+1|k); None for a step begun without its input (see
+        :meth:`LuenbergerObserver.finish`).
     innovation : (p,) ndarray
         y_k - C x(k|k-1) - D u_k.
 
     """
 
     x_post: Array
-    x_pred: Array
+    x_pred: Array | None
     innovation: Array
 
+    def with_prediction(self, x_pred: Array) -> ObserverStep:
+        """Return this step with x(k+1|k) (of a step begun without its input)."""
+        return ObserverStep(self.x_post, x_pred, self.innovation)
 
-class LuenbergerObserver:
+
+class LuenbergerObserver(DeferredPrediction):
     """
     Discrete Luenberger observer in current (filter) form.
 
@@ -75,6 +80,7 @@ class LuenbergerObserver:
         self._model = model
         self._update = DataUpdate(model)
         self._x = initial_state(x0, model.n)
+        self._deferred: Deferred | None = None  # a step begun without its input
         self.set_poles(poles)
 
     def set_poles(self, poles: Any) -> None:
@@ -107,13 +113,13 @@ class LuenbergerObserver:
         """The discrete model the observer runs on."""
         return self._model
 
-    def snapshot(self) -> Array:
+    def snapshot(self) -> tuple[Array, Deferred | None]:
         """Return what a step changes, for :meth:`restore` (the guard undoes a failed step)."""
-        return self._x
+        return self._x, self._deferred
 
-    def restore(self, state: Array) -> None:
+    def restore(self, state: tuple[Array, Deferred | None]) -> None:
         """Go back to the state a :meth:`snapshot` returned (steps rebind, never write into)."""
-        self._x = state
+        self._x, self._deferred = state
 
     def set_prior(self, x: Any, P: Any = None) -> None:
         """
@@ -155,8 +161,10 @@ class LuenbergerObserver:
 
         Parameters
         ----------
-        u : (m,) array_like
-            Input u_k.
+        u : (m,) array_like or None
+            Input u_k. None: not known yet (a model without feedthrough only,
+            :attr:`defers_input`); the step corrects and leaves x_pred None until
+            :meth:`finish` predicts with the input.
         y : (p,) array_like or None
             Measurement y_k; None when it is missing: no correction, x(k|k) = x(k|k-1),
             NaN innovation.
@@ -168,14 +176,20 @@ class LuenbergerObserver:
 
         """
         mdl = self._model
+        check_step_order(mdl, self._deferred, u)
+        y_k = None if y is None else as_vector('y', y, mdl.p, copy=False)
+        if u is None:
+            self._deferred = Deferred(self._x, y_k, self._M)
+            e, x_post = (np.full(mdl.p, np.nan), self._x.copy()) if y_k is None else \
+                self._update.correct(self._M, self._x, y_k)
+            return ObserverStep(x_post=x_post, x_pred=None, innovation=e)
         u_k = as_vector('u', u, mdl.m, copy=False)
-        if y is None:
+        if y_k is None:
             e = np.full(mdl.p, np.nan)
             x_post = self._x.copy()
             x_pred = mdl.A @ x_post + mdl.B @ u_k
         else:
-            e, x_post, x_pred = self._update(self._M, self._x, u_k,
-                                             as_vector('y', y, mdl.p, copy=False))
+            e, x_post, x_pred = self._update(self._M, self._x, u_k, y_k)
         self._x = x_pred
         return ObserverStep(x_post=x_post, x_pred=x_pred.copy(), innovation=e)
 

@@ -46,6 +46,10 @@ The rules, written by hand because they are ours:
   first of them (``restarts``); an in-line measurement arriving first shows they were
   stray stamps (0, negative, far future): dropped and counted (``stray``). Inputs off the
   time line are kept aside (``off_line_inputs``) for such a restart.
+- **Begun early.** Without feedthrough a measurement can be corrected before its input
+  comes (:meth:`StampPairer.begin`: the first one waiting, when it is the next step);
+  its step is still released by the rules above, and from the begin it counts as used
+  for lateness.
 
 :func:`sysid.estimators.base.hold_missing_inputs` applies the same input rule to recorded
 arrays, so offline runs (``run_kalman``, ``run_observer``) match the nodes.
@@ -265,6 +269,7 @@ class StampPairer:
         self._last_index = 0
         self._anchor_ns: int | None = None
         self._restart_next = False
+        self._begun_ns: int | None = None
 
     @property
     def last_stamp_ns(self) -> int | None:
@@ -275,6 +280,36 @@ class StampPairer:
     def waiting(self) -> int:
         """Measurements waiting now: for their input, or as evidence of a new time line."""
         return len(self._pending) + len(self._candidates)
+
+    def begin(self) -> tuple[int, Array, int] | None:
+        """
+        Let the next waiting measurement be corrected before its input has come.
+
+        Possible when the first measurement waiting is the next step after the last one
+        used (in grid mode at the next grid time), no restart is due and none is begun.
+        From then on it counts as used for lateness: a measurement stamped before it that
+        arrives later is late, since its step cannot come first any more. Its step is
+        released by the usual rules.
+
+        Returns
+        -------
+        tuple or None
+            Its stamp [ns], its values and the interval [ns] its step will have; None when
+            none can begin.
+
+        """
+        pending, last = self._pending, self._last_ns
+        if not pending or last is None or self._restart_next or self._begun_ns is not None:
+            return None
+        head = pending[0]
+        if self.timing.grid:
+            if self._grid_index(head.stamp_ns) != self._last_index + 1:
+                return None
+            interval = self._dt_ns
+        else:
+            interval = head.stamp_ns - last
+        self._begun_ns = head.stamp_ns
+        return head.stamp_ns, head.values, interval
 
     # -- events ---------------------------------------------------------------------------
     def add_input(self, stamp_ns: int, values: Array,
@@ -298,13 +333,18 @@ class StampPairer:
         values = np.asarray(values, dtype=float)
         last = self._last_ns
         if last is not None and last < stamp_ns and not self._pending and \
-                not self._candidates and not self.timing.grid and self._covered(stamp_ns) and \
+                not self._candidates and not self.timing.grid and \
                 self._measurement_in_line(stamp_ns):
-            # The usual measurement (after the last, nothing waiting, its input in): the
-            # step that queueing it would release at once, without the queue.
-            out = self._steps_for(stamp_ns, values, False)
-            self._trim_inputs()
-            return out
+            if self._covered(stamp_ns):
+                # The usual measurement (after the last, nothing waiting, its input in): the
+                # step that queueing it would release at once, without the queue.
+                out = self._steps_for(stamp_ns, values, False)
+                self._trim_inputs()
+                return out
+            # Its input not in yet (a node may begin it): the queue's insert, without the
+            # checks that cannot fail here.
+            self._pending.append(_Waiting(stamp_ns, values, now_ns))
+            return self._release_ready(now_ns)
         return self._queue_measurement(stamp_ns, values, now_ns)
 
     def _queue_measurement(self, stamp_ns: int, values: Array,
@@ -398,7 +438,8 @@ class StampPairer:
         if stamp_ns == self._last_ns or any(w.stamp_ns == stamp_ns for w in neighbours):
             self.duplicates += 1
             return []
-        if self._last_ns is not None and stamp_ns < self._last_ns:
+        if self._last_ns is not None and stamp_ns < self._last_ns or \
+                self._begun_ns is not None and stamp_ns < self._begun_ns:
             self.late += 1
             return []
         if self.timing.grid:
@@ -481,6 +522,7 @@ class StampPairer:
             prediction = stamp + self._dt_ns
         u, held = self._input_at(stamp)
         restart, self._restart_next = self._restart_next, False
+        self._begun_ns = None
         out.append(StampedSample(stamp, prediction, u, y, interval, u_held=held,
                                  restart=restart, input_timeout=timed_out))
         self._last_ns = stamp

@@ -5,8 +5,10 @@ Estimators stepped on stamped samples: prediction over real intervals, live and 
 :class:`sysid.estimators.pairing.StampPairer` under the guard of
 :mod:`sysid.estimators.guard`: a continuous-time model is predicted over the real interval
 between two measurements (exact ZOH at that interval, cached by :class:`IntervalModels`),
-anything else runs on the Ts grid. :func:`run_stamped` is the offline equivalent of a
-node, used by the live-equals-offline tests.
+anything else runs on the Ts grid. A node may begin a step with its measurement before
+the input is known (:meth:`StampedEstimator.begin`; no feedthrough) and finish it when
+the pairer releases the sample: the numbers are those of one step. :func:`run_stamped` is
+the offline equivalent of a node, used by the live-equals-offline tests.
 """
 from __future__ import annotations
 
@@ -100,6 +102,7 @@ class StampedEstimator:
         # undone and counted, a measurement far outside its innovation covariance is gated.
         self.guard = GuardedEstimator(make(), make, guard or GuardSettings(gate_false_alarm=0.0))
         self._post: tuple[Any, Array] | None = None  # the last step result and its input
+        self._begun_ns: int | None = None  # the stamp of a step begun without its input
 
     @property
     def estimator(self) -> Any:
@@ -108,15 +111,53 @@ class StampedEstimator:
 
     @estimator.setter
     def estimator(self, estimator: Any) -> None:
+        """Swap in another estimator; a step begun on the old one is undone (see begin)."""
+        self._abandon()
         self.guard.estimator = estimator
+
+    @property
+    def can_begin(self) -> bool:
+        """Whether steps may be begun before their input is known (no feedthrough)."""
+        return self.guard.can_begin
+
+    @property
+    def begun_ns(self) -> int | None:
+        """The stamp of the step :meth:`begin` began, until :meth:`step` finishes it."""
+        return self._begun_ns
 
     def reset(self) -> None:
         """Back to the initial state (a fresh estimator)."""
         self.guard.reset()
         self._post = None
+        self._begun_ns = None
+
+    def begin(self, stamp_ns: int, y: Array, interval_ns: int) -> GuardedStep:
+        """
+        Correct with the measurement stamped ``stamp_ns`` before its input is known.
+
+        For a measurement that :meth:`StampPairer.begin` admitted (``interval_ns`` is what
+        it returned): the result has x(k|k) and the rest but ``x_pred`` None. The
+        :meth:`step` of its sample, once the input is known, predicts and returns the
+        whole result; the numbers are those of one step with both.
+
+        """
+        self._abandon()
+        if self.models is not None and self._post is not None and \
+                abs(interval_ns - self.timing.dt_ns) > SNAP_NS:
+            self._repredict(interval_ns)
+        self._begun_ns = stamp_ns
+        return self.guard.begin(y)
 
     def step(self, sample: StampedSample) -> GuardedStep:
         """Take one step under the guard; its ``result`` is None when nothing can be published."""
+        if self._begun_ns is not None:
+            if self._begun_ns == sample.stamp_ns and not sample.restart:
+                self._begun_ns = None
+                guarded = self.guard.finish(sample.u)
+                if guarded.result is not None:
+                    self._post = (guarded.result, sample.u)
+                return guarded
+            self._abandon()  # not the sample begun (the pairer does not let that happen)
         if sample.restart:
             self.reset()
         interval = sample.interval_ns
@@ -127,6 +168,11 @@ class StampedEstimator:
         if guarded.result is not None:
             self._post = (guarded.result, sample.u)
         return guarded
+
+    def _abandon(self) -> None:
+        if self._begun_ns is not None:
+            self.guard.abandon()
+            self._begun_ns = None
 
     def _repredict(self, interval_ns: int) -> None:
         """Replace the estimator's prediction over Ts by one over the real interval."""

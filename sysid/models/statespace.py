@@ -12,6 +12,7 @@ with w ~ N(0, Q) and v ~ N(0, R). G is always the discrete-time noise input matr
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Any, Sequence, TYPE_CHECKING
 
 import numpy as np
@@ -144,6 +145,11 @@ class LinearModel:
     def plant_order(self) -> int:
         """Number of states that are not input-delay states."""
         return self.n - self.delay_states
+
+    @cached_property
+    def has_feedthrough(self) -> bool:
+        """Whether y_k depends on u_k (D has an entry other than 0); asked per message."""
+        return bool(self.D.any())
 
     @property
     def is_discrete(self) -> bool:

@@ -5,7 +5,9 @@ duplicate stamps, a restarted source, a dead input topic, a subscriber that stop
 Each test reproduces a figure of the fault report it fixes: the FOPDT bag replayed at rate
 10000 gave 4000 samples with 3999 held inputs (4895 processed and 5 restarts at rate 1000
 before that); one stray stamp restarted the filter; with the input topic dead the
-estimates came 500 samples late; the plant said "done" with samples unacknowledged.
+estimates came 500 samples late (now each prediction comes input_wait late, and the
+estimate does not wait for its own input); the plant said "done" with samples
+unacknowledged.
 """
 from __future__ import annotations
 
@@ -99,8 +101,9 @@ def _publish(graph: Graph, pubs: tuple[Any, Any], part: str, stamp: int, value: 
     pub.publish(joint_state(['pump' if part == 'u' else 'level'], np.array([value]), stamp))
 
 
-def _tank_graph(graph: Graph, *ros_args: str) -> tuple[Any, Any]:
-    graph.collector.subscribe(['kalman/estimate'])
+def _tank_graph(graph: Graph, *ros_args: str,
+                outputs: tuple[str, ...] = ('kalman/estimate',)) -> tuple[Any, Any]:
+    graph.collector.subscribe(list(outputs))
     graph.start('kalman', 'kalman', '--params-file', str(TANK), *LOSSLESS, *ros_args)
     pubs = (graph.node.create_publisher(JointState, 'plant/input', DATA_QOS),
             graph.node.create_publisher(JointState, 'plant/measurement', DATA_QOS))
@@ -169,13 +172,20 @@ def test_a_restarted_source_restarts_the_estimator_once_after_five_samples(graph
     assert 'a new time line: 5 consecutive measurements' in graph.log('kalman')
 
 
-def test_with_the_input_topic_dead_each_estimate_waits_input_wait_and_is_counted(
+def test_with_the_input_topic_dead_each_prediction_waits_input_wait_and_is_counted(
         graph: Graph) -> None:
-    pubs = _tank_graph(graph, '-p', 'input_wait:=0.3')
+    pubs = _tank_graph(graph, '-p', 'input_wait:=0.3',
+                       outputs=('kalman/estimate', 'kalman/prediction'))
     stamps, u, y = _pairs(20, seed=24)
     arrivals: dict[int, float] = {}
-    received: dict[int, float] = {}
+    received: dict[str, dict[int, float]] = {'estimate': {}, 'prediction': {}}
     series = graph.collector.series['kalman/estimate']
+
+    def note_arrivals() -> None:
+        for key, seen in received.items():
+            got = graph.collector.series[f'kalman/{key}'].stamps
+            seen.update({s: time.monotonic() for s in got if s not in seen})
+
     for k, stamp in enumerate(stamps):
         if k < 10:
             _publish(graph, pubs, 'u', stamp, u[k, 0])
@@ -184,12 +194,20 @@ def test_with_the_input_topic_dead_each_estimate_waits_input_wait_and_is_counted
         deadline = time.monotonic() + 0.1  # 10 Hz, as the sensor would
         while time.monotonic() < deadline:
             graph.spin(0.01)
-            received.update({s: time.monotonic() for s in series.stamps if s not in received})
-    graph.spin_until(lambda: len(series.stamps) >= 20, '20 estimates')
-    received.update({s: time.monotonic() for s in series.stamps if s not in received})
+            note_arrivals()
+    graph.spin_until(lambda: len(graph.collector.series['kalman/prediction'].stamps) >= 20,
+                     '20 predictions')
+    note_arrivals()
     assert series.stamps == stamps
-    waited = [received[s] - arrivals[s] for s in stamps[10:]]
-    assert min(waited) >= 0.3, waited  # not used before input_wait ran out
+    estimate_waited = [received['estimate'][s] - arrivals[s] for s in stamps[10:]]
+    prediction_waited = [received['prediction'][s + s_to_ns(TS)] - arrivals[s]
+                         for s in stamps[10:]]
+    # x(k+1|k) needs u_k: not before input_wait ran out. x(k|k) needs u_{k-1} only: the
+    # first without its input goes out at once, each later one when the one before it
+    # was released (without feedthrough the estimate is not held for its own input).
+    assert min(prediction_waited) >= 0.3, prediction_waited
+    assert estimate_waited[0] < 0.2, estimate_waited
+    assert all(e <= p for e, p in zip(estimate_waited, prediction_waited))
     offline = _offline(load_params(TANK, 'kalman'), stamps[:10], u[:10], stamps, y)
     assert _max_error(series.values(), offline) <= 1e-9  # the last input held
     graph.wait_diagnostics('/kalman', 'input_timeouts', '10')

@@ -45,9 +45,11 @@ def _events(rng: np.random.Generator, count: int) -> list[tuple[str, int]]:
     return events
 
 
+@pytest.mark.parametrize('begin', [False, True], ids=['', 'steps begun'])
 @pytest.mark.parametrize('mode', ['periodic', 'on_change'])
 @pytest.mark.parametrize('grid', [False, True])
-def test_the_in_order_shortcut_releases_what_the_queue_releases(mode: str, grid: bool) -> None:
+def test_the_in_order_shortcut_releases_what_the_queue_releases(mode: str, grid: bool,
+                                                                begin: bool) -> None:
     """add_measurement's shortcut and the queue give the same steps and counts."""
     timing = Timing(DT, grid, input_mode=mode)
     fast, queued = StampPairer(timing, 1), StampPairer(timing, 1)
@@ -62,6 +64,10 @@ def test_the_in_order_shortcut_releases_what_the_queue_releases(mode: str, grid:
             got = fast.add_measurement(stamp, value, now)
             want = queued._queue_measurement(stamp, value, now)
         assert [_fields(s) for s in got] == [_fields(s) for s in want]
+        if begin:  # as a node without feedthrough does after each message
+            began = fast.begin(), queued.begin()
+            assert [b if b is None else (b[0], b[2]) for b in began] == \
+                [b if b is None else (b[0], b[2]) for b in began[::-1]]
     for key in ('late', 'duplicates', 'stray', 'late_input', 'off_line_inputs',
                 'input_timeouts', 'off_grid', 'restarts', 'missing', 'waiting'):
         assert getattr(fast, key) == getattr(queued, key), key
