@@ -92,8 +92,10 @@ def two_message_rows(nodes: dict[str, Any], names: Any) -> list[str]:
         return []
     lines = ['', '## The estimators against a relay that also takes plant/input', '',
              'The relay of the table above takes one message per sample; the estimators take '
-             'two (the input, then the measurement). `relay_node.py --take-input` also takes '
-             'each input (raw, keeping the last) on the same SingleThreadedExecutor: the least '
+             'two (the measurement, served first when both are there, and the input). '
+             '`relay_node.py --take-input` also takes each input (raw, keeping the last; '
+             'subscribed after the measurement, as the estimators are) on the same '
+             'SingleThreadedExecutor: the least '
              'an rclpy node that needs both messages does. Its figures are from its own '
              'repetitions in this run (no goal; it tells what the second message costs).', '',
              '| what | relay taking both topics | this package | ratio |', '|---|---|---|---|']
