@@ -70,7 +70,7 @@ bags: install
 	    -p excitation.level:=0.0 -p excitation.amplitude:=10.0 -p excitation.step_time:=5.0 \
 	    && wait
 
-# Benchmarks against their baselines (bench/; not part of `make test`): about 15 minutes on
+# Benchmarks against their baselines (bench/; not part of `make test`): about 20 to 25 minutes on
 # two cores, every DDS run on loopback in domain BENCH_DOMAIN; writes BENCHMARKS.md.
 BENCH_DOMAIN ?= 71
 $(VENV)/.bench-installed: requirements-bench.txt constraints.txt
