@@ -146,8 +146,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(EXPIRE_EVERY_S, self._expire)
-        self._warned: dict[str, tuple[int, float]] = {}
-        self._stamp_counts: tuple[int, ...] = (0, 0, 0)
+        self._stamp_counts: tuple[int, ...] = (0, 0, 0)  # the drops said so far
         if not self.managed:
             self._configure()  # bad parameters raise here: exit code 2, one line
             self.trigger_configure()
@@ -225,6 +224,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         check_start(runner.estimator, self.get_name())
         self.model, self.runner = model, runner
         self.pairer = StampPairer(timing, model.m)
+        self._stamp_counts = (0, 0, 0)
         self.configured()
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -348,13 +348,16 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         if guarded.message:
             self.throttle(f'guard {guarded.event}', self.get_logger().warning,
                           f'at stamp {stamp} ns: {guarded.message}')
-        result = guarded.result
-        if result is None or not self.enabled or not self.active:
-            return
+        if guarded.result is not None and self.enabled and self.active:
+            self._send_correction(guarded.result, stamp, guarded.corrected)
+
+    def _send_correction(self, result: Any, stamp: int, corrected: bool) -> None:
+        """Publish what the measurement of ``stamp`` gave: x(k|k), e_k and the rest."""
+        assert self.model is not None
         self.send('estimate', self.model.state_names, result.x_post, stamp)
-        if guarded.corrected:
+        if corrected:
             self.send('innovation', self.model.output_names, result.innovation, stamp)
-        self.published(result, stamp, guarded.corrected)
+        self.published(result, stamp, corrected)
 
     def _expire(self) -> None:
         """Use the measurements that waited ``input_wait`` for their input."""
@@ -371,21 +374,22 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
                           f'{type(err).__name__}: {err}')
 
     def _warn_about_stamps(self, stamp: int) -> None:
-        """Say once per WARN_EVERY_S when a measurement stamp was dropped (counted)."""
+        """Say once per WARN_EVERY_S and kind when measurement stamps were dropped (counted)."""
         pairer = self.pairer
         assert pairer is not None
         counts = _stamp_drop_counts(pairer)
         if counts == self._stamp_counts:  # the usual case: every drop has been said
             return
-        for (key, what), count in zip(STAMP_DROPS, counts):
-            what = what.format(restart_after=pairer.timing.restart_after)
-            now = time.monotonic()
-            said, at = self._warned.get(key, (0, -WARN_EVERY_S))
-            if count > said and now - at >= WARN_EVERY_S:  # throttled per kind
-                self._warned[key] = (count, now)
-                self.get_logger().warn(f'dropped measurement(s) with {what}, near stamp '
-                                       f'{stamp} ns ({key}: {count})')
-        self._stamp_counts = tuple(self._warned.get(key, (0, 0.0))[0] for key, _ in STAMP_DROPS)
+        said = list(self._stamp_counts)
+        for i, ((key, what), count) in enumerate(zip(STAMP_DROPS, counts)):
+            # A drop held back is said with the next measurement after the period.
+            if count > said[i] and self.throttle.due(f'stamps {key}'):
+                said[i] = count
+                what = what.format(restart_after=pairer.timing.restart_after)
+                self.throttle(f'stamps {key}', self.get_logger().warning,
+                              f'dropped measurement(s) with {what}, near stamp {stamp} ns '
+                              f'({key}: {count})')
+        self._stamp_counts = tuple(said)
 
     def _process(self, sample: StampedSample) -> None:
         assert self.runner is not None and self.model is not None
@@ -416,18 +420,12 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         if guarded.message:
             self.throttle(f'guard {guarded.event}', self.get_logger().warning,
                           f'at stamp {sample.stamp_ns} ns: {guarded.message}')
-        result, corrected = guarded.result, guarded.corrected
+        result = guarded.result
         if result is None or not self.enabled or not self.active:
             return  # nothing to publish (counted by the guard), or paused
-        names = self.model.state_names
         if not early:  # else x(k|k) went out when the measurement came (_begin)
-            self.send('estimate', names, result.x_post, sample.stamp_ns)
-        self.send('prediction', names, result.x_pred, sample.prediction_ns)
-        if corrected and not early:
-            self.send('innovation', self.model.output_names, result.innovation,
-                      sample.stamp_ns)
-        if not early:
-            self.published(result, sample.stamp_ns, corrected)
+            self._send_correction(result, sample.stamp_ns, guarded.corrected)
+        self.send('prediction', self.model.state_names, result.x_pred, sample.prediction_ns)
         prepare = getattr(self.estimator, 'prepare', None)
         if prepare is not None:  # the next sample's covariance update, before its data
             prepare()

@@ -30,6 +30,11 @@ class Throttle:
         self.period_ns = int(period_s * 1e9)
         self._kinds: dict[str, tuple[int, int]] = {}  # kind: (said at [ns], held back since)
 
+    def due(self, kind: str) -> bool:
+        """Whether a message of ``kind`` would be said now (nothing is counted)."""
+        said = self._kinds.get(kind)
+        return said is None or time.monotonic_ns() - said[0] >= self.period_ns
+
     def __call__(self, kind: str, say: Callable[[str], Any], message: str) -> bool:
         """
         Pass ``message`` to ``say`` unless one of ``kind`` was said within the period.

@@ -91,6 +91,11 @@ def _step_raising(estimator: Any, u: Array | None, y: Array | None) -> Any:
     return estimator.step(u, y)
 
 
+def _describe(err: Exception) -> str:
+    """One line naming a numerical error: its type and its message on one line."""
+    return f'{type(err).__name__}: {" ".join(str(err).split())}'
+
+
 def _matrices(model: Any, names: str) -> list[tuple[str, Array]]:
     """Return the model's matrices of those names that it has (a nonlinear model has none)."""
     found = [(name, getattr(model, name, None)) for name in names]
@@ -401,11 +406,9 @@ class GuardedEstimator(Generic[EstimatorT]):
         # errstate here: what is not finite or beyond the limit is caught after.
         try:
             x_pred = getattr(self.estimator, 'finish')(u)  # can_begin: it has one
-            problem = None if within(x_pred, self.limit) else (
-                'x_pred not finite' if not np.isfinite(x_pred).all() else
-                f'x_pred beyond {self.limit:.3g}')
+            problem = self._unusable('x_pred', x_pred)
         except _NUMERICAL_ERRORS as err:
-            problem = f'{type(err).__name__}: {" ".join(str(err).split())}'
+            problem = _describe(err)
         if problem is None:
             self._begun = None
             return GuardedStep(begun.result.with_prediction(x_pred), begun.corrected,
@@ -430,17 +433,24 @@ class GuardedEstimator(Generic[EstimatorT]):
         try:
             result = _step_raising(self.estimator, u, y)
         except _NUMERICAL_ERRORS as err:
-            return None, f'{type(err).__name__}: {" ".join(str(err).split())}'
+            return None, _describe(err)
         for name in ('x_post', 'x_pred'):
             value = getattr(result, name, None)
             if value is None:
                 continue
             if type(value) is not np.ndarray or value.dtype != np.float64:
                 value = np.asarray(value, dtype=float)
-            if not within(value, self.limit):
-                return None, (f'{name} not finite' if not np.isfinite(value).all() else
-                              f'{name} beyond {self.limit:.3g}')
+            problem = self._unusable(name, value)
+            if problem is not None:
+                return None, problem
         return result, None
+
+    def _unusable(self, name: str, value: Array) -> str | None:
+        """Why the estimate ``value`` cannot be kept (not finite, beyond the limit), or None."""
+        if within(value, self.limit):
+            return None
+        return f'{name} not finite' if not np.isfinite(value).all() else \
+            f'{name} beyond {self.limit:.3g}'
 
     def _predict_through(self, u: Array | None, event: str, message: str) -> GuardedStep:
         before = self._snapshot()

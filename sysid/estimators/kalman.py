@@ -227,9 +227,7 @@ class KalmanFilter(DeferredPrediction):
                 M, P_post, P_pred, S = self._covariances(P, y is not None)
         y_k = None if y is None else as_vector('y', y, mdl.p, copy=False)
         if u_k is None:
-            self._deferred = Deferred(self._x, y_k, M)
-            e, x_post = (np.full(mdl.p, np.nan), self._x) if y_k is None else \
-                self._update.correct(M, self._x, y_k)
+            self._deferred, e, x_post = self._update.begin(M, self._x, y_k)
             x_pred = None
         elif y_k is None:
             x_post, e = self._x, np.full(mdl.p, np.nan)

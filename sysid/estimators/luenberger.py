@@ -179,9 +179,7 @@ class LuenbergerObserver(DeferredPrediction):
         check_step_order(mdl, self._deferred, u)
         y_k = None if y is None else as_vector('y', y, mdl.p, copy=False)
         if u is None:
-            self._deferred = Deferred(self._x, y_k, self._M)
-            e, x_post = (np.full(mdl.p, np.nan), self._x.copy()) if y_k is None else \
-                self._update.correct(self._M, self._x, y_k)
+            self._deferred, e, x_post = self._update.begin(self._M, self._x, y_k)
             return ObserverStep(x_post=x_post, x_pred=None, innovation=e)
         u_k = as_vector('u', u, mdl.m, copy=False)
         if y_k is None:

@@ -142,9 +142,7 @@ class StampedEstimator:
 
         """
         self._abandon()
-        if self.models is not None and self._post is not None and \
-                abs(interval_ns - self.timing.dt_ns) > SNAP_NS:
-            self._repredict(interval_ns)
+        self._repredict_if_off_grid(interval_ns)
         self._begun_ns = stamp_ns
         return self.guard.begin(y)
 
@@ -160,10 +158,7 @@ class StampedEstimator:
             self._abandon()  # not the sample begun (the pairer does not let that happen)
         if sample.restart:
             self.reset()
-        interval = sample.interval_ns
-        if self.models is not None and self._post is not None and interval is not None and \
-                abs(interval - self.timing.dt_ns) > SNAP_NS:
-            self._repredict(interval)
+        self._repredict_if_off_grid(sample.interval_ns)
         guarded = self.guard.step(sample.u, sample.y)
         if guarded.result is not None:
             self._post = (guarded.result, sample.u)
@@ -174,9 +169,17 @@ class StampedEstimator:
             self.guard.abandon()
             self._begun_ns = None
 
-    def _repredict(self, interval_ns: int) -> None:
-        """Replace the estimator's prediction over Ts by one over the real interval."""
-        assert self.models is not None and self._post is not None
+    def _repredict_if_off_grid(self, interval_ns: int | None) -> None:
+        """
+        Replace the estimator's prediction over Ts by one over the real interval.
+
+        Only for a continuous model, after a step, and when the interval is more than
+        SNAP_NS off Ts (the prediction over Ts is then that over the interval).
+
+        """
+        if self.models is None or self._post is None or interval_ns is None or \
+                abs(interval_ns - self.timing.dt_ns) <= SNAP_NS:
+            return
         result, u = self._post
         x_post = np.asarray(result.x_post)
         P_post = getattr(result, 'P_post', None)

@@ -109,6 +109,19 @@ class DataUpdate:
         out = self._W[:p + n] @ np.concatenate((x, self._no_input, y))
         return out[:p], out[p:]
 
+    def begin(self, M: Array, x: Array, y: Array | None) -> tuple[Deferred, Array, Array]:
+        """
+        Begin a step whose u_k is not known yet: its :class:`Deferred`, e_k and x(k|k).
+
+        Without the measurement (y None) x(k|k) is (a copy of) x(k|k-1) and e_k is NaN.
+
+        """
+        if y is None:
+            e, x_post = np.full(self.model.p, np.nan), x.copy()
+        else:
+            e, x_post = self.correct(M, x, y)
+        return Deferred(x, y, M), e, x_post
+
     def predict(self, deferred: Deferred, u: Array) -> Array:
         """Return x(k+1|k) of a step that :meth:`correct` began, now that u_k is known."""
         x, y, M = deferred
