@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 import json
+import subprocess
 import sys
 import time
 from typing import Any
 
-from common import figure, save_results
+from common import BENCH_DIR, figure, ros_env, save_results
 import numpy as np
 import ros_driver as rd
 
@@ -14,6 +15,11 @@ REPS = 3
 # Start-ups per node besides those of REPS: one start in a few waits about 3 s longer for
 # Fast DDS discovery (the relay's too; bench/NOTES.md), so the median needs more than two.
 STARTUP_REPS = 7
+# Start-ups with a driver process of its own each: a new DDS participant on both sides, as
+# when a launch file starts the plant and the node together. Against the bench's driver,
+# up since the run began (a node joining a running graph), far more starts wait for
+# Fast DDS's next announcement (bench/NOTES.md).
+FRESH_REPS = 5
 RATES = (100, 500, 1000)
 SECONDS = 3.0             # per latency phase
 SUSTAIN_RATES = (500, 1000, 1500, 2000, 2500, 3000, 4000)
@@ -39,6 +45,15 @@ def sustained(node: rd.NodeUnderTest) -> tuple[float, list[dict[str, Any]]]:
             break
         best = float(rate)
     return best, log
+
+
+def fresh_startup_s(name: str) -> float:
+    """Start-up of ``name`` against a driver that starts with it (its own process)."""
+    code = (f'import ros_driver as rd; rd.init(); node = rd.NodeUnderTest({name!r}); '
+            'node.stop(); rd.shutdown(); print(node.startup_s)')
+    done = subprocess.run([sys.executable, '-c', code], cwd=BENCH_DIR, env=ros_env(),
+                          capture_output=True, text=True, timeout=120, check=True)
+    return float(done.stdout.split()[-1])
 
 
 def latency_run(name: str, lat: dict[int, dict[str, list[float]]],
@@ -102,6 +117,7 @@ def main() -> int:
                 entry['startup_s'].append(node.startup_s)
                 entry['rss_mb'].append(node.rss_mb)
                 time.sleep(0.3)
+            entry['fresh_startup_s'] = [fresh_startup_s(name) for _ in range(FRESH_REPS)]
             lat, paired = empty_latency(), empty_latency()
             for _ in range(REPS):
                 # The relay again right before each repetition of a node: the shared
@@ -114,6 +130,7 @@ def main() -> int:
                     relay_all[rate][q] += paired[rate][q] + (lat[rate][q] if name == 'relay'
                                                              else [])
             out = {'startup_s': figure(entry['startup_s'], 's'),
+                   'fresh_startup_s': figure(entry['fresh_startup_s'], 's'),
                    'rss_mb': figure(entry['rss_mb'], 'MB'),
                    'sustained_hz': entry['sustained_hz'], 'sustain_log': entry['sustain_log'],
                    **figures(lat)}

@@ -12,6 +12,15 @@ from typing import Any
 from common import BENCH_DIR, load_results, ROOT
 
 
+
+#: The node rows of the summary table besides the latencies.
+NODE_FIGURES = {
+    'startup_s': 'start-up (exec to first estimate), joining the driver running since the '
+                 'bench began',
+    'fresh_startup_s': 'start-up (exec to first estimate), with a driver started with it',
+    'rss_mb': 'RSS',
+}
+
 def version(*names: str) -> str:
     for name in names:
         try:
@@ -137,6 +146,11 @@ def main() -> int:
         '- DDS: loopback only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), domain '
         f'{os.environ.get("ROS_DOMAIN_ID", "71")}, reliable keep-all QoS on both sides',
     ]
+    steal = res.get('steal', {})
+    if steal:
+        lines.append('- CPU time the host gave to other guests (steal, /proc/stat) while each '
+                     'script ran: ' + ', '.join(f'{script} {percent:.0f} %'
+                                                for script, percent in steal.items()))
     if failed:
         lines.append(f'- scripts that failed or timed out in this run: {", ".join(failed)}')
     lines += ['', '## Summary table (the rows of issue 9)', '',
@@ -239,10 +253,12 @@ def main() -> int:
                      f'{fmt(bf)}, {bpeak} |')
     for key, label in names[:4]:
         node = nodes.get(key, {})
-        for what, goal in (('startup_s', 1.5), ('rss_mb', 1.5)):
+        for what, goal in (('startup_s', 1.5), ('fresh_startup_s', 1.5), ('rss_mb', 1.5)):
+            if what not in node and what not in relay:
+                continue  # a run from before the figure was measured
             r = ratio(node.get(what), relay.get(what))
-            lines.append(f'| node {"start-up (exec to first estimate)" if what == "startup_s" else "RSS"}'
-                         f', {label} | bare rclpy relay {fmt(relay.get(what))} | '
+            lines.append(f'| node {NODE_FIGURES[what]}, {label} | bare rclpy relay '
+                         f'{fmt(relay.get(what))} | '
                          f'{fmt(node.get(what))} | {r:.2f}x | <= {goal}x: '
                          f'{verdict(r, goal, False)} | {fmt(b_nodes.get(key, {}).get(what))} |')
     b_batch = before.get('batch', {})
