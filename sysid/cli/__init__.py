@@ -25,8 +25,16 @@ EXIT_BROKEN_PIPE = 141
 SUBCOMMANDS = ('info', 'fit', 'convert', 'compare', 'resid', 'show', 'excite')
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Return the parser with one subparser per module in SUBCOMMANDS."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """
+    Return the parser with one subparser per module in SUBCOMMANDS.
+
+    With ``command`` (one of SUBCOMMANDS) only that module is imported and given its
+    arguments; the others get bare subparsers. Each module loads what its command needs
+    (``fit`` the identification code, ``show`` matplotlib): ``sysid info`` on a large bag
+    would otherwise spend 1.5 s importing the fits.
+
+    """
     parser = argparse.ArgumentParser(
         prog='sysid',
         description='Identify linear models, first of all the first-order-plus-dead-time '
@@ -34,6 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
                     'and from LabVIEW LVM/TDMS, CSV and MATLAB files.')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     for name in SUBCOMMANDS:
+        if command is not None and name != command:
+            sub.add_parser(name)
+            continue
         module = importlib.import_module(f'sysid.cli.{name}')
         doc = (module.__doc__ or '').strip()
         sub_parser = sub.add_parser(name, help=doc.splitlines()[0] if doc else None,
@@ -44,9 +55,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _command_of(argv: Sequence[str]) -> str | None:
+    """Return the subcommand ``argv`` names, or None (none, an unknown one, help first)."""
+    for arg in argv:
+        if arg in ('-h', '--help'):
+            return None
+        if not arg.startswith('-'):
+            return arg if arg in SUBCOMMANDS else None
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the sysid command line; return the exit code."""
-    args = build_parser().parse_args(argv)
+    args_in = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(_command_of(args_in)).parse_args(args_in)
     _show_read_progress()
     try:
         code = int(args.run(args))

@@ -95,3 +95,17 @@ def test_bad_bag_exits_1_with_one_line(capsys: pytest.CaptureFixture[str], tmp_p
     expected = {'missing': 'does not exist', 'not_a_bag': 'is not a bag',
                 'bad_metadata': 'unreadable or corrupt'}[make]
     assert expected in err
+
+
+def test_info_loads_no_identification_code() -> None:
+    # Each subcommand module loads what its command needs: info must not pay for the fits'
+    # imports (1.5 s, 90 MB of scipy.signal, python-control and the FOPDT fit).
+    import subprocess
+    import sys
+    bag = Path(__file__).resolve().parents[2] / 'bags' / 'tank_step'
+    code = ('import sys; from sysid.cli import main; code = main(["info", sys.argv[1]]); '
+            'heavy = [m for m in ("sysid.ident.fopdt", "sysid.cli.fit", "scipy.signal", '
+            '"control", "matplotlib") if m in sys.modules]; print(code, heavy)')
+    done = subprocess.run([sys.executable, '-c', code, str(bag)], capture_output=True,
+                          text=True, timeout=120, check=True)
+    assert done.stdout.splitlines()[-1] == '0 []', done.stdout + done.stderr
