@@ -11,8 +11,6 @@ from typing import Any
 
 from common import BENCH_DIR, load_results, ROOT
 
-
-
 #: The node rows of the summary table besides the latencies.
 NODE_FIGURES = {
     'startup_s': 'start-up (exec to first estimate), joining the driver running since the '
@@ -20,6 +18,7 @@ NODE_FIGURES = {
     'fresh_startup_s': 'start-up (exec to first estimate), with a driver started with it',
     'rss_mb': 'RSS',
 }
+
 
 def version(*names: str) -> str:
     for name in names:

@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 from pathlib import Path
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -100,8 +102,6 @@ def test_bad_bag_exits_1_with_one_line(capsys: pytest.CaptureFixture[str], tmp_p
 def test_info_loads_no_identification_code() -> None:
     # Each subcommand module loads what its command needs: info must not pay for the fits'
     # imports (1.5 s, 90 MB of scipy.signal, python-control and the FOPDT fit).
-    import subprocess
-    import sys
     bag = Path(__file__).resolve().parents[2] / 'bags' / 'tank_step'
     code = ('import sys; from sysid.cli import main; code = main(["info", sys.argv[1]]); '
             'heavy = [m for m in ("sysid.ident.fopdt", "sysid.cli.fit", "scipy.signal", '
