@@ -146,4 +146,10 @@ def _run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None) -
     finally:
         if node is not None:
             node.destroy_node()
-        try_shutdown()
+        try:
+            try_shutdown()
+        except _rclpy.RCLError:
+            # rclpy's SIGINT handler may shut the context down between try_shutdown's
+            # check and its shutdown ("rcl_shutdown already called"): a normal stop.
+            if ok():
+                raise
