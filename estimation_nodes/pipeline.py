@@ -47,6 +47,11 @@ LOSSLESS_INPUTS = {f'qos_overrides./{topic}.subscription.{policy}': value
                    for topic in ('plant/input', 'plant/measurement')
                    for policy, value in (('reliability', 'reliable'), ('history', 'keep_all'))}
 
+#: With nothing lost in delivery, a measurement of such a run waits out a paused machine (a
+#: busy host, a stopped VM) for its input, rather than take the held input after the
+#: default 0.5 s and differ from an offline run of the same data.
+PATIENT_INPUTS = {'input_wait': '10.0'}
+
 
 def package_prefix() -> Path:
     """Return the install prefix of this package: the ament index's, else sys.prefix."""
@@ -102,8 +107,9 @@ class NodeSpec:
         cmd = [str(executable(self.executable)), '--ros-args']
         for path in self.params_files:
             cmd += ['--params-file', str(path)]
-        params = {**LOSSLESS_INPUTS, **self.params} if self.executable in ESTIMATORS \
-            else self.params
+        params = self.params
+        if self.executable in ESTIMATORS:
+            params = {**LOSSLESS_INPUTS, **PATIENT_INPUTS, **params}
         for name, value in params.items():
             cmd += ['-p', f'{name}:={value}']
         for old, new in self.remaps.items():
