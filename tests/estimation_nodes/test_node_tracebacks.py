@@ -88,21 +88,23 @@ def _started(cmd: list[str], log: Path) -> subprocess.Popen[bytes]:
                                 env=dict(os.environ))
 
 
-@pytest.mark.parametrize('delay', [0.3, 0.8, 1.5, 3.0])
+@pytest.mark.parametrize('delay', [0.0, 0.3, 0.8, 1.5, 3.0])
 def test_sigint_during_start_up_exits_cleanly(ros_domain: int, tmp_path: Path,
                                               delay: float) -> None:
     """Issue 8: SIGINT during start-up gave an RCLError from the wait set (rc 1)."""
     log = tmp_path / 'kalman.log'
     proc = _started([str(node_executable('kalman')), '--ros-args', '--params-file',
                      str(config_file('kalman_fopdt.yaml'))], log)
-    # The ROS wheels re-exec the interpreter once (to set the library path); a SIGINT
-    # before that, or while the interpreter imports its site module, is Python's own
-    # start-up and not the package's: the delay counts from the re-exec.
-    environ = Path(f'/proc/{proc.pid}/environ')
+    # Before the package's code runs, a SIGINT is Python's own start-up: the interpreter's
+    # site module (the ROS wheels re-exec it once, to set the library path) and the entry
+    # script setuptools writes (it imports importlib.metadata, a tenth of a second, longer
+    # on a busy machine). The delay counts from numpy's extension being loaded, which the
+    # executables import only after estimation_nodes has taken over SIGINT.
+    maps = Path(f'/proc/{proc.pid}/maps')
     deadline = time.monotonic() + 30.0
-    while b'_ROS_WHEELS_BOOTSTRAP_COMPLETE' not in environ.read_bytes():
+    while '_multiarray_umath' not in maps.read_text():
         assert time.monotonic() < deadline and proc.poll() is None
-        time.sleep(0.01)
+        time.sleep(0.005)
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     code = proc.wait(30)
