@@ -8,14 +8,12 @@ callback in a Task. For an estimator node (a lifecycle node with 2 subscriptions
 filter step itself (bench/NOTES.md). :class:`CachedExecutor` lists the entities once, and
 again only after its guard condition fired (rclpy triggers it when a node is added or
 removed and when an entity is created or destroyed), reuses the wait set, and calls
-subscription and timer callbacks directly. Of what one wait finds ready, messages run
-before timers (rclpy runs timers first): after a pause of the process, an estimator's
-``input_wait`` timer must not give up on an input that is already queued. Services and
-QoS events are waited on once every 20 ms while messages keep the executor busy, not on
-every wait. Services, clients, guard conditions, QoS events and coroutine callbacks go
-through rclpy's own handlers (``Executor._make_handler`` and its ``_take_*`` methods), as
-in SingleThreadedExecutor; while one of those coroutines is pending, the wait set is
-built afresh each time from the entities that may run, as rclpy does.
+subscription and timer callbacks directly. Services and QoS events are waited on once
+every 20 ms while messages keep the executor busy, not on every wait. Services,
+clients, guard conditions, QoS events and coroutine callbacks go through rclpy's own
+handlers (``Executor._make_handler`` and its ``_take_*`` methods), as in
+SingleThreadedExecutor; while one of those coroutines is pending, the wait set is built
+afresh each time from the entities that may run, as rclpy does.
 ``rclpy.experimental.EventsExecutor`` avoids the rebuild too but keeps a core busy while
 idle in rclpy 7.1.6 (bench/bench_executors.py).
 
