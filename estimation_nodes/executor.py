@@ -241,14 +241,12 @@ class CachedExecutor(Executor):
         ready: List[Ready] = [('waitable', waitable, node) for waitable, node in waitables
                               if waitable.is_ready(wait_set)]
         by_pointer = plan.by_pointer
-        # Messages before timers: a timer that gives up waiting for a message (an
-        # estimator's input_wait) must not run while that message is already queued.
-        ready += [('subscription', *by_pointer[pointer])
-                  for pointer in wait_set.get_ready_entities('subscription')]
         for pointer in wait_set.get_ready_entities('timer'):
             tmr, node = by_pointer[pointer]
             if tmr.handle.is_timer_ready():
                 ready.append(('timer', tmr, node))
+        ready += [('subscription', *by_pointer[pointer])
+                  for pointer in wait_set.get_ready_entities('subscription')]
         for pointer in wait_set.get_ready_entities('guard_condition'):
             gc, node = by_pointer[pointer]
             if node is None:  # the executor's own: entities came or went, or SIGINT

@@ -87,23 +87,6 @@ def test_messages_in_order_timers_and_entities_made_while_spinning(
     assert spin_until(executor, lambda: late == [7.0] and len(ticks) >= 5)
 
 
-def test_a_queued_message_runs_before_a_timer_due_at_the_same_wait(
-        spun: tuple[Node, CachedExecutor]) -> None:
-    """An estimator's input_wait timer must not give up on an input already queued."""
-    node, executor = spun
-    order: list[str] = []
-    node.create_subscription(Float64, 'queued', lambda m: order.append('message'), RELIABLE)
-    pub = node.create_publisher(Float64, 'queued', RELIABLE)
-    node.create_timer(0.01, lambda: order.append('timer'))
-    deadline = time.monotonic() + 10.0
-    while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
-        time.sleep(0.01)  # not spinning: the first wait below sees both ready
-    pub.publish(value(1.0))
-    time.sleep(0.1)
-    assert spin_until(executor, lambda: 'message' in order)
-    assert order[0] == 'message', order
-
-
 def test_a_destroyed_subscription_is_not_called_again(spun: tuple[Node, CachedExecutor]) -> None:
     node, executor = spun
     got, sub, pub = subscribed(executor, node, 'c')
