@@ -13,7 +13,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 ROS_DOMAIN_ID ?= $(shell $(PYTHON) -c 'import os; print(os.getpid() % 90 + 5)')
 export ROS_DOMAIN_ID
 
-.PHONY: setup install lint test test-unit demo bags clean bench
+.PHONY: setup install lint test test-unit fuzz demo bags clean bench
 
 setup: $(VENV)/.deps-installed
 
@@ -43,6 +43,10 @@ test-unit: $(UNIT_VENV)/.deps-installed
 	$(UNIT_VENV)/bin/python -c 'import importlib.util as u, sys; \
 	    sys.exit("rclpy is installed in $(UNIT_VENV)" if u.find_spec("rclpy") else 0)'
 	$(UNIT_VENV)/bin/python -m pytest tests/sysid -m 'not slow' -q
+
+# The fuzz suite with 2000 cases per reader (make test runs it with 200, in test-unit).
+fuzz: $(UNIT_VENV)/.deps-installed
+	SYSID_FUZZ_EXAMPLES=2000 $(UNIT_VENV)/bin/python -m pytest tests/sysid/fuzz -q
 
 # Everything, each test once: the checks, the ROS-free tests without ROS (test-unit), then
 # what test-unit leaves out (node tests over DDS, and the slow tests) with ROS.

@@ -1,7 +1,12 @@
 """Paths shared by every test (ROS-free: tests/sysid imports this without rclpy)."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 SHARED = REPO.parent / 'shared'
+
+#: Hypothesis examples per reader in the fuzz suite (tests/sysid/fuzz): 200 in `make test`,
+#: 2000 in `make fuzz` (which sets SYSID_FUZZ_EXAMPLES).
+FUZZ_EXAMPLES = int(os.environ.get('SYSID_FUZZ_EXAMPLES', '200'))
