@@ -39,6 +39,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
 from estimation_nodes.conversions import diagnostic_array, joint_state_values, RejectedMessage
+from estimation_nodes.lifecycle import refuse_invalid_transitions
 from estimation_nodes.params import (
     check_overrides,
     declare_all,
@@ -98,11 +99,12 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
 
     def __init__(self, name: str, argv: Sequence[str] = ()) -> None:
         super().__init__(name)
+        refuse_invalid_transitions(self)
         files = params_files_from_args(argv, self.get_fully_qualified_name())
         self.params = declare_all(self, self.specs)
         self.managed = bool(self.params.get('lifecycle'))
         self.qos_log = IncompatibleQosLog(self.get_logger().warning)
-        self.throttle = Throttle(WARN_EVERY_S)
+        self.throttle = Throttle(WARN_EVERY_S, self.get_logger())
         self.model: Any = None
         self.runner: StampedEstimator | None = None
         self.pairer: StampPairer | None = None
@@ -293,9 +295,8 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
             self._take(part, data, counter, topic)
         except Exception as err:  # noqa: BLE001 - a callback must never end the node
             self.counts['callback_errors'] += 1
-            self.throttle(f'error {topic}', self.get_logger().error,
-                          f'a message on {topic} could not be processed: '
-                          f'{type(err).__name__}: {err}')
+            self.throttle.error(f'error {topic}', f'a message on {topic} could not be '
+                                f'processed: {type(err).__name__}: {err}')
 
     def _take(self, part: str, data: bytes, counter: str, topic: str) -> None:
         # Inactive (lifecycle): measurements are ignored, inputs still kept, so that one
@@ -311,8 +312,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
                 raise RejectedMessage(problem)
         except RejectedMessage as err:
             self.counts[counter] += 1
-            self.throttle(f'dropped {topic}', self.get_logger().warning,
-                          f'dropped a message on {topic}: {err}')
+            self.throttle.warning(f'dropped {topic}', f'dropped a message on {topic}: {err}')
             return
         now = time.monotonic_ns()
         ready = self.pairer.add_input(stamp, values, now) if part == 'u' else \
@@ -346,8 +346,8 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self._early_ns = stamp
         self.counts['estimates_before_input'] += 1
         if guarded.message:
-            self.throttle(f'guard {guarded.event}', self.get_logger().warning,
-                          f'at stamp {stamp} ns: {guarded.message}')
+            self.throttle.warning(f'guard {guarded.event}',
+                                  f'at stamp {stamp} ns: {guarded.message}')
         if guarded.result is not None and self.enabled and self.active:
             self._send_correction(guarded.result, stamp, guarded.corrected)
 
@@ -369,9 +369,8 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
             self._begin_next()
         except Exception as err:  # noqa: BLE001 - a callback must never end the node
             self.counts['callback_errors'] += 1
-            self.throttle('error expire', self.get_logger().error,
-                          f'waiting measurements could not be processed: '
-                          f'{type(err).__name__}: {err}')
+            self.throttle.error('error expire', 'waiting measurements could not be processed: '
+                                f'{type(err).__name__}: {err}')
 
     def _warn_about_stamps(self, stamp: int) -> None:
         """Say once per WARN_EVERY_S and kind when measurement stamps were dropped (counted)."""
@@ -386,23 +385,23 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
             if count > said[i] and self.throttle.due(f'stamps {key}'):
                 said[i] = count
                 what = what.format(restart_after=pairer.timing.restart_after)
-                self.throttle(f'stamps {key}', self.get_logger().warning,
-                              f'dropped measurement(s) with {what}, near stamp {stamp} ns '
-                              f'({key}: {count})')
+                self.throttle.warning(f'stamps {key}', f'dropped measurement(s) with {what}, '
+                                      f'near stamp {stamp} ns ({key}: {count})')
         self._stamp_counts = tuple(said)
 
     def _process(self, sample: StampedSample) -> None:
         assert self.runner is not None and self.model is not None
         if sample.restart:
             timing = self.runner.timing
-            self.get_logger().warn(
+            self.throttle.warning(
+                'restart',
                 f'a new time line: {timing.restart_after} consecutive measurements from stamp '
                 f'{sample.stamp_ns} ns lie more than {timing.max_late} Ts before or '
                 f'{timing.max_gap} Ts after the last ones; restarting the estimator from the '
                 'initial state')
         if sample.input_timeout:
-            self.throttle(
-                'input timeout', self.get_logger().warning,
+            self.throttle.warning(
+                'input timeout',
                 f'the measurement at stamp {sample.stamp_ns} ns was used without its input '
                 f'(none stamped at or after it within input_wait '
                 f'{self.runner.timing.input_wait:g} s); the last input before it applies; for '
@@ -418,8 +417,8 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         while self._deferred_changes:
             self._apply_change(*self._deferred_changes.pop(0))
         if guarded.message:
-            self.throttle(f'guard {guarded.event}', self.get_logger().warning,
-                          f'at stamp {sample.stamp_ns} ns: {guarded.message}')
+            self.throttle.warning(f'guard {guarded.event}',
+                                  f'at stamp {sample.stamp_ns} ns: {guarded.message}')
         result = guarded.result
         if result is None or not self.enabled or not self.active:
             return  # nothing to publish (counted by the guard), or paused

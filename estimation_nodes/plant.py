@@ -53,7 +53,7 @@ class PlantNode(Node):
         super().__init__('plant')
         files = params_files_from_args(argv, self.get_fully_qualified_name())
         self.params = declare_all(self, PLANT)
-        self.throttle = Throttle(WARN_EVERY_S)
+        self.throttle = Throttle(WARN_EVERY_S, self.get_logger())
         self.model = plant_model_from_params(self.params)
         self.simulator = simulator_from_params(self.params, self.model, self._count('seed'))
         self.u0, self.y0 = operating_point(self.params, self.model)
@@ -97,8 +97,8 @@ class PlantNode(Node):
         try:
             self.command = vector_from_joint_state(msg, self.model.input_names)
         except RejectedMessage as err:
-            self.throttle('dropped plant/command', self.get_logger().warning,
-                          f'dropped a message on plant/command: {err}')
+            self.throttle.warning('dropped plant/command',
+                                  f'dropped a message on plant/command: {err}')
 
     def _check_noise(self, parameters: list[Parameter]) -> SetParametersResult:
         merged = dict(self.params)

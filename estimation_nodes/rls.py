@@ -130,9 +130,8 @@ class RlsNode(EstimatorNode[Any]):
         if first is None:
             return
         if not self.client.services_are_ready():
-            self.throttle('no target', self.get_logger().warning,
-                          f'{self.params["adapt.target"]} has no parameter services; model '
-                          'not sent')
+            self.throttle.warning('no target', f'{self.params["adapt.target"]} has no parameter '
+                                  'services; model not sent')
             return
         future = self.client.set_parameters_atomically(
             [Parameter('model.T', value=first.T), Parameter('model.K', value=first.K)])
@@ -148,7 +147,7 @@ class RlsNode(EstimatorNode[Any]):
                                    f'{self.params["adapt.target"]}')
         else:
             reason = getattr(result, 'reason', 'no response')
-            self.get_logger().warn(f'{self.params["adapt.target"]} refused the model: {reason}')
+            self.get_logger().warning(f'{self.params["adapt.target"]} refused the model: {reason}')
 
     def diagnostic_values(self) -> dict[str, object]:
         return {'models_sent': self.pushed, 'updates': self.estimator.updates}

@@ -1,0 +1,88 @@
+"""
+Requests and log calls that used to end a node (issue 25, items 1 and 2).
+
+1. An invalid lifecycle transition (an unregistered id, a label that is none, ``configure``
+   on an active node, ``activate`` on an unconfigured one) raised ``RCLError: Transition is
+   not registered`` out of the executor: exit 1. Now: a failed response, one log line, the
+   node goes on (checked through the same ``~/change_state`` service `ros2 lifecycle set`
+   and `ros2 service call` use).
+2. ``Throttle`` logged WARN and ERROR through one call site; rclpy refuses a severity change
+   at one site (``ValueError``), so the first callback error after a dropped message ended
+   the node. Checked with rclpy's real logger.
+"""
+from __future__ import annotations
+
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+import pytest
+import rclpy.logging
+
+from estimation_nodes.throttle import Throttle
+
+from node_support import config_file, Graph
+
+NODES = {'kalman': 'tank.yaml', 'observer': 'tank.yaml', 'rls': 'rls.yaml'}
+
+
+def _change(graph: Graph, node: str, transition: Transition) -> bool:
+    response = graph.call(ChangeState, f'/{node}/change_state',
+                          ChangeState.Request(transition=transition))
+    return bool(response.success)
+
+
+def _state(graph: Graph, node: str) -> str:
+    return str(graph.call(GetState, f'/{node}/get_state', GetState.Request()).current_state.label)
+
+
+@pytest.mark.parametrize('node', sorted(NODES))
+def test_invalid_transitions_of_a_running_node_fail_and_the_node_lives(graph: Graph,
+                                                                        node: str) -> None:
+    graph.start(node, node, '--params-file', str(config_file(NODES[node])))
+    assert _state(graph, node) == 'active'  # lifecycle: false configures and activates itself
+    for bad in (Transition(id=99), Transition(label='jump'),
+                Transition(id=Transition.TRANSITION_CONFIGURE),
+                Transition(id=Transition.TRANSITION_ACTIVATE)):
+        assert not _change(graph, node, bad), bad
+        assert graph.procs[node].poll() is None, graph.log(node)
+    assert _state(graph, node) == 'active'
+    assert _change(graph, node, Transition(id=Transition.TRANSITION_DEACTIVATE))
+    assert _state(graph, node) == 'inactive'
+    assert graph.stop(node) == 0
+    log = graph.log(node)
+    assert "lifecycle transition id 99 refused: not available from state active; " \
+           "available: deactivate (4), shutdown (7)" in log, log
+    assert "lifecycle transition 'jump' refused" in log
+    assert 'Traceback' not in log and 'RCLError' not in log
+
+
+def test_activate_before_configure_fails_and_the_managed_node_lives(graph: Graph) -> None:
+    graph.start('kalman', 'kalman', '--params-file', str(config_file('tank.yaml')),
+                '-p', 'lifecycle:=true')
+    assert _state(graph, 'kalman') == 'unconfigured'
+    assert not _change(graph, 'kalman', Transition(id=Transition.TRANSITION_ACTIVATE))
+    assert not _change(graph, 'kalman', Transition(id=Transition.TRANSITION_DEACTIVATE))
+    assert _state(graph, 'kalman') == 'unconfigured'
+    assert _change(graph, 'kalman', Transition(label='configure'))
+    assert _change(graph, 'kalman', Transition(id=Transition.TRANSITION_ACTIVATE))
+    assert _state(graph, 'kalman') == 'active'
+    assert graph.stop('kalman') == 0
+    assert 'refused: not available from state unconfigured' in graph.log('kalman')
+
+
+def test_one_kind_at_warn_then_another_at_error_through_rclpys_logger() -> None:
+    throttle = Throttle(5.0, rclpy.logging.get_logger('throttle_test'))
+    for _ in range(3):  # the node's order: a dropped NaN, then a failed publish, repeated
+        throttle.warning('dropped plant/measurement', 'dropped a message: NaN')
+        throttle.error('error plant/measurement', 'a message could not be processed')
+
+
+def test_a_logger_that_fails_does_not_raise(capfd: pytest.CaptureFixture[str]) -> None:
+    class Broken:
+        def warning(self, text: str) -> None:
+            raise ValueError('Logger severity cannot be changed between calls.')
+
+        error = warning
+
+    throttle = Throttle(5.0, Broken())
+    assert throttle.warning('a', 'first') and throttle.error('b', 'second')
+    assert capfd.readouterr().err.splitlines() == ['[WARN] first', '[ERROR] second']
