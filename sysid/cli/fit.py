@@ -61,7 +61,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='fopdt: dx/dt = -x/T + K u(t - tau) (default); arx, armax, oe, bj: '
                              'polynomial models; ss: subspace state space; tank, tanks2: '
                              'grey-box one tank / two cascaded tanks with square-root '
-                             'outflow; entry:module:function: a user model (with --free)')
+                             'outflow; entry:NAME (an installed entry point of group '
+                             'estimation_nodes.models) or entry:PATH.py:FUNCTION: a user '
+                             'model (with --free)')
     parser.add_argument('--input', default=DEFAULT_INPUT, metavar='TOPIC[:NAME]',
                         help='input topic and signal name (default: %(default)s); --model '
                              'ss takes several, TOPIC:NAME1,NAME2, or a whole topic')

@@ -1,5 +1,5 @@
 """
-The grey-box part of ``sysid fit``: --model tank | tanks2 | entry:module:function.
+The grey-box part of ``sysid fit``: --model tank | tanks2 | entry:NAME | entry:PATH.py:FUNCTION.
 
 Reads the aligned input/output data, starts the flows from an equation-error least-squares
 fit of dh/dt = (k_pump u - k_valve sqrt(h)) / area on the measured level (unless given by
@@ -86,8 +86,8 @@ def run_greybox(args: argparse.Namespace, data: IOData) -> tuple[GreyBoxFit, int
     """Fit the grey-box model of ``args.model`` to data; return the fit and its state count."""
     model = str(args.model)
     if model not in EQUATIONS and not model.startswith('entry:'):
-        raise ConfigError(f'--model must be fopdt, tank, tanks2 or entry:module:function; got '
-                          f'{model!r}')
+        raise ConfigError(f'--model must be fopdt, tank, tanks2, entry:NAME or '
+                          f'entry:PATH.py:FUNCTION; got {model!r}')
     factory = model_factory(model)
     free = [n.strip() for n in args.free.split(',')] if args.free else \
         list(default_free(model))

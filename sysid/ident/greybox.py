@@ -2,8 +2,8 @@
 Grey-box identification of nonlinear models by output error.
 
 The model family is a factory of named physical parameters (``tank``, ``tanks2`` or a
-user's ``module:function``, see :mod:`sysid.models.nonlinear`). The free parameters and
-the free initial states minimise the sum of squared output errors
+user's ``entry:NAME`` or ``entry:PATH.py:FUNCTION``, see :mod:`sysid.models.tanks`). The free
+parameters and the free initial states minimise the sum of squared output errors
 
     V(theta) = sum_k (y_k - h(x_k(theta), u_k))^2,   x_{k+1} = f_d(x_k, u_k; theta),
 
@@ -64,7 +64,7 @@ class GreyBoxFit:
     Attributes
     ----------
     family : str
-        Model family name (``tank``, ``tanks2``, ``entry:module:function``).
+        Model family name (``tank``, ``tanks2``, ``entry:NAME``, ``entry:PATH.py:FUNCTION``).
     parameters : dict of str to float
         Every model parameter at the optimum (fixed ones as given).
     free : tuple of str

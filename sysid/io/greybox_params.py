@@ -36,7 +36,8 @@ def write_greybox_params(path: str | Path, fit: GreyBoxFit, dt: float, n: int,
     source : str
         Where the data came from, for the header.
     entry_point : str, optional
-        ``module:function`` for a user's model (``model.type: entry``).
+        ``NAME`` or ``PATH.py:FUNCTION`` of a user's model (``model.type: entry``; see
+        :func:`sysid.models.tanks.load_entry_point`).
     process_noise : float, optional
         noise.Q diagonal [state units^2 per sample]; default sigma2 / 100 (output error
         does not estimate it: a small value that lets the filter follow model error).

@@ -5,7 +5,9 @@ Keys, as flat ROS 2 names:
 
 - ``model.type``: ``tank`` | ``tanks2`` | ``entry`` (besides the linear ``state_space`` and
   ``fopdt`` of :mod:`sysid.config`);
-- ``model.entry_point``: ``module:function`` for ``entry`` (imported, never evaluated);
+- ``model.entry_point`` for ``entry``: ``NAME``, an entry point of the group
+  ``estimation_nodes.models`` of an installed package, or ``PATH.py:FUNCTION``, a function of
+  a module file (see :func:`sysid.models.tanks.load_entry_point`); nothing else is imported;
 - ``model.parameter_names`` / ``model.parameter_values``: the physical parameters, as two
   lists of equal length (ROS 2 parameters cannot be free-form maps);
 - ``model.substeps``: RK4 steps per Ts (default 10);
@@ -80,8 +82,8 @@ def nonlinear_model_from_params(params: Params) -> NonlinearModel:
     if kind == 'entry':
         spec = _get(params, 'model.entry_point')
         if not spec:
-            raise ConfigError('model.entry_point is required for model.type entry '
-                              '("module:function")')
+            raise ConfigError('model.entry_point is required for model.type entry (NAME, an '
+                              'installed entry point, or PATH.py:FUNCTION)')
         factory = model_factory(f'entry:{spec}')
     elif kind in NONLINEAR_TYPES:
         factory = model_factory(str(kind))

@@ -1,14 +1,22 @@
 """
-Built-in nonlinear model families, and users' models from entry points.
+Built-in nonlinear model families, and users' models.
 
 Families are factory functions of a parameter mapping (see :data:`NONLINEAR_MODELS`):
-``tank`` (one tank) and ``tanks2`` (two in cascade). A user's model is an installed
-``module:function`` entry point of the same signature, imported (never evaluated) by
-:func:`load_entry_point`.
+``tank`` (one tank) and ``tanks2`` (two in cascade). A user's factory of the same signature
+comes from one of two places only (:func:`load_entry_point`): an entry point of the group
+:data:`ENTRY_POINT_GROUP` that an installed package registers (``entry:NAME``), or a
+function in a module file the user names by its path (``entry:PATH.py:FUNCTION``). Any
+other ``module:function`` is refused before anything is imported: a params file must not
+be able to call ``os:system`` or ``subprocess:run`` with its parameters.
 """
 from __future__ import annotations
 
-import importlib
+import hashlib
+import importlib.metadata
+import importlib.util
+from pathlib import Path
+import sys
+from types import ModuleType
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
@@ -17,9 +25,10 @@ from numpy.typing import NDArray
 from sysid.checks import as_number
 from sysid.errors import ConfigError
 from sysid.models.nonlinear import ModelFactory, NonlinearModel, SQRT_FLOOR
+from sysid.userfiles import library_errors, regular_file
 
-__all__ = ['NONLINEAR_MODELS', 'TANK_PARAMETERS', 'TANKS2_PARAMETERS', 'cascaded_tanks_model',
-           'load_entry_point', 'model_factory', 'tank_model']
+__all__ = ['ENTRY_POINT_GROUP', 'NONLINEAR_MODELS', 'TANK_PARAMETERS', 'TANKS2_PARAMETERS',
+           'cascaded_tanks_model', 'load_entry_point', 'model_factory', 'tank_model']
 
 Array = NDArray[np.float64]
 
@@ -146,32 +155,84 @@ def cascaded_tanks_model(params: Mapping[str, float]) -> NonlinearModel:
 NONLINEAR_MODELS: dict[str, ModelFactory] = {'tank': tank_model, 'tanks2': cascaded_tanks_model}
 
 
+#: The entry-point group (``importlib.metadata``) in which a package registers model factories:
+#: ``[options.entry_points] estimation_nodes.models = my_tank = my_pkg.models:my_tank``.
+ENTRY_POINT_GROUP = 'estimation_nodes.models'
+
+_FORMS = (f'name an entry point of group {ENTRY_POINT_GROUP} (installed by your package) or a '
+          'module file as PATH.py:FUNCTION')
+#: Module files loaded so far, by resolved path: a model rebuilt on a parameter change does
+#: not run its file again.
+_MODULE_FILES: dict[Path, ModuleType] = {}
+
+
 def load_entry_point(spec: str) -> ModelFactory:
     """
-    Import a user's model factory named ``module:function`` (imported, never evaluated).
+    Return a user's model factory: an installed entry point ``NAME`` or ``PATH.py:FUNCTION``.
 
-    The function takes a mapping of parameters (``dt`` and the user's names) and returns
-    a :class:`NonlinearModel`.
+    ``NAME`` is looked up in the entry-point group :data:`ENTRY_POINT_GROUP` of the
+    installed packages; ``PATH.py`` is a module file (relative paths from the current
+    directory), run once. Anything else, such as ``os:system``, is refused before anything
+    is imported. The function takes a mapping of parameters (``dt`` and the user's names)
+    and must return a :class:`NonlinearModel`; what it raises becomes one ConfigError line.
 
     """
-    module_name, sep, func_name = spec.partition(':')
-    if not sep or not module_name or not func_name.isidentifier():
-        raise ConfigError(f'model.entry_point must be "module:function"; got {spec!r}')
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as err:
-        raise ConfigError(f'model.entry_point {spec!r}: cannot import {module_name!r} '
-                          f'({err}); install the module or fix its name') from err
+    path, sep, func_name = spec.rpartition(':')
+    if not sep:
+        return _checked_factory(spec, _installed(spec))
+    if not path.endswith('.py') or not func_name.isidentifier():
+        raise ConfigError(f'model.entry_point {spec!r} is neither an entry point name nor '
+                          f'PATH.py:FUNCTION; {_FORMS}')
+    module = _module_file(spec, Path(path))
     func = getattr(module, func_name, None)
     if not callable(func):
-        raise ConfigError(f'model.entry_point {spec!r}: {module_name} has no function '
-                          f'{func_name!r}')
+        raise ConfigError(f'model.entry_point {spec!r}: {path} has no function {func_name!r}')
     return _checked_factory(spec, func)
+
+
+def _installed(name: str) -> Callable[..., Any]:
+    """Load the entry point ``name`` of :data:`ENTRY_POINT_GROUP`; ConfigError if absent."""
+    found = importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)
+    chosen = [point for point in found if point.name == name]
+    if not chosen:
+        names = ', '.join(sorted({point.name for point in found})) or 'none installed'
+        raise ConfigError(f'model.entry_point {name!r}: no entry point {name!r} in group '
+                          f'{ENTRY_POINT_GROUP} (installed: {names}); {_FORMS}')
+    with library_errors(f'model.entry_point {name!r}', f'loading {chosen[0].value}',
+                        ConfigError):
+        func = chosen[0].load()
+    if not callable(func):
+        raise ConfigError(f'model.entry_point {name!r}: {chosen[0].value} is not a function')
+    return func  # type: ignore[no-any-return]
+
+
+def _module_file(spec: str, path: Path) -> ModuleType:
+    """Run the module file ``path`` once (a regular file only) and return its module."""
+    resolved = regular_file(path, f'model.entry_point {spec!r}: module file',
+                            ConfigError).resolve()
+    if resolved in _MODULE_FILES:
+        return _MODULE_FILES[resolved]
+    digest = hashlib.sha256(str(resolved).encode()).hexdigest()[:16]
+    name = f'_sysid_user_model_{resolved.stem}_{digest}'
+    module_spec = importlib.util.spec_from_file_location(name, resolved)
+    if module_spec is None or module_spec.loader is None:
+        raise ConfigError(f'model.entry_point {spec!r}: {path} cannot be loaded as a module')
+    module = importlib.util.module_from_spec(module_spec)
+    sys.modules[name] = module  # dataclasses and pickle look their module up by name
+    try:
+        with library_errors(f'model.entry_point {spec!r}', f'running {path}', ConfigError):
+            module_spec.loader.exec_module(module)
+    except ConfigError:
+        del sys.modules[name]
+        raise
+    _MODULE_FILES[resolved] = module
+    return module
 
 
 def _checked_factory(spec: str, func: Callable[..., Any]) -> ModelFactory:
     def factory(params: Mapping[str, float]) -> NonlinearModel:
-        model = func(params)
+        with library_errors(f'model.entry_point {spec!r}', 'calling its factory', ConfigError):
+            model = func(params)
         if not isinstance(model, NonlinearModel):
             raise ConfigError(f'model.entry_point {spec!r} must return a NonlinearModel; got '
                               f'{type(model).__name__}')
@@ -180,10 +241,10 @@ def _checked_factory(spec: str, func: Callable[..., Any]) -> ModelFactory:
 
 
 def model_factory(kind: str) -> ModelFactory:
-    """Return the factory of ``tank``, ``tanks2`` or ``entry:module:function``."""
+    """Return the factory of ``tank``, ``tanks2``, ``entry:NAME`` or ``entry:PATH.py:FUNCTION``."""
     if kind.startswith('entry:'):
         return load_entry_point(kind[len('entry:'):])
     if kind not in NONLINEAR_MODELS:
-        raise ConfigError(f'nonlinear model must be one of {", ".join(NONLINEAR_MODELS)} or '
-                          f'entry:module:function; got {kind!r}')
+        raise ConfigError(f'nonlinear model must be one of {", ".join(NONLINEAR_MODELS)}, '
+                          f'entry:NAME or entry:PATH.py:FUNCTION; got {kind!r}')
     return NONLINEAR_MODELS[kind]

@@ -80,8 +80,7 @@ def test_fit_tank_with_the_defaults(tmp_path: Path, capsys: pytest.CaptureFixtur
 
 
 def test_entry_point_model_is_fitted_from_the_command_line(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-        capsys: pytest.CaptureFixture[str]) -> None:
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / 'cli_valve.py').write_text(
         'import numpy as np\n'
         'from sysid.models.nonlinear import NonlinearModel\n'
@@ -89,21 +88,21 @@ def test_entry_point_model_is_fitted_from_the_command_line(
         '    f = lambda x, u: np.array([p["b"] * u[0] - p["c"] * max(x[0], 0.0) ** 0.5])\n'
         '    return NonlinearModel(f=f, h=lambda x, u: x.copy(), n=1, m=1, p=1, dt=p["dt"],\n'
         '                          lower=np.zeros(1), substeps=2)\n')
-    monkeypatch.syspath_prepend(str(tmp_path))
     from sysid.models.tanks import model_factory
-    model = model_factory('entry:cli_valve:plant')({'dt': DT, 'b': 0.01, 'c': 0.02})
+    spec = f'{tmp_path / "cli_valve.py"}:plant'
+    model = model_factory(f'entry:{spec}')({'dt': DT, 'b': 0.01, 'c': 0.02})
     u = make_excitation('prbs', dt=DT, level=1.2, amplitude=0.7, period=40.0,
                         seed=2).signal(450)[:, 0]
     bag = _bag(tmp_path / 'entry', model, u, [0.3])
     out_yaml = tmp_path / 'entry.yaml'
-    assert main(['fit', str(bag), '--model', 'entry:cli_valve:plant', '--free', 'b,c',
+    assert main(['fit', str(bag), '--model', f'entry:{spec}', '--free', 'b,c',
                  '--param', 'b=0.02', '--param', 'c=0.01', '--out', str(out_yaml)]) == 0
     out = capsys.readouterr().out
     for name, true in (('b', 0.01), ('c', 0.02)):
         value, lo, hi = _row(out, name)
         assert lo < true < hi, (name, value)
     params = load_params(out_yaml, 'plant')
-    assert params['model.type'] == 'entry' and params['model.entry_point'] == 'cli_valve:plant'
+    assert params['model.type'] == 'entry' and params['model.entry_point'] == spec
     assert plant_model_from_params(params).parameters == {}
 
 
@@ -114,6 +113,8 @@ def test_bad_grey_box_options_give_one_line_errors(tmp_path: Path,
     assert main(['fit', str(bag), '--model', 'tank', '--param', 'k_pump']) == 1
     assert 'sysid: error: --param must be NAME=NUMBER' in capsys.readouterr().err
     assert main(['fit', str(bag), '--model', 'entry:nowhere_xyz:f', '--free', 'a']) == 1
-    assert 'cannot import' in capsys.readouterr().err
+    assert 'neither an entry point name nor PATH.py:FUNCTION' in capsys.readouterr().err
+    assert main(['fit', str(bag), '--model', 'entry:nowhere_xyz', '--free', 'a']) == 1
+    assert "no entry point 'nowhere_xyz' in group" in capsys.readouterr().err
     assert main(['fit', str(bag), '--model', 'pipe']) == 1
-    assert 'tank, tanks2 or entry:module:function' in capsys.readouterr().err
+    assert 'tank, tanks2, entry:NAME or entry:PATH.py:FUNCTION' in capsys.readouterr().err

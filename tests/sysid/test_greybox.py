@@ -96,8 +96,7 @@ def test_tanks2_fit_with_offset_and_overflow_stays_robust(figures: list[str]) ->
     assert fit.nrmse_validation is not None and fit.nrmse_validation > 80.0
 
 
-def test_entry_point_model_with_named_free_parameters(tmp_path: Path,
-                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+def test_entry_point_model_with_named_free_parameters(tmp_path: Path) -> None:
     (tmp_path / 'user_valve.py').write_text(
         'import numpy as np\n'
         'from sysid.models.nonlinear import NonlinearModel\n'
@@ -106,13 +105,13 @@ def test_entry_point_model_with_named_free_parameters(tmp_path: Path,
         '    f = lambda x, u: np.array([p["b"] * u[0] - p["c"] * max(x[0], 0.0) ** p["alpha"]])\n'
         '    return NonlinearModel(f=f, h=lambda x, u: x.copy(), n=1, m=1, p=1, dt=p["dt"],\n'
         '                          lower=np.zeros(1), substeps=2)\n')
-    monkeypatch.syspath_prepend(str(tmp_path))
-    factory = model_factory('entry:user_valve:plant')
+    family = f'entry:{tmp_path / "user_valve.py"}:plant'
+    factory = model_factory(family)
     true = {'dt': DT, 'b': 0.01, 'c': 0.02, 'alpha': 0.6}
     u = _prbs(450, 1.2, 0.7, 9)
     data = simulate_nonlinear(factory(true), u, [[0.0]], [[R]], x0=[0.3], seed=9)
     fit = fit_greybox(factory, dict(true, c=0.03, alpha=0.5), u, data.y[:, 0],
-                      free=['c', 'alpha'], family='entry:user_valve:plant')
+                      free=['c', 'alpha'], family=family)
     for name in ('c', 'alpha'):
         assert abs(fit.estimate[name] - true[name]) < 4 * fit.std[name], (name, fit.estimate)
     assert fit.parameters['b'] == 0.01

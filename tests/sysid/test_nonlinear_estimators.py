@@ -5,7 +5,6 @@ accuracy over a large level change against the linear filter, and NEES consisten
 from __future__ import annotations
 
 from pathlib import Path
-import sys
 
 import numpy as np
 import pytest
@@ -141,8 +140,7 @@ def test_levels_clip_at_the_height_and_overflow_is_lost() -> None:
     assert model.step(np.array([HEIGHT, HEIGHT]), np.array([10.0]))[1] == HEIGHT
 
 
-def test_entry_point_model_is_imported_not_evaluated(tmp_path: Path,
-                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+def test_entry_point_model_is_a_named_module_file(tmp_path: Path) -> None:
     (tmp_path / 'my_plant.py').write_text(
         'import numpy as np\n'
         'from sysid.models.nonlinear import NonlinearModel\n'
@@ -151,18 +149,17 @@ def test_entry_point_model_is_imported_not_evaluated(tmp_path: Path,
         '    return NonlinearModel(f=lambda x, u: np.array([-a * x[0] ** 3 + u[0]]),\n'
         '                          h=lambda x, u: x.copy(), n=1, m=1, p=1, dt=params["dt"])\n'
         'NOT_A_FUNCTION = 3\n')
-    monkeypatch.syspath_prepend(str(tmp_path))
-    model = model_factory('entry:my_plant:leaky')({'dt': 0.1, 'a': 2.0})
+    path = tmp_path / 'my_plant.py'
+    model = model_factory(f'entry:{path}:leaky')({'dt': 0.1, 'a': 2.0})
     assert model.step(np.array([0.0]), np.array([1.0]))[0] == pytest.approx(0.1, rel=1e-3)
-    with pytest.raises(ConfigError, match='module:function'):
-        model_factory('entry:my_plant.leaky')
-    with pytest.raises(ConfigError, match='cannot import'):
-        model_factory('entry:no_such_module_here:f')
+    with pytest.raises(ConfigError, match='PATH.py:FUNCTION'):
+        model_factory('entry:my_plant:leaky')  # a module name: never imported
+    with pytest.raises(ConfigError, match='no such file'):
+        model_factory(f'entry:{tmp_path / "no_such_module_here.py"}:f')
     with pytest.raises(ConfigError, match='no function'):
-        model_factory('entry:my_plant:NOT_A_FUNCTION')
+        model_factory(f'entry:{path}:NOT_A_FUNCTION')
     with pytest.raises(ConfigError, match='__import__'):
         model_factory("entry:__import__('os'):system")
-    assert 'my_plant' in sys.modules
 
 
 def test_tank_parameters_are_checked() -> None:
