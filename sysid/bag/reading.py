@@ -54,7 +54,7 @@ def _info_from_scan(path: Path, scan: Scan) -> BagInfo:
         path=path, storage=scan.storage, topics=topics, start=start, end=end,
         duration=None if start is None or end is None else end - start,
         message_count=sum(s.count for s in counted), complete=scan.complete,
-        problems=tuple(scan.problems))
+        problems=tuple(scan.problems), damaged=tuple(scan.damaged))
 
 
 def _topic_info(name: str, stats: TopicStats) -> TopicInfo:
@@ -65,7 +65,6 @@ def _topic_info(name: str, stats: TopicStats) -> TopicInfo:
     duration = end - start
     rate = (stats.count - 1) / duration if stats.count > 1 and duration > 0 else None
     return TopicInfo(name, stats.msgtype, stats.count, start, end, duration, rate)
-
 
 
 def read_raw_messages(path: str | Path,

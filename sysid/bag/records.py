@@ -95,6 +95,10 @@ class BagInfo:
         complete chunks were recovered.
     problems : tuple of str
         One sentence per problem found (not closed cleanly, missing metadata.yaml, ...).
+    damaged : tuple of str
+        The problems that mean data were skipped or the bag's files disagree (a chunk that
+        fails its CRC, a damaged summary, messages lost from the end, a file named twice);
+        also in ``problems``. Empty for an intact bag.
 
     """
 
@@ -107,6 +111,7 @@ class BagInfo:
     message_count: int
     complete: bool
     problems: tuple[str, ...]
+    damaged: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -198,6 +203,12 @@ class Scan:
     messages: list[RawMessage] = field(default_factory=list)
     complete: bool = True
     problems: list[str] = field(default_factory=list)
+    damaged: list[str] = field(default_factory=list)
+
+    def damage(self, problem: str) -> None:
+        """Note a problem that lost data or makes the bag's files disagree (also a problem)."""
+        self.damaged.append(problem)
+        self.problems.append(problem)
 
     def add(self, topic: str, msgtype: str, log_ns: int, data: bytes | None) -> None:
         """Count one message and keep it when data is given."""

@@ -116,7 +116,8 @@ def read_signal(path: str | Path, topic: str, names: Sequence[str] | None = None
         raise BagError(f'topic {recorded} of bag {path} has type {msgtype}, which holds no '
                        f'numbers sysid can use; usable types: {", ".join(USABLE_TYPES)}')
     if not scan.messages:
-        raise BagError(f'topic {recorded} of bag {path} has no messages')
+        lost = f' that could be read ({"; ".join(scan.damaged)})' if scan.damaged else ''
+        raise BagError(f'topic {recorded} of bag {path} has no messages{lost}')
     if msgtype == JOINT_STATE:
         # One byte layout for the whole topic: decoded as columns (sysid.bag.cdr).
         columns = decode_joint_states([msg.data for msg in scan.messages])

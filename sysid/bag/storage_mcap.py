@@ -12,12 +12,12 @@ import struct
 from typing import BinaryIO, Iterable, Sequence, TYPE_CHECKING
 
 from mcap.exceptions import McapError
-from mcap.records import Channel, Footer, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Schema
+from mcap.stream_reader import breakup_chunk, StreamReader
 from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
 from rosbags.typesys.base import TypesysError
 
-from sysid.bag.mcap_indexed import scan_indexed
+from sysid.bag.mcap_indexed import chunk_crc_error, scan_indexed
 from sysid.bag.progress import ReadProgress
 from sysid.bag.records import Scan, TopicStats, Wanted
 from sysid.errors import BagError
@@ -71,8 +71,59 @@ def register_schemas(scan: Scan, schemas: Iterable[Schema]) -> None:
             scan.problems.append(problem)
 
 
+class _RecordScan:
+    """The state of reading one MCAP file record by record: schemas, channels, chunks."""
+
+    def __init__(self, path: Path, wanted: Wanted, scan: Scan) -> None:
+        self.path, self.wanted, self.scan = path, wanted, scan
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, tuple[str, str]] = {}
+        self.last_ns: int | None = None
+        self.chunks = 0
+        self.in_summary = False  # after DataEnd: the summary's copies of schemas and channels
+        self.progress = ReadProgress(path)
+
+    def take(self, record: object) -> bool:
+        """Account for one top-level record; True at the footer (the file is complete)."""
+        if isinstance(record, DataEnd):
+            self.in_summary = True
+        if self.in_summary:
+            return isinstance(record, Footer)
+        if isinstance(record, Chunk):
+            self.chunks += 1
+            if problem := chunk_crc_error(record):
+                start, end = to_seconds(record.message_start_time), \
+                    to_seconds(record.message_end_time)
+                self.scan.damage(f'{self.path.name}: chunk {self.chunks} is damaged ({problem}); '
+                                 f'its messages, logged {start:.3f} .. {end:.3f} s, are skipped')
+                return False
+            for inner in breakup_chunk(record):
+                self.take(inner)
+        elif isinstance(record, Schema):
+            self.schemas[record.id] = record
+            if problem := _register_schema(self.scan.typestore, record):
+                self.scan.problems.append(problem)
+        elif isinstance(record, Channel):
+            schema = self.schemas.get(record.schema_id)
+            self.channels[record.id] = (record.topic, schema.name if schema else '')
+            self.scan.topics.setdefault(record.topic, TopicStats(self.channels[record.id][1]))
+        elif isinstance(record, Message) and record.channel_id in self.channels:
+            topic, msgtype = self.channels[record.channel_id]
+            self.scan.add(topic, msgtype, record.log_time,
+                          record.data if self.wanted(topic) else None)
+            self.last_ns = record.log_time if self.last_ns is None else \
+                max(self.last_ns, record.log_time)
+            self.progress.add()
+        return isinstance(record, Footer)
+
+
 def _scan_mcap_file(path: Path, wanted: Wanted, scan: Scan) -> None:
-    """Add the messages of one MCAP file to scan; mark it incomplete if it has no footer."""
+    """
+    Add the messages of one MCAP file to scan; mark it incomplete if it has no footer.
+
+    A chunk that fails its CRC is skipped (and said in ``scan.damaged``); the records after
+    it are read. A record that does not parse ends the reading: what follows it is lost.
+    """
     with path.open('rb') as file:
         head = file.read(len(_MCAP_MAGIC))
         if not head:
@@ -81,49 +132,33 @@ def _scan_mcap_file(path: Path, wanted: Wanted, scan: Scan) -> None:
             raise BagError(f'{path} is not an MCAP file (it does not start with the MCAP '
                            'magic bytes)')
         file.seek(0)
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, tuple[str, str]] = {}
         before = sum(stats.count for stats in scan.topics.values())
-        last_ns: int | None = None
+        state = _RecordScan(path, wanted, scan)
         error: str | None = None
         try:
-            reader = StreamReader(_ExactFile(file), validate_crcs=True)  # type: ignore[arg-type]
-            progress = ReadProgress(path)
+            reader = StreamReader(_ExactFile(file), emit_chunks=True)  # type: ignore[arg-type]
             for record in reader.records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                    if problem := _register_schema(scan.typestore, record):
-                        scan.problems.append(problem)
-                elif isinstance(record, Channel):
-                    msgtype = schemas[record.schema_id].name if record.schema_id in schemas else ''
-                    channels[record.id] = (record.topic, msgtype)
-                    scan.topics.setdefault(record.topic, TopicStats(msgtype))
-                elif isinstance(record, Message) and record.channel_id in channels:
-                    topic, msgtype = channels[record.channel_id]
-                    scan.add(topic, msgtype, record.log_time,
-                             record.data if wanted(topic) else None)
-                    last_ns = record.log_time if last_ns is None else max(last_ns, record.log_time)
-                    progress.add()
-                elif isinstance(record, Footer):
-                    progress.done()
+                if state.take(record):
+                    state.progress.done()
                     return
         except _Truncated:
             error = 'the file ends inside a record'
-        except (McapError, ValueError, struct.error, KeyError) as err:
-            # ValueError covers the mcap package's CRC errors and bad UTF-8 strings.
+        except (McapError, ValueError, struct.error, KeyError, MemoryError) as err:
+            # ValueError covers bad UTF-8 strings; MemoryError a length field gone wild.
             error = f'a record is corrupt ({err})'
     _mark_incomplete(scan, path, error, sum(s.count for s in scan.topics.values()) - before,
-                     last_ns)
+                     state.last_ns)
 
 
 def _mark_incomplete(scan: Scan, path: Path, error: str | None, recovered: int,
                      last_ns: int | None) -> None:
     """Record that an MCAP file was not closed cleanly, or fail if nothing was recoverable."""
     corrupt = error is not None and error.startswith('a record is corrupt')
-    if not scan.topics:
+    if not any(stats.count for stats in scan.topics.values()):
         what = 'is corrupt' if corrupt else 'was not closed cleanly'
+        damage = f'; {"; ".join(scan.damaged)}' if scan.damaged else ''
         raise BagError(f'{path} {what} and holds no complete chunk '
-                       f'({error or "no footer"}): nothing can be recovered')
+                       f'({error or "no footer"}){damage}: nothing can be recovered')
     scan.complete = False
     upto = (f'up to t={to_seconds(last_ns):.3f} s ({iso_utc(to_seconds(last_ns))})'
             if last_ns is not None else 'before the first message')

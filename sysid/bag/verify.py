@@ -1,22 +1,26 @@
 """
-Check a bag in depth (``sysid info --verify``): chunk CRCs where present, every message decoded.
+Check a bag in depth (``sysid info --verify``): every CRC present, every message decoded.
 
-The normal read already stops at a chunk whose CRC does not match (and reports what it
-recovered); this adds, per MCAP file, how many chunks carry a CRC at all (rosbags' own
-writer stores 0, "not computed"; ``record`` writes real ones), and decodes every message
-of every topic with the bag's message definitions, counting those that do not decode.
+The normal read already skips a chunk whose CRC does not match and does not trust a summary
+whose CRC does not match (and says so); this checks, per MCAP file, every CRC the file
+carries: each chunk's, the data section's (it covers the records outside the chunks, such
+as message indexes) and the summary's (its channels, schemas and indexes). rosbags' own
+writer stores 0 ("not computed") in all of them; ``record`` and ``convert`` write real
+ones. Then every message of every topic is decoded with the bag's message definitions,
+counting those that do not decode.
 """
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 import struct
 
 from mcap.exceptions import McapError
-from mcap.records import Chunk
-from mcap.stream_reader import StreamReader
+from mcap.records import Chunk, DataEnd
+from mcap.stream_reader import CRCValidationError, StreamReader
 
+from sysid.bag.mcap_indexed import chunk_crc_error, summary_crc_error
 from sysid.bag.scan import scan_bag
 from sysid.errors import BagError
 
@@ -41,18 +45,56 @@ class VerifyReport:
     problems: tuple[str, ...]
 
 
-def _chunk_crcs(path: Path) -> tuple[int, int, str | None]:
-    """Return (chunks, chunks with a CRC, error) of one MCAP file; CRCs are validated."""
-    chunks = with_crc = 0
+@dataclass
+class _FileCrcs:
+    """What the CRC check of one MCAP file found."""
+
+    chunks: int = 0
+    with_crc: int = 0
+    data_crc: str = 'absent'
+    problems: list[str] = field(default_factory=list)
+
+
+def _file_crcs(path: Path) -> _FileCrcs:
+    """Check every chunk CRC (reading on after a bad one), the data-section and summary CRC."""
+    found = _FileCrcs()
     try:
         with path.open('rb') as file:
-            for record in StreamReader(file, emit_chunks=True, validate_crcs=True).records:
-                if isinstance(record, Chunk):
-                    chunks += 1
-                    with_crc += record.uncompressed_crc != 0
-    except (McapError, ValueError, struct.error, EOFError) as err:
-        return chunks, with_crc, ' '.join(str(err).split()) or type(err).__name__
-    return chunks, with_crc, None
+            reader = StreamReader(file, emit_chunks=True, validate_crcs=True)
+            for record in reader.records:
+                _check_record(record, found, path)
+    except CRCValidationError as err:  # the stream reader's check of DataEnd
+        found.problems.append(f'{path.name}: the data section (the records outside the '
+                              f'chunks: message indexes, metadata) fails its CRC ({err})')
+    except (McapError, ValueError, struct.error, EOFError, MemoryError) as err:
+        text = ' '.join(str(err).split()) or type(err).__name__
+        found.problems.append(f'{path.name}: the record after chunk {found.chunks} is corrupt '
+                              f'or cut off: {text}')
+    with path.open('rb') as file:
+        if problem := summary_crc_error(file):
+            found.problems.append(f'{path.name}: {problem}')
+    return found
+
+
+def _check_record(record: object, found: _FileCrcs, path: Path) -> None:
+    """Account for one top-level record in the CRC check."""
+    if isinstance(record, Chunk):
+        found.chunks += 1
+        found.with_crc += record.uncompressed_crc != 0
+        if problem := chunk_crc_error(record):
+            found.problems.append(f'{path.name}: chunk {found.chunks} is corrupt: {problem}')
+    elif isinstance(record, DataEnd):
+        found.data_crc = 'checked' if record.data_section_crc else 'absent'
+
+
+def _summary_line(path: Path) -> str:
+    """Say whether a file's footer carries a summary CRC."""
+    with path.open('rb') as file:
+        size = file.seek(0, 2)
+        file.seek(max(size - 12, 0))
+        tail = file.read(4)
+    return 'summary CRC checked' if len(tail) == 4 and tail != b'\0\0\0\0' else \
+        'no summary CRC'
 
 
 def _mcap_files(path: Path) -> list[Path]:
@@ -84,14 +126,17 @@ def verify_bag(path: str | Path) -> VerifyReport:
     path = Path(path)
     lines: list[str] = []
     problems: list[str] = []
-    for file in _mcap_files(path):
-        chunks, with_crc, error = _chunk_crcs(file)
-        lines.append(f'{file.name}: {chunks} chunk(s), {with_crc} with a CRC (checked), '
-                     f'{chunks - with_crc} without')
-        if error:
-            problems.append(f'{file.name}: chunk {chunks + 1} is corrupt or cut off: {error}')
+    files = _mcap_files(path)
+    for file in files:
+        found = _file_crcs(file)
+        lines.append(f'{file.name}: {found.chunks} chunk(s), {found.with_crc} with a CRC '
+                     f'(checked), {found.chunks - found.with_crc} without; data-section CRC '
+                     f'{found.data_crc}; {_summary_line(file)}')
+        problems += found.problems
     scan = scan_bag(path, lambda _topic: True)
     problems += [p for p in scan.problems if 'not closed cleanly' in p]
+    # What the CRC check above said of each file is not said twice.
+    problems += [p for p in scan.damaged if not p.startswith(tuple(f'{f.name}: ' for f in files))]
     decoded: Counter[str] = Counter()
     failed: Counter[str] = Counter()
     first_error: dict[str, str] = {}

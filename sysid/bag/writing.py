@@ -21,7 +21,7 @@ from sysid.timebase import to_ns, to_stamp
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
-__all__ = ['BagWriter', 'write_joint_state_bag']
+__all__ = ['BagWriter', 'write_joint_state_bag', 'write_section_crcs']
 
 
 class BagWriter:
@@ -149,9 +149,12 @@ class BagWriter:
             storage.bio.flush()
 
     def close(self) -> None:
-        """Write the MCAP summary/footer and metadata.yaml; the bag is then complete."""
-        if self._writer.storage is not None:
+        """Write the MCAP summary/footer (with its CRCs) and metadata.yaml: the bag is complete."""
+        storage = self._writer.storage
+        if storage is not None:
             self._writer.close()
+            if isinstance(storage, McapWriter):
+                write_section_crcs(storage.path)
 
     def abandon(self) -> None:
         """
@@ -170,6 +173,51 @@ class BagWriter:
             except OSError:
                 pass  # the buffered tail cannot be written either; the file ends earlier
         self._writer.storage = None
+
+
+_DATA_END_SIZE = 1 + 8 + 4  # opcode, length, data_section_crc
+_FOOTER_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
+_MAGIC_SIZE = 8
+_CRC_BLOCK = 2**24
+
+
+def write_section_crcs(path: Path) -> None:
+    """
+    Fill in the data-section and summary CRCs of a closed MCAP file, which rosbags leaves 0.
+
+    MCAP defines the data-section CRC (in DataEnd) over every byte from the start of the
+    file to the DataEnd record, and the summary CRC (in the Footer) over the summary section
+    and the footer's fields before the CRC. rosbags writes DataEnd right before the summary.
+    """
+    with path.open('r+b') as file:
+        size = file.seek(0, os.SEEK_END)
+        footer = size - _MAGIC_SIZE - _FOOTER_SIZE
+        file.seek(footer)
+        record = file.read(_FOOTER_SIZE)
+        summary_start = struct.unpack_from('<Q', record, 9)[0]
+        data_end = summary_start - _DATA_END_SIZE
+        file.seek(data_end)
+        if record[0] != 0x02 or summary_start == 0 or file.read(1) != b'\x0f':
+            raise BagError(f'{path}: the MCAP file written by rosbags has an unexpected layout '
+                           '(no DataEnd record before the summary); its CRCs cannot be written')
+        data_crc = _crc_of_range(file, 0, data_end)
+        summary_crc = _crc_of_range(file, summary_start, footer + _FOOTER_SIZE - 4)
+        file.seek(data_end + 9)
+        file.write(struct.pack('<I', data_crc))
+        file.seek(footer + _FOOTER_SIZE - 4)
+        file.write(struct.pack('<I', summary_crc))
+
+
+def _crc_of_range(file: Any, start: int, end: int) -> int:
+    """CRC-32 of the bytes [start, end) of an open file, read in blocks."""
+    crc = 0
+    file.seek(start)
+    while start < end:
+        block = file.read(min(_CRC_BLOCK, end - start))
+        if not block:
+            break
+        crc, start = crc32(block, crc), start + len(block)
+    return crc
 
 
 def write_joint_state_bag(path: str | Path,

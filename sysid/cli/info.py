@@ -80,6 +80,9 @@ def format_info(info: BagInfo) -> str:
 
     """
     closed = 'yes' if info.complete else 'NO (recovered what was complete)'
+    if info.damaged:
+        closed += ', and DAMAGED (see the warnings)' if not info.complete else \
+            ', but DAMAGED (see the warnings)'
     fields = [('path', str(info.path)), ('storage', info.storage), ('closed cleanly', closed),
               *[('warning', problem) for problem in info.problems],
               ('start', _time(info.start)), ('end', _time(info.end)),

@@ -1,0 +1,151 @@
+"""
+Bags, second fault round (issue 25): section CRCs written and checked, damaged chunks
+skipped and counted (the intact ones after them kept), truncated bags and files named twice
+reported, metadata.yaml under the reader contract, duplicate stamps dropped and counted.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+import shutil
+import struct
+import zlib
+
+from bag_faults import chunk_offsets, chunked_bag, flip_bit, flip_in_chunk
+from mcap.stream_reader import StreamReader
+import numpy as np
+import pytest
+
+from sysid.bag.reading import bag_info, read_raw_messages
+from sysid.bag.signals import read_signal
+from sysid.bag.writing import write_joint_state_bag
+from sysid.cli import main
+from sysid.errors import BagError
+
+FOOTER_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
+MAGIC_SIZE = 8
+
+
+@pytest.fixture(scope='module')
+def clean_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return chunked_bag(tmp_path_factory.mktemp('bags') / 'b13')
+
+
+def _copy(bag: Path, target: Path) -> tuple[Path, Path]:
+    shutil.copytree(bag, target)
+    return target, next(target.glob('*.mcap'))
+
+
+def _footer(mcap: Path) -> tuple[int, int, int, bytes]:
+    """(summary_start, summary_offset_start, summary_crc, file bytes) of an MCAP file."""
+    data = mcap.read_bytes()
+    footer = len(data) - MAGIC_SIZE - FOOTER_SIZE
+    assert data[footer] == 0x02
+    start, offset_start, crc = struct.unpack_from('<QQI', data, footer + 9)
+    return start, offset_start, crc, data
+
+
+def test_written_bags_carry_the_data_and_summary_crcs(tmp_path: Path) -> None:
+    """Issue 25 item 9: both were 0 ("not computed") in bags of record and convert."""
+    bag = write_joint_state_bag(tmp_path / 'bag', {
+        '/plant/input': (np.arange(50) * 0.1, ['u'], np.ones(50))})
+    mcap = next(bag.glob('*.mcap'))
+    summary_start, _, summary_crc, data = _footer(mcap)
+    footer = len(data) - MAGIC_SIZE - FOOTER_SIZE
+    # MCAP: the summary CRC covers the summary section and the footer up to its crc field.
+    assert summary_crc != 0
+    assert summary_crc == zlib.crc32(data[summary_start:footer + 1 + 8 + 16])
+    data_end = summary_start - (1 + 8 + 4)
+    assert data[data_end] == 0x0F
+    (data_crc,) = struct.unpack_from('<I', data, data_end + 9)
+    assert data_crc != 0 and data_crc == zlib.crc32(data[:data_end])
+    with mcap.open('rb') as file:  # the mcap package's own check of the data section
+        assert list(StreamReader(file, validate_crcs=True).records)
+
+
+def test_verify_catches_a_topic_renamed_in_the_summary(clean_bag: Path, tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 25 item 9: a flip that renamed /plant/input in the summary passed --verify."""
+    bag, mcap = _copy(clean_bag, tmp_path / 'renamed')
+    data = mcap.read_bytes()
+    flip_bit(mcap, data.rindex(b'/plant/input') + 11, 0)  # the summary's Channel record
+    assert main(['info', '--verify', str(bag)]) == 1
+    captured = capsys.readouterr()
+    assert captured.err.count('sysid: error:') == 1 and 'summary' in captured.err
+    # The plain read does not trust the damaged summary: it reads the chunks' own records.
+    assert main(['info', str(bag)]) == 0
+    out = capsys.readouterr().out
+    assert '/plant/input ' in out and '/plant/inpuu' not in out
+    assert 'closed cleanly: yes\n' not in out and 'summary' in out
+    assert bag_info(bag).message_count == 6000
+
+
+def test_verify_catches_a_flip_outside_the_chunks(clean_bag: Path, tmp_path: Path) -> None:
+    """The data-section CRC covers the message indexes, which no chunk CRC covers."""
+    bag, mcap = _copy(clean_bag, tmp_path / 'index')
+    start, length = chunk_offsets(mcap)[3]
+    flip_bit(mcap, start + length + 20, 0)  # inside chunk 4's message index records
+    assert main(['info', '--verify', str(bag)]) == 1
+
+
+def test_a_damaged_chunk_is_skipped_and_the_later_ones_are_read(
+        clean_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 25 item 5: a flip in chunk 2 of 13 left 262 of 6000 messages, silently."""
+    bag, mcap = _copy(clean_bag, tmp_path / 'flipped')
+    flip_in_chunk(mcap, 2)
+    info = bag_info(bag)
+    assert info.damaged and info.message_count == 6000 - 462
+    assert any('chunk 2 of 13' in line and '462 messages' in line for line in info.damaged)
+    assert main(['info', str(bag)]) == 0
+    out = capsys.readouterr().out
+    assert 'closed cleanly: yes\n' not in out and 'DAMAGED' in out and 'chunk 2 of 13' in out
+    u = read_signal(bag, 'plant/input')
+    assert u.t.size == 3000 - 231 and u.t[-1] == pytest.approx(300.9)
+    assert any('chunk 2 of 13' in p for p in u.problems)
+    messages, _ = read_raw_messages(bag)
+    assert len(messages) == 6000 - 462
+
+
+def test_a_damaged_chunk_without_summary_is_skipped_too(clean_bag: Path,
+                                                        tmp_path: Path) -> None:
+    """The stream reader (a killed recorder's file) also reads on after a bad chunk."""
+    bag, mcap = _copy(clean_bag, tmp_path / 'cut')
+    flip_in_chunk(mcap, 2)
+    end = chunk_offsets(mcap)[-1][0]
+    mcap.write_bytes(mcap.read_bytes()[:end + 10])  # the last chunk and the summary cut off
+    info = bag_info(bag)
+    assert not info.complete and info.damaged
+    assert info.message_count == 6000 - 462 - 456  # chunks 2 (462 messages) and 13 (456) lost
+    assert any('chunk 2' in line for line in info.damaged)
+
+
+def test_a_truncated_bag_is_reported_with_what_it_lost(clean_bag: Path, tmp_path: Path) -> None:
+    bag, mcap = _copy(clean_bag, tmp_path / 'truncated')
+    mcap.write_bytes(mcap.read_bytes()[:len(mcap.read_bytes()) * 2 // 3])
+    info = bag_info(bag)
+    assert not info.complete and info.damaged
+    assert any('of the 6000 messages metadata.yaml lists' in line for line in info.damaged)
+
+
+def test_a_file_named_twice_in_the_metadata_is_read_once(
+        clean_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 25 item 5: relative_file_paths naming a file twice played every message twice."""
+    bag, _ = _copy(clean_bag, tmp_path / 'twice')
+    meta = bag / 'metadata.yaml'
+    meta.write_text(meta.read_text().replace('  - twice.mcap\n', '  - twice.mcap\n' * 2)
+                    if '  - twice.mcap' in meta.read_text() else
+                    meta.read_text().replace('  - b13.mcap\n', '  - b13.mcap\n' * 2))
+    info = bag_info(bag)
+    assert info.message_count == 6000
+    assert any('names b13.mcap 2 times' in line for line in info.damaged)
+    messages, _ = read_raw_messages(bag)
+    assert len(messages) == 6000
+    assert main(['info', str(bag)]) == 0
+    assert 'closed cleanly: yes\n' not in capsys.readouterr().out
+
+
+def test_one_bad_chunk_of_one_names_the_crc(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    bag, mcap = _copy(chunked_bag(tmp_path / 'one', samples=100, chunks=1), tmp_path / 'copy')
+    flip_in_chunk(mcap, 1)
+    with pytest.raises(BagError, match='crc validation failed'):
+        read_signal(bag, 'plant/input')
