@@ -22,11 +22,15 @@ from typing import Sequence
 
 from sysid.errors import ConfigError
 
-__all__ = ['NS_PER_S', 'SAMPLE_TOLERANCE', 'clock_for_replay', 'from_stamp',
-           'header_stamp_ns', 'iso_utc', 'sample_index', 'sample_stamp_ns', 'split_samples',
-           'to_ns', 'to_seconds', 'to_stamp', 'whole_samples']
+__all__ = ['MAX_TIME_S', 'NS_PER_S', 'SAMPLE_TOLERANCE', 'clock_for_replay', 'from_stamp',
+           'header_stamp_ns', 'in_time_range', 'iso_utc', 'sample_index', 'sample_stamp_ns',
+           'split_samples', 'to_ns', 'to_seconds', 'to_stamp', 'whole_samples']
 
 NS_PER_S = 1_000_000_000
+#: Largest time [s], absolute (since the epoch) or relative, that sysid holds: what int64
+#: nanoseconds represent (bag log times, numpy's datetime64[ns]), 1677-09-21 to 2262-04-11.
+MAX_TIME_S = (2**63 - 1) / NS_PER_S
+_MAX_TIME_NS = 2**63 - 1
 #: Fraction of a sample period below which a duration counts as a whole number of samples.
 SAMPLE_TOLERANCE = 1e-9
 
@@ -39,6 +43,11 @@ def to_seconds(ns: int) -> float:
 def to_ns(seconds: float) -> int:
     """Convert float seconds to integer nanoseconds, rounded to the nearest one."""
     return int(round(seconds * NS_PER_S))
+
+
+def in_time_range(ns: int) -> bool:
+    """Tell whether a time [ns] fits the time base (int64 nanoseconds, :data:`MAX_TIME_S`)."""
+    return -_MAX_TIME_NS <= ns <= _MAX_TIME_NS
 
 
 def to_stamp(ns: int) -> tuple[int, int]:
@@ -113,11 +122,19 @@ def whole_samples(name: str, duration: float, dt: float) -> int:
 
 
 def iso_utc(t: float) -> str:
-    """Format a time [s since the epoch] as ISO 8601 UTC to the millisecond, e.g. ...Z."""
-    # Rounded first, so that it agrees with the same time printed as seconds to 3 decimals.
-    iso = datetime.fromtimestamp(round(t, 3), tz=timezone.utc).isoformat(
-        timespec='milliseconds')
-    return iso.replace('+00:00', 'Z')
+    """
+    Format a time [s since the epoch] as ISO 8601 UTC to the millisecond, e.g. ...Z.
+
+    A time outside the calendar (years 1 to 9999) or not finite is written as
+    ``'(not a date: 1e+300 s)'``: a summary line is not the place to fail.
+
+    """
+    try:
+        # Rounded first, so that it agrees with the same time printed to 3 decimals.
+        stamp = datetime.fromtimestamp(round(t, 3), tz=timezone.utc)
+    except (OverflowError, OSError, ValueError):
+        return f'(not a date: {t:g} s)'
+    return stamp.isoformat(timespec='milliseconds').replace('+00:00', 'Z')
 
 
 def header_stamp_ns(cdr: bytes) -> int:

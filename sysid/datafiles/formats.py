@@ -18,10 +18,19 @@ from sysid.datafiles.lvm import MAGIC as LVM_MAGIC
 from sysid.datafiles.lvm import read_lvm
 from sysid.datafiles.matfile import MAGIC as MAT_MAGIC
 from sysid.datafiles.matfile import read_mat
-from sysid.datafiles.records import DataFile, file_summary, FileInfo, ReadOptions, to_signal
+from sysid.datafiles.records import (
+    DataFile,
+    file_summary,
+    FileInfo,
+    MIN_TIME_STEP_S,
+    ReadOptions,
+    to_signal,
+)
 from sysid.datafiles.tdms import MAGIC as TDMS_MAGIC
 from sysid.datafiles.tdms import read_tdms
 from sysid.errors import DataFileError
+from sysid.timebase import MAX_TIME_S
+from sysid.userfiles import field_number, regular_file
 
 __all__ = ['FORMATS', 'Format', 'file_info', 'is_data_file', 'read_file', 'read_file_signal',
            'sniff']
@@ -101,8 +110,9 @@ def is_data_file(path: str | Path) -> bool:
 
 def _chosen(path: Path, options: ReadOptions) -> Format:
     """Pick the format by --format or extension, and check the content agrees."""
-    if not path.is_file():
-        raise DataFileError(f'{path} does not exist or is not a file')
+    regular_file(path, 'data file')  # a FIFO or /dev/zero is refused before sniff reads it
+    if options.dt is not None:
+        field_number(str(path), '--dt', options.dt, MIN_TIME_STEP_S, MAX_TIME_S)
     if options.format is not None:
         if options.format not in FORMATS:
             raise DataFileError(f'format {options.format!r} is unknown; use one of '
@@ -146,8 +156,9 @@ def read_file(path: str | Path, options: ReadOptions | None = None) -> DataFile:
     Raises
     ------
     DataFileError
-        The file is missing, of an unknown format, not what its extension says, or its
-        reader refuses it.
+        The file is missing or not a regular file, of an unknown format, not what its
+        extension says, ``options.dt`` is not a finite step of 1 ns or more, or its reader
+        refuses it.
 
     """
     path = Path(path)

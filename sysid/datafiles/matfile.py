@@ -20,6 +20,7 @@ MATLAB v7.3 files are HDF5 files that scipy does not read; they are refused with
 """
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import Any
 
@@ -27,8 +28,16 @@ import numpy as np
 from numpy.typing import NDArray
 import scipy.io
 
-from sysid.datafiles.records import Channel, DataFile, ReadOptions, times_checked
+from sysid.datafiles.records import (
+    Channel,
+    DataFile,
+    MIN_TIME_STEP_S,
+    ReadOptions,
+    times_checked,
+)
 from sysid.errors import DataFileError
+from sysid.timebase import MAX_TIME_S
+from sysid.userfiles import field_number, field_vector, library_errors, read_bytes
 
 __all__ = ['MAGIC', 'read_mat']
 
@@ -46,12 +55,15 @@ def _strings(value: Any) -> list[str]:
 
 
 def _columns(value: Any) -> Array | None:
-    """Return a numeric array as (N, k) floats, None when it is not numeric."""
+    """Return a real numeric array as (N, k) floats, None when it is not real numbers."""
     array = np.asarray(value)
-    if not (np.issubdtype(array.dtype, np.number) or array.dtype == bool):
+    # Complex data are not real numbers: their imaginary part would be dropped silently.
+    if array.dtype.kind not in 'biuf':
         return None
     array = array.astype(np.float64)
-    return array.reshape(-1, 1) if array.ndim <= 1 else array.reshape(array.shape[0], -1)
+    if array.ndim <= 1:
+        return array.reshape(-1, 1)
+    return array.reshape(array.shape[0], int(np.prod(array.shape[1:])))
 
 
 def _names(base: str, k: int, given: Any) -> list[str]:
@@ -65,23 +77,24 @@ def _names(base: str, k: int, given: Any) -> list[str]:
 
 def _read(path: Path) -> dict[str, Any]:
     """Load the variables; DataFileError for v7.3 and for files scipy cannot read."""
-    head = path.read_bytes()[:128]
-    if head.startswith(b'MATLAB 7.3') or head[:8] == b'\x89HDF\r\n\x1a\n':
+    raw = read_bytes(path, 'data file')
+    if raw.startswith(b'MATLAB 7.3') or raw[:8] == b'\x89HDF\r\n\x1a\n':
         raise DataFileError(f'{path} is a MATLAB v7.3 (HDF5) file, which scipy.io cannot '
                             "read; save it again with save(FILE, '-v7') in MATLAB")
     try:
-        data = scipy.io.loadmat(path, simplify_cells=True)
-    except NotImplementedError as err:
-        raise DataFileError(f'{path}: {err}; save it again with -v7') from err
-    except (ValueError, TypeError, OSError, EOFError) as err:
-        raise DataFileError(f'{path} is not a readable MATLAB .mat file ({err})') from err
+        with library_errors(str(path), 'reading it as a MATLAB .mat file'):
+            data = scipy.io.loadmat(io.BytesIO(raw), simplify_cells=True)
+    except DataFileError as err:
+        if isinstance(err.__cause__, NotImplementedError):
+            raise DataFileError(f'{path}: {err.__cause__}; save it again with -v7') from err
+        raise
     return {name: value for name, value in data.items() if not name.startswith('__')}
 
 
 def _sysid_struct(name: str, s: dict[str, Any], path: Path) -> list[Channel]:
     """Channels of a struct written by sysid convert: t, values (N, k), names, topic."""
     values = _columns(s['values'])
-    t = np.asarray(s['t'], dtype=np.float64).ravel()
+    t = field_vector(f'{path}, struct {name}', 't', s['t'])
     if values is None or values.shape[0] != t.size:
         raise DataFileError(f'{path}, struct {name}: values must be (N, k) numbers with N = '
                             f'len(t) = {t.size}')
@@ -99,7 +112,8 @@ def _iddata(name: str, s: dict[str, Any], options: ReadOptions, path: Path) -> l
         if key in s:
             array = _columns(s[key])
             if array is None:
-                raise DataFileError(f'{path}, struct {name}: field {key} is not numeric')
+                raise DataFileError(f'{path}, struct {name}: field {key} is not real '
+                                    'numbers')
             names = _names(base, array.shape[1], s.get(names_key))
             units = _strings(s[units_key]) if units_key in s else []
             units = units if len(units) == len(names) else [''] * len(names)
@@ -107,15 +121,16 @@ def _iddata(name: str, s: dict[str, Any], options: ReadOptions, path: Path) -> l
     rows = parts[0][2].size
     if any(values.size != rows for _, _, values in parts):
         raise DataFileError(f'{path}, struct {name}: u and y have different lengths')
+    where = f'{path}, struct {name}'
     if 'SamplingInstants' in s:
-        t = np.asarray(s['SamplingInstants'], dtype=np.float64).ravel()
+        t = field_vector(where, 'SamplingInstants', s['SamplingInstants'], rows)
     else:
-        ts = s.get('Ts', options.dt)
-        if ts is None:
-            raise DataFileError(f'{path}, struct {name} has u, y but no Ts; give --dt')
-        t0 = float(np.asarray(s.get('Tstart', 0.0), dtype=np.float64).ravel()[0])
-        t = (t0 + np.arange(rows) * float(ts)).astype(np.float64)
-    t = times_checked(t, f'{path}, struct {name}')
+        if 'Ts' not in s and options.dt is None:
+            raise DataFileError(f'{where} has u, y but no Ts; give --dt')
+        ts = field_number(where, 'Ts', s.get('Ts', options.dt), MIN_TIME_STEP_S, MAX_TIME_S)
+        t0 = field_number(where, 'Tstart', s.get('Tstart', 0.0), -MAX_TIME_S, MAX_TIME_S)
+        t = (t0 + np.arange(rows) * ts).astype(np.float64)
+    t = times_checked(t, where)
     return [Channel(n, name, unit, t, values) for n, unit, values in parts]
 
 
@@ -123,7 +138,7 @@ def _with_time(group: str, variables: dict[str, Any], t_key: str | None,
                options: ReadOptions, path: Path, problems: list[str]) -> list[Channel]:
     """Channels of numeric variables (or struct fields) that share a time vector or dt."""
     if t_key is not None:
-        t = np.asarray(variables[t_key], dtype=np.float64).ravel()
+        t = field_vector(f'{path}, {group}', t_key, variables[t_key])
     elif options.dt is not None:
         lengths = [a.shape[0] for a in map(_columns, variables.values()) if a is not None]
         t = np.arange(max(lengths, default=0)) * options.dt
@@ -194,7 +209,7 @@ def read_mat(path: Path, options: ReadOptions) -> DataFile:
         elif _columns(value) is not None:
             plain[name] = value
         else:
-            problems.append(f'variable {name} is not numeric; skipped')
+            problems.append(f'variable {name} is not real numbers; skipped')
     if plain and (list(plain) != [_time_key(plain, options)]):
         channels += _with_time(path.name, plain, _time_key(plain, options), options, path,
                                problems)

@@ -23,11 +23,14 @@ from numpy.typing import NDArray
 
 from sysid.bag.records import Signal
 from sysid.errors import DataFileError
+from sysid.timebase import MAX_TIME_S
 
-__all__ = ['Channel', 'ChannelInfo', 'DataFile', 'FileInfo', 'ReadOptions', 'file_summary',
-           'times_checked', 'to_signal']
+__all__ = ['MIN_TIME_STEP_S', 'Channel', 'ChannelInfo', 'DataFile', 'FileInfo', 'ReadOptions',
+           'file_summary', 'times_checked', 'to_signal']
 
 Array = NDArray[np.float64]
+#: Smallest step between sample times [s]: 1 ns, the resolution of ROS stamps and bags.
+MIN_TIME_STEP_S = 1e-9
 
 
 @dataclass(frozen=True)
@@ -311,7 +314,7 @@ def to_signal(data: DataFile, topic: str, names: Sequence[str] | None = None) ->
 
 def times_checked(t: Array, what: str) -> Array:
     """
-    Return t if every time is finite and increasing; DataFileError naming what otherwise.
+    Return t if its times are finite, in range and increasing; DataFileError otherwise.
 
     Parameters
     ----------
@@ -328,17 +331,30 @@ def times_checked(t: Array, what: str) -> Array:
     Raises
     ------
     DataFileError
-        A time is not finite, or times do not increase.
+        A time is not finite or beyond :data:`sysid.timebase.MAX_TIME_S` (what int64
+        nanoseconds hold), or times do not increase, or two are closer than
+        :data:`MIN_TIME_STEP_S` (the time base's resolution).
 
     """
     if not np.all(np.isfinite(t)):
         bad = int(np.flatnonzero(~np.isfinite(t))[0])
         raise DataFileError(f'{what}: the time of sample {bad} is empty or not a number')
+    if np.any(np.abs(t) > MAX_TIME_S):
+        bad = int(np.flatnonzero(np.abs(t) > MAX_TIME_S)[0])
+        raise DataFileError(f'{what}: the time of sample {bad}, {float(t[bad]):g} s, is beyond '
+                            f'{MAX_TIME_S:.4g} s (year 2262), the most the time base holds; '
+                            'fix the time column or its unit')
     steps = np.diff(t)
     if np.any(steps <= 0):
         bad = int(np.flatnonzero(steps <= 0)[0])
         raise DataFileError(f'{what}: times are not increasing (sample {bad + 1} at '
                             f'{float(t[bad + 1])!r} s follows {float(t[bad])!r} s); sort the '
                             'rows or fix the time column')
+    # Half of it: a step of exactly 1 ns computed in floats may come out a little below.
+    too_close = steps < 0.5 * MIN_TIME_STEP_S
+    if np.any(too_close):
+        bad = int(np.flatnonzero(too_close)[0])
+        raise DataFileError(f'{what}: samples {bad} and {bad + 1} are {float(steps[bad]):g} s '
+                            'apart, closer than 1 ns (the resolution of ROS stamps); fix the '
+                            'time column or its unit')
     return t
-

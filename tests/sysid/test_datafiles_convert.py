@@ -141,7 +141,7 @@ def test_cli_info_of_each_format(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert 'F        g      16384  16384          0  16.0062    1023.54' in out
     assert main(['info', str(tmp_path / 'missing.csv')]) == 1
     assert capsys.readouterr().err == \
-        f'sysid: error: {tmp_path / "missing.csv"} does not exist or is not a file\n'
+        f'sysid: error: data file {tmp_path / "missing.csv"}: no such file\n'
 
 
 def test_cli_fit_of_an_lvm_equals_the_fit_of_the_bag(tmp_path: Path,
