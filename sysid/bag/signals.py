@@ -1,7 +1,7 @@
 """Numbers of one topic as time-major arrays: :func:`read_signal`."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Sequence, TYPE_CHECKING
 
@@ -25,13 +25,14 @@ from sysid.bag.records import (
     USABLE_TYPES,
 )
 from sysid.bag.scan import scan_bag
+from sysid.bag.stamps import duplicate_stamps_problem, first_of_each_stamp
 from sysid.errors import BagError, ConfigError
 from sysid.timebase import from_stamp, to_seconds
 
 if TYPE_CHECKING:
     from sysid.datafiles.records import ReadOptions
 
-__all__ = ['parse_topic_spec', 'read_signal']
+__all__ = ['parse_topic_spec', 'read_signal', 'without_duplicate_stamps']
 
 _BAG_SUFFIXES = ('.mcap', '.db3')
 
@@ -89,6 +90,8 @@ def read_signal(path: str | Path, topic: str, names: Sequence[str] | None = None
     -------
     Signal
         ``t`` (N,) [s] and ``values`` (N, k); NaN values are kept for the caller to decide.
+        A sample whose time an earlier sample had is dropped (the first kept) and counted
+        in ``problems``.
 
     Raises
     ------
@@ -105,7 +108,22 @@ def read_signal(path: str | Path, topic: str, names: Sequence[str] | None = None
     if options is not None or not (path.is_dir() or path.suffix.lower() in _BAG_SUFFIXES):
         from sysid.datafiles import is_data_file, read_file_signal
         if options is not None or is_data_file(path):
-            return read_file_signal(path, topic, names, options)
+            return without_duplicate_stamps(read_file_signal(path, topic, names, options))
+    return without_duplicate_stamps(_read_bag_signal(path, topic, names))
+
+
+def without_duplicate_stamps(signal: Signal) -> Signal:
+    """Drop the samples whose time an earlier one had (:mod:`sysid.bag.stamps`), counted."""
+    keep = first_of_each_stamp(signal.t)
+    dropped = int(keep.size - np.count_nonzero(keep))
+    if not dropped:
+        return signal
+    return replace(signal, t=signal.t[keep], values=signal.values[keep],
+                   problems=(*signal.problems, duplicate_stamps_problem(signal.topic, dropped)))
+
+
+def _read_bag_signal(path: Path, topic: str, names: Sequence[str] | None) -> Signal:
+    """:func:`read_signal` of a bag."""
     wanted_topic = absolute_topic(topic)
     scan = scan_bag(path, lambda name: absolute_topic(name) == wanted_topic)
     recorded = next((name for name in scan.topics if absolute_topic(name) == wanted_topic), None)

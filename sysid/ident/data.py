@@ -18,6 +18,7 @@ from typing import Protocol, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sysid.bag.stamps import duplicate_stamps_problem, first_of_each_stamp
 from sysid.checks import as_positive
 from sysid.errors import ConfigError, IdentificationError
 from sysid.timebase import to_ns, to_seconds
@@ -200,6 +201,10 @@ def _usable(values: Array) -> NDArray[np.bool_]:
         return np.isfinite(values) & (np.abs(values) <= MAX_MAGNITUDE)
 
 
+def _duplicates(topic: str, count: int) -> tuple[str, ...]:
+    return (duplicate_stamps_problem(topic, count),) if count else ()
+
+
 def _dropped(what: str, count: int) -> tuple[str, ...]:
     return (f'dropped {count} {what}',) if count else ()
 
@@ -259,6 +264,11 @@ def align_io(u: SignalLike, y: SignalLike, dt: float | None = None) -> IOData:
     # Both signals carry the bag's own problems; keep each message once.
     problems = tuple(dict.fromkeys([*u.problems, *y.problems]))
     keep_u, keep_y = _usable(u_val) & np.isfinite(t_u), _usable(y_val) & np.isfinite(t_y)
+    # A stamp given twice is one sample sent twice: the first is kept (read_signal's rule).
+    for topic, t, keep in ((u.topic, t_u, keep_u), (y.topic, t_y, keep_y)):
+        first = first_of_each_stamp(t)
+        problems += _duplicates(topic, int(np.count_nonzero(~first & keep)))
+        keep &= first
     problems += _dropped(f'{u.topic} sample(s) with NaN or beyond 1e100', int(np.sum(~keep_u)))
     problems += _dropped(f'{y.topic} sample(s) with NaN or beyond 1e100', int(np.sum(~keep_y)))
     t_u, u_val, t_y, y_val = t_u[keep_u], u_val[keep_u], t_y[keep_y], y_val[keep_y]

@@ -149,3 +149,67 @@ def test_one_bad_chunk_of_one_names_the_crc(tmp_path: Path,
     flip_in_chunk(mcap, 1)
     with pytest.raises(BagError, match='crc validation failed'):
         read_signal(bag, 'plant/input')
+
+
+# ------------------------------------------------------------ duplicate stamps (item 3)
+
+def _fopdt_bag(path: Path, duplicated: float) -> Path:
+    """The FOPDT bag of test_cli_fit (T 5, K 2, tau 3, PRBS), a fraction of y stamps doubled."""
+    from sysid.models.fopdt import first_order_plus_dead_time
+    from sysid.sim.excitation import make_excitation
+    from sysid.sim.plant import simulate
+    u = make_excitation('prbs', dt=0.1, period=1.5, seed=1).signal(3000)
+    model = first_order_plus_dead_time(5.0, 2.0, 3.0, 0.1)
+    clean = simulate(model, u, [[0.0]], [[0.0]]).y
+    y = simulate(model, u, [[0.0]], [[float(np.var(clean)) / 100.0]], seed=1).y.reshape(-1)
+    t = np.arange(3000) * 0.1
+    rng = np.random.default_rng(5)
+    twice = np.sort(rng.choice(3000, round(duplicated * 3000), replace=False))
+    # The second message of a stamp carries another value; written after the first.
+    t_y = np.r_[t, t[twice]]
+    y_all = np.r_[y, y[twice] + rng.normal(0.0, 3.0, twice.size)]
+    return write_joint_state_bag(path, {'/plant/input': (t, ['u'], u.reshape(-1, 1)),
+                                        '/plant/measurement': (t_y, ['y'], y_all)})
+
+
+def _fit(bag: Path, capsys: pytest.CaptureFixture[str]) -> tuple[str, float, float]:
+    import re
+    assert main(['fit', str(bag)]) == 0
+    out = capsys.readouterr().out
+    values = [float(re.search(rf'^\s+{label}\s+(\S+)', out, re.M)[1])  # type: ignore[index]
+              for label in (r'T \[s\]', 'K')]
+    return out, values[0], values[1]
+
+
+def test_duplicate_stamps_are_dropped_and_counted(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 25 item 3: 1 % duplicated stamps gave T = 5.080, K = 1.968 with no warning."""
+    _, t_clean, k_clean = _fit(_fopdt_bag(tmp_path / 'clean', 0.0), capsys)
+    out, t_dup, k_dup = _fit(_fopdt_bag(tmp_path / 'one', 0.01), capsys)
+    assert '/plant/measurement: 30 duplicate stamps dropped (the first of each kept)' in out
+    assert t_dup == pytest.approx(t_clean, abs=1e-9) and k_dup == pytest.approx(k_clean, abs=1e-9)
+    assert abs(t_dup - 5.0) < 0.1 and abs(k_dup - 2.0) < 0.04
+    out, _, _ = _fit(_fopdt_bag(tmp_path / 'three', 0.03), capsys)
+    assert '3000 samples, dt = 0.1 s, 299.9 s, 0 gap(s)' in out
+    assert '90 duplicate stamps dropped' in out
+
+
+def test_align_io_drops_duplicate_stamps_of_any_signal() -> None:
+    """Signals built by API users go through the same rule (the first of each stamp kept)."""
+    from sysid.bag.records import Signal
+    from sysid.ident.data import align_io
+    t = np.arange(10) * 0.1
+    u = Signal('u', '', ('u',), t, np.ones((10, 1)), 'header', ())
+    y_values = np.insert(np.arange(10.0), 4, 99.0)[:, None]  # a second sample at t[3]
+    y = Signal('y', '', ('y',), np.insert(t, 4, t[3]), y_values, 'header', ())
+    data = align_io(u, y)
+    assert data.N == 10 and 99.0 not in data.y
+    assert any('y: 1 duplicate stamps dropped' in p for p in data.problems)
+
+
+def test_a_restarted_run_is_not_taken_for_duplicates() -> None:
+    """A second run starting again at 0 repeats the stamps of the first: kept, not dropped."""
+    from sysid.bag.stamps import first_of_each_stamp
+    run = np.arange(5) * 0.1
+    t = np.r_[np.insert(run, 3, run[2]), run, 0.4, 0.4]
+    assert first_of_each_stamp(t).tolist() == [True] * 3 + [False] + [True] * 7 + [False] * 2
