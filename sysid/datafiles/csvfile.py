@@ -18,9 +18,17 @@ quotes included. What it has no notion of is done here:
   are empty are not samples of that group (another group's stamp) and are left out.
 
 Lines starting with ``#`` before the header are comments. Empty cells are NaN.
+
+Limits (the reader contract, :mod:`sysid.userfiles`): a file of at most
+:data:`~sysid.datafiles.records.MAX_TEXT_DATA_BYTES`, lines of at most
+:data:`~sysid.userfiles.MAX_CSV_FIELD` characters (Python's csv module stops at 131072 by
+default), times within the time base (:data:`sysid.timebase.MAX_TIME_S`, years 1677 to
+2262 for absolute ones).
 """
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
+import contextlib
 import csv
 from datetime import datetime, timezone
 from decimal import Decimal, InvalidOperation
@@ -32,11 +40,23 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sysid.datafiles.lvm import decode_text
-from sysid.datafiles.records import Channel, DataFile, ReadOptions, times_checked
-from sysid.errors import DataFileError
-from sysid.timebase import NS_PER_S, to_ns, to_seconds
+from sysid.datafiles.records import (
+    Channel,
+    DataFile,
+    MAX_TEXT_DATA_BYTES,
+    ReadOptions,
+    times_checked,
+)
+from sysid.errors import DataFileError, SysidError
+from sysid.timebase import in_time_range, NS_PER_S, to_ns, to_seconds
+from sysid.userfiles import library_errors, MAX_CSV_FIELD, read_bytes
 
-__all__ = ['TIME_NAMES', 'read_csv', 'split_unit']
+__all__ = ['TIME_NAMES', 'read_csv', 'sniff_sample', 'split_rows',
+           'split_unit']
+
+#: Most characters of the first lines that csv.Sniffer looks at (its regular expressions
+#: are slow on long lines).
+_SNIFF_CHARS = 2**16
 
 Array = NDArray[np.float64]
 #: Column names (lower case, unit removed) taken as the time column.
@@ -51,6 +71,55 @@ def split_unit(header: str) -> tuple[str, str]:
     """Split ``'level [m]'`` into ``('level', 'm')``; ``('level', '')`` without a unit."""
     match = _UNIT.match(header)
     return (match.group(1).strip(), match.group(2).strip()) if match else (header.strip(), '')
+
+
+def sniff_sample(lines: list[str], count: int = 20) -> str:
+    """Join the first ``count`` lines, cut to what csv.Sniffer reads in bounded time."""
+    return '\n'.join(lines[:count])[:_SNIFF_CHARS]
+
+
+@contextlib.contextmanager
+def _field_limit() -> Iterator[None]:
+    """Let csv read fields up to MAX_CSV_FIELD characters (its default is 131072)."""
+    previous = csv.field_size_limit(MAX_CSV_FIELD)
+    try:
+        yield
+    finally:
+        csv.field_size_limit(previous)
+
+
+def split_rows(numbered: Iterable[tuple[int, str]], delimiter: str, source: str,
+               error: type[SysidError] = DataFileError) -> list[list[str]]:
+    """
+    Split text lines into fields with csv.reader, one row per line of MAX_CSV_FIELD at most.
+
+    Parameters
+    ----------
+    numbered : iterable of (int, str)
+        The lines with their line numbers in the file (for the message).
+    delimiter : str
+        The field separator.
+    source : str
+        The file as the message names it ('data file run.csv').
+    error : type
+        The SysidError subclass raised.
+
+    """
+    numbered = list(numbered)
+    for number, line in numbered:
+        if len(line) > MAX_CSV_FIELD:
+            raise error(f'{source}, line {number} is longer than {MAX_CSV_FIELD} characters, '
+                        'the most read from one line; is it the right file?')
+    rows: list[list[str]] = []
+    with _field_limit(), library_errors(source, 'splitting it into fields', error):
+        reader = csv.reader([line for _, line in numbered], delimiter=delimiter)
+        for row in reader:
+            # One row per line: csv would join a line with an unclosed quote to the next.
+            if reader.line_num != len(rows) + 1:
+                raise error(f'{source}, line {numbered[len(rows)][0]}: a quoted field is not '
+                            'closed on its line; close the quote or remove it')
+            rows.append(row)
+    return rows
 
 
 def _separator(sample: str, path: Path) -> str:
@@ -122,7 +191,9 @@ def _times(cells: list[str], header: str, decimal: str,
                   for i, c in enumerate(cells)], dtype=np.float64)
     if t.size and math.isfinite(t[0]) and t[0] >= _EPOCH_S:
         # Seconds since the epoch: read to the ns exactly (a float of 1.7e9 s resolves
-        # only ~0.2 us) and keep the first as the start.
+        # only ~0.2 us) and keep the first as the start; first checked to be finite
+        # times within the time base, which the exact reading below relies on.
+        times_checked(t, f'{path}, column {header!r}')
         try:
             ns = [int(Decimal(c.strip().replace(decimal, '.')) * Decimal(scale) * NS_PER_S)
                   for c in cells]
@@ -147,6 +218,10 @@ def _iso_times(cells: list[str], header: str, path: Path) -> tuple[Array, int | 
             stamp = stamp.replace(tzinfo=timezone.utc)
         delta = stamp - datetime(1970, 1, 1, tzinfo=timezone.utc)
         ns.append((delta.days * 86400 + delta.seconds) * NS_PER_S + delta.microseconds * 1000)
+        if not in_time_range(ns[-1]):
+            raise DataFileError(f'{path}, column {header!r}, row {row}: {cell.strip()!r} is '
+                                'beyond the years 1677 to 2262 that the time base (int64 ns) '
+                                'holds')
     start = ns[0]
     return (np.array([to_seconds(x - start) for x in ns], dtype=np.float64), start,
             f'the time column {header!r} read as ISO 8601 date-times (UTC unless stated)')
@@ -176,14 +251,16 @@ def read_csv(path: Path, options: ReadOptions) -> DataFile:
         no ``dt``, or times that do not increase.
 
     """
-    text = decode_text(path.read_bytes())
-    lines = [line for line in text.splitlines() if line.strip()]
-    while lines and lines[0].lstrip().startswith('#'):
-        lines.pop(0)
-    if len(lines) < 2:
+    text = decode_text(read_bytes(path, 'data file', MAX_TEXT_DATA_BYTES))
+    numbered = [(number, line) for number, line in enumerate(text.splitlines(), 1)
+                if line.strip()]
+    while numbered and numbered[0][1].lstrip().startswith('#'):
+        numbered.pop(0)
+    if len(numbered) < 2:
         raise DataFileError(f'{path} has no header row and data rows')
-    sep = options.separator or _separator('\n'.join(lines[:20]), path)
-    rows = list(csv.reader(lines, delimiter=sep))
+    lines = [line for _, line in numbered]
+    sep = options.separator or _separator(sniff_sample(lines), path)
+    rows = split_rows(numbered, sep, str(path))
     header = [name.strip() for name in rows[0]]
     data = rows[1:]
     for number, row in enumerate(data, 2):

@@ -37,9 +37,16 @@ import lvm_read  # type: ignore[import-untyped]  # no py.typed
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.datafiles.records import Channel, DataFile, ReadOptions, times_checked
+from sysid.datafiles.records import (
+    Channel,
+    DataFile,
+    MAX_TEXT_DATA_BYTES,
+    ReadOptions,
+    times_checked,
+)
 from sysid.errors import DataFileError
-from sysid.timebase import NS_PER_S, to_seconds
+from sysid.timebase import in_time_range, NS_PER_S, to_seconds
+from sysid.userfiles import library_errors, read_bytes
 
 __all__ = ['MAGIC', 'decode_text', 'read_lvm']
 
@@ -69,17 +76,27 @@ def _number(cell: Any) -> float:
 
 
 def _start_ns(date: str, time: str) -> int | None:
-    """Parse LVM ``Date`` (YYYY/MM/DD) and ``Time`` (HH:MM:SS,frac) to ns since the epoch."""
+    """
+    Parse LVM ``Date`` (YYYY/MM/DD) and ``Time`` (HH:MM:SS,frac) to ns since the epoch.
+
+    None when they are not a date and time, or one beyond the time base (int64 ns).
+
+    """
     try:
         year, month, day = (int(part) for part in date.strip().split('/'))
         hours, minutes, seconds = time.strip().replace(',', '.').split(':')
         days = calendar_date(year, month, day).toordinal() - _EPOCH_DAY
         whole = (days * 86400 + int(hours) * 3600 + int(minutes) * 60) * NS_PER_S
+        second = Decimal(seconds)
+        # A huge exponent (1e999999999) would make int() build a number of that many digits.
+        if not second.is_finite() or second.adjusted() > 20:
+            return None
         # Decimal: the header's fraction has up to 19 digits; read it to the ns exactly.
-        frac = (Decimal(seconds) * NS_PER_S).to_integral_value(ROUND_HALF_EVEN)
-        return whole + int(frac)
+        frac = (second * NS_PER_S).to_integral_value(ROUND_HALF_EVEN)
+        start = whole + int(frac)
     except (ValueError, InvalidOperation):
         return None
+    return start if in_time_range(start) else None
 
 
 def _check_rows(lines: Sequence[str], sep: str, decimal: str, path: Path) -> None:
@@ -206,29 +223,29 @@ def read_lvm(path: Path, options: ReadOptions) -> DataFile:
 
     """
     del options
-    text = decode_text(path.read_bytes())
+    text = decode_text(read_bytes(path, 'data file', MAX_TEXT_DATA_BYTES))
     if not text.lstrip().startswith(MAGIC):
         raise DataFileError(f'{path} is not a LabVIEW LVM file: it does not start with '
                             f'{MAGIC!r}')
     lines = text.splitlines(keepends=True)
-    try:
+    with library_errors(str(path), 'reading its LVM header and data'):
         lvm = lvm_read.read_str(text)
-    except (ValueError, SyntaxError, KeyError, IndexError) as err:
-        raise DataFileError(f'{path}: the LVM header or data is malformed ({err})') from err
-    sep = lvm_read._get_separator(lines)  # noqa: SLF001 -- the library's own header rule
+        sep = lvm_read._get_separator(lines)  # noqa: SLF001 -- the library's header rule
+        segments = [lvm[i] for i in range(int(lvm['Segments'])) if 'data' in lvm[i]]
     decimal = str(lvm.get('Decimal_Separator', '.')) or '.'
     _check_rows(lines, sep, decimal, path)
     x_columns = str(lvm.get('X_Columns', 'One'))
-    count = int(lvm['Segments'])
     problems: list[str] = []
-    segments = [lvm[i] for i in range(count) if 'data' in lvm[i]]
     if not segments:
         raise DataFileError(f'{path} holds no data segment (no X_Value heading line)')
     multi = str(lvm.get('Multi_Headings', 'Yes'))
     per_segment = [_segment_columns(seg, x_columns, multi, path, problems) for seg in segments]
     starts = [_segment_start(seg) for seg in segments]
-    start = starts[0] if starts[0] is not None else \
-        _start_ns(str(lvm.get('Date', '')), str(lvm.get('Time', '')))
+    date, time = str(lvm.get('Date', '')), str(lvm.get('Time', ''))
+    start = starts[0] if starts[0] is not None else _start_ns(date, time)
+    if start is None and (date.strip() or time.strip()):
+        problems.append(f"the header's Date/Time {date[:40]!r} {time[:40]!r} is not a date and "
+                        'time within the years 1677 to 2262; the start time is left out')
     channels = _join_segments(per_segment, starts, path)
     group = path.name
     for ch in channels:

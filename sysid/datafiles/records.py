@@ -25,10 +25,14 @@ from sysid.bag.records import Signal
 from sysid.errors import DataFileError
 from sysid.timebase import MAX_TIME_S
 
-__all__ = ['MIN_TIME_STEP_S', 'Channel', 'ChannelInfo', 'DataFile', 'FileInfo', 'ReadOptions',
-           'file_summary', 'times_checked', 'to_signal']
+__all__ = ['MAX_TEXT_DATA_BYTES', 'MIN_TIME_STEP_S', 'Channel', 'ChannelInfo', 'DataFile',
+           'FileInfo', 'ReadOptions', 'file_summary', 'times_checked', 'to_signal']
 
 Array = NDArray[np.float64]
+#: Largest CSV or LVM file parsed [bytes]: parsed into Python strings it takes about 15
+#: times its size in memory (a 32 MB CSV of 10^6 rows: 0.55 GB), so this bounds a read
+#: to about 4 GB.
+MAX_TEXT_DATA_BYTES = 256 * 2**20
 #: Smallest step between sample times [s]: 1 ns, the resolution of ROS stamps and bags.
 MIN_TIME_STEP_S = 1e-9
 

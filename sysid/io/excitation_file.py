@@ -11,6 +11,11 @@ sample k. Lines starting with ``#`` and blank lines are skipped; the separator i
 semicolon, tab or bar (``csv.Sniffer``), the decimal mark a point. The general data-file
 reader (:mod:`sysid.datafiles.csvfile`) needs a header and a time base; this one reads a
 bare column of values too and words its errors for the node's parameters.
+
+It reads under the reader contract (:mod:`sysid.userfiles`), with the CSV reader's limits:
+a regular file only (``/dev/zero`` or a FIFO is refused before anything is read), UTF-8,
+at most :data:`~sysid.datafiles.records.MAX_TEXT_DATA_BYTES`, lines of at most
+:data:`~sysid.userfiles.MAX_CSV_FIELD` characters.
 """
 from __future__ import annotations
 
@@ -23,8 +28,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.datafiles.csvfile import split_unit, TIME_NAMES
+from sysid.datafiles.csvfile import sniff_sample, split_rows, split_unit, TIME_NAMES
+from sysid.datafiles.records import MAX_TEXT_DATA_BYTES
 from sysid.errors import ConfigError
+from sysid.userfiles import read_text
 
 __all__ = ['PlayedFile', 'STEP_TOLERANCE', 'read_excitation_csv']
 
@@ -67,7 +74,7 @@ def _is_number(cell: str) -> bool:
 
 def _separator(lines: list[str]) -> str:
     try:
-        return csv.Sniffer().sniff('\n'.join(lines), delimiters=',;\t|').delimiter
+        return csv.Sniffer().sniff(sniff_sample(lines), delimiters=',;\t|').delimiter
     except csv.Error:
         return ','  # one column: no separator to find
 
@@ -166,26 +173,24 @@ def read_excitation_csv(path: str | os.PathLike[str], column: str = '', *,
     Raises
     ------
     ConfigError
-        A missing or unreadable file, no data rows, a missing column, a cell that is not a
-        finite number, ragged rows, or a time step other than dt; one line naming the file
-        and, where it applies, the line and column.
+        A missing, unreadable or not regular file (checked before reading), one that is
+        not UTF-8 or too large, a line over MAX_CSV_FIELD characters, no data rows, a
+        missing column, a cell that is not a finite number, ragged rows, or a time step
+        other than dt; one line naming the file and, where it applies, the line and column.
 
     """
     where = f'excitation.file {os.fspath(path)}'
-    try:
-        text = Path(path).read_text(encoding='utf-8-sig')
-    except FileNotFoundError:
+    if not Path(path).exists():
         raise ConfigError(f'{where}: no such file (a relative path is taken from the working '
-                          f'directory {os.getcwd()})') from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f'{where}: cannot read it: {err}') from None
+                          f'directory {os.getcwd()})')
+    text = read_text(path, 'excitation.file', MAX_TEXT_DATA_BYTES, ConfigError)
     numbered = [(i, line) for i, line in enumerate(text.splitlines(), 1)
                 if line.strip() and not line.lstrip().startswith('#')]
     if not numbered:
         raise ConfigError(f'{where} has no rows')
     sep = _separator([line for _, line in numbered[:20]])
-    rows = [(i, [cell.strip() for cell in next(csv.reader([line], delimiter=sep))])
-            for i, line in numbered]
+    rows = [(i, [cell.strip() for cell in cells])
+            for (i, _), cells in zip(numbered, split_rows(numbered, sep, where, ConfigError))]
     header = None
     if not all(_is_number(cell) for cell in rows[0][1]):
         header, rows = rows[0][1], rows[1:]
