@@ -117,8 +117,9 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
         self._decoders = {'u': JointStateDecoder(), 'y': JointStateDecoder()}
         self._early_ns: int | None = None  # the stamp whose x(k|k) went out before its input
         self._deferred_changes: list[tuple[Any, str]] = []  # runtime changes for after it
-        self.counts = {'samples': 0, 'rejected_input': 0, 'rejected_measurement': 0,
-                       'missing_input': 0, 'callback_errors': 0, 'estimates_before_input': 0}
+        self.counts = {'samples': 0, 'measurements': 0, 'rejected_input': 0,
+                       'rejected_measurement': 0, 'missing_input': 0, 'callback_errors': 0,
+                       'estimates_before_input': 0}
         self.rate_meter = RateMeter()
         self._candidate: Any = None
         self.add_on_set_parameters_callback(self._check_update)
@@ -408,6 +409,7 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
                 'an input published only on change set input_mode: on_change')
         self.counts['missing_input'] += sample.u_held
         self.counts['samples'] += 1
+        self.counts['measurements'] += sample.y is not None
         # The model describes deviations from the operating point (model.u0, model.y0).
         if self._offset:
             sample = replace(sample, u=sample.u - self.u0,
@@ -469,6 +471,9 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
             self._candidate = (merged, None)
             return SetParametersResult(successful=True)
         try:
+            # What start-up would refuse is refused at run time too: x0 and P0 apply at
+            # the next ~/reset, and a filter that fails every step then is a dead node.
+            check_start(self.build(merged), self.get_name())
             self._candidate = (merged, self.candidate_for(merged))
         except SysidError as err:
             self._candidate = None
@@ -537,7 +542,15 @@ class EstimatorNode(LifecycleNode, Generic[EstimatorT]):
             (values.get('nis_consistent') is False, 'NIS mean outside its 95 % interval'))
             if count]
         level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
-        notes = [] if self.enabled else ['paused (~/enable false): publishing nothing']
+        # Named, not warned about: a sensor that skips a sample or a source that restarts
+        # is a fact of the data, not a fault of the estimator.
+        notes = [text for count, text in (
+            (values['missing_measurement'],
+             f'{values["missing_measurement"]} measurements missing'),
+            (values['restarts'], f'{values["restarts"]} restarts on a new time line'))
+            if count]
+        if not self.enabled:
+            notes.append('paused (~/enable false): publishing nothing')
         if not self.active:
             notes.append(f'{values["state"]}: not using samples')
         text = '; '.join(problems + notes) or 'running'

@@ -57,6 +57,10 @@ class GaussianFilter:
         """Current prior covariance P(k|k-1), (n, n)."""
         return self._P.copy()
 
+    def noise_covariances(self) -> tuple[Array, Array]:
+        """Return the process- and measurement-noise covariances in use, Q and R."""
+        return self._Q, self._R
+
     def set_noise(self, Q: Any, R: Any) -> None:
         """Replace Q and R from the next step; the estimate is kept."""
         self._Q, self._R = nonlinear_noise(self.model, Q, R, r_definite=True)

@@ -56,7 +56,7 @@ from typing import Any, Callable, Generic, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.checks import as_count, as_nonnegative, within
+from sysid.checks import all_finite, as_count, as_nonnegative, within
 from sysid.errors import ConfigError
 from sysid.estimators.base import Estimator
 from sysid.estimators.chisquare import chi2_isf
@@ -161,6 +161,10 @@ def step_flops(estimator: Any) -> float:
     return 6.0 * n ** 3 if getattr(estimator, 'mode', None) == 'time_varying' else 4.0 * n ** 2
 
 
+def _none() -> tuple[None, None]:
+    return None, None
+
+
 def check_start(estimator: Any, what: str = 'estimator') -> None:
     """
     Refuse an estimator that cannot run: extreme model, start values or per-step cost.
@@ -197,6 +201,14 @@ def check_start(estimator: Any, what: str = 'estimator') -> None:
             raise ConfigError(f'P0 has a standard deviation of {std:.3g}, beyond {limit:.3g} '
                               f'(1e100 / the model scale); the {what} cannot estimate with '
                               'such values')
+    for name, noise in (('noise.Q', getattr(estimator, 'noise_covariances', _none)()[0]),
+                        ('noise.R', getattr(estimator, 'noise_covariances', _none)()[1])):
+        if isinstance(noise, np.ndarray) and noise.size:
+            std = math.sqrt(max(float(np.max(np.abs(np.diag(noise)))), 0.0))
+            if std > limit:
+                raise ConfigError(f'{name} has a standard deviation of {std:.3g}, beyond '
+                                  f'{limit:.3g} (1e100 / the model scale); the {what} cannot '
+                                  'estimate with such values')
     dt = getattr(model, 'dt', None)
     flops = step_flops(estimator)
     if dt and flops / dt > FLOP_BUDGET:
@@ -443,6 +455,9 @@ class GuardedEstimator(Generic[EstimatorT]):
             problem = self._unusable(name, value)
             if problem is not None:
                 return None, problem
+        covariance = getattr(result, 'P_post', None)
+        if isinstance(covariance, np.ndarray) and not all_finite(covariance):
+            return None, 'P_post not finite'
         return result, None
 
     def _unusable(self, name: str, value: Array) -> str | None:

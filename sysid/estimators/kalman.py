@@ -142,6 +142,10 @@ class KalmanFilter(DeferredPrediction):
         """Process-noise covariance in use, (g, g)."""
         return self._Q.copy()
 
+    def noise_covariances(self) -> tuple[Array, Array]:
+        """Return the noise covariances in use: Q (g, g) and R (p, p)."""
+        return self._Q, self._R
+
     def set_prior(self, x: Any, P: Any = None) -> None:
         """
         Replace the prior x(k|k-1) (and P(k|k-1)) used by the next step.

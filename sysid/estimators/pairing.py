@@ -74,6 +74,8 @@ Part = Literal['u', 'y']
 
 SNAP_NS = 1000
 INPUT_MODES = ('periodic', 'on_change')
+#: Stray stamps remembered so that a later gap does not count them again as missing.
+MAX_STRAYS_KEPT = 1000
 #: Inputs off the time line kept for a restart (the newest ones).
 OFF_LINE_INPUTS = 1000
 
@@ -247,6 +249,7 @@ class StampPairer:
         self._aside: deque[tuple[int, Array]] = deque(maxlen=OFF_LINE_INPUTS)
         self._u_stamps: list[int] = []
         self._u_values: list[Array] = []
+        self._strays: list[int] = []  # stamps counted stray, sorted, not yet in a gap
         self.reset()
 
     def reset(self, keep_inputs: bool = False) -> None:
@@ -352,8 +355,7 @@ class StampPairer:
         waiting = _Waiting(stamp_ns, values, now_ns)
         if not self._measurement_in_line(stamp_ns):
             return self._hold_apart(waiting) + self.expire(now_ns)
-        self.stray += len(self._candidates)  # an in-line one came: those were stray stamps
-        self._candidates.clear()
+        self._drop_stray(self._candidates)  # an in-line one came: those were stray stamps
         return self._accept(waiting)
 
     def expire(self, now_ns: int | None) -> list[StampedSample]:
@@ -396,17 +398,28 @@ class StampPairer:
         held = self._candidates
         if held and not 0 < waiting.stamp_ns - held[-1].stamp_ns <= \
                 self.timing.max_gap * self._dt_ns:
-            self.stray += len(held)
-            held.clear()
+            self._drop_stray(held)
         held.append(waiting)
         if len(held) < self.timing.restart_after:
             return []
         return self._restart_on(list(held))
 
+    def _drop_stray(self, held: list[_Waiting]) -> None:
+        """Count held measurements as stray; their stamps are no loss in a later gap."""
+        self.stray += len(held)
+        for waiting in held:
+            bisect.insort(self._strays, waiting.stamp_ns)
+        del self._strays[:-MAX_STRAYS_KEPT]
+        held.clear()
+
     def _restart_on(self, line: list[_Waiting]) -> list[StampedSample]:
         """Start a new time line at ``line[0]``: what waits on the old one goes first."""
         out = self._release_all(timed_out=True)
         first, last = line[0].stamp_ns, line[-1].stamp_ns
+        if self._last_ns is not None and first > self._last_ns:
+            # A gap too long for one time line lost its samples all the same (an
+            # overloaded reader): they are missing, as in a shorter gap.
+            self.missing += self._lost_between(self._last_ns, first)
         keep = bisect.bisect_right(self._u_stamps, first + self._tol_ns)
         low = first - self.timing.max_late * self._dt_ns
         high = last + self.timing.max_gap * self._dt_ns
@@ -489,6 +502,13 @@ class StampPairer:
         keep = max(bisect.bisect_right(self._u_stamps, self._last_ns + self._tol_ns) - 1, 0)
         del self._u_stamps[:keep], self._u_values[:keep]
 
+    def _lost_between(self, start_ns: int, end_ns: int) -> int:
+        """Measurements lost between two used stamps: their Ts slots less the stray ones."""
+        strays = self._strays
+        inside = bisect.bisect_left(strays, end_ns) - bisect.bisect_right(strays, start_ns)
+        del strays[:bisect.bisect_left(strays, end_ns)]  # counted once, as stray
+        return max(round((end_ns - start_ns) / self._dt_ns) - 1 - inside, 0)
+
     def _grid_index(self, stamp_ns: int) -> int:
         return int(round((stamp_ns - (self._anchor_ns or 0)) / self._dt_ns))
 
@@ -506,7 +526,8 @@ class StampPairer:
         if self.timing.grid:
             index = self._grid_index(stamp)
             if self._last_ns is not None:
-                self.missing += max(index - self._last_index - 1, 0)
+                if index - self._last_index > 1:
+                    self.missing += self._lost_between(self._last_ns, stamp)
                 for missing in range(self._last_index + 1, index):
                     at = self._grid_ns(missing)
                     u, _ = self._input_at(at)
@@ -517,8 +538,8 @@ class StampPairer:
             self._last_index = index
         else:
             interval = None if self._last_ns is None else stamp - self._last_ns
-            if interval is not None and 2 * interval > 3 * self._dt_ns:
-                self.missing += round(interval / self._dt_ns) - 1  # jitter below Ts / 2 is none
+            if interval is not None and 2 * interval > 3 * self._dt_ns:  # jitter < Ts / 2: none
+                self.missing += self._lost_between(stamp - interval, stamp)
             prediction = stamp + self._dt_ns
         u, held = self._input_at(stamp)
         restart, self._restart_next = self._restart_next, False

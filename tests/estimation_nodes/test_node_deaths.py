@@ -14,12 +14,21 @@ from __future__ import annotations
 
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
+import numpy as np
 import pytest
 import rclpy.logging
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
+from estimation_nodes.conversions import joint_state
+from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.throttle import Throttle
 
-from node_support import config_file, Graph
+from node_support import config_file, Graph, WAIT_S
+
+START = 1_765_432_100_000_000_000  # a ROS time [ns]
 
 NODES = {'kalman': 'tank.yaml', 'observer': 'tank.yaml', 'rls': 'rls.yaml'}
 
@@ -86,3 +95,34 @@ def test_a_logger_that_fails_does_not_raise(capfd: pytest.CaptureFixture[str]) -
     throttle = Throttle(5.0, Broken())
     assert throttle.warning('a', 'first') and throttle.error('b', 'second')
     assert capfd.readouterr().err.splitlines() == ['[WARN] first', '[ERROR] second']
+
+
+def test_runtime_values_start_up_refuses_are_refused_and_reset_keeps_working(
+        graph: Graph) -> None:
+    # Issue 25, item 7: x0, P0 and noise.Q of 1e300 were accepted by set_parameters; after
+    # ~/reset every step failed (80 numerical failures, 40 estimates lost).
+    graph.start('kalman', 'kalman', '--params-file', str(config_file('tank.yaml')))
+    client = AsyncParameterClient(graph.node, 'kalman')
+    graph.spin_until(lambda: client.services_are_ready(), 'parameter services of /kalman')
+    for name, value in (('x0', [1e300, 0.0]), ('P0', [1e300, 0.0, 0.0, 1e-4]),
+                        ('noise.Q', [1e300, 0.0, 0.0, 1e-7]), ('noise.R', [1e300])):
+        future = client.set_parameters([Parameter(name, value=value)])
+        graph.spin_until(future.done, f'set {name}')
+        result = future.result().results[0]
+        assert not result.successful, name
+        assert 'beyond 1e+100' in result.reason, result.reason
+    assert graph.call(Trigger, '/kalman/reset', Trigger.Request()).success
+    pubs = (graph.node.create_publisher(JointState, 'plant/input', DATA_QOS),
+            graph.node.create_publisher(JointState, 'plant/measurement', DATA_QOS))
+    graph.collector.subscribe(['kalman/estimate'])
+    graph.collector.wait_matched(['kalman/estimate'], WAIT_S)
+    graph.spin_until(lambda: all(p.get_subscription_count() for p in pubs), 'subscriptions')
+    for k in range(20):
+        stamp = START + k * 100_000_000
+        pubs[0].publish(joint_state(['pump'], np.array([1.0]), stamp))
+        pubs[1].publish(joint_state(['level'], np.array([0.5]), stamp))
+        graph.spin(0.005)
+    estimates = graph.collector.series['kalman/estimate']
+    graph.spin_until(lambda: len(estimates.stamps) == 20, '20 estimates')
+    graph.wait_diagnostics('/kalman', 'samples', '20')
+    assert graph.value('/kalman', 'numerical_failures') == '0'

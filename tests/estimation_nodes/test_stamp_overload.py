@@ -245,3 +245,32 @@ def test_plant_says_how_many_samples_a_stopped_subscriber_did_not_acknowledge(
     # An upper bound: readers acknowledge when the writer's heartbeat asks (every 3 s).
     assert 0 < count <= 3000, line[0]
     assert 'not all acknowledged within ack_timeout 1 s' in line[0]
+
+
+def test_replay_into_default_qos_accounts_for_every_sample_it_loses(graph: Graph,
+                                                                   figures: list[str]) -> None:
+    # Issue 25, item 8: at rate 10000 with the default best-effort keep-last subscriptions
+    # the node used 1395 of 4000 samples and counted 209 missing (8 restarts): the samples
+    # of a gap that became a new time line went uncounted. Now every stamp between the
+    # first and the last one used is used or counted, and the status names the loss.
+    bag = REPO / 'bags' / 'fopdt_prbs'
+    graph.collector.subscribe(['kalman/estimate'])
+    graph.start('kalman', 'kalman', '--params-file', str(FOPDT))
+    graph.collector.wait_matched(['kalman/estimate'], WAIT_S)
+    graph.spin_until(lambda: graph.status('/kalman'), 'diagnostics of /kalman')
+    graph.start('replay', 'replay', '-p', f'bag:={bag}', '-p', 'rate:=10000.0',
+                '-p', 'wait_for_subscribers:=1',
+                '-p', 'topics:=[/plant/input, /plant/measurement]')
+    graph.spin_until(lambda: graph.procs['replay'].poll() is not None, 'the replay to end')
+    graph.spin(3.0)  # the inputs' waits expire, the last diagnostics go out
+    series = graph.collector.series['kalman/estimate']
+    y_stamps, _ = _bag_topic(bag, '/plant/measurement')
+    first, last = y_stamps.index(series.stamps[0]), y_stamps.index(series.stamps[-1])
+    counts = {key: int(graph.value('/kalman', key) or 0)
+              for key in ('measurements', 'missing_measurement', 'late', 'duplicates', 'stray',
+                          'waiting', 'rejected_measurement')}
+    assert sum(counts.values()) == last - first + 1, (counts, first, last)
+    figures.append(f'rate 10000, default QoS: stamps {first}..{last} of the bag: '
+                   + ', '.join(f'{key} {value}' for key, value in counts.items()))
+    if counts['missing_measurement']:
+        assert 'measurements missing' in graph.status('/kalman').message

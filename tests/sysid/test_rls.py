@@ -5,11 +5,13 @@ deviations, the random-walk Kalman tracker, first-order conversion and the error
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
 
 from sysid.errors import ConfigError
+from sysid.estimators.guard import GuardedEstimator, GuardSettings
 from sysid.estimators.rls import (
     first_order_from_arx,
     KalmanParameterTracker,
@@ -148,3 +150,23 @@ def test_bad_settings_are_refused() -> None:
     with pytest.raises(ConfigError, match='forgetting'):
         rls.set_forgetting(0.0)
     assert not rls.step(1.0, None).updated
+
+
+@pytest.mark.parametrize('estimator', [
+    RecursiveLeastSquares(na=1, nb=1, delay=DELAY, dt=DT, forgetting=0.99),
+    KalmanParameterTracker(na=1, nb=1, delay=DELAY, dt=DT, q=1e-6, r=3e-4)],
+    ids=['rls', 'kalman_tracker'])
+def test_one_measurement_far_beyond_the_datas_scale_is_gated(estimator: Any) -> None:
+    # Issue 25, item 6: one y of 1e60 (below the 1e100 magnitude bound) put a1 at -7e41
+    # and T, K at NaN for every later sample (r: the equation error of v_k - a v_{k-1} +
+    # process noise, about 2.1e-4, with a margin). Its NIS (e^2 over the predicted variance
+    # before the update) is about 1e124: the guard gates it, as the Kalman filter's.
+    u, y = _fopdt_with_a_step_in_T()
+    y = y.copy()
+    y[1000] = 1e60
+    guarded = GuardedEstimator(estimator, lambda: estimator, GuardSettings())
+    for k in range(CHANGE):
+        result = guarded.step(np.array([u[k]]), np.array([y[k]]))
+    assert guarded.counts['gated'] == 1 and guarded.counts['reinitializations'] == 0
+    first = first_order_from_arx(result.result.x_post, result.result.P_post, DT, DELAY)
+    assert first is not None and abs(first.T - 5.0) < 0.25 and abs(first.K - 2.0) < 0.1

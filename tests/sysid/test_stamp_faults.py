@@ -216,3 +216,16 @@ def test_missing_measurements_are_counted_and_jitter_is_not_a_gap(grid: bool) ->
     samples = _feed(pairer, [(part, t, 0.0, i) for i, t in enumerate(stamps)
                              for part in ('u', 'y')])
     assert pairer.missing == 3 and len([s for s in samples if s.y is not None]) == 57
+
+
+@pytest.mark.parametrize('grid', [False, True])
+def test_the_samples_of_a_gap_that_became_a_new_time_line_are_counted_missing(
+        grid: bool) -> None:
+    # Issue 25, item 8: an overloaded reader loses more than max_gap (100) samples in a row;
+    # the pairer restarts on the new time line and used to count none of them.
+    pairer = StampPairer(Timing(dt=TS, grid=grid), 1)
+    kept = [k for k in range(400) if not 150 <= k < 300]
+    events = [event for event in _regular(400) if round((event[1] - START) / TS_NS) in kept]
+    samples = [s for s in _feed(pairer, events) if s.y is not None]
+    assert pairer.restarts == 1 and pairer.stray == 0
+    assert len(samples) == 250 and pairer.missing == 150  # every stamp used or counted
