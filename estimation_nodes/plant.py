@@ -36,12 +36,16 @@ from estimation_nodes.qos import DATA_QOS, INPUT_QOS, overriding
 from estimation_nodes.runner import run
 from estimation_nodes.throttle import Throttle
 from sysid.checks import as_count, as_nonnegative, as_positive
-from sysid.errors import SysidError
+from sysid.errors import ConfigError, SysidError
 from sysid.io.config import excitation_from_params, noise_from_params, operating_point
 from sysid.io.nonlinear import plant_model_from_params, simulator_from_params
 from sysid.timebase import sample_stamp_ns
 
-__all__ = ['PlantNode', 'main']
+__all__ = ['MAX_SAMPLE_WAIT_S', 'PlantNode', 'main']
+
+#: Longest wall-clock time one sample may take [s]: a day (real_time_factor 1e-300 waited
+#: forever in silence).
+MAX_SAMPLE_WAIT_S = 86400.0
 
 MAX_SAMPLES_PER_TICK = 50
 
@@ -60,6 +64,10 @@ class PlantNode(Node):
         self.dt = self.model.require_discrete('the plant')
         self.excitation = excitation_from_params(self.params, self.dt, self.model.m)
         self.rate = as_positive('real_time_factor', self.params.get('real_time_factor'))
+        if self.dt / self.rate > MAX_SAMPLE_WAIT_S:
+            raise ConfigError(
+                f'real_time_factor {self.rate:g} makes one sample (Ts = {self.dt:g} s) take '
+                f'{self.dt / self.rate:.3g} s of wall-clock time, more than a day; raise it')
         self.samples = self._count('samples')
         end = None if self.excitation is None else self.excitation.ends_after
         if end is not None and not 0 < self.samples <= end:

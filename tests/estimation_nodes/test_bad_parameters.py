@@ -150,6 +150,17 @@ def test_bad_record_and_replay_parameters(ros_domain: int, in_process, tmp_path:
     assert not (tmp_path / 'bag').exists()
 
 
+@pytest.mark.parametrize(('override', 'expected'), [
+    ('real_time_factor:=1e-300', 'take 1e+299 s of wall-clock time, more than a day'),
+    ('Ts:=1e300', 'Ts must be in [1e-09, 1e+09] s; got 1e+300'),
+])
+def test_plant_refuses_a_timing_it_cannot_keep(ros_domain: int, in_process, override: str,
+                                                expected: str) -> None:
+    # Issue 25, items 14 and 15: real_time_factor 1e-300 waited forever in silence.
+    result = in_process('plant', '--params-file', str(config_file('plant.yaml')), '-p', override)
+    _assert_refused(result, 'plant', expected)
+
+
 def test_plant_accepts_zero_measurement_noise_but_not_negative(ros_domain: int) -> None:
     result = run_node('plant', '--params-file', str(config_file('plant.yaml')),
                       '-p', 'noise.R:=[-1.0]')
