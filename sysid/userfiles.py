@@ -25,7 +25,7 @@ import math
 import os
 from pathlib import Path
 import stat
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 from numpy.typing import NDArray
@@ -88,12 +88,24 @@ def read_bytes(path: str | os.PathLike[str], what: str, limit: int = MAX_DATA_BY
     path = regular_file(path, what, error)
     try:
         with path.open('rb') as file:
-            data = file.read(limit + 1)  # a file that grows while read is bounded too
+            data = _read_at_most(file, limit + 1)  # a file that grows while read too
     except OSError as err:
         raise error(f'{what} {path}: cannot be read: {err.strerror or err}') from err
     if len(data) > limit:
         raise error(f'{what} {path} is larger than {_size(limit)}, the most read from such '
                     'a file; is it the right file?')
+    return data
+
+
+def _read_at_most(file: BinaryIO, count: int) -> bytes:
+    """Read up to ``count`` bytes, allocating what the file holds, not ``count``."""
+    # file.read(count) allocates count bytes at once: 4 GiB for every small file.
+    data = file.read(min(count, os.fstat(file.fileno()).st_size + 1))
+    if len(data) < count and (more := file.read(1)):  # it grows as it is read
+        grown = bytearray(data + more)
+        while len(grown) < count and (more := file.read(min(count - len(grown), 2**24))):
+            grown += more
+        return bytes(grown)
     return data
 
 
