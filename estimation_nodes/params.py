@@ -21,7 +21,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 import math
-from pathlib import Path
 import re
 from typing import Any, Iterable, Sequence
 
@@ -34,10 +33,9 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-import yaml
 
 from sysid.errors import ConfigError
-from sysid.io.config import flatten
+from sysid.io.config import parameters_section, read_params_document
 
 __all__ = ['COMMON_ESTIMATOR', 'EXCITATION', 'KALMAN', 'MODEL', 'NOISE', 'OBSERVER', 'PLANT',
            'ParamsFiles', 'RECORD', 'REPLAY', 'RLS', 'RUNTIME_MODEL', 'Spec', 'check_overrides',
@@ -426,15 +424,16 @@ def params_files_from_args(args: Sequence[str], fqn: str) -> ParamsFiles:
     for flag, path in zip(args, args[1:]):
         if flag != '--params-file':
             continue
-        document = yaml.safe_load(Path(path).read_text()) or {}
-        keys = [str(k) for k in document] if isinstance(document, dict) else []
+        document = read_params_document(path)
+        keys = [str(k) for k in document]
         applying = [k for k in keys if _section_matches(k, fqn)]
         if not applying:
             raise ConfigError(f'no section of params file {path} applies to node {fqn} '
                               f'(sections: {", ".join(keys) or "none"}); name a section '
                               f'after the node ({fqn}:) or use /**:')
+        by_name = {str(k): v for k, v in document.items()}
         for key in applying:
-            flat = flatten((document[key] or {}).get('ros__parameters', {}) or {})
+            flat = parameters_section(f'params file {path}', key, by_name[key]) or {}
             if '*' in key:
                 wildcard.update(flat)
                 sections.append(key)

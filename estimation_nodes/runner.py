@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import inspect
-from pathlib import Path
 import signal
 import sys
 from typing import Any, Callable, Sequence
@@ -15,10 +14,10 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos_overriding_options import InvalidQosOverridesError
 from rclpy.utilities import ok, try_shutdown
-import yaml
 
 from estimation_nodes.executor import make_executor
 from sysid.errors import SysidError
+from sysid.io.config import parameters_section, read_params_document
 
 __all__ = ['EXIT_BAD_PARAMETERS', 'fail_start', 'run']
 
@@ -35,9 +34,11 @@ def _unreadable_params_file(args: Sequence[str]) -> str | None:
         if flag != '--params-file':
             continue
         try:
-            document = yaml.safe_load(Path(path).read_text())
-        except (OSError, yaml.YAMLError) as err:
-            return f'cannot read params file {path}: {_one_line(err)}'
+            document = read_params_document(path)
+            for key, section in document.items():
+                parameters_section(f'params file {path}', str(key), section)
+        except SysidError as err:  # the reader contract's one line, naming the file
+            return str(err)
         mixed = _mixed_list(document)
         if mixed:
             return (f'params file {path}: {mixed[0]} mixes integers and decimals {mixed[1]!r}; '

@@ -12,6 +12,8 @@ tests :func:`sysid.validation.whiteness_test` and :func:`sysid.validation.input_
 """
 from __future__ import annotations
 
+from collections.abc import Iterator
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +31,50 @@ __all__ = ['Comparison', 'ResidualAnalysis', 'compare_model', 'estimate_initial_
 
 Array = NDArray[np.float64]
 DEFAULT_HORIZONS = (1, 5, 10)
+#: Beyond this magnitude a simulated or predicted output has diverged (the estimators'
+#: value bound, sysid.estimators.guard.VALUE_BOUND) ...
+DIVERGED = 1e100
+#: ... and beyond this many times the largest |y - y0| of the data: a fit below -1e8 %
+#: says nothing a stable model's fit would not, and its digits break the table.
+DIVERGED_DATA_FACTOR = 1e6
+
+
+class _Diverged(Exception):
+    """A simulation or prediction left the finite range or its bound."""
+
+
+def _limit(im: IdentifiedModel, y: Array) -> float:
+    """Return the magnitude of y - y0 beyond which a simulation of y has diverged."""
+    scale = float(np.max(np.abs(y - im.y0), initial=0.0)) or 1.0
+    return min(DIVERGED, DIVERGED_DATA_FACTOR * scale)
+
+
+def _bounded(values: Array, im: IdentifiedModel, limit: float = DIVERGED) -> Array:
+    if values.size and not (np.isfinite(values).all() and
+                            np.abs(values - im.y0).max() <= limit):
+        raise _Diverged
+    return values
+
+
+@contextlib.contextmanager
+def _divergence(im: IdentifiedModel, what: str, name: str, matrix: Array,
+                samples: int) -> Iterator[None]:
+    """
+    Turn an overflow in the block into one line naming the model, its largest pole and what.
+
+    An overflow is a value beyond DIVERGED, not finite, or the LinAlgError it causes.
+    """
+    try:
+        with np.errstate(all='ignore'):
+            yield
+    except (_Diverged, np.linalg.LinAlgError) as err:
+        radius = float(np.max(np.abs(np.linalg.eigvals(matrix)), initial=0.0))
+        cause = f'{name} is unstable (largest |pole| {radius:.6g} > 1)' if radius > 1 else \
+            f'its values are too large (largest |pole| of {name}: {radius:.6g})'
+        raise IdentificationError(
+            f'model {im.name}: its {what} over {samples} samples diverged (beyond '
+            f'{DIVERGED_DATA_FACTOR:.0e} times the data or overflowed): {cause}; refit the '
+            'model or check the model file') from err
 
 
 def _signals(model: LinearModel, u: ArrayLike, y: ArrayLike) -> tuple[Array, Array]:
@@ -194,12 +240,16 @@ def compare_model(im: IdentifiedModel, u: ArrayLike, y: ArrayLike,
 
     """
     uu, yy = _signals(im.model, u, y)
-    x0 = estimate_initial_state(im, uu, yy)
-    y_sim = simulate_from(im, uu, x0)
+    m, N, limit = im.model, uu.shape[0], _limit(im, yy)
+    with _divergence(im, 'free-run simulation', 'A', m.A, N):
+        x0 = estimate_initial_state(im, uu, yy)
+        y_sim = _bounded(simulate_from(im, uu, x0), im, limit)
     err = yy[:, 0] - y_sim[:, 0]
     pred = {}
     for k in horizons:
-        y_hat = predict_k_step(im, uu, yy, k, x0)
+        with _divergence(im, f'{k}-step prediction', 'A - K C', m.A - im.K @ m.C, N):
+            y_hat = predict_k_step(im, uu, yy, k, x0)
+            _bounded(y_hat[k:], im, limit)  # NaN before sample k: nothing predicted there
         pred[int(k)] = nrmse_fit(yy[k:, 0], y_hat[k:, 0])
     return Comparison(model=im.name, sim_rms=float(np.sqrt(np.mean(err ** 2))),
                       sim_fit_percent=nrmse_fit(yy[:, 0], y_sim[:, 0]), pred_fit_percent=pred,
@@ -256,7 +306,10 @@ def residual_analysis(im: IdentifiedModel, u: ArrayLike, y: ArrayLike,
 
     """
     uu, yy = _signals(im.model, u, y)
-    y_hat = predict_k_step(im, uu, yy, 1)
+    m = im.model
+    with _divergence(im, 'one-step prediction', 'A - K C', m.A - im.K @ m.C, uu.shape[0]):
+        y_hat = predict_k_step(im, uu, yy, 1)
+        _bounded(y_hat[1:], im, _limit(im, yy))
     e = yy[:, 0] - y_hat[:, 0]
     white = whiteness_test(e, lags, alpha=0.01)
     cross = input_correlation(e, uu[:, 0], lags)

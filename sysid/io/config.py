@@ -20,7 +20,6 @@ from typing import Any, Mapping, Protocol, TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-import yaml
 
 from sysid.checks import as_count, as_matrix, as_number, as_positive, as_vector
 from sysid.errors import ConfigError
@@ -28,8 +27,9 @@ from sysid.estimators.guard import DEFAULT_GATE_FALSE_ALARM, DEFAULT_REINIT_AFTE
 from sysid.estimators.kalman import KalmanFilter
 from sysid.estimators.pairing import Timing
 from sysid.models.fopdt import first_order_plus_dead_time
-from sysid.models.statespace import LinearModel, noise_covariances
+from sysid.models.statespace import LinearModel, MAX_ENTRY, noise_covariances
 from sysid.timebase import whole_samples
+from sysid.userfiles import load_yaml
 
 if TYPE_CHECKING:
     # Imported where used: the kalman node then starts without python-control and
@@ -37,14 +37,21 @@ if TYPE_CHECKING:
     from sysid.estimators.luenberger import LuenbergerObserver
     from sysid.sim.excitation import Excitation
 
-__all__ = ['MODEL_TYPES', 'NoiseCovariances', 'continuous_model_from_params',
+__all__ = ['MAX_TS', 'MIN_TS', 'MODEL_TYPES', 'NoiseCovariances', 'continuous_model_from_params',
            'excitation_from_params', 'flatten', 'guard_settings_from_params', 'initial_state',
            'kalman_from_params', 'load_params', 'model_from_params', 'noise_from_params',
-           'observer_from_params', 'operating_point', 'poles_from_params', 'timing_from_params']
+           'observer_from_params', 'operating_point', 'parameters_section',
+           'poles_from_params', 'read_params_document', 'sample_period', 'timing_from_params']
 
 Array = NDArray[np.float64]
 Params = Mapping[str, Any]
 MODEL_TYPES = ('state_space', 'fopdt')
+#: Sample periods a model may have [s]: beyond these exp(A Ts) and the delay-state counts
+#: lose all precision (1 ns is far below any ROS sampling; 1e9 s is 31 years).
+MIN_TS, MAX_TS = 1e-9, 1e9
+#: Most sample periods a time constant T may span: beyond it exp(-Ts/T) rounds to 1 to
+#: within 1e-12 and the discrete model loses the plant's dynamics.
+MAX_T_OVER_TS = 1e12
 
 
 @dataclass(frozen=True)
@@ -67,27 +74,67 @@ def flatten(section: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
     return flat
 
 
+def parameters_section(source: str, name: str, section: Any) -> dict[str, Any] | None:
+    """
+    Return the flat ``ros__parameters`` of the node section ``name`` of a params file.
+
+    None when there is no such section (``section`` None) or it has no ``ros__parameters``;
+    ConfigError naming ``source`` (the file) and the section when either is not a mapping.
+
+    """
+    if section is None:
+        return None
+    if not isinstance(section, Mapping):
+        raise ConfigError(f'{source}: {name} must be a mapping with a ros__parameters entry; '
+                          f'got a {type(section).__name__}')
+    if 'ros__parameters' not in section:
+        return None
+    parameters = section['ros__parameters']
+    if parameters is None:
+        return {}
+    if not isinstance(parameters, Mapping):
+        raise ConfigError(f'{source}: {name}.ros__parameters must be a mapping of parameter '
+                          f'names to values; got a {type(parameters).__name__}')
+    return flatten(parameters)
+
+
+def read_params_document(path: str | Path, what: str = 'params file') -> Mapping[Any, Any]:
+    """
+    Read a params file under the reader contract (:func:`sysid.userfiles.load_yaml`).
+
+    Returns its top-level mapping of node sections (empty for an empty file); ConfigError
+    naming the file otherwise.
+
+    """
+    document = load_yaml(path, what, ConfigError)
+    if document is None:
+        return {}
+    if not isinstance(document, Mapping):
+        raise ConfigError(f'{what} {path} must be a mapping of node sections ("kalman: '
+                          f'ros__parameters: ..."); got a {type(document).__name__}')
+    return document
+
+
 def load_params(path: str | Path, node: str) -> dict[str, Any]:
     """
     Read the flat parameters of ``node`` from a params file, merging sections as rcl does.
 
     Every section that applies to the node is merged in file order (a later one wins):
     ``/**`` (and other wildcard sections such as ``/**/node``), ``node`` and ``/node``.
+    The file is read under the reader contract (regular file, bounded size and depth,
+    UTF-8, each key once).
 
     """
-    try:
-        document = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as err:
-        raise ConfigError(f'cannot read params file {path}: {err}') from err
     fqn = '/' + node.lstrip('/')
     merged: dict[str, Any] = {}
     found = False
-    for key, section in (document or {}).items():
+    for key, section in read_params_document(path).items():
         name = '/' + str(key).lstrip('/')
         applies = name in ('/**', fqn) or (name.startswith('/**/') and
                                            fqn.endswith(name[3:]))
-        if applies and isinstance(section, Mapping) and 'ros__parameters' in section:
-            merged.update(flatten(section['ros__parameters'] or {}))
+        flat = parameters_section(f'params file {path}', str(key), section) if applies else None
+        if flat is not None:
+            merged.update(flat)
             found = True
     if not found:
         raise ConfigError(f'params file {path} has no section "{node}: ros__parameters:" '
@@ -125,9 +172,7 @@ def model_from_params(params: Params) -> LinearModel:
     dx/dt = -x/T + K u(t - tau), DC gain K*T).
 
     """
-    if _get(params, 'Ts') is None:
-        raise ConfigError('Ts is required (the sample period in seconds)')
-    dt = as_positive('Ts', _get(params, 'Ts'), 's')
+    dt = sample_period(params)
     kind = _get(params, 'model.type', 'state_space')
     if kind == 'fopdt':
         return _fopdt_from_params(params, dt)
@@ -149,6 +194,32 @@ def model_from_params(params: Params) -> LinearModel:
     return model.with_input_delay(whole_samples('model.input_delay', delay, dt))
 
 
+def sample_period(params: Params) -> float:
+    """Return ``Ts`` [s], required, in [MIN_TS, MAX_TS]; ConfigError naming it otherwise."""
+    if _get(params, 'Ts') is None:
+        raise ConfigError('Ts is required (the sample period in seconds)')
+    dt = as_positive('Ts', _get(params, 'Ts'), 's')
+    if not MIN_TS <= dt <= MAX_TS:
+        raise ConfigError(f'Ts must be in [{MIN_TS:g}, {MAX_TS:g}] s; got {dt:g}: no model can '
+                          'be sampled at such a period')
+    return dt
+
+
+def _check_fopdt(T: float, K: float, dt: float) -> None:
+    """Refuse T, K that no simulation or filter can work with at sample period dt."""
+    if T <= 0:
+        return  # fopdt_coefficients says what is wrong
+    if T > MAX_T_OVER_TS * dt:
+        raise ConfigError(f'model.T = {T:g} s is more than {MAX_T_OVER_TS:.0e} sample periods '
+                          f'(Ts = {dt:g} s): exp(-Ts/T) rounds to 1 and the model loses its '
+                          'dynamics; raise Ts or model it as an integrator (state_space)')
+    for name, value, what in (('model.K', abs(K), '|K|'), ('model.T', 1.0 / T, '1/T'),
+                              ('model.K', abs(K * T), 'the DC gain |K*T|')):
+        if value > MAX_ENTRY:
+            raise ConfigError(f'{name}: {what} = {value:.3g} is beyond {MAX_ENTRY:.0e} '
+                              f'(T = {T:g} s, K = {K:g}); rescale the units of the model')
+
+
 def _fopdt_from_params(params: Params, dt: float) -> LinearModel:
     names = {}
     for key in ('input_names', 'output_names'):
@@ -164,6 +235,7 @@ def _fopdt_from_params(params: Params, dt: float) -> LinearModel:
             raise ConfigError(f'model.{key} is required for model.type fopdt '
                               '(dx/dt = -x/T + K u(t - tau))')
         values[key] = value
+    _check_fopdt(as_number('model.T', values['T']), as_number('model.K', values['K']), dt)
     return first_order_plus_dead_time(values['T'], values['K'], values['tau'], dt,
                                       input_name=names['input_names'],
                                       output_name=names['output_names'], prefix='model.')

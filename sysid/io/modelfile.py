@@ -10,19 +10,26 @@ the structure, for ``sysid compare``, ``resid`` and ``show``. Written by hand (a
 """
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
-import yaml
 
 from sysid.design.kalman_gains import predictor_gain
 from sysid.errors import ConfigError
-from sysid.io.config import flatten, model_from_params, noise_from_params, operating_point
+from sysid.io.config import (
+    model_from_params,
+    noise_from_params,
+    operating_point,
+    parameters_section,
+    read_params_document,
+)
 from sysid.io.paramfile import comment_lines, flow, format_float, quoted, write_params_text
-from sysid.models.statespace import LinearModel
+from sysid.models.statespace import LinearModel, MAX_ENTRY
+from sysid.userfiles import field_vector
 
 __all__ = ['IdentifiedModel', 'read_model_file', 'write_model_file']
 
@@ -153,29 +160,42 @@ def read_model_file(path: str | Path) -> IdentifiedModel:
         Model, noise, operating point, predictor gain and info.
 
     """
-    try:
-        document = yaml.safe_load(Path(path).read_text()) or {}
-    except (OSError, yaml.YAMLError) as err:
-        raise ConfigError(f'cannot read model file {path}: {err}') from err
-    if not isinstance(document, Mapping):
-        raise ConfigError(f'model file {path} is not a params file (no node sections)')
+    source = f'model file {path}'
+    document = read_params_document(path, 'model file')
     section = None
     for key in ('kalman', 'plant', '/**'):
-        part = document.get(key)
-        if isinstance(part, Mapping) and 'ros__parameters' in part:
-            section = flatten(part['ros__parameters'])
+        section = parameters_section(source, key, document.get(key))
+        if section is not None:
             break
     if section is None:
-        raise ConfigError(f'model file {path} has no kalman: or plant: ros__parameters section')
-    model = model_from_params(section)
-    noise = noise_from_params(section, model, require_r_definite=True)
-    u0, y0 = operating_point(section, model)
-    extra_part = document.get('sysid')
-    extra = flatten(extra_part['ros__parameters']) if isinstance(extra_part, Mapping) and \
-        'ros__parameters' in extra_part else {}
+        raise ConfigError(f'{source} has no kalman: or plant: ros__parameters section')
+    with _naming(source):
+        model = model_from_params(section)
+        noise = noise_from_params(section, model, require_r_definite=True)
+        u0, y0 = operating_point(section, model)
+    extra = parameters_section(source, 'sysid', document.get('sysid')) or {}
     if extra.get('K') is not None:
-        K = np.asarray(extra.pop('K'), dtype=float).reshape(model.n, model.p)
+        K = _innovation_gain(source, extra.pop('K'), model)
     else:
         K, _ = predictor_gain(model, noise.Q, noise.R)
     return IdentifiedModel(model=model, Q=noise.Q, R=noise.R, u0=u0, y0=y0,
                            K=np.asarray(K, dtype=float), info=extra, path=str(path))
+
+
+@contextlib.contextmanager
+def _naming(source: str) -> Iterator[None]:
+    """Put the file's name before a parameter error of the block (same error class)."""
+    try:
+        yield
+    except ConfigError as err:
+        raise type(err)(f'{source}: {err}') from err
+
+
+def _innovation_gain(source: str, value: Any, model: LinearModel) -> Array:
+    """Return the ``sysid`` section's K: n*p finite numbers (row-major) within MAX_ENTRY."""
+    flat = field_vector(source, 'sysid.K', value, model.n * model.p, ConfigError)
+    largest = float(np.max(np.abs(flat), initial=0.0))
+    if largest > MAX_ENTRY:
+        raise ConfigError(f'{source}: sysid.K has an entry of magnitude {largest:.3g}, beyond '
+                          f'{MAX_ENTRY:.0e}; refit the model or remove K')
+    return flat.reshape(model.n, model.p)

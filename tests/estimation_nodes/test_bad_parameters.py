@@ -172,7 +172,7 @@ def test_plant_accepts_zero_measurement_noise_but_not_negative(ros_domain: int) 
 
 def test_unreadable_or_mixed_type_params_file(ros_domain: int, tmp_path: Path) -> None:
     result = run_node('kalman', '--params-file', str(tmp_path / 'missing.yaml'))
-    _assert_refused(result, 'kalman', 'cannot read params file')
+    _assert_refused(result, 'kalman', f'params file {tmp_path / "missing.yaml"}: no such file')
     mixed = tmp_path / 'mixed.yaml'
     mixed.write_text('kalman:\n  ros__parameters:\n    model:\n      A: [0, -10.0, 0, 0]\n')
     result = run_node('kalman', '--params-file', str(mixed))

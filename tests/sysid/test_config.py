@@ -92,7 +92,7 @@ def test_noise_and_initial_state_checks() -> None:
 
 
 def test_load_params_errors(tmp_path: Path) -> None:
-    with pytest.raises(ConfigError, match='cannot read params file'):
+    with pytest.raises(ConfigError, match='params file .*none.yaml: no such file'):
         load_params(tmp_path / 'none.yaml', 'kalman')
     (tmp_path / 'other.yaml').write_text('plant:\n  ros__parameters:\n    Ts: 0.1\n')
     with pytest.raises(ConfigError, match='no section "kalman: ros__parameters:"'):
