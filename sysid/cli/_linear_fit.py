@@ -112,8 +112,8 @@ def fopdt_json(fit: FopdtFit) -> dict[str, Any]:
     if fit.n_validation >= 20:
         q = np.array([[fit.Q]])  # on the plant state, through G (n, 1)
         K, _ = predictor_gain(model, q, [[fit.R]])
-        im = IdentifiedModel(model=model, Q=q, R=np.array([[fit.R]]), u0=np.zeros(1),
-                             y0=np.zeros(1), K=np.asarray(K, dtype=float), info={},
+        im = IdentifiedModel(model=model, Q=q, R=np.array([[fit.R]]), u0=np.array([fit.u0]),
+                             y0=np.array([fit.y0]), K=np.asarray(K, dtype=float), info={},
                              path='fopdt')
         part = slice(fit.n_estimation, fit.data.N)
         comparison = compare_model(im, fit.data.u[part], fit.data.y[part])
@@ -122,7 +122,7 @@ def fopdt_json(fit: FopdtFit) -> dict[str, Any]:
     out.update({'T': fit.T, 'K': fit.K, 'tau': fit.tau, 'dc_gain': fit.dc_gain,
                 'ci95': {k: list(v) for k, v in fit.ci.items()}, 'std': dict(fit.std),
                 'Q': fit.Q, 'R': fit.R, 'nrmse_validation': fit.nrmse_validation,
-                'method': fit.method})
+                'method': fit.method, 'u0': fit.u0, 'y0': fit.y0})
     return out
 
 

@@ -141,21 +141,29 @@ class OutputErrorProblem:
         Samples start..stop-1 are compared; x0 is the state at ``start``.
     tau_fixed : float or None
         A given delay [s]: the parameters are then (T, K, x0), else (T, K, tau, x0).
+    offset : bool
+        Add an output offset c, y_sim = c + x: the parameters end with c (then u should
+        be the input's deviation from its operating point, so that c is the output's).
 
     """
 
     def __init__(self, u: Array, y: Array, dt: float, start: int, stop: int,
-                 tau_fixed: float | None) -> None:
+                 tau_fixed: float | None, offset: bool = False) -> None:
         self._u, self._y = u[:stop], y[start:stop]
         self._dt, self._start, self._tau = dt, start, tau_fixed
-        n = 3 if tau_fixed is not None else 4
+        self._offset = offset
+        n = (3 if tau_fixed is not None else 4) + offset
         self._rows = np.empty((n + 1, stop - start))
+        # With the offset, its column of ones sits before the x0 column in the buffer
+        # (_fill_rows addresses x0 and the residual from the end) and is moved to the
+        # end of the parameter order (T, K, [tau,] x0, c) in the Gram matrix.
+        self._order = np.r_[np.arange(n - 2), n - 1, n - 2, n] if offset else np.arange(n + 1)
         self._at: Array | None = None
         self._compressed: tuple[Array, Array] = (np.empty(n + 1), np.empty((n + 1, n)))
         self.information = np.empty((n, n))
 
     def full_parameters(self, p: Array) -> tuple[float, float, float, float]:
-        """(T, K, tau, x0) of the optimizer's parameters p."""
+        """(T, K, tau, x0) of the optimizer's parameters p (an offset c is p[-1])."""
         if self._tau is None:
             return float(p[0]), float(p[1]), float(p[2]), float(p[3])
         return float(p[0]), float(p[1]), self._tau, float(p[2])
@@ -173,7 +181,11 @@ class OutputErrorProblem:
             T, K, tau, x0 = self.full_parameters(p)
             _fill_rows(self._rows, T, K, tau, x0, self._u, self._y, self._dt, self._start,
                        self._tau is not None)
+            if self._offset:
+                self._rows[-3] = 1.0
+                self._rows[-1] += float(p[-1])
             gram = self._rows @ self._rows.T
+            gram = gram[np.ix_(self._order, self._order)]
             n = gram.shape[0] - 1
             self.information = gram[:n, :n].copy()
             self._compressed = _compress(self.information, gram[:n, n], float(gram[n, n]))

@@ -85,7 +85,12 @@ class FopdtFit:
     delay_start : int or None
         Delay [samples] picked by the ARX search ('oe' only).
     notes : tuple of str
-        What was decided on the way (stretch used, clips, ...).
+        What was decided on the way (stretch used, operating point, ...).
+    u0, y0 : float
+        Operating point: the model is y = y0 + x, dx/dt = -x/T + K (u - u0), x0 the
+        deviation at fit_start. Both 0 unless an output offset was fitted ('oe' with
+        ``offset`` True, or decided from the data); u0 is then the input's mean over the
+        estimation part, y0 the fitted offset.
 
     """
 
@@ -111,6 +116,8 @@ class FopdtFit:
     R: float
     delay_start: int | None = None
     notes: tuple[str, ...] = field(default=())
+    u0: float = 0.0
+    y0: float = 0.0
 
     @property
     def n_validation(self) -> int:
@@ -172,7 +179,7 @@ def _check_excitation(u: Array, name: str) -> None:
 
 def fit_fopdt(data: IOData, *, method: str = 'oe', max_delay: float | None = None,
               tau: float | None = None, validation_fraction: float = 1.0 / 3.0,
-              progress: Progress | None = None) -> FopdtFit:
+              progress: Progress | None = None, offset: bool | None = None) -> FopdtFit:
     """
     Identify T, K and tau of dx/dt = -x/T + K u(t - tau), y = x + v, with 95 % intervals.
 
@@ -188,7 +195,20 @@ def fit_fopdt(data: IOData, *, method: str = 'oe', max_delay: float | None = Non
     2. Refinement: T, K, tau (continuous, through the exact fractional-delay ZOH
        sampling) and the initial state x0 minimize sum (y - y_sim)^2 over the
        estimation part (``scipy.optimize.least_squares``), started from the ARX
-       estimates at the best d and at d +/- 1; the best optimum is kept.
+       estimates at the best d and at d +/- 1; the best optimum is kept. When that optimum's
+       delay runs into the margin after the ARX pick, the starts are refined again over
+       the whole range searched; of all the refinements whose delay stayed inside its
+       range the one with the smallest error on the samples both rounds compare is kept.
+       Only when every one reached the end of its range is the fit refused, and the
+       message lists each start with the delay, time constant and error it gave.
+
+    Operating point: a real record sits at one (a heat exchanger at 85 deg C, 1 l/s),
+    which a model through the origin cannot follow: its delay search and refinement then
+    chase the offset. With ``offset`` None (default) an intercept in the ARX equation at
+    the picked delay decides: when its F statistic exceeds 25 (|t| > 5) the model is
+    y = y0 + x, dx/dt = -x/T + K (u - u0), with u0 the input's mean over the estimation
+    part and y0 fitted along with T, K, tau and x0 (the delay search then runs on the
+    deviations from the means). A note says so. True or False forces the choice.
 
     The ARX (equation-error) estimate alone is biased when the output is measured with
     noise: y[k] is a regressor, and its noise correlates with the equation error, which
@@ -219,6 +239,8 @@ def fit_fopdt(data: IOData, *, method: str = 'oe', max_delay: float | None = Non
         Share of the record held out for validation, in [0, 1).
     progress : callable, optional
         ``progress(fraction, text)`` is called during the search and refinement.
+    offset : bool, optional
+        Fit an output offset ('oe' only): True, False, or None to decide from the data.
 
     Returns
     -------
@@ -239,29 +261,36 @@ def fit_fopdt(data: IOData, *, method: str = 'oe', max_delay: float | None = Non
     if method == 'euler-ls' and tau is None:
         raise IdentificationError('method euler-ls needs the delay: give --tau (seconds), or '
                                   'use method oe, which estimates it')
+    if offset is not None and method != 'oe':
+        raise ConfigError('offset is an option of method oe; method euler-ls fits the '
+                          'record through the origin (remove the operating point first)')
     split = _prepare(data, validation_fraction, max_delay, tau)
     if method == 'oe':
-        params, jac, start, sigma2, d_best = fit_oe(split, tau, progress)
-        cov = oe_covariance(jac, sigma2, tau is not None)
-        dof = split.n_est - start - jac.shape[1]
+        oe = fit_oe(split, tau, progress, offset)
+        params, start, sigma2, d_best = oe.params, oe.start, oe.sigma2, oe.d_best
+        cov = oe_covariance(oe.jac, sigma2, tau is not None)
+        dof = split.n_est - start - oe.free
+        point, notes = (oe.u0, oe.y0), split.notes + oe.notes
     else:
         assert tau is not None
         params, cov, start, sigma2 = fit_euler(split, tau)
         d_best = None
         dof = split.n_est - start - 2
+        point, notes = (0.0, 0.0), split.notes
     if progress is not None:
         progress(1.0, 'validation')
     ci, std = intervals(params, cov, dof, tau is not None)
-    return _finish(split, method, params, ci, std, start, sigma2, d_best, split.notes)
+    return _finish(split, method, params, ci, std, start, sigma2, d_best, notes, point)
 
 
 def _finish(split: FitSplit, method: str, params: Array, ci: dict[str, tuple[float, float]],
             std: dict[str, float], start: int, sigma2: float, d_best: int | None,
-            notes: tuple[str, ...]) -> FopdtFit:
+            notes: tuple[str, ...], point: tuple[float, float]) -> FopdtFit:
     data, n_est = split.data, split.n_est
     T, K, tau, x0 = (float(v) for v in params)
+    u0, y0 = point
     y_sim = np.full(data.N, np.nan)
-    y_sim[start:] = simulate_fopdt(T, K, tau, x0, data.u, data.dt, start)
+    y_sim[start:] = y0 + simulate_fopdt(T, K, tau, x0, data.u - u0, data.dt, start)
     residuals = data.y[start:n_est] - y_sim[start:n_est]
     lags = min(25, residuals.size - 1)
     q, big_r, innovations, noise_notes = fopdt_noise_from_residuals(residuals,
@@ -272,4 +301,5 @@ def _finish(split: FitSplit, method: str, params: Array, ci: dict[str, tuple[flo
                     y_sim=y_sim, residuals=residuals,
                     nrmse_estimation=nrmse_fit(data.y[start:n_est], y_sim[start:n_est]),
                     nrmse_validation=nrmse_val, whiteness=whiteness_test(innovations, lags),
-                    Q=q, R=big_r, delay_start=d_best, notes=notes + noise_notes)
+                    Q=q, R=big_r, delay_start=d_best, notes=notes + noise_notes, u0=u0,
+                    y0=y0)
