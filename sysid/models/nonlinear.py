@@ -34,9 +34,6 @@ Array = NDArray[np.float64]
 Function = Callable[[Array, Array], Array]
 ModelFactory = Callable[[Mapping[str, float]], 'NonlinearModel']
 
-#: Levels below this [length units] use it in d sqrt(h)/dh, which is infinite at h = 0.
-SQRT_FLOOR = 1e-6
-
 
 @dataclass(frozen=True)
 class NonlinearModel:

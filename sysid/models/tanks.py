@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import importlib.metadata
 import importlib.util
+import math
 from pathlib import Path
 import sys
 from types import ModuleType
@@ -24,11 +25,12 @@ from numpy.typing import NDArray
 
 from sysid.checks import as_number
 from sysid.errors import ConfigError
-from sysid.models.nonlinear import ModelFactory, NonlinearModel, SQRT_FLOOR
+from sysid.models.nonlinear import ModelFactory, NonlinearModel
 from sysid.userfiles import library_errors, regular_file
 
-__all__ = ['ENTRY_POINT_GROUP', 'NONLINEAR_MODELS', 'TANK_PARAMETERS', 'TANKS2_PARAMETERS',
-           'cascaded_tanks_model', 'load_entry_point', 'model_factory', 'tank_model']
+__all__ = ['ENTRY_POINT_GROUP', 'NONLINEAR_MODELS', 'SQRT_SMOOTHING', 'TANK_PARAMETERS',
+           'TANKS2_PARAMETERS', 'cascaded_tanks_model', 'load_entry_point', 'model_factory',
+           'smooth_sqrt', 'smooth_sqrt_slope', 'tank_model', 'tank_rate', 'tanks2_rates']
 
 Array = NDArray[np.float64]
 
@@ -55,7 +57,60 @@ def _unknown(params: Mapping[str, Any], known: Sequence[str], family: str) -> No
 
 TANK_PARAMETERS = ('dt', 'area', 'k_pump', 'k_valve', 'height', 'offset', 'substeps')
 TANKS2_PARAMETERS = ('dt', 'area1', 'area2', 'k_pump', 'k_valve1', 'k_valve2', 'height',
-                     'offset', 'substeps')
+                     'offset', 'gain', 'overflow', 'substeps')
+
+#: Level [length units] below which the square root of the outflow law is replaced by a
+#: parabola: d sqrt(h)/dh is infinite at h = 0, which made fits of nearly empty tanks
+#: singular. Above it the law is sqrt(h) exactly.
+SQRT_SMOOTHING = 1e-3
+_ROOT = math.sqrt(SQRT_SMOOTHING)
+
+
+def smooth_sqrt(level: float) -> float:
+    """
+    Return the outflow law's sqrt(h), smoothed below eps = :data:`SQRT_SMOOTHING`.
+
+    sqrt(h) for h >= eps; below, sqrt(eps) (h/eps) (3/2 - h/(2 eps)), which meets it
+    with the same value and slope at eps and has the finite slope 1.5/sqrt(eps) at 0; 0
+    for h <= 0. Plain floats: the compiled free runs of :mod:`sysid.models.tank_runs`
+    use this same function.
+
+    """
+    if level >= SQRT_SMOOTHING:
+        return math.sqrt(level)
+    if level <= 0.0:
+        return 0.0
+    ratio = level / SQRT_SMOOTHING
+    return _ROOT * ratio * (1.5 - 0.5 * ratio)
+
+
+def smooth_sqrt_slope(level: float) -> float:
+    """Return d smooth_sqrt / dh: 1 / (2 sqrt(h)) above eps, finite (1.5/sqrt(eps)) at 0."""
+    if level >= SQRT_SMOOTHING:
+        return 0.5 / math.sqrt(level)
+    ratio = max(level, 0.0) / SQRT_SMOOTHING
+    return _ROOT / SQRT_SMOOTHING * (1.5 - ratio)
+
+
+def tank_rate(level: float, u: float, area: float, k_pump: float, k_valve: float) -> float:
+    """Return dh/dt of one tank: (k_pump u - k_valve sqrt(h)) / area, sqrt smoothed."""
+    return (k_pump * u - k_valve * smooth_sqrt(level)) / area
+
+
+def tanks2_rates(upper: float, lower: float, u: float, area1: float, area2: float,
+                 k_pump: float, k_valve1: float, k_valve2: float, height: float,
+                 overflow: float) -> tuple[float, float]:
+    """
+    Return (dh1/dt, dh2/dt) of the cascade; a full upper tank spills its net inflow.
+
+    Of the spilled water the fraction ``overflow`` reaches the lower tank (the rest is
+    lost): the upper tank of a real rig overflows into the lower one, in part.
+
+    """
+    q1 = k_valve1 * smooth_sqrt(upper)
+    net = k_pump * u - q1
+    spill = net if upper >= height and net > 0.0 else 0.0
+    return (net - spill) / area1, (q1 + overflow * spill - k_valve2 * smooth_sqrt(lower)) / area2
 
 
 def tank_model(params: Mapping[str, float]) -> NonlinearModel:
@@ -63,6 +118,7 @@ def tank_model(params: Mapping[str, float]) -> NonlinearModel:
     One tank: dh/dt = (k_pump u - k_valve sqrt(h)) / area, y = h + offset.
 
     The level is held in [0, height]: inflow beyond a full tank overflows and is lost.
+    sqrt is :func:`smooth_sqrt`.
 
     Parameters
     ----------
@@ -87,10 +143,10 @@ def tank_model(params: Mapping[str, float]) -> NonlinearModel:
     substeps = int(_param(params, 'substeps', fam, default=10))
 
     def f(x: Array, u: Array) -> Array:
-        return np.array([(kp * u[0] - kv * np.sqrt(max(x[0], 0.0))) / area])
+        return np.array([tank_rate(x[0], u[0], area, kp, kv)])
 
     def fjac(x: Array, u: Array) -> Array:
-        return np.array([[-kv / (2.0 * area * np.sqrt(max(x[0], SQRT_FLOOR)))]])
+        return np.array([[-kv * smooth_sqrt_slope(x[0]) / area]])
 
     return NonlinearModel(
         f=f, h=lambda x, u: np.array([x[0] + offset]), n=1, m=1, p=1, dt=dt,
@@ -106,15 +162,18 @@ def cascaded_tanks_model(params: Mapping[str, float]) -> NonlinearModel:
     Two tanks in cascade; the upper tank's outflow feeds the lower one.
 
     dh1/dt = (k_pump u - k_valve1 sqrt(h1)) / area1,
-    dh2/dt = (k_valve1 sqrt(h1) - k_valve2 sqrt(h2)) / area2, y = h2 + offset.
-    Both levels are held in [0, height]; overflow of either tank is lost.
+    dh2/dt = (k_valve1 sqrt(h1) - k_valve2 sqrt(h2)) / area2, y = gain h2 + offset, with
+    sqrt the :func:`smooth_sqrt`. Both levels are held in [0, height]; a full upper tank
+    spills, and the fraction ``overflow`` of what it spills reaches the lower tank
+    (:func:`tanks2_rates`); what overflows the lower tank is lost.
 
     Parameters
     ----------
     params : mapping
         ``dt`` [s]; ``area1``, ``area2`` [m^2] (default 1); ``k_pump``; ``k_valve1``,
-        ``k_valve2``; ``height`` [m] (default inf); ``offset`` [m] (default 0);
-        ``substeps`` (default 10).
+        ``k_valve2``; ``height`` [m] (default inf); ``offset`` [m] and ``gain`` (default
+        0 and 1) of the level sensor; ``overflow`` in [0, 1] (default 0); ``substeps``
+        (default 10).
 
     Returns
     -------
@@ -131,24 +190,30 @@ def cascaded_tanks_model(params: Mapping[str, float]) -> NonlinearModel:
     k1, k2 = _param(params, 'k_valve1', fam), _param(params, 'k_valve2', fam)
     height = _param(params, 'height', fam, default=np.inf)
     offset = _param(params, 'offset', fam, positive=False, default=0.0)
+    gain = _param(params, 'gain', fam, default=1.0)
+    overflow = _param(params, 'overflow', fam, positive=False, default=0.0)
+    if not 0.0 <= overflow <= 1.0:
+        raise ConfigError(f'model parameter overflow is the fraction of the upper tank\'s '
+                          f'overflow that reaches the lower one, in [0, 1]; got {overflow!r}')
     substeps = int(_param(params, 'substeps', fam, default=10))
 
     def f(x: Array, u: Array) -> Array:
-        q1 = k1 * np.sqrt(max(x[0], 0.0))
-        return np.array([(kp * u[0] - q1) / a1, (q1 - k2 * np.sqrt(max(x[1], 0.0))) / a2])
+        return np.array(tanks2_rates(x[0], x[1], u[0], a1, a2, kp, k1, k2, height, overflow))
 
     def fjac(x: Array, u: Array) -> Array:
-        d1 = k1 / (2.0 * np.sqrt(max(x[0], SQRT_FLOOR)))
-        d2 = k2 / (2.0 * np.sqrt(max(x[1], SQRT_FLOOR)))
+        d1, d2 = k1 * smooth_sqrt_slope(x[0]), k2 * smooth_sqrt_slope(x[1])
+        if x[0] >= height and kp * u[0] - k1 * smooth_sqrt(x[0]) > 0.0:  # spilling
+            return np.array([[0.0, 0.0], [(1.0 - overflow) * d1 / a2, -d2 / a2]])
         return np.array([[-d1 / a1, 0.0], [d1 / a2, -d2 / a2]])
 
     return NonlinearModel(
-        f=f, h=lambda x, u: np.array([x[1] + offset]), n=2, m=1, p=1, dt=dt,
-        f_jacobian=fjac, h_jacobian=lambda x, u: np.array([[0.0, 1.0]]),
+        f=f, h=lambda x, u: np.array([gain * x[1] + offset]), n=2, m=1, p=1, dt=dt,
+        f_jacobian=fjac, h_jacobian=lambda x, u: np.array([[0.0, gain]]),
         lower=np.zeros(2), upper=np.full(2, height), substeps=substeps,
         state_names=('upper', 'lower'), input_names=('pump',), output_names=('lower',),
         parameters={'area1': a1, 'area2': a2, 'k_pump': kp, 'k_valve1': k1, 'k_valve2': k2,
-                    'height': height, 'offset': offset}, family=fam)
+                    'height': height, 'offset': offset, 'gain': gain, 'overflow': overflow},
+        family=fam)
 
 
 #: Built-in model families: name -> factory of a parameter mapping.

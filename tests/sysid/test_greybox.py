@@ -122,8 +122,27 @@ def test_errors_name_what_is_wrong() -> None:
     data = simulate_nonlinear(tank_model(TANK), u, [[0.0]], [[R]], x0=[0.3], seed=1)
     with pytest.raises(ConfigError, match="free parameter 'k_leak' has no starting value"):
         fit_greybox(tank_model, TANK, u, data.y[:, 0], free=['k_leak'])
-    with pytest.raises(IdentificationError, match='do not determine'):
-        fit_greybox(tank_model, TANK, u, data.y[:, 0], free=['area', 'k_pump', 'k_valve'])
+    with pytest.raises(IdentificationError, match='do not determine k_pump .not separable'):
+        fit_greybox(tank_model, TANK, u, data.y[:, 0], free=['area', 'k_pump', 'k_valve'],
+                    strict=True)
     with pytest.raises(ConfigError, match='validation fraction'):
         fit_greybox(tank_model, TANK, u, data.y[:, 0], free=['k_pump'],
                     validation_fraction=1.0)
+
+
+def test_a_quantity_the_data_do_not_determine_is_named_held_and_the_fit_goes_on() -> None:
+    # The level equation depends on k_pump / area and k_valve / area only: with all three
+    # free one of them is not determined. Named, held at its start, and the others fitted.
+    u = _prbs(200, 1.2, 0.7, 1)
+    data = simulate_nonlinear(tank_model(TANK), u, [[0.0]], [[R]], x0=[0.3], seed=1)
+    fit = fit_greybox(tank_model, TANK, u, data.y[:, 0], free=['area', 'k_pump', 'k_valve'],
+                      family='tank')
+    assert list(fit.undetermined) == ['k_pump']
+    assert 'condition number' in fit.undetermined['k_pump']
+    assert fit.parameters['k_pump'] == TANK['k_pump'] and 'k_pump' not in fit.free
+    assert fit.estimate['k_valve'] / fit.estimate['area'] == pytest.approx(0.02, rel=0.02)
+    assert any('k_pump held at its start' in note for note in fit.notes)
+    # A height the levels never reach does not change the output: held too.
+    fit = fit_greybox(tank_model, dict(TANK, height=5.0), u, data.y[:, 0],
+                      free=['k_pump', 'k_valve', 'height'], family='tank')
+    assert fit.undetermined == {'height': 'it does not change the output over the record'}
