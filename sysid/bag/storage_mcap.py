@@ -22,6 +22,7 @@ from sysid.bag.progress import ReadProgress
 from sysid.bag.records import Scan, TopicStats, Wanted
 from sysid.errors import BagError
 from sysid.timebase import iso_utc, to_seconds
+from sysid.userfiles import regular_file
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -57,6 +58,7 @@ def scan_mcap_files(paths: Sequence[Path], wanted: Wanted) -> Scan:
     """Read MCAP files record by record, keeping everything up to the first bad record."""
     scan = Scan('mcap', get_typestore(Stores.ROS2_JAZZY))
     for path in paths:
+        regular_file(path, 'bag file', BagError)  # a FIFO or /dev/zero is not read
         # A cleanly closed file is read from its indexes (sysid.bag.mcap_indexed): only
         # the wanted channels' messages are cut out; anything else is streamed.
         if not scan_indexed(path, wanted, scan, register_schemas):

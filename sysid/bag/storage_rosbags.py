@@ -12,12 +12,21 @@ from rosbags.typesys.base import TypesysError
 from sysid.bag.progress import ReadProgress
 from sysid.bag.records import Scan, TopicStats, Wanted
 from sysid.errors import BagError
+from sysid.userfiles import library_errors, regular_file
 
 __all__ = ['scan_rosbags']
 
 
 def scan_rosbags(path: Path, wanted: Wanted, storage: str) -> Scan:
     """Read a rosbag2 folder or .db3 file with rosbags' AnyReader."""
+    if path.is_file() or path.suffix == '.db3':
+        regular_file(path, 'bag file', BagError)  # a FIFO would block the reader
+    # sqlite (apsw) raises its own errors on a damaged file (CorruptError, a cut-off file).
+    with library_errors(f'bag {path}', f'reading its {storage} storage', BagError):
+        return _scan(path, wanted, storage)
+
+
+def _scan(path: Path, wanted: Wanted, storage: str) -> Scan:
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
             scan = Scan(storage, reader.typestore)

@@ -40,8 +40,13 @@ def quoted(value: str) -> str:
 
 
 def comment_text(value: str) -> str:
-    """Return value fit for a ``#`` comment: line breaks and control characters as spaces."""
+    r"""
+    Return value fit for a ``#`` comment: line breaks and control characters as spaces.
+
+    A byte of a non-UTF-8 file name (Python's surrogate escape) is written as ``\xNN``.
+    """
     return ''.join(' ' if unicodedata.category(c) in ('Cc', 'Cf', 'Zl', 'Zp') or c == '\x85'
+                   else f'\\x{ord(c) & 0xff:02x}' if unicodedata.category(c) == 'Cs'
                    else c for c in str(value))
 
 

@@ -213,3 +213,67 @@ def test_a_restarted_run_is_not_taken_for_duplicates() -> None:
     run = np.arange(5) * 0.1
     t = np.r_[np.insert(run, 3, run[2]), run, 0.4, 0.4]
     assert first_of_each_stamp(t).tolist() == [True] * 3 + [False] + [True] * 7 + [False] * 2
+
+
+# ------------------------------------------------- the reader contract for bags (13-15)
+
+def _one_error(capsys: pytest.CaptureFixture[str], argv: list[str], expected: str) -> None:
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.startswith('sysid: error: ') and expected in err, err
+
+
+@pytest.mark.parametrize('kind', ['fifo', 'dev_zero', 'deep', 'non_utf8'])
+def test_metadata_under_the_reader_contract(clean_bag: Path, tmp_path: Path, kind: str,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 25 items 13, 15: a FIFO hung, /dev/zero read 16 GB, deep YAML RecursionError."""
+    import os
+    bag, _ = _copy(clean_bag, tmp_path / 'bag')
+    meta = bag / 'metadata.yaml'
+    meta.unlink()
+    if kind == 'fifo':
+        os.mkfifo(meta)
+    elif kind == 'dev_zero':
+        meta.symlink_to('/dev/zero')
+    elif kind == 'deep':
+        meta.write_text('a: ' + '[' * 5000 + ']' * 5000)
+    else:
+        meta.write_bytes(b'rosbag2_bagfile_information: {storage_identifier: \xff}')
+    expected = {'fifo': 'is a FIFO', 'dev_zero': 'is a character device',
+                'deep': 'nested more than 64', 'non_utf8': 'not UTF-8'}[kind]
+    for command in ('info', 'fit'):
+        _one_error(capsys, [command, str(bag)], expected)
+
+
+def test_a_storage_file_that_is_a_fifo_is_refused(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    import os
+    os.mkfifo(tmp_path / 'x.mcap')
+    _one_error(capsys, ['info', str(tmp_path)], 'is a FIFO')
+
+
+def test_a_truncated_db3_bag_is_one_line_at_every_cut(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 25 item 14: a cut-off .db3 raised apsw.CorruptError (a traceback)."""
+    t = np.arange(300) * 0.1
+    bag = write_joint_state_bag(tmp_path / 'bag', {
+        '/plant/input': (t, ['u'], np.sin(t)), '/plant/measurement': (t, ['y'], np.cos(t))},
+        storage='sqlite3')
+    data = next(bag.glob('*.db3')).read_bytes()
+    cut = tmp_path / 'cut.db3'
+    for size in range(0, len(data), 1024):
+        cut.write_bytes(data[:size])
+        for command in ('info', 'fit'):
+            code = main([command, str(cut)])
+            err = capsys.readouterr().err
+            assert code in (0, 1) and err.count('sysid: error:') == code, (size, err)
+
+
+def test_a_non_utf8_bag_path_with_out(clean_bag: Path, tmp_path: Path) -> None:
+    """Issue 25 item 14: the params file's comment raised UnicodeEncodeError."""
+    import os
+    name = os.fsdecode(b'b\xffg')
+    bag = _fopdt_bag(tmp_path / name, 0.0)
+    out = tmp_path / 'm.yaml'
+    assert main(['fit', str(bag), '--out', str(out)]) == 0
+    assert '# Source: bag ' in out.read_text() and 'b\\xffg' in out.read_text()
