@@ -18,7 +18,13 @@ from sysid.ident.compare import compare_model, Comparison
 from sysid.ident.data import IOData
 from sysid.ident.fopdt import FopdtFit
 from sysid.ident.mimo import with_delay
-from sysid.ident.order_selection import arx_delay, OrderSelection, select_order
+from sysid.ident.order_selection import (
+    arx_delay,
+    OrderSelection,
+    select_order,
+    select_subspace_order,
+    SubspaceSelection,
+)
 from sysid.ident.polymodel import PolynomialModel
 from sysid.ident.polynomial import fit_polynomial
 from sysid.ident.preprocess import (
@@ -51,7 +57,8 @@ def add_linear_arguments(parser: argparse.ArgumentParser) -> None:
                                                              '1 when orders are given)'
                                                              if key == 'nk' else ''))
     group.add_argument('--order', type=int, metavar='N',
-                       help='ss: model order (default: from the singular values)')
+                       help='ss: model order (default: chosen like the polynomial orders, '
+                            'by --criterion over orders 1..--max-order, with the table)')
     group.add_argument('--horizon', type=int, metavar='I',
                        help='ss: block rows of past and future (default max(2 max-order, 10))')
     group.add_argument('--max-order', type=int, metavar='N',
@@ -131,6 +138,7 @@ def _prepare(data: IOData, args: argparse.Namespace) -> tuple[Prepared, Prepared
     if args.clip_outliers is not None:
         rec = clip_outliers(rec, args.clip_outliers)
     if args.lowpass is not None:
+        _check_cutoff(args.lowpass, data)
         rec = lowpass(rec, args.lowpass)
     if args.downsample is not None:
         rec = downsample(rec, args.downsample)
@@ -146,6 +154,14 @@ def _prepare(data: IOData, args: argparse.Namespace) -> tuple[Prepared, Prepared
     return est, val
 
 
+def _check_cutoff(cutoff: float, data: IOData) -> None:
+    """Refuse a low-pass below the record's lowest frequency: it would leave a constant."""
+    lowest = 1.0 / (data.N * data.dt)
+    if cutoff < lowest:
+        raise ConfigError(f'--lowpass {cutoff:g} Hz is below 1/(record length) = {lowest:.4g} '
+                          'Hz: the filtered record would be constant; give a higher cut-off')
+
+
 def _from_polynomial(model: PolynomialModel, label: str) -> IdentifiedModel:
     ss, K, Q, R = model.to_state_space()
     return IdentifiedModel(model=ss, Q=Q, R=R, u0=np.array([model.u0]),
@@ -157,7 +173,7 @@ def run_linear(args: argparse.Namespace, data: IOData, source: str) -> int:
     est, val = _prepare(data, args)
     d = est.data
     steps_extra: tuple[str, ...] = ()
-    selection: OrderSelection | None = None
+    selection: OrderSelection | SubspaceSelection | None = None
     poly: PolynomialModel | None = None
     sub: SubspaceModel | None = None
     if args.model == 'ss':
@@ -172,9 +188,13 @@ def run_linear(args: argparse.Namespace, data: IOData, source: str) -> int:
         removed = max(nk - 1, 0)
         shifted = remove_delay(est, removed)
         d = shifted.data
-        sub = fit_subspace(d.u, d.y, dt=d.dt, order=args.order, method=method,
-                           horizon=args.horizon, max_order=max_order, stable=args.stable,
-                           feedthrough=nk == 0, u0=[est.u0], y0=[est.y0])
+        if args.order is None:
+            sub_selection = _select_subspace(args, est, val, removed, method, max_order, nk)
+            sub, selection = sub_selection.model, sub_selection
+        else:
+            sub = fit_subspace(d.u, d.y, dt=d.dt, order=args.order, method=method,
+                               horizon=args.horizon, max_order=max_order, stable=args.stable,
+                               feedthrough=nk == 0, u0=[est.u0], y0=[est.y0])
         label = f'ss {method} n={sub.order} nk={nk}'
         if args.normalize:
             sub = sub.rescaled([est.u_scale], [est.y_scale])
@@ -252,6 +272,18 @@ def run_linear(args: argparse.Namespace, data: IOData, source: str) -> int:
     return 0
 
 
+def _select_subspace(args: argparse.Namespace, est: Prepared, val: Prepared | None,
+                     removed: int, method: str, max_order: int, nk: int) -> SubspaceSelection:
+    """Subspace orders 1..max_order tabulated; by validation fit, or AIC without one."""
+    whole = remove_delay(est if val is None else _joined(est, val), removed)
+    fraction = 0.0 if val is None else val.data.N / (est.data.N + val.data.N)
+    return select_subspace_order(whole.data.u, whole.data.y, dt=whole.data.dt,
+                                 max_order=max_order, method=method, horizon=args.horizon,
+                                 criterion=args.criterion or ('aic' if val is None else 'fit'),
+                                 validation_fraction=fraction, stable=args.stable,
+                                 feedthrough=nk == 0, u0=[est.u0], y0=[est.y0])
+
+
 def _joined(est: Prepared, val: Prepared) -> Prepared:
     """Join the detrended estimation and validation parts again, end to end."""
     a, b = est.data, val.data
@@ -263,7 +295,7 @@ def _joined(est: Prepared, val: Prepared) -> Prepared:
 
 def _json(structure: str, label: str, poly: PolynomialModel | None, sub: SubspaceModel | None,
           comparison: Comparison | None,
-          selection: OrderSelection | None) -> dict[str, Any]:
+          selection: OrderSelection | SubspaceSelection | None) -> dict[str, Any]:
     out: dict[str, Any] = {'model': label, 'structure': structure}
     if comparison is not None:
         out.update(comparison.as_json())
@@ -284,6 +316,8 @@ def _json(structure: str, label: str, poly: PolynomialModel | None, sub: Subspac
         out['u0'], out['y0'] = sub.u0.tolist(), sub.y0.tolist()
     if selection is not None:
         out['criterion'] = selection.criterion
+        if isinstance(selection, SubspaceSelection):
+            out['order_by_singular_values'] = selection.by_singular_values
         out['candidates'] = [
             {'orders': c.orders, 'parameters': c.parameters, 'loss': c.loss, 'aic': c.aic,
              'fpe': c.fpe, 'fit_percent': c.fit_percent, 'stable': c.stable}
@@ -292,13 +326,16 @@ def _json(structure: str, label: str, poly: PolynomialModel | None, sub: Subspac
 
 
 def _print_report(label: str, d: IOData, est: Prepared, poly: PolynomialModel | None,
-                  sub: SubspaceModel | None, selection: OrderSelection | None,
+                  sub: SubspaceModel | None,
+                  selection: OrderSelection | SubspaceSelection | None,
                   comparison: Comparison | None, steps: tuple[str, ...]) -> None:
     for step in steps:
         print(f'  step: {step}')
     if selection is not None:
         scaled = ', loss, AIC and FPE of the normalized data' if est.y_scale != 1.0 else ''
-        print(f'order selection ({selection.criterion}{scaled}; * = chosen):')
+        sv_pick = f'; the singular values alone give n={selection.by_singular_values}' \
+            if isinstance(selection, SubspaceSelection) else ''
+        print(f'order selection ({selection.criterion}{scaled}; * = chosen{sv_pick}):')
         print(f'  {"orders":<28}{"d":>3}{"loss":>12}{"AIC":>11}{"FPE":>12}{"val fit %":>11}'
               f'  stable')
         for i, c in enumerate(selection.candidates):

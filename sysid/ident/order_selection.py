@@ -1,8 +1,12 @@
 """
-Order and delay selection of polynomial models by AIC, FPE or validation fit.
+Order and delay selection of polynomial and subspace models by AIC, FPE or validation fit.
 
 Every candidate is fitted and tabulated (:class:`OrderCandidate`); the chosen one is the
 best by the criterion, or for 'fit' the simplest within ``fit_tolerance`` of the best.
+Subspace models (:func:`select_subspace_order`) get the same table and rules, with the
+loss of their innovations (the one-step prediction errors of the identified predictor):
+the singular values alone miss a resonance of small gain next to a large one, which
+both criteria see in what the model predicts and simulates.
 """
 from __future__ import annotations
 
@@ -18,9 +22,11 @@ from sysid.errors import ConfigError, IdentificationError
 from sysid.ident.arx import arx_regressors
 from sysid.ident.polymodel import as_signal, PolynomialModel
 from sysid.ident.polynomial import fit_polynomial
+from sysid.ident.subspace import fit_subspace, SubspaceModel
 from sysid.ident.validation import nrmse_fit
 
-__all__ = ['OrderCandidate', 'OrderSelection', 'arx_delay', 'select_order']
+__all__ = ['OrderCandidate', 'OrderSelection', 'SubspaceSelection', 'arx_delay', 'select_order',
+           'select_subspace_order']
 
 Array = NDArray[np.float64]
 
@@ -137,12 +143,7 @@ def select_order(structure: str, u: ArrayLike, y: ArrayLike, *, dt: float = 1.0,
         Chosen model and candidate table.
 
     """
-    if criterion not in ('aic', 'fpe', 'fit'):
-        raise ConfigError(f'criterion must be aic, fpe or fit; got {criterion!r}')
-    if not 0.0 <= validation_fraction < 1.0:
-        raise ConfigError(f'validation_fraction must be in [0, 1); got {validation_fraction!r}')
-    if criterion == 'fit' and validation_fraction == 0.0:
-        raise ConfigError('criterion fit needs a validation part: give validation_fraction > 0')
+    _check_criterion(criterion, validation_fraction)
     uu, yy = as_signal(u, 'u'), as_signal(y, 'y')
     n_est = int(round(uu.size * (1.0 - validation_fraction)))
     rows: list[OrderCandidate] = []
@@ -175,15 +176,151 @@ def select_order(structure: str, u: ArrayLike, y: ArrayLike, *, dt: float = 1.0,
     if not rows:
         raise IdentificationError(f'no {structure} candidate could be fitted; record more '
                                   'samples or lower max_order')
-    if criterion == 'fit':
-        best = float(np.min(scores))
-        near = [i for i, s in enumerate(scores) if s <= best + fit_tolerance]
-        chosen = min(near, key=lambda i: (rows[i].parameters, scores[i]))
-    else:
-        chosen = int(np.argmin(scores))
+    chosen = _choose(rows, scores, criterion, fit_tolerance)
     model = replace(models[chosen], u0=float(u0), y0=float(y0))
     return OrderSelection(model=model, candidates=tuple(rows), criterion=criterion,
                           chosen=chosen)
+
+
+def _check_criterion(criterion: str, validation_fraction: float) -> None:
+    if criterion not in ('aic', 'fpe', 'fit'):
+        raise ConfigError(f'criterion must be aic, fpe or fit; got {criterion!r}')
+    if not 0.0 <= validation_fraction < 1.0:
+        raise ConfigError(f'validation_fraction must be in [0, 1); got {validation_fraction!r}')
+    if criterion == 'fit' and validation_fraction == 0.0:
+        raise ConfigError('criterion fit needs a validation part: give validation_fraction > 0')
+
+
+def _choose(rows: list[OrderCandidate], scores: list[float], criterion: str,
+            fit_tolerance: float) -> int:
+    """Index of the best score; for 'fit' the fewest parameters within the tolerance."""
+    if criterion == 'fit':
+        best = float(np.min(scores))
+        near = [i for i, s in enumerate(scores) if s <= best + fit_tolerance]
+        return min(near, key=lambda i: (rows[i].parameters, scores[i]))
+    return int(np.argmin(scores))
+
+
+@dataclass(frozen=True)
+class SubspaceSelection:
+    """
+    Outcome of :func:`select_subspace_order`: the chosen model and the candidate table.
+
+    Attributes
+    ----------
+    model : SubspaceModel
+        The chosen candidate (fitted on the estimation part).
+    candidates : tuple of OrderCandidate
+        One row per order n = 1..max_order (orders ``{'n': n}``); loss is det of the
+        innovation covariance R.
+    criterion : str
+        'aic', 'fpe' or 'fit'.
+    chosen : int
+        Index of the chosen candidate.
+    by_singular_values : int
+        The order the largest drop of the singular values alone would give.
+
+    """
+
+    model: SubspaceModel
+    candidates: tuple[OrderCandidate, ...]
+    criterion: str
+    chosen: int
+    by_singular_values: int
+
+
+def select_subspace_order(u: ArrayLike, y: ArrayLike, *, dt: float, max_order: int = 10,
+                          method: str = 'n4sid', horizon: int | None = None,
+                          criterion: str = 'fit', validation_fraction: float = 1.0 / 3.0,
+                          stable: bool = False, feedthrough: bool = True,
+                          fit_tolerance: float = 0.5, u0: ArrayLike | None = None,
+                          y0: ArrayLike | None = None) -> SubspaceSelection:
+    """
+    Choose the order of a subspace model as :func:`select_order` chooses polynomial orders.
+
+    Candidates n = 1 .. max_order (at most horizon p - 1), each fitted by
+    :func:`sysid.ident.subspace.fit_subspace` on the first ``1 - validation_fraction`` of
+    the record with one common horizon. Loss V = det R, R the covariance of the
+    innovations; d = n (m + 2 p) + p m (feedthrough) + n (x0) parameters. 'aic': N log V +
+    2 d; 'fpe': V (1 + d/N) / (1 - d/N); 'fit': the free-run NRMSE on the validation part
+    (simulated from the estimated x0 through the whole record), the smallest model within
+    ``fit_tolerance`` points of the best. A candidate whose simulation diverges gets no fit.
+
+    Parameters
+    ----------
+    u, y : (N,) or (N, k) array_like
+        Input and output deviations from the operating point.
+    dt : float
+        Sample period [s].
+    max_order : int
+        Largest n tried.
+    method, horizon, stable, feedthrough
+        As for :func:`sysid.ident.subspace.fit_subspace` (horizon default from max_order).
+    criterion : str
+        'aic', 'fpe' or 'fit'.
+    validation_fraction : float
+        Share held out, in [0, 1); 'fit' needs it above 0.
+    fit_tolerance : float
+        Percentage points of validation fit traded for fewer parameters ('fit').
+    u0, y0 : array_like, optional
+        Operating point stored with the model.
+
+    Returns
+    -------
+    SubspaceSelection
+        Chosen model, candidate table and the singular values' own pick.
+
+    """
+    _check_criterion(criterion, validation_fraction)
+    if max_order < 1:
+        raise ConfigError(f'max_order must be >= 1; got {max_order}')
+    uu, yy = np.asarray(u, dtype=float), np.asarray(y, dtype=float)
+    uu = uu[:, None] if uu.ndim == 1 else uu
+    yy = yy[:, None] if yy.ndim == 1 else yy
+    n_est = int(round(uu.shape[0] * (1.0 - validation_fraction)))
+    p = yy.shape[1]
+    rows_i = horizon if horizon is not None else max(2 * max_order, 10) // p
+
+    def fit(order: int | None) -> SubspaceModel:
+        return fit_subspace(uu[:n_est], yy[:n_est], dt=dt, order=order, method=method,
+                            horizon=rows_i, max_order=max_order, stable=stable,
+                            feedthrough=feedthrough, u0=u0, y0=y0)
+
+    first = fit(None)
+    top = min(max_order, first.horizon * p - 1)
+    rows: list[OrderCandidate] = []
+    models: list[SubspaceModel] = []
+    scores: list[float] = []
+    for n in range(1, top + 1):
+        model = first if n == first.order else fit(n)
+        row = _subspace_row(model, uu, yy, n_est, feedthrough)
+        rows.append(row)
+        models.append(model)
+        scores.append(row.aic if criterion == 'aic' else row.fpe if criterion == 'fpe'
+                      else -row.fit_percent if np.isfinite(row.fit_percent) else np.inf)
+    chosen = _choose(rows, scores, criterion, fit_tolerance)
+    return SubspaceSelection(model=models[chosen], candidates=tuple(rows), criterion=criterion,
+                             chosen=chosen, by_singular_values=first.order)
+
+
+def _subspace_row(model: SubspaceModel, u: Array, y: Array, n_est: int,
+                  feedthrough: bool) -> OrderCandidate:
+    """Return the table row of one subspace candidate (u, y: deviations, whole record)."""
+    n, m, p = model.order, u.shape[1], y.shape[1]
+    d = n * (m + 2 * p) + (p * m if feedthrough else 0) + n
+    big_n = n_est
+    loss = float(max(np.linalg.det(np.atleast_2d(model.R)), 1e-300))
+    fit = float('nan')
+    if n_est < u.shape[0] - 2:
+        with np.errstate(all='ignore'):
+            sim = model.simulate(u + model.u0)[n_est:] - model.y0
+        if np.all(np.isfinite(sim)) and np.max(np.abs(sim)) < 1e12:
+            fit = float(np.mean([nrmse_fit(y[n_est:, q], sim[:, q]) for q in range(p)]))
+    stable = bool(np.max(np.abs(np.linalg.eigvals(model.model.A))) < 1.0)
+    return OrderCandidate(orders={'n': n}, parameters=d, loss=loss,
+                          aic=float(big_n * math.log(loss) + 2 * d),
+                          fpe=float(loss * (1 + d / big_n) / max(1 - d / big_n, 1e-12)),
+                          fit_percent=fit, stable=stable)
 
 
 def _simulate_continue(model: PolynomialModel, u: Array, start: int) -> Array:
