@@ -13,10 +13,11 @@ of the noise-free simulation from x_0 over the estimation part of the record (sc
 - **Scaled coordinates.** Positive constants (flows, areas, height, sensor gain) are
   fitted as their logarithms, so a start off by a factor of ten is as near as one off by
   ten per cent; the overflow fraction is bounded to [0, 1]; the levels to their bounds.
-- **Several starts.** The given start and ``starts - 1`` random ones around it (flows
-  scaled by up to a factor of about 2, seeded) are screened by their free-run cost; the
-  best :data:`REFINED_STARTS` are refined; the lowest final cost is kept. Every start's
-  outcome is in :attr:`GreyBoxFit.starts`.
+- **Several starts.** The given start (``sysid fit``: the equation-error fit,
+  :func:`equation_error_start`) and ``starts - 1`` random ones around it (the flows
+  scaled by log-normal factors, 3 at one standard deviation, seeded) are screened by
+  their free-run cost; the best :data:`REFINED_STARTS` are refined; the lowest final
+  cost is kept. Every start's outcome is in :attr:`GreyBoxFit.starts`.
 - **What the data do not determine is named.** Before fitting, the Jacobian of the
   output errors in the scaled coordinates (each column normalised) is checked: a column
   of zeros (a height the levels never reach) or a condition number beyond
@@ -48,7 +49,7 @@ from sysid.ident.validation import nrmse_fit
 from sysid.models.nonlinear import ModelFactory, NonlinearModel
 
 __all__ = ['GreyBoxFit', 'MAX_CONDITION', 'POSITIVE_PARAMETERS', 'REFINED_STARTS',
-           'StartOutcome', 'default_free', 'fit_greybox', 'free_run']
+           'StartOutcome', 'default_free', 'equation_error_start', 'fit_greybox', 'free_run']
 
 Array = NDArray[np.float64]
 
@@ -183,6 +184,28 @@ def free_run(model: NonlinearModel, u: Array, x0: Array) -> Array:
         x = model.step(x, u_k)
     return out
 
+
+
+def equation_error_start(u: Any, y: Any, dt: float, offset: float = 0.0,
+                         gain: float = 1.0) -> tuple[float, float]:
+    """
+    Return k_pump, k_valve (area 1) of one tank from least squares on the measured level.
+
+    The slope of h = (y - offset) / gain regressed on u and -sqrt(h): the equation-error
+    fit that starts the output-error one (``sysid fit`` uses it for both families; for two
+    tanks in series the lower one sees the same steady flows).
+
+    """
+    level = np.clip((as_vector('y', y) - offset) / gain, 0.0, None)
+    uu = np.asarray(u, dtype=float).reshape(level.size, -1)[:, 0]
+    rows = np.column_stack([uu[:-1], -np.sqrt(level[:-1])])
+    coef, *_ = np.linalg.lstsq(rows, np.diff(level) / dt, rcond=None)
+    k_pump, k_valve = float(coef[0]), float(coef[1])
+    if not (k_pump > 0 and k_valve > 0):
+        raise IdentificationError(
+            'cannot start the flows from the data (a least-squares slope fit gave '
+            'non-positive k_pump or k_valve); give --param k_pump=.. --param k_valve=..')
+    return k_pump, k_valve
 
 
 def _build(factory: ModelFactory, params: Mapping[str, float]) -> NonlinearModel:
@@ -418,7 +441,7 @@ def _random_starts(problem: _Problem, count: int, seed: int) -> list[Array]:
                       + [False] * len(problem.x_free))
     out = [z0]
     for _ in range(count - 1):
-        out.append(np.where(scaled, z0 + rng.normal(0.0, math.log(2.0), z0.size), z0))
+        out.append(np.where(scaled, z0 + rng.normal(0.0, math.log(3.0), z0.size), z0))
     return out
 
 

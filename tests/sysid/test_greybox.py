@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from sysid.errors import ConfigError, IdentificationError
-from sysid.ident.greybox import default_free, fit_greybox
+from sysid.ident.greybox import default_free, equation_error_start, fit_greybox
 from sysid.models.tanks import cascaded_tanks_model, model_factory, tank_model
 from sysid.sim.excitation import make_excitation
 from sysid.sim.nonlinear import simulate_nonlinear
@@ -146,3 +146,35 @@ def test_a_quantity_the_data_do_not_determine_is_named_held_and_the_fit_goes_on(
     fit = fit_greybox(tank_model, dict(TANK, height=5.0), u, data.y[:, 0],
                       free=['k_pump', 'k_valve', 'height'], family='tank')
     assert fit.undetermined == {'height': 'it does not change the output over the record'}
+
+
+def test_tanks2_on_a_rig_like_record_recovers_overflow_offset_and_validates(
+        figures: list[str]) -> None:
+    # An independent simulation of a two-tank rig (tests/sysid/realistic_records.py: its
+    # own integration, not the package's model): Ts 4 s, 1024 samples, the upper tank
+    # overflowing (30 % reaching the lower one), a sensor offset of 0.6 V and gain 0.8,
+    # levels near empty, AR(1) noise of std 0.02 V, quantized to 5 mV. With the sensor gain
+    # fixed at 1 the levels are in volts: k_pump 0.016, k_valve1 0.0447, k_valve2 0.0492,
+    # height 8.0 in those units. Started as sysid fit starts it.
+    from realistic_records import cascaded_tank_record
+    record = cascaded_tank_record()
+    k_pump, k_valve = equation_error_start(record.u, record.y, record.dt)
+    start = {'dt': record.dt, 'k_pump': k_pump, 'k_valve1': k_valve, 'k_valve2': k_valve,
+             'offset': 0.0, 'height': float(record.y.max()), 'overflow': 0.5}
+    free = ['k_pump', 'k_valve1', 'k_valve2', 'offset', 'height', 'overflow']
+    fit = fit_greybox(cascaded_tanks_model, start, record.u, record.y, free=free,
+                      family='tanks2')
+    noise = 0.02  # the AR(1) noise's std (the 5 mV quantization adds 1.4 mV)
+    figures.append(', '.join(f'{n} {fit.estimate[n]:.4g}' for n in free)
+                   + f'; validation RMS {fit.rms_validation:.4f} V (noise {noise:.3f} V), '
+                     f'fit {fit.nrmse_validation:.2f} %')
+    # Tolerances: the validation error within 1.3 times the noise (the free run cannot
+    # follow the AR(1) noise), the physical constants within 5 % and the offset within
+    # 0.02 V, the overflow fraction within 0.05.
+    assert fit.rms_validation is not None and fit.rms_validation < 1.3 * noise
+    for name, value in (('k_pump', 0.016), ('k_valve1', 0.0447), ('k_valve2', 0.0492),
+                        ('height', 8.0)):
+        assert fit.estimate[name] == pytest.approx(value, rel=0.05), name
+    assert fit.estimate['offset'] == pytest.approx(0.6, abs=0.02)
+    assert fit.estimate['overflow'] == pytest.approx(0.3, abs=0.05)
+    assert len(fit.starts) == 8 and sum(s.rms is not None for s in fit.starts) == 3
