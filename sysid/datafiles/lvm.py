@@ -145,9 +145,11 @@ class _Column:
 def _segment_columns(seg: dict[Any, Any], x_columns: str, multi: str, path: Path,
                      problems: list[str]) -> list[_Column]:
     """Return the channels of one lvm_read segment with their times."""
-    data = np.asarray(seg.get('data', np.zeros((0, 0))), dtype=np.float64)
+    with library_errors(str(path), 'reading the numbers of a segment'):
+        data = np.asarray(seg.get('data', np.zeros((0, 0))), dtype=np.float64)
     if data.ndim != 2:
-        data = data.reshape(len(data), -1)
+        # Rows of one number each; no rows at all: no columns either.
+        data = data.reshape(len(data), -1) if data.size else np.zeros((len(data), 0))
     names = list(seg.get('Channel names', []))
     # lvm_read starts its columns after the (empty) X field when X_Columns is No; the
     # per-channel header rows start at the file's second field in every mode.
@@ -178,7 +180,7 @@ def _segment_columns(seg: dict[Any, Any], x_columns: str, multi: str, path: Path
                                     'its times')
             t = (x0 + np.arange(rows) * delta).astype(np.float64)
         else:
-            t = data[:, x_col]
+            t = data[:, x_col] if x_col < data.shape[1] else np.full(rows, np.nan)
         stated = _number(header('Samples', col))
         if math.isfinite(stated) and int(stated) != rows and (stated or np.any(
                 np.isfinite(values))):

@@ -17,12 +17,18 @@ What is recognized, per variable:
 
 MATLAB v7.3 files are HDF5 files that scipy does not read; they are refused with a message
 (h5py, which could read them, is not a dependency of this package).
+
+Before scipy reads a level-5 file, :func:`_check_tags` walks its data elements: scipy's
+compiled reader (1.17) indexes a table by the element type without a bounds check, so one
+corrupted type byte crashed the process (SIGSEGV or SIGBUS, found by the fuzz suite).
 """
 from __future__ import annotations
 
 import io
 from pathlib import Path
+import struct
 from typing import Any
+import zlib
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,6 +51,53 @@ __all__ = ['MAGIC', 'read_mat']
 MAGIC = b'MATLAB '
 Array = NDArray[np.float64]
 TIME_NAMES = ('t', 'time', 'Time', 'T')
+#: The data element types of a level-5 MAT-file (miINT8 ... miUTF32; 8, 10 and 11 unused).
+_ELEMENT_TYPES = frozenset({1, 2, 3, 4, 5, 6, 7, 9, 12, 13, 14, 15, 16, 17, 18})
+_MATRIX, _COMPRESSED = 14, 15
+#: Largest compressed variable unpacked to check it [bytes].
+MAX_UNPACKED_BYTES = 2**30
+
+
+def _check_tags(data: bytes, order: str, source: str, depth: int = 0) -> None:
+    """Raise DataFileError at the first element whose type or length is not MAT-file."""
+    at = 0
+    while at + 8 <= len(data):
+        mdtype, nbytes = struct.unpack_from(order + 'II', data, at)
+        if mdtype >> 16:  # a small data element: its length and type in one word
+            mdtype, nbytes, size = mdtype & 0xFFFF, mdtype >> 16, 8
+        else:  # padded to 8 bytes, but for compressed elements
+            size = 8 + nbytes + (0 if mdtype == _COMPRESSED else -nbytes % 8)
+        if mdtype not in _ELEMENT_TYPES:
+            raise DataFileError(f'{source}: the data element at byte {at} has type {mdtype}, '
+                                'which MAT-files do not have; the file is damaged')
+        if size - (-nbytes % 8 if size > 8 else 0) > len(data) - at:  # its padding may be cut
+            raise DataFileError(f'{source}: the data element at byte {at} claims {nbytes} '
+                                f'bytes, {len(data) - at - 8} follow; the file is truncated '
+                                'or damaged')
+        body = data[at + 8:at + 8 + nbytes] if size > 8 else b''
+        if mdtype == _COMPRESSED:
+            unpack = zlib.decompressobj()
+            try:
+                body = unpack.decompress(body, MAX_UNPACKED_BYTES)
+            except zlib.error as err:
+                raise DataFileError(f'{source}: the compressed element at byte {at} is '
+                                    f'damaged ({err})') from err
+            if unpack.unconsumed_tail:
+                raise DataFileError(f'{source}: a compressed variable unpacks to more than '
+                                    f'{MAX_UNPACKED_BYTES >> 20} MiB')
+        if mdtype in (_MATRIX, _COMPRESSED) and depth < 64:
+            _check_tags(body, order, source, depth + 1)
+        elif mdtype in (_MATRIX, _COMPRESSED):
+            raise DataFileError(f'{source}: variables nested more than 64 deep')
+        at += size
+
+
+def _check_level5(raw: bytes, source: str) -> None:
+    """Check the data elements of a level-5 file (header 'IM' or 'MI' at byte 126)."""
+    marker = raw[126:128]
+    if len(raw) >= 128 and marker in (b'IM', b'MI') and raw[124:126] in (b'\x00\x01',
+                                                                          b'\x01\x00'):
+        _check_tags(raw[128:], '<' if marker == b'IM' else '>', source)
 
 
 def _strings(value: Any) -> list[str]:
@@ -81,6 +134,7 @@ def _read(path: Path) -> dict[str, Any]:
     if raw.startswith(b'MATLAB 7.3') or raw[:8] == b'\x89HDF\r\n\x1a\n':
         raise DataFileError(f'{path} is a MATLAB v7.3 (HDF5) file, which scipy.io cannot '
                             "read; save it again with save(FILE, '-v7') in MATLAB")
+    _check_level5(raw, str(path))
     try:
         with library_errors(str(path), 'reading it as a MATLAB .mat file'):
             data = scipy.io.loadmat(io.BytesIO(raw), simplify_cells=True)

@@ -113,7 +113,7 @@ def test_mat_truncated(tmp_path: Path, cut: int) -> None:
     scipy.io.savemat(good, {'z': {'u': U, 'y': Y, 'Ts': 0.1}})
     path = tmp_path / 'cut.mat'
     path.write_bytes(good.read_bytes()[:cut])
-    refused(path, r'MATLAB|holds no numeric data|no data')
+    refused(path, r'MATLAB|holds no numeric data|truncated or damaged')
 
 
 # --- TDMS ----------------------------------------------------------------------------
@@ -351,3 +351,15 @@ def test_csv_unclosed_quote_is_not_joined_to_the_next_line(tmp_path: Path) -> No
     excitation.write_text('t,u\n0,"1\n0.1,2"\n0.2,3\n')
     with pytest.raises(ConfigError, match=r'line 2: a quoted field is not closed'):
         read_excitation_csv(excitation, dt=0.1)
+
+
+def test_mat_corrupted_element_type_is_refused_not_a_crash(tmp_path: Path) -> None:
+    """One bad type byte made scipy's compiled reader crash the process (SIGSEGV/SIGBUS)."""
+    good = tmp_path / 'good.mat'
+    scipy.io.savemat(good, {'z': {'u': U, 'y': Y, 'Ts': 0.1}})
+    raw = bytearray(good.read_bytes())
+    real_part = raw.index(struct.pack('<II', 9, 8 * N))  # the miDOUBLE tag of u
+    raw[real_part] = 0xe8
+    path = tmp_path / 'bad.mat'
+    path.write_bytes(bytes(raw))
+    refused(path, r'has type 232, which MAT-files do not have; the file is damaged')
