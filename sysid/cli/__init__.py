@@ -1,9 +1,11 @@
 """
 The ``sysid`` command line: one module per subcommand, each with add_arguments and run.
 
+Every numeric option is range-checked (:mod:`sysid.cli.options`) before the command runs.
 Errors a user can cause (SysidError, and OSError: a file that cannot be read or written)
-print one line ``sysid: error: ...`` and exit 1; a reader that closes the pipe early
-(``sysid info BAG | head -1``) ends the command quietly with exit code 141, as a program
+print one line ``sysid: error: ...`` and exit 1, and so does a MemoryError (an allocation
+that the estimates of :mod:`sysid.cli.budget` did not foresee); a reader that closes the
+pipe early (``sysid info BAG | head -1``) ends the command quietly with exit code 141, as a program
 killed by SIGPIPE does. Any other exception is a bug and keeps its traceback.
 """
 from __future__ import annotations
@@ -71,6 +73,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser(_command_of(args_in)).parse_args(args_in)
     _show_read_progress()
     try:
+        from sysid.cli.options import check_options, RULES
+        if args.command in RULES:
+            check_options(args.command, args)
         code = int(args.run(args))
         sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
         return code
@@ -86,6 +91,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as err:
         where = f'{err.filename}: ' if err.filename else ''
         print(f'sysid: error: {where}{err.strerror or err}', file=sys.stderr)
+        return 1
+    except MemoryError as err:
+        print(f'sysid: error: out of memory ({_one_line(str(err)) or "an allocation failed"}); '
+              'give the command less data or smaller options', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print('sysid: interrupted', file=sys.stderr)

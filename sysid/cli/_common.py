@@ -11,7 +11,12 @@ from sysid.cli.datafile import add_file_arguments, file_options, is_file_input
 from sysid.errors import ConfigError
 from sysid.ident.data import align_io, IOData
 
-__all__ = ['DEFAULT_INPUT', 'DEFAULT_OUTPUT', 'add_data_arguments', 'dump_json', 'read_io']
+__all__ = ['DEFAULT_INPUT', 'DEFAULT_OUTPUT', 'add_data_arguments', 'at_model_dt', 'dump_json',
+           'read_io']
+
+#: Relative difference up to which a model's Ts and the data's dt (times a whole factor)
+#: count as equal: stamps in whole nanoseconds round a median step by about 1e-9 s.
+_DT_RTOL = 1e-6
 
 DEFAULT_INPUT = 'plant/input'
 DEFAULT_OUTPUT = 'plant/measurement'
@@ -48,6 +53,34 @@ def read_io(bag: str, args: argparse.Namespace) -> tuple[IOData, str]:
     source = f'bag {bag}, input {u_sig.topic}:{data.input_name}, output ' \
              f'{y_sig.topic}:{data.output_name}'
     return data, source
+
+
+def at_model_dt(data: IOData, model_dt: float | None,
+                model: str) -> tuple[IOData, str | None]:
+    """
+    Return the data on the sample grid of a model, with a note when they were resampled.
+
+    A model runs one step per sample of its Ts: data sampled faster by a whole factor are
+    downsampled to it (anti-alias filtered, as ``sysid fit --downsample`` does); data at
+    another rate are refused, since running the model on them would be silently wrong.
+    """
+    if model_dt is None or abs(model_dt - data.dt) <= _DT_RTOL * data.dt:
+        return data, None
+    ratio = model_dt / data.dt
+    factor = round(ratio)
+    if ratio < 1 - _DT_RTOL:
+        raise ConfigError(f'model file {model} has Ts = {model_dt:g} s, shorter than the '
+                          f"data's dt = {data.dt:g} s: the data cannot be upsampled to it; "
+                          'compare on data recorded at its Ts')
+    if abs(ratio - factor) > _DT_RTOL * ratio:
+        raise ConfigError(f'model file {model} has Ts = {model_dt:g} s, not a whole multiple '
+                          f"of the data's dt = {data.dt:g} s (ratio {ratio:.6g}); compare on "
+                          'data sampled at its Ts or a whole fraction of it')
+    from sysid.ident.preprocess import downsample, prepare
+    resampled = downsample(prepare(data), factor).data
+    return resampled, (f'note: model {model}: Ts = {model_dt:g} s is {factor} x the data\'s '
+                       f'dt = {data.dt:g} s; the data are downsampled by {factor} '
+                       f'(anti-alias filtered) to {resampled.N} samples')
 
 
 def _clean(value: Any) -> Any:

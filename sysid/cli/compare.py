@@ -13,7 +13,7 @@ import argparse
 
 import numpy as np
 
-from sysid.cli._common import add_data_arguments, dump_json, read_io
+from sysid.cli._common import add_data_arguments, at_model_dt, dump_json, read_io
 from sysid.errors import ConfigError
 from sysid.ident.compare import compare_model
 from sysid.io.modelfile import read_model_file
@@ -41,12 +41,19 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f'--horizons must be integers separated by commas; got '
                           f'{args.horizons!r}') from err
     data, source = read_io(args.bag, args)
-    results = [compare_model(read_model_file(path), data.u, data.y, horizons)
-               for path in args.models]
+    results, times, notes = [], [], []
+    for path in args.models:
+        im = read_model_file(path)
+        used, note = at_model_dt(data, im.model.dt, path)
+        results.append(compare_model(im, used.u, used.y, horizons))
+        times.append(used.t)
+        notes += [note] if note else []
     if args.json:
         print(dump_json([r.as_json() for r in results]))
     else:
         print(f'data: {source}; {data.N} samples, dt = {data.dt:g} s')
+        for note in notes:
+            print(f'  {note}')
         head = ''.join(f'{f"{k}-step %":>11}' for k in horizons)
         print(f'  {"model":<32}{"sim RMS":>11}{"sim fit %":>11}{head}')
         for r in results:
@@ -59,8 +66,8 @@ def run(args: argparse.Namespace) -> int:
         FigureCanvasAgg(fig)
         ax = fig.add_subplot(1, 1, 1)
         ax.plot(data.t, data.y, 'k', lw=0.8, label='measured')
-        for r in results:
-            ax.plot(data.t, np.asarray(r.y_sim)[:, 0],
+        for r, t in zip(results, times):
+            ax.plot(t, np.asarray(r.y_sim)[:, 0],
                     label=f'{r.model} (fit {r.sim_fit_percent:.1f} %)')
         ax.set_xlabel('t [s]')
         ax.legend()

@@ -17,10 +17,17 @@ from pathlib import Path
 import numpy as np
 
 from sysid.bag.writing import write_joint_state_bag
+from sysid.cli.budget import check_work
+from sysid.datafiles.convert import check_topic_name
 from sysid.errors import ConfigError, SysidError
 from sysid.sim.excitation import crest_factor, EXCITATION_KINDS, make_excitation, prbs_design
 
 __all__ = ['add_arguments', 'run']
+
+#: Bytes held per sample while the signal is built and written (indices, times, bits,
+#: values, the output table and its text) and seconds per sample (the CSV or bag writer).
+BYTES_PER_SAMPLE = 80
+SECONDS_PER_SAMPLE = 5e-6
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -53,6 +60,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Build the signal, print its figures, write it."""
+    check_work(f'excite --samples {args.samples}', args.samples * BYTES_PER_SAMPLE,
+               args.samples * SECONDS_PER_SAMPLE, 'give fewer --samples')
+    if args.out and Path(args.out).suffix != '.csv':
+        check_topic_name(args.topic, '--topic')
     bits, period = args.bits, args.period
     if args.design_T is not None:
         design = prbs_design(args.design_T, args.dt, delay=args.design_delay)
@@ -72,9 +83,11 @@ def run(args: argparse.Namespace) -> int:
                           step_time=args.step_time, period=period or 1.0, f0=args.f0,
                           f1=args.f1, sweep_time=args.sweep_time, seed=args.seed,
                           prbs_bits=bits, chirp_method=args.chirp_method, harmonics=harmonics)
-    if args.samples < 1:
-        raise ConfigError(f'--samples must be >= 1; got {args.samples}')
     u = exc.signal(args.samples)[:, 0]
+    if not np.isfinite(u).all():
+        raise ConfigError(f'the {args.type} signal is not finite (--level {args.level:g} '
+                          f'and --amplitude {args.amplitude:g} overflow a float); give '
+                          'smaller values')
     t = np.arange(args.samples) * args.dt
     print(f'{args.type}: {args.samples} samples at dt = {args.dt:g} s; mean {u.mean():.4g}, '
           f'min {u.min():.4g}, max {u.max():.4g}, crest factor {crest_factor(u):.3f}')

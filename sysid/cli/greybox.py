@@ -12,12 +12,22 @@ import argparse
 
 import numpy as np
 
+from sysid.cli.budget import check_work
 from sysid.errors import ConfigError
 from sysid.ident.data import IOData
-from sysid.ident.greybox import default_free, fit_greybox, GreyBoxFit
+from sysid.ident.greybox import default_free, fit_greybox, free_run, GreyBoxFit
+from sysid.models.nonlinear import ModelFactory
 from sysid.models.tanks import model_factory
 
 __all__ = ['add_greybox_arguments', 'run_greybox']
+
+#: Most RK4 substeps per sample: a step of dt/1000 already resolves any time constant the
+#: samples can show, and each substep costs the whole fit another pass over the data.
+MAX_SUBSTEPS = 1000
+#: Run-time estimate of a fit: model evaluations per free parameter (the optimizer's
+#: Jacobians and line searches, several starts) and seconds per RK4 substep of one sample.
+EVALUATIONS_PER_FREE = 600
+SECONDS_PER_SUBSTEP = 1e-5
 
 EQUATIONS = {
     'tank': 'dh/dt = (k_pump u - k_valve sqrt(h)) / area, y = h + offset',
@@ -48,7 +58,36 @@ def _pairs(items: list[str]) -> dict[str, float]:
             sep = ''
         if not sep or not name.strip():
             raise ConfigError(f'--param must be NAME=NUMBER; got {item!r}')
+        _check_param(name.strip(), out[name.strip()])
     return out
+
+
+def _check_param(name: str, value: float) -> None:
+    """Refuse a --param value no model can use: not finite, or substeps not in range."""
+    if not np.isfinite(value):
+        raise ConfigError(f'--param {name} must be a finite number; got {value!r}')
+    if name == 'substeps' and not (value == int(value) and 1 <= value <= MAX_SUBSTEPS):
+        raise ConfigError(f'--param substeps must be a whole number in [1, {MAX_SUBSTEPS}] '
+                          f'(RK4 steps per sample); got {value:g}')
+
+
+def _check_start(factory: ModelFactory, params: dict[str, float], data: IOData,
+                 free: list[str]) -> int:
+    """Estimate the fit's run time, and refuse start values whose simulation overflows."""
+    model = factory(params)
+    substeps = int(params.get('substeps', 10))
+    check_work(f'the grey-box fit of {data.N} samples with {substeps} substeps',
+               8.0 * data.N * (model.n + model.p) * (len(free) + 2),
+               data.N * substeps * EVALUATIONS_PER_FREE * len(free) * SECONDS_PER_SUBSTEP,
+               'give fewer --param substeps, fewer --free parameters or less data')
+    x0 = np.full(model.n, float(data.y[0]) - params.get('offset', 0.0))
+    with np.errstate(all='ignore'):
+        y = free_run(model, data.u.reshape(data.N, -1), x0)
+    if not np.isfinite(y).all():
+        given = ', '.join(f'{k} = {v:g}' for k, v in params.items() if k != 'dt')
+        raise ConfigError(f'the simulation from the start values ({given}) is not finite: '
+                          'give --param values on the scale of the plant')
+    return model.n
 
 
 def _equation_error_start(data: IOData, offset: float) -> tuple[float, float]:
@@ -94,9 +133,10 @@ def run_greybox(args: argparse.Namespace, data: IOData) -> tuple[GreyBoxFit, int
     if not free:
         raise ConfigError(f'--free is required for --model {model} (name the parameters to fit)')
     params = _start(model, data, _pairs(args.param), free)
+    states = _check_start(factory, params, data, free)
     fit = fit_greybox(factory, params, data.u, data.y, free=free,
                       validation_fraction=args.validation_fraction, family=model)
-    return fit, factory(params).n
+    return fit, states
 
 
 def print_greybox(fit: GreyBoxFit) -> None:

@@ -12,7 +12,7 @@ import argparse
 
 import numpy as np
 
-from sysid.cli._common import add_data_arguments, dump_json, read_io
+from sysid.cli._common import add_data_arguments, at_model_dt, dump_json, read_io
 from sysid.ident.compare import residual_analysis
 from sysid.io.modelfile import read_model_file
 
@@ -35,6 +35,7 @@ def run(args: argparse.Namespace) -> int:
     """Print (and plot) the residual tests."""
     data, source = read_io(args.bag, args)
     im = read_model_file(args.model)
+    data, note = at_model_dt(data, im.model.dt, args.model)
     res = residual_analysis(im, data.u, data.y, args.lags)
     white = res.whiteness
     if args.json:
@@ -45,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
                          'auto_outside': white.outside, 'cross_outside': res.cross_outside}))
     else:
         print(f'data: {source}; {data.N} samples; model {im.name}')
+        if note:
+            print(f'  {note}')
         print(f'  residual autocorrelation, lags 1..{white.lags}: {white.outside} outside '
               f'±{white.bound:.4f} (99 %); Ljung-Box Q = {white.ljung_box_q:.4g}, p = '
               f'{white.p_value:.3g}: {"white" if white.white else "not white"}')

@@ -15,11 +15,21 @@ import argparse
 import numpy as np
 
 from sysid.cli._common import add_data_arguments, read_io
+from sysid.cli.budget import check_work
+from sysid.errors import ConfigError
 from sysid.ident.nonparametric import etfe, welch_tf
 from sysid.io.modelfile import read_model_file
 from sysid.models.analysis import pade_delay, plot_step_bode, summarize
 
-__all__ = ['add_arguments', 'run']
+__all__ = ['MAX_SHOW_STATES', 'add_arguments', 'run']
+
+#: Most states ``sysid show`` analyses. Its poles, zeros and continuous equivalent go
+#: through the transfer function (ss2tf), whose coefficients lose a model of more states
+#: in round-off (and its Bode diagram costs 400 solves of order n^3: 50 states take 7 s,
+#: 400 states several minutes).
+MAX_SHOW_STATES = 30
+#: Floating-point operations per second assumed by the run-time estimate (one core).
+FLOPS = 1e9
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     """Print the analysis; write the plots."""
     im = read_model_file(args.model)
     m = im.model
+    _check_size(args.model, m.n, bool(args.step or args.bode))
     s = summarize(m)
     print(f'model {im.name}: {m.n} states, {m.m} input(s), {m.p} output(s), Ts = {m.dt:g} s; '
           f'u0 = {im.u0.tolist()}, y0 = {im.y0.tolist()}')
@@ -85,6 +96,18 @@ def run(args: argparse.Namespace) -> int:
             if path:
                 print(f'wrote {path}')
     return 0
+
+
+def _check_size(path: str, states: int, plots: bool) -> None:
+    """Refuse a model too large to show accurately, and estimate the work of the rest."""
+    if states > MAX_SHOW_STATES:
+        raise ConfigError(f'model file {path} has {states} states; sysid show handles models '
+                          f'of at most {MAX_SHOW_STATES} (its transfer-function route loses '
+                          'larger ones in round-off); reduce the model first (e.g. balanced '
+                          'truncation)')
+    solves = 10 + (400 + 10_000 if plots else 0)  # analysis; Bode frequencies, step samples
+    check_work(f'show on {states} states', 8.0 * states ** 2 * 20, solves * states ** 3 / FLOPS,
+               'reduce the model first')
 
 
 def _poly(coef: np.ndarray, var: str) -> str:

@@ -39,10 +39,44 @@ from sysid.datafiles.records import Channel, DataFile
 from sysid.errors import ConfigError, DataFileError
 from sysid.timebase import to_ns, to_stamp
 
-__all__ = ['TopicChoice', 'bag_to_file', 'file_to_bag', 'parse_topic_choice', 'topic_name']
+__all__ = ['TopicChoice', 'bag_to_file', 'check_topic_name', 'file_to_bag', 'parse_topic_choice',
+           'ros_topic_problem', 'topic_name']
 
 Array = NDArray[np.float64]
 JOINT_STATE = 'sensor_msgs/msg/JointState'
+#: Longest fully qualified topic name ROS accepts (rmw: 255 less the 8 of a DDS prefix).
+MAX_TOPIC_LENGTH = 255 - 8
+_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
+
+
+def ros_topic_problem(topic: str) -> str | None:
+    """
+    Why ``topic`` (made absolute, as a bag stores it) is not a valid ROS topic name, or None.
+
+    The rule of ``rmw_validate_full_topic_name``, which the replay node's publishers apply:
+    tokens of ASCII letters, digits and underscores, none starting with a digit, separated
+    by single slashes, no trailing slash, at most :data:`MAX_TOPIC_LENGTH` characters.
+    """
+    full = '/' + topic.lstrip('/')
+    if len(full) > MAX_TOPIC_LENGTH:
+        return f'it is longer than {MAX_TOPIC_LENGTH} characters'
+    tokens = full[1:].split('/')
+    if not all(tokens):
+        return 'it has an empty part (a repeated or trailing /)'
+    bad = next((token for token in tokens if not _TOKEN.fullmatch(token)), None)
+    if bad is not None:
+        return (f'its part {bad!r} must be ASCII letters, digits and _ and must not start '
+                'with a digit')
+    return None
+
+
+def check_topic_name(topic: str, option: str) -> str:
+    """Return ``topic`` if ROS accepts it as a topic name; ConfigError naming ``option``."""
+    problem = ros_topic_problem(topic)
+    if problem is not None:
+        raise ConfigError(f'{option} {topic!r} is not a valid ROS topic name: {problem} '
+                          f'(e.g. {topic_name(topic)})')
+    return topic
 
 
 @dataclass(frozen=True)
@@ -93,7 +127,7 @@ def parse_topic_choice(spec: str) -> TopicChoice:
     for item in items:
         name, eq, channel = item.partition('=')
         pairs.append((name.strip(), channel.strip()) if eq else (item, item))
-    return TopicChoice(topic.strip(), tuple(pairs))
+    return TopicChoice(check_topic_name(topic.strip(), '--topic'), tuple(pairs))
 
 
 def topic_name(group: str) -> str:
@@ -119,12 +153,34 @@ def _choices(data: DataFile, topics: Sequence[TopicChoice]) -> list[tuple[str, l
                                                                          list[Channel]]]:
     """Resolve the chosen topics, default one per group, to (topic, names, channels)."""
     if topics:
+        _check_distinct([choice.topic for choice in topics])
         return [(choice.topic, [name for name, _ in choice.channels],
                  [_find(data, channel) for _, channel in choice.channels])
                 for choice in topics]
     return [(topic_name(data.path.stem if group == data.path.name else group),
              [ch.name for ch in data.in_group(group)], list(data.in_group(group)))
             for group in data.groups]
+
+
+def _check_distinct(topics: Sequence[str]) -> None:
+    """Refuse a topic named by two --topic specs (their values would share the stamps)."""
+    seen: set[str] = set()
+    for topic in topics:
+        full = '/' + topic.lstrip('/')
+        if full in seen:
+            raise ConfigError(f'topic {full} is given twice with --topic; give it once, with '
+                              'all its channels: --topic TOPIC:NAME=CHANNEL,NAME=CHANNEL')
+        seen.add(full)
+
+
+def _real_values(data: DataFile, topic: str, channels: Sequence[Channel]) -> Array:
+    """Return the channels' values as (N, k) floats; refuse a complex channel (not cut it)."""
+    for ch in channels:
+        if np.iscomplexobj(ch.values):
+            raise DataFileError(f'{data.path}: channel {ch.name!r} (topic {topic}) holds '
+                                'complex numbers, and JointState positions are real; save '
+                                'its real and imaginary parts as two channels')
+    return np.column_stack([np.asarray(ch.values, dtype=np.float64) for ch in channels])
 
 
 def file_to_bag(data: DataFile, out: str | Path, topics: Sequence[TopicChoice] = (),
@@ -173,7 +229,7 @@ def file_to_bag(data: DataFile, out: str | Path, topics: Sequence[TopicChoice] =
                 raise DataFileError(f'channels {channels[0].name!r} and {ch.name!r} of '
                                     f'{data.path} have different sample times; put them on '
                                     'separate topics with --topic')
-        values = np.column_stack([ch.values for ch in channels])
+        values = _real_values(data, topic, channels)
         stamps = [offset + to_ns(x) for x in t.tolist()]
         if stamps and min(stamps) < 0:
             raise DataFileError(f'{data.path}: times before 0 s in a file without a start '
@@ -206,12 +262,31 @@ def _bag_signals(bag: str | Path, topics: Sequence[str]) -> list[Signal]:
                   if t.msgtype in USABLE_TYPES and t.count]
         if not topics:
             raise DataFileError(f'bag {bag} has no topic with numbers to export')
-    return [read_signal(bag, topic) for topic in topics]
+    signals = [read_signal(bag, topic) for topic in topics]
+    for sig in signals:
+        if not sig.names:
+            raise DataFileError(f'topic {sig.topic} of bag {bag} holds messages without names '
+                                '(JointState.name is empty), and sysid reads values by name; '
+                                'record it with names, or leave it out: --topic TOPIC for '
+                                'each topic to export')
+    return signals
 
 
 def _cell(x: float) -> str:
     """Write a float as the shortest text that reads back to it; empty for NaN."""
     return '' if math.isnan(x) else repr(x)
+
+
+#: Largest CSV table written [cells]: 2^28 cells are 2 GiB of floats and ~5 GiB of text.
+MAX_CSV_CELLS = 2**28
+
+
+def _check_table_size(out: Path, rows: int, columns: int) -> None:
+    """Refuse a CSV table (one row per stamp of any topic) too large to hold or write."""
+    if rows * (columns + 1) > MAX_CSV_CELLS:
+        raise DataFileError(f'{out}: a CSV of {rows} stamps x {columns} signals would have '
+                            f'{rows * (columns + 1):.3g} cells, more than {MAX_CSV_CELLS:.3g}; '
+                            'export to .mat, or fewer topics with --topic')
 
 
 def bag_to_file(bag: str | Path, out: str | Path, topics: Sequence[str] = ()) -> dict[str, int]:
@@ -260,6 +335,7 @@ def bag_to_file(bag: str | Path, out: str | Path, topics: Sequence[str] = ()) ->
             raise DataFileError(f'topic {sig.topic} of {bag} repeats stamps, so one CSV row per '
                                 'stamp cannot hold it; export it to .mat')
     stamps = np.unique(np.concatenate([sig.t for sig in signals]))
+    _check_table_size(out, stamps.size, sum(len(sig.names) for sig in signals))
     table = np.full((stamps.size, sum(len(sig.names) for sig in signals)), np.nan)
     header = ['time [s]']
     col = 0
