@@ -293,6 +293,9 @@ REPLAY = (
     Spec('ack_timeout', 5.0, 'at the end, how long to wait [s] until reliable subscribers '
          'have acknowledged every message (the count of those that were not is logged)',
          low=0.0),
+    Spec('allow_damaged', False, 'play what can be read of a damaged bag (chunks failing '
+         'their CRC, a cut-off file, a file named twice) and skip messages logged far from '
+         'the rest, with warnings; false: refuse such a bag (exit 1)'),
 )
 
 _WHAT = {T.DOUBLE: 'a number', T.INTEGER: 'an integer', T.BOOL: 'true or false',

@@ -6,7 +6,9 @@ with its recorded type, as the raw CDR bytes from the bag (nothing is re-seriali
 gap between two messages is their log-time gap divided by ``rate``. With ``clock`` a /clock
 consistent with the recorded header stamps is published before each message (the latest
 stamp so far, :func:`sysid.timebase.clock_for_replay`), so nodes with use_sim_time see the
-time the messages are stamped with. Bag reading is :mod:`sysid.bag`.
+time the messages are stamped with. A damaged bag, or one with messages logged far from
+the rest, is refused unless ``allow_damaged`` (:func:`sysid.bag.playing.playable`). Bag
+reading is :mod:`sysid.bag`.
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ from estimation_nodes.params import check_overrides, declare_all, params_files_f
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.record import message_class
 from estimation_nodes.runner import fail_start, run
+from sysid.bag.playing import playable
 from sysid.bag.reading import read_raw_messages
 from sysid.bag.records import RawMessage
 from sysid.checks import as_count, as_nonnegative, as_positive
@@ -58,10 +61,14 @@ class ReplayNode(Node):
                        '.mcap file, e.g. --ros-args -p bag:=my_bag')
             return
         try:
-            self.messages, _ = read_raw_messages(bag, topics or None)
+            messages, info = read_raw_messages(bag, topics or None)
+            self.messages, notes = playable(messages, info, self.rate,
+                                            bool(params['allow_damaged']))
         except BagError as err:
             fail_start(self, 'replay', str(err))
             return
+        for note in notes:
+            self.get_logger().warning(note)
         span_ns = self.messages[-1].log_time_ns - self.messages[0].log_time_ns \
             if self.messages else 0
         if span_ns / self.rate > MAX_PLAY_NS:

@@ -277,3 +277,39 @@ def test_a_non_utf8_bag_path_with_out(clean_bag: Path, tmp_path: Path) -> None:
     out = tmp_path / 'm.yaml'
     assert main(['fit', str(bag), '--out', str(out)]) == 0
     assert '# Source: bag ' in out.read_text() and 'b\\xffg' in out.read_text()
+
+
+# ------------------------------------------------------- what replay plays (item 5, 15)
+
+def test_playable_refuses_a_damaged_bag_unless_allowed(clean_bag: Path, tmp_path: Path) -> None:
+    from sysid.bag.playing import playable
+    bag, mcap = _copy(clean_bag, tmp_path / 'flipped')
+    flip_in_chunk(mcap, 2)
+    messages, info = read_raw_messages(bag)
+    with pytest.raises(BagError, match=r'is damaged: .*chunk 2 of 13.*462 messages.*'
+                                       r'allow_damaged:=true to play the 5538 messages'):
+        playable(messages, info, 1.0, allow_damaged=False)
+    played, notes = playable(messages, info, 1.0, allow_damaged=True)
+    assert len(played) == 5538 and 'chunk 2 of 13' in notes[0]
+    clean, info = read_raw_messages(clean_bag)
+    assert playable(clean, info, 1.0, allow_damaged=False) == (clean, [])
+
+
+def test_playable_refuses_a_message_logged_in_2038(tmp_path: Path) -> None:
+    """Issue 25 item 15: one log time in 2038 made replay wait 24 days."""
+    from sysid.bag.playing import playable
+    t = 1.7e9 + np.arange(100) * 0.1
+    bag = write_joint_state_bag(tmp_path / 'bag', {
+        '/plant/input': (np.r_[t, 2.1e9], ['u'], np.ones(101)),
+        '/plant/measurement': (t, ['y'], np.ones(100))})
+    messages, info = read_raw_messages(bag)
+    with pytest.raises(BagError, match=r'1 message\(s\) are logged far from the others '
+                       r'\(first: /plant/input at 2036-.*the other 200 span .*9.9 s.*12.7 years'):
+        playable(messages, info, 1.0, allow_damaged=False)
+    played, notes = playable(messages, info, 1.0, allow_damaged=True)
+    assert len(played) == 200 and 'skipped them' in notes[0]
+    # An idle hour in a recording of 3 hours is played as it was recorded.
+    t = np.r_[np.arange(3600.0), 7200.0 + np.arange(7200.0)]
+    bag = write_joint_state_bag(tmp_path / 'idle', {'/plant/input': (t, ['u'], 0.0 * t)})
+    messages, info = read_raw_messages(bag)
+    assert len(playable(messages, info, 1.0, allow_damaged=False)[0]) == t.size
