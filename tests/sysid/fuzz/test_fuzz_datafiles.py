@@ -102,7 +102,7 @@ def fields(good: dict[str, Any]) -> st.SearchStrategy[dict[str, Any]]:
 
 # --- MATLAB --------------------------------------------------------------------------
 
-MAT_LAYOUTS = {
+MAT_LAYOUTS: dict[str, dict[str, Any]] = {
     'iddata': {'u': U, 'y': Y, 'Ts': DT, 'Tstart': 0.0, 'SamplingInstants': T,
                'InputName': 'u', 'OutputName': 'y', 'InputUnit': 'V', 'OutputUnit': 'm'},
     'sysid': {'t': T, 'values': np.column_stack([U, Y]), 'names': ['u', 'y'],
@@ -174,7 +174,7 @@ def tdms_channels() -> st.SearchStrategy[list[Any]]:
     good = {'wf_increment': DT, 'wf_start_offset': 0.0}
     props = st.dictionaries(PROPERTY_KEYS, PROPERTY_VALUES, max_size=4).map(
         lambda odd: {**good, **odd})
-    no_props = st.just({})
+    no_props: st.SearchStrategy[dict[str, Any]] = st.just({})
     channel = st.builds(
         lambda name, data, properties: ChannelObject('g', name, data, properties=properties),
         st.sampled_from(['u', 'y', 'time', 't', 'x']), CHANNEL_DATA,
