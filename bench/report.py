@@ -117,6 +117,23 @@ def two_message_rows(nodes: dict[str, Any], names: Any) -> list[str]:
     return lines
 
 
+def _greybox_rows(greybox: dict[str, Any]) -> list[str]:
+    """The tanks2 fits of a 1024-sample rig record (issue 21: under 10 s)."""
+    rows = []
+    for key, label in (('tanks2_6_free', '6 parameters free'),
+                       ('tanks2_gain_undetermined', '7 free, one not determined')):
+        f = greybox.get(key)
+        if not f:
+            continue
+        ratio_run = ratio(f['python_run'], f['compiled_run'])
+        rows.append(f'| `tanks2` grey-box fit, 1024 samples, {label}, a fresh process '
+                    f'(fit alone {fmt(f["fit"])}) | one free run through the model\'s steps '
+                    f'{fmt(f["python_run"])} | {fmt(f)}; a compiled run {fmt(f["compiled_run"])} '
+                    f'({ratio_run:.0f}x faster) | - | < 10 s: {verdict(f["median"], 10.0, False)}'
+                    f' | 50-70 s (the issue) |')
+    return rows
+
+
 def main() -> int:
     seconds = sys.argv[1] if len(sys.argv) > 1 else '?'
     failed = sys.argv[2:]
@@ -232,6 +249,7 @@ def main() -> int:
     g = fop.get('growth_1e4_1e6', float('nan'))
     lines.append(f'| `fit_fopdt` growth exponent 10^4 -> 10^6 | - | {g:.2f} | - | <= 1.1: '
                  f'{verdict(g, 1.1, False)} | {b_fop.get("growth_1e4_1e6", float("nan")):.2f} |')
+    lines += _greybox_rows(res.get('greybox', {}))
     b_bags = before.get('bags', {})
     for base, goal in (('rosbags_raw', 0.5), ('rosbags_deserialize', 2.0)):
         r = ratio(bags.get('read_signal'), bags.get(base))

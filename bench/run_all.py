@@ -10,7 +10,8 @@ import time
 from common import BENCH_DIR, ROOT, save_results
 
 # Script, time limit [s]. The DDS ones use the domain of ROS_DOMAIN_ID (make bench: 71).
-SCRIPTS = (('bench_offline.py', 600), ('bench_fopdt.py', 600), ('bench_bags.py', 900),
+SCRIPTS = (('bench_offline.py', 600), ('bench_fopdt.py', 600), ('bench_greybox.py', 300),
+           ('bench_bags.py', 900),
            ('bench_batch.py', 600), ('bench_subspace.py', 1500), ('bench_imports.py', 300),
            ('bench_executors.py', 120),
            ('bench_nodes.py', 2400))

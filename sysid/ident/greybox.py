@@ -62,6 +62,8 @@ FRACTIONS = ('overflow',)
 _SCALED_BY_STARTS = ('k_pump', 'k_valve', 'k_valve1', 'k_valve2')
 #: Starts refined after the screening by free-run cost.
 REFINED_STARTS = 3
+#: Iterations (per unknown) of the best-screened start, and of the probe of each other.
+FULL_ITERATIONS, PROBE_ITERATIONS = 30, 3
 #: Condition number of the column-normalised Jacobian beyond which a parameter is not
 #: determined by the data (finite differences resolve about 1e-8 of a cost's change).
 MAX_CONDITION = 1e6
@@ -285,7 +287,9 @@ class _Problem:
 
     def jacobian(self, z: Array) -> Array:
         """Return the Jacobian of the residuals in z by central differences, (n_est, d)."""
-        step = 1e-5 * np.maximum(1.0, np.abs(z))
+        # Small: the levels switch at the height (clip, spill), so the output is kinked in
+        # it, and a wide step straddles more switches and blurs a direction of no change.
+        step = 1e-7 * np.maximum(1.0, np.abs(z))
         columns = []
         for i in range(z.size):
             up, down = z.copy(), z.copy()
@@ -344,21 +348,36 @@ def fit_greybox(factory: ModelFactory, parameters: Mapping[str, Any], u: Any, y:
         Estimates, standard deviations, 95 % intervals, validation and every start.
 
     """
-    problem, model0 = _problem(factory, parameters, u, y, free, x0, free_x0,
-                               validation_fraction, family, output)
+    problem, _ = _problem(factory, parameters, u, y, free, x0, free_x0, validation_fraction,
+                          family, output)
     say = progress or (lambda line: None)
-    undetermined = _hold_undetermined(problem, strict)
-    if undetermined:
-        problem, _ = _problem(factory, parameters, u, y,
-                              [n for n in problem.free if n not in undetermined], x0,
-                              [i for i in problem.x_free if f'x0[{i}]' not in undetermined],
-                              validation_fraction, family, output)
-        say('grey-box: held at their start (not determined by the data): '
-            + '; '.join(f'{name} ({why})' for name, why in undetermined.items()))
-    if not problem.names:
-        raise IdentificationError('the data determine none of the free quantities; free '
-                                  'others or excite more levels')
-    best, outcomes = _refine_starts(problem, max(int(starts), 1), seed, say)
+    undetermined: dict[str, str] = {}
+    best: Any = None
+    outcomes: tuple[StartOutcome, ...] = ()
+    # Checked at the start, and again at the optimum: a direction the data do not
+    # determine may show only near it (a scale of the levels against the sensor gain).
+    for where in ('start', 'optimum'):
+        z = problem.to_z(_start_values(problem)) if best is None else best.x
+        held = _undetermined(problem, z)
+        if held and strict:
+            raise IdentificationError(
+                'the data do not determine '
+                + '; '.join(f'{name} ({why})' for name, why in held.items())
+                + '; fix them (--param) or excite more levels')
+        if held:
+            undetermined.update(held)
+            say(f'grey-box: held at their start, not determined by the data at the {where}: '
+                + '; '.join(f'{name} ({why})' for name, why in held.items()))
+            problem, _ = _problem(factory, parameters, u, y,
+                                  [n for n in problem.free if n not in held], x0,
+                                  [i for i in problem.x_free if f'x0[{i}]' not in held],
+                                  validation_fraction, family, output)
+            if not problem.names:
+                raise IdentificationError('the data determine none of the free quantities; '
+                                          'free others or excite more levels')
+        elif best is not None:
+            break
+        best, outcomes = _refine_starts(problem, max(int(starts), 1), seed, say)
     return _result(problem, best, outcomes, undetermined)
 
 
@@ -392,9 +411,8 @@ def _problem(factory: ModelFactory, parameters: Mapping[str, Any], u: Any, y: An
                     model0), model0
 
 
-def _hold_undetermined(problem: _Problem, strict: bool) -> dict[str, str]:
-    """Name the free quantities the data do not determine at the start, with the reason."""
-    z = problem.to_z(_start_values(problem))
+def _undetermined(problem: _Problem, z: Array) -> dict[str, str]:
+    """Name the free quantities the data do not determine at ``z``, with the reason."""
     jac = problem.jacobian(z)
     held: dict[str, str] = {}
     active = list(range(len(problem.names)))
@@ -421,11 +439,6 @@ def _hold_undetermined(problem: _Problem, strict: bool) -> dict[str, str]:
             f'not separable from {", ".join(partners) or "the others"}: the scaled '
             f'Jacobian has condition number {condition:.2g}')
         active.remove(worst)
-    if held and strict:
-        raise IdentificationError(
-            'the data do not determine '
-            + '; '.join(f'{name} ({why})' for name, why in held.items())
-            + '; fix them (--param) or excite more levels')
     return held
 
 
@@ -449,6 +462,13 @@ def _rms(residuals: Array) -> float:
     return float(np.sqrt(np.mean(residuals ** 2)))
 
 
+def _least_squares(problem: _Problem, z: Array, iterations: int) -> Any:
+    return optimize.least_squares(
+        problem.residuals, z, jac='2-point', bounds=(problem.lower, problem.upper),
+        x_scale='jac', method='trf', xtol=1e-10, ftol=1e-12, gtol=1e-10,
+        max_nfev=iterations * z.size)
+
+
 def _refine_starts(problem: _Problem, count: int, seed: int,
                    say: Callable[[str], None]) -> tuple[Any, tuple[StartOutcome, ...]]:
     candidates = _random_starts(problem, count, seed)
@@ -457,11 +477,15 @@ def _refine_starts(problem: _Problem, count: int, seed: int,
     refined: dict[int, Any] = {}
     for rank, i in enumerate(chosen, 1):
         before = problem.runs
-        refined[i] = optimize.least_squares(
-            problem.residuals, candidates[i], jac='2-point',
-            bounds=(problem.lower, problem.upper), x_scale='jac', method='trf',
-            xtol=1e-10, ftol=1e-12, gtol=1e-10, max_nfev=100 * candidates[i].size)
-        refined[i].runs = problem.runs - before
+        # The best-screened start gets the full budget; the others a probe, continued
+        # only when it gets below the best so far (a poor start costs little).
+        res = _least_squares(problem, candidates[i], FULL_ITERATIONS if rank == 1
+                             else PROBE_ITERATIONS)
+        best = min((r.cost for r in refined.values()), default=math.inf)
+        if rank > 1 and res.status == 0 and res.cost < best:
+            res = _least_squares(problem, res.x, FULL_ITERATIONS)
+        res.runs = problem.runs - before
+        refined[i] = res
         say(f'grey-box: start {rank} of {len(chosen)} (of {count} screened): RMS '
             f'{screened[i]:.4g} -> {_rms(refined[i].fun):.4g} in {refined[i].runs} runs')
     outcomes = tuple(StartOutcome(
