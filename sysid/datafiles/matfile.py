@@ -13,7 +13,10 @@ What is recognized, per variable:
   makes it readable;
 - any other struct with a ``t``/``time`` field: its numeric fields of the same length;
 - top-level numeric vectors and (N, k) arrays of the same length, with a top-level
-  ``t``/``time`` variable (or ``--time-column``) or ``--dt``.
+  ``t``/``time`` variable (or ``--time-column``); or, with a sample period (a top-level
+  1x1 ``Ts``, as identification benchmark files store it, or ``--dt``), vectors of any
+  lengths, each timed from 0 (``uEst``, ``yEst``, ``uVal``, ``yVal``: two records in one
+  file).
 
 MATLAB v7.3 files are HDF5 files that scipy does not read; they are refused with a message
 (h5py, which could read them, is not a dependency of this package).
@@ -24,6 +27,7 @@ corrupted type byte crashed the process (SIGSEGV or SIGBUS, found by the fuzz su
 """
 from __future__ import annotations
 
+from dataclasses import replace
 import io
 from pathlib import Path
 import struct
@@ -199,7 +203,7 @@ def _with_time(group: str, variables: dict[str, Any], t_key: str | None,
     else:
         raise DataFileError(f'{path}: {group} has no time vector (t or time) and no Ts; give '
                             f'--dt or --time-column; its variables: {", ".join(variables)}')
-    t = times_checked(t, f'{path}, {group} time {t_key or "from --dt"}')
+    t = times_checked(t, f'{path}, {group} time {t_key or "from the sample period"}')
     channels = []
     for key, value in variables.items():
         if key == t_key:
@@ -207,12 +211,30 @@ def _with_time(group: str, variables: dict[str, Any], t_key: str | None,
         array = _columns(value)
         if array is None:
             continue
-        if array.shape[0] != t.size:
+        times = t
+        if array.shape[0] != t.size and t_key is None:  # a sample period: its own time
+            times = t[:array.shape[0]]
+        elif array.shape[0] != t.size:
             problems.append(f'{key} has {array.shape[0]} rows, the time {t.size}; skipped')
             continue
         names = _names(key, array.shape[1], None)
-        channels += [Channel(n, group, '', t, array[:, i]) for i, n in enumerate(names)]
+        channels += [Channel(n, group, '', times, array[:, i]) for i, n in enumerate(names)]
     return channels
+
+
+def _sample_period(plain: dict[str, Any], options: ReadOptions, path: Path,
+                   problems: list[str]) -> ReadOptions:
+    """Take a top-level 1x1 ``Ts`` as the sample period (``--dt`` wins, said)."""
+    value = plain.get('Ts')
+    if value is None or np.size(value) != 1:
+        return options
+    del plain['Ts']
+    ts = field_number(str(path), 'Ts', value, MIN_TIME_STEP_S, MAX_TIME_S)
+    if options.dt is not None:
+        if options.dt != ts:
+            problems.append(f'--dt {options.dt:g} s used, not the file\'s Ts {ts:g} s')
+        return options
+    return replace(options, dt=ts)
 
 
 def _time_key(variables: dict[str, Any], options: ReadOptions) -> str | None:
@@ -264,6 +286,7 @@ def read_mat(path: Path, options: ReadOptions) -> DataFile:
             plain[name] = value
         else:
             problems.append(f'variable {name} is not real numbers; skipped')
+    options = _sample_period(plain, options, path, problems)
     if plain and (list(plain) != [_time_key(plain, options)]):
         channels += _with_time(path.name, plain, _time_key(plain, options), options, path,
                                problems)
