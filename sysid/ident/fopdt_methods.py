@@ -256,9 +256,15 @@ def _delays_tried(refinements: list[_Refinement], u: Array, y: Array, dt: float,
         f'{math.sqrt(_common_mse(r, u, y, dt, n_est, d_max, offset)):.4g}'
         for r in refinements)
     top = max(r.start for r in refinements)
-    return (f'the delay estimate reached the end of the range searched ({(top - 1) * dt:g} s) '
-            f'from every start ({tried}): raise --max-delay (and record longer) or check that '
-            'the input drives this output')
+    span = n_est * dt
+    if all(float(r.result.x[0]) <= 10.0 * span for r in refinements):
+        return (f'the delay estimate reached the end of the range searched ({(top - 1) * dt:g} '
+                f's) from every start ({tried}): raise --max-delay (and record longer) or '
+                'check that the input drives this output')
+    return (f'no refinement ended at a first-order minimum: each reached the end of its delay '
+            f'range or a time constant beyond 10 times the record ({10 * span:g} s, an '
+            f'integrator, not a first-order plant) ({tried}): fit --model arx, oe or ss, or '
+            'check that the input drives this output')
 
 
 def _without_offset(jac: Array) -> Array:

@@ -132,7 +132,8 @@ def test_refusal_lists_every_delay_tried_and_what_it_gave() -> None:
     with pytest.raises(IdentificationError) as err:
         fit_fopdt(two_path_record(), max_delay=2.5)
     text = str(err.value)
-    assert 'reached the end of the range searched (2.5 s) from every start' in text
+    assert text.startswith('no refinement ended at a first-order minimum')
+    assert 'T 1.984e+04 s' in text  # the one inside its range: an integrator
     for d in (14, 15, 16):
         assert f'from d = {d}: tau ' in text
     assert text.count('RMS error') == 6 and '\n' not in text
