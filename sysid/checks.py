@@ -56,6 +56,9 @@ def as_number(name: str, value: Any) -> float:
         number = float(value)
     except (TypeError, ValueError) as err:
         raise ConfigError(f'{name} must be a number; got {value!r}') from err
+    except OverflowError as err:  # an integer beyond the float range (YAML reads 1000...0)
+        raise ConfigError(f'{name} must be a finite number; got an integer of '
+                          f'{len(str(abs(value)))} digits') from err
     if not np.isfinite(number):
         raise ConfigError(f'{name} must be a finite number; got {value!r}')
     return number
@@ -109,6 +112,9 @@ def as_matrix(name: str, value: Any, rows: int | None = None, cols: int | None =
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as err:
         raise ConfigError(f'{name} must be a list of numbers; got {value!r}') from err
+    except OverflowError as err:
+        raise ConfigError(f'{name} must be a list of finite numbers; it has an integer beyond '
+                          'the float range') from err
     if arr.ndim <= 1:
         arr = _reshape_flat(name, arr.reshape(-1), rows, cols)
     if arr.ndim != 2:
@@ -166,6 +172,9 @@ def as_vector(name: str, value: Any, size: int | None = None, copy: bool = True)
             arr = np.array(value, dtype=float).reshape(-1)
         except (TypeError, ValueError) as err:
             raise ConfigError(f'{name} must be a list of numbers; got {value!r}') from err
+        except OverflowError as err:
+            raise ConfigError(f'{name} must be a list of finite numbers; it has an integer '
+                              'beyond the float range') from err
     if size is not None and arr.size != size:
         raise DimensionError(f'{name} must have {size} entries; got {arr.size}')
     return check_finite(name, arr)

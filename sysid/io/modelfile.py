@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 from dataclasses import dataclass
+import math
 from pathlib import Path
 from typing import Any, Iterator, Mapping, Sequence
 
@@ -20,16 +21,18 @@ from numpy.typing import NDArray
 
 from sysid.design.kalman_gains import predictor_gain
 from sysid.errors import ConfigError
+from sysid.estimators.guard import value_limit
 from sysid.io.config import (
     model_from_params,
     noise_from_params,
+    NoiseCovariances,
     operating_point,
     parameters_section,
     read_params_document,
 )
 from sysid.io.paramfile import comment_lines, flow, format_float, quoted, write_params_text
 from sysid.models.statespace import LinearModel, MAX_ENTRY
-from sysid.userfiles import field_vector
+from sysid.userfiles import field_vector, library_errors
 
 __all__ = ['IdentifiedModel', 'read_model_file', 'write_model_file']
 
@@ -173,11 +176,14 @@ def read_model_file(path: str | Path) -> IdentifiedModel:
         model = model_from_params(section)
         noise = noise_from_params(section, model, require_r_definite=True)
         u0, y0 = operating_point(section, model)
+    _check_noise(source, model, noise)
     extra = parameters_section(source, 'sysid', document.get('sysid')) or {}
     if extra.get('K') is not None:
         K = _innovation_gain(source, extra.pop('K'), model)
     else:
-        K, _ = predictor_gain(model, noise.Q, noise.R)
+        with _naming(source), library_errors(source, 'the Kalman predictor gain of noise.Q '
+                                             'and noise.R (no sysid.K given)', ConfigError):
+            K, _ = predictor_gain(model, noise.Q, noise.R)
     return IdentifiedModel(model=model, Q=noise.Q, R=noise.R, u0=u0, y0=y0,
                            K=np.asarray(K, dtype=float), info=extra, path=str(path))
 
@@ -189,6 +195,17 @@ def _naming(source: str) -> Iterator[None]:
         yield
     except ConfigError as err:
         raise type(err)(f'{source}: {err}') from err
+
+
+def _check_noise(source: str, model: LinearModel, noise: NoiseCovariances) -> None:
+    """Refuse noise whose standard deviations are beyond the estimators' value bound."""
+    limit = value_limit(model)
+    for name, matrix in (('noise.Q', noise.Q), ('noise.R', noise.R)):
+        std = math.sqrt(float(np.max(np.abs(np.diag(matrix)), initial=0.0)))
+        if std > limit:
+            raise ConfigError(f'{source}: {name} has a standard deviation of {std:.3g}, beyond '
+                              f'{limit:.3g} (1e100 / the model scale); no filter or predictor '
+                              'can work with such values')
 
 
 def _innovation_gain(source: str, value: Any, model: LinearModel) -> Array:

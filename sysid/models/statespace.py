@@ -52,6 +52,11 @@ def _names(given: Sequence[str] | None, prefix: str, count: int, what: str) -> t
     return names
 
 
+def _control_names(names: Sequence[str]) -> list[str]:
+    """Return names as python-control takes them: it refuses a '.' (its subsystem mark)."""
+    return [name.replace('.', '_') for name in names]
+
+
 @dataclass(frozen=True)
 class LinearModel:
     """
@@ -175,8 +180,9 @@ class LinearModel:
         """Return the python-control StateSpace (dt=0 for continuous time)."""
         import control
         return control.ss(self.A, self.B, self.C, self.D, 0 if self.dt is None else self.dt,
-                          states=list(self.state_names), inputs=list(self.input_names),
-                          outputs=list(self.output_names))
+                          states=_control_names(self.state_names),
+                          inputs=_control_names(self.input_names),
+                          outputs=_control_names(self.output_names))
 
     def discretize(self, dt: float) -> LinearModel:
         """
@@ -222,7 +228,8 @@ class LinearModel:
             raise ConfigError(
                 f'an input delay of {d} samples (at Ts = {self.dt:g} s) gives {n + nz} states '
                 f'({nz} delay states); at most {MAX_STATES} are supported (the state matrix '
-                f'alone would take {8.0 * (n + nz) ** 2:.3g} bytes); shorten the delay or '
+                f'alone would take {8.0 * float(n + nz) * float(n + nz):.3g} bytes); shorten '
+                'the delay or '
                 'raise Ts')
         a = np.zeros((n + nz, n + nz))
         a[:n, :n] = self.A

@@ -54,9 +54,9 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     bag = write_joint_state_bag(folder / 'bag', {
         '/plant/input': (t, ['u'], u.reshape(-1, 1)), '/plant/measurement': (t, ['y'], y)})
     out = {'bag': bag}
-    for kind in ('fopdt', 'ss'):
+    for kind, order in (('fopdt', []), ('ss', ['--order', '1'])):  # ss: 1 + 3 delay states
         out[kind] = folder / f'{kind}.yaml'
-        assert main(['fit', str(bag), '--model', kind, '--out', str(out[kind])]) == 0
+        assert main(['fit', str(bag), '--model', kind, *order, '--out', str(out[kind])]) == 0
     return out
 
 
@@ -82,6 +82,12 @@ FOPDT_EDITS = [  # (old text, new text, what the one line must say)
     ('T: 4.9', 'T: 1.0e-300 #', 'model.T'),
     ('T: 4.9', 'T: 1.0e300 #', 'model.T'),
     ('K: 2.0', 'K: 1.0e300 #', 'model.K'),
+    ('T: 4.9', f'T: {10**400} #', 'model.T must be a finite number; got an integer of 401'),
+    ('noise:\n      Q: [', f'noise:\n      Q: [{10**400}, ', 'noise.Q must be a list of finite'),
+    ('tau: 0.', 'tau: 1.0e300 #', 'at most 5000 are supported'),
+    ('noise:\n      Q: [', 'noise:\n      Q: [1.0e300] #',
+     'noise.Q has a standard deviation of 1e+150'),
+    ('ros__parameters:', 'ros__parameters:\n    \x00', 'special characters are not allowed'),
     ('Ts: 0.1', 'Ts: 1.0e-300', 'Ts'),
     ('Ts: 0.1', 'Ts: 1.0e300', 'Ts'),
     ('ros__parameters:', 'ros__parameters: [1, 2]\n  unused:',
@@ -175,6 +181,13 @@ def test_the_kalman_params_path_refuses_unusable_fopdt_values() -> None:
 def test_the_written_model_files_still_read(files: dict[str, Path]) -> None:
     assert read_model_file(files['fopdt']).model.n == 4
     assert read_model_file(files['ss']).K.shape == (4, 1)
+
+
+def test_show_takes_any_signal_name(files: dict[str, Path], tmp_path: Path,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    path = _edit(files['fopdt'], tmp_path / 'dotted.yaml', 'input_names: ["u"]',
+                 'input_names: ["plant.u"]')
+    assert main(['show', str(path)]) == 0, capsys.readouterr().err
 
 
 @pytest.mark.parametrize('pole', ['1.5', '3.0', '1000.0'])
