@@ -17,14 +17,19 @@ afresh each time from the entities that may run, as rclpy does.
 ``rclpy.experimental.EventsExecutor`` avoids the rebuild too but keeps a core busy while
 idle in rclpy 7.1.6 (bench/bench_executors.py).
 
-Written by hand, as rclpy offers nothing between the two. It relies on the rclpy 7.1
-executor internals named above; :func:`make_executor` falls back to the
-SingleThreadedExecutor where they are missing.
+Written by hand, as rclpy offers nothing between the two. It relies on about 18 rclpy 7.1
+executor internals (those named above, ``_rclpy.WaitSet``, ``_tasks``, ``_guard``, ...), so
+it is contained: :func:`make_executor` uses it only with rclpy 7.1.x, where it was tested,
+and falls back to rclpy's SingleThreadedExecutor with one logged line otherwise (a newer
+rclpy calls timer callbacks with a ``TimerInfo``, which this executor would not pass);
+``ESTIMATION_NODES_EXECUTOR=stock`` chooses rclpy's own executor outright.
 """
 from __future__ import annotations
 
 from collections import deque
+import importlib.metadata
 import inspect
+import os
 import time
 from typing import Any, Callable, cast, Deque, Iterable, List, Optional, Tuple, Union
 
@@ -44,7 +49,13 @@ from rclpy.task import Future
 from rclpy.utilities import timeout_sec_to_nsec
 from rclpy.waitable import NumberOfEntities
 
-__all__ = ['CachedExecutor', 'make_executor', 'take_message']
+__all__ = ['CachedExecutor', 'EXECUTOR_ENV', 'TESTED_RCLPY', 'make_executor',
+           'stock_executor_reason', 'take_message']
+
+#: The rclpy release line the cached executor was tested with (its internals, below).
+TESTED_RCLPY = '7.1.'
+#: Environment variable choosing the executor: ``cached`` (default) or ``stock``.
+EXECUTOR_ENV = 'ESTIMATION_NODES_EXECUTOR'
 
 #: What one ready entity is: its kind, the entity and its node (None: the executor's own).
 Ready = Tuple[str, Any, Optional[Node]]
@@ -343,9 +354,47 @@ def take_message(subscription: Subscription) -> Optional[Tuple[Any, Any]]:
 
 
 def make_executor(context: Optional[Context] = None) -> Executor:
-    """Return a CachedExecutor (rclpy's SingleThreadedExecutor without its internals)."""
-    executor = CachedExecutor(context=context)
-    if all(hasattr(executor, name) for name in _INTERNALS):
-        return executor
-    executor.shutdown()
+    """
+    Return the executor a node spins: CachedExecutor, or rclpy's SingleThreadedExecutor.
+
+    The cached one only where it was tested (rclpy :data:`TESTED_RCLPY`, with every
+    internal it uses present) and unless ``ESTIMATION_NODES_EXECUTOR=stock`` asks for
+    rclpy's own; any other rclpy gets the stock executor with one WARN line saying why.
+
+    """
+    reason = stock_executor_reason()
+    if reason is None:
+        executor = CachedExecutor(context=context)
+        if all(hasattr(executor, name) for name in _INTERNALS):
+            return executor
+        executor.shutdown()
+        reason = 'rclpy lacks an executor internal the cached executor uses'
+    if reason != 'asked for':
+        _logger().warning(f'using rclpy\'s SingleThreadedExecutor: {reason}')
     return SingleThreadedExecutor(context=context)
+
+
+def stock_executor_reason() -> str | None:
+    """Why rclpy's own executor must run (None: the cached one may)."""
+    choice = os.environ.get(EXECUTOR_ENV, 'cached')
+    if choice == 'stock':
+        return 'asked for'
+    if choice != 'cached':
+        return f'{EXECUTOR_ENV}={choice!r} is neither cached nor stock'
+    version = _rclpy_version()
+    if not version.startswith(TESTED_RCLPY):
+        return (f'the cached executor was tested with rclpy {TESTED_RCLPY}x only, this is '
+                f'rclpy {version}')
+    return None
+
+
+def _rclpy_version() -> str:
+    try:
+        return importlib.metadata.version('rclpy')
+    except importlib.metadata.PackageNotFoundError:  # a source build: no distribution
+        return 'unknown'
+
+
+def _logger() -> Any:
+    from rclpy.logging import get_logger
+    return get_logger('estimation_nodes.executor')

@@ -10,14 +10,15 @@ import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.context import Context
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import Executor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from estimation_nodes.executor import CachedExecutor, make_executor
+from estimation_nodes import executor as executors
+from estimation_nodes.executor import CachedExecutor, EXECUTOR_ENV, make_executor
 
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -32,11 +33,12 @@ def context(ros_domain: int) -> Iterator[Context]:
         rclpy.try_shutdown(context=ctx)
 
 
-@pytest.fixture
-def spun(context: Context) -> Iterator[tuple[Node, CachedExecutor]]:
-    """A node on the test's context and the cached executor that spins it."""
+@pytest.fixture(params=['cached', 'stock'])
+def spun(context: Context, request: pytest.FixtureRequest) -> Iterator[tuple[Node, Executor]]:
+    """A node on the test's context and an executor that spins it: ours, then rclpy's."""
     node = Node('executor_test', context=context)
-    executor = CachedExecutor(context=context)
+    executor: Executor = CachedExecutor(context=context) if request.param == 'cached' else \
+        SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:
         yield node, executor
@@ -72,8 +74,29 @@ def test_this_rclpy_gets_the_cached_executor(context: Context) -> None:
     executor.shutdown()
 
 
+def test_the_stock_executor_when_asked_for_or_on_an_untested_rclpy(
+        context: Context, monkeypatch: pytest.MonkeyPatch,
+        capfd: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setenv(EXECUTOR_ENV, 'stock')
+    executor = make_executor(context)
+    assert type(executor) is SingleThreadedExecutor
+    executor.shutdown()
+    assert 'SingleThreadedExecutor' not in capfd.readouterr().err  # asked for: no warning
+    monkeypatch.delenv(EXECUTOR_ENV)
+    monkeypatch.setattr(executors, '_rclpy_version', lambda: '8.0.0')
+    executor = make_executor(context)
+    assert type(executor) is SingleThreadedExecutor
+    executor.shutdown()
+    lines = [line for line in capfd.readouterr().err.splitlines() if 'Executor' in line]
+    assert len(lines) == 1 and "using rclpy's SingleThreadedExecutor: the cached executor " \
+        'was tested with rclpy 7.1.x only, this is rclpy 8.0.0' in lines[0], lines
+    monkeypatch.setenv(EXECUTOR_ENV, 'fast')
+    assert executors.stock_executor_reason() == \
+        "ESTIMATION_NODES_EXECUTOR='fast' is neither cached nor stock"
+
+
 def test_messages_in_order_timers_and_entities_made_while_spinning(
-        spun: tuple[Node, CachedExecutor]) -> None:
+        spun: tuple[Node, Executor]) -> None:
     node, executor = spun
     got, _, pub = subscribed(executor, node, 'a')
     for i in range(50):
@@ -87,7 +110,7 @@ def test_messages_in_order_timers_and_entities_made_while_spinning(
     assert spin_until(executor, lambda: late == [7.0] and len(ticks) >= 5)
 
 
-def test_a_destroyed_subscription_is_not_called_again(spun: tuple[Node, CachedExecutor]) -> None:
+def test_a_destroyed_subscription_is_not_called_again(spun: tuple[Node, Executor]) -> None:
     node, executor = spun
     got, sub, pub = subscribed(executor, node, 'c')
     pub.publish(value(1.0))
@@ -122,7 +145,7 @@ def test_services_clients_and_futures(context: Context) -> None:
     client_node.destroy_node()
 
 
-def test_coroutine_callbacks_wait_for_their_futures(spun: tuple[Node, CachedExecutor]) -> None:
+def test_coroutine_callbacks_wait_for_their_futures(spun: tuple[Node, Executor]) -> None:
     node, executor = spun
     gate: Future = Future()
     done: list[float] = []
@@ -143,7 +166,7 @@ def test_coroutine_callbacks_wait_for_their_futures(spun: tuple[Node, CachedExec
     assert spin_until(executor, lambda: done == [3.0])
 
 
-def test_qos_events_are_reported(spun: tuple[Node, CachedExecutor]) -> None:
+def test_qos_events_are_reported(spun: tuple[Node, Executor]) -> None:
     node, executor = spun
     events: list[Any] = []
     node.create_subscription(
@@ -154,7 +177,7 @@ def test_qos_events_are_reported(spun: tuple[Node, CachedExecutor]) -> None:
     assert spin_until(executor, lambda: bool(events))
 
 
-def test_spin_in_a_thread_stops_on_shutdown(spun: tuple[Node, CachedExecutor]) -> None:
+def test_spin_in_a_thread_stops_on_shutdown(spun: tuple[Node, Executor]) -> None:
     _, executor = spun
     thread = threading.Thread(target=executor.spin, daemon=True)
     thread.start()

@@ -9,7 +9,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
+from estimation_nodes.executor import EXECUTOR_ENV
 from estimation_nodes.pipeline import NodeSpec, params_file_for, run_pipeline, Series
 from sysid.io.config import (
     excitation_from_params,
@@ -98,10 +100,15 @@ def _assert_plant_matches(series: dict[str, Series], params_file: Path) -> None:
                                             for k in range(len(u))]
 
 
-def test_tank_kalman_both_modes_and_observer_equal_offline(ros_domain: int,
-                                                           tmp_path: Path) -> None:
+@pytest.mark.parametrize('executor', ['cached', 'stock'])
+def test_tank_kalman_both_modes_and_observer_equal_offline(ros_domain: int, tmp_path: Path,
+                                                           executor: str,
+                                                           monkeypatch: pytest.MonkeyPatch
+                                                           ) -> None:
     # One shared params file (/** + node sections) for plant, kalman and observer; a second
-    # kalman renamed by -r __node:=kalman_ss publishes its own stream beside the first.
+    # kalman renamed by -r __node:=kalman_ss publishes its own stream beside the first. Every
+    # node spins the package's executor, then rclpy's own (ESTIMATION_NODES_EXECUTOR=stock).
+    monkeypatch.setenv(EXECUTOR_ENV, executor)
     tank = config_file('tank.yaml')
     steady_yaml = params_file_for(tmp_path, tank, 'kalman', 'kalman_ss', mode='steady_state')
     series = run_pipeline(ros_domain, NodeSpec('plant', [tank], FAST),
