@@ -133,7 +133,10 @@ def parse_yaml(text: str, source: str, error: type[SysidError] = ConfigError) ->
     ``source`` names the text in the message ('params file run.yaml').
 
     """
-    loader = _CheckedLoader(text)
+    try:
+        loader = _CheckedLoader(text)  # its reader refuses control characters (NUL) here
+    except yaml.YAMLError as err:
+        raise error(f'{source} is not valid YAML: {_one_line(err)}') from err
     try:
         return loader.get_single_data()
     except yaml.YAMLError as err:
