@@ -6,6 +6,7 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
+import time
 from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -20,6 +21,8 @@ from support import REPO
 
 PREFIX = Path(sys.prefix)
 WAIT_S = 30.0
+#: How long a service request waits for its answer before it is sent again [s].
+CALL_RETRY_S = 5.0
 
 
 def node_executable(name: str) -> Path:
@@ -77,11 +80,24 @@ class Graph:
         self.collector.spin_until(lambda: False, seconds)
 
     def call(self, srv_type: Any, name: str, request: Any) -> Any:
-        """Call a service like `ros2 service call`; return the response."""
+        """
+        Call a service like `ros2 service call`; return the response.
+
+        A request sent right after discovery can be lost (a known DDS race: the server's
+        reader matched, its writer of responses not yet): one without an answer within
+        CALL_RETRY_S is sent again, as a ros2cli user would, until WAIT_S have passed.
+
+        """
         client = self.node.create_client(srv_type, name)
         self.spin_until(lambda: client.service_is_ready(), f'service {name}')
-        future = client.call_async(request)
-        self.spin_until(future.done, f'response of {name}')
+        deadline = time.monotonic() + WAIT_S
+        while True:
+            future = client.call_async(request)
+            if self.collector.spin_until(future.done, min(CALL_RETRY_S,
+                                                          deadline - time.monotonic())):
+                break
+            client.remove_pending_request(future)
+            assert time.monotonic() < deadline, f'timed out: response of {name}'
         self.node.destroy_client(client)
         return future.result()
 
