@@ -143,9 +143,11 @@ def split_delay(tf: control.TransferFunction,
         return 0, tf
     common = min(trailing(num), trailing(den))
     num, den = num[:num.size - common], den[:den.size - common]
-    d = trailing(den)
-    den = den[:den.size - d]
     num = np.trim_zeros(num, 'f')
+    # At most the relative degree: with a feedthrough (D != 0) the output follows the
+    # input at once, and the powers of z left in the denominator are no delay.
+    d = min(trailing(den), den.size - num.size)
+    den = den[:den.size - d]
     return d, control.tf(num, den, tf.dt)
 
 

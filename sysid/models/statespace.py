@@ -52,6 +52,16 @@ def _names(given: Sequence[str] | None, prefix: str, count: int, what: str) -> t
     return names
 
 
+def _absent(matrix: Any) -> bool:
+    """Whether an optional matrix is not given (None or empty); a ragged list is given."""
+    if matrix is None:
+        return True
+    try:
+        return bool(np.size(matrix) == 0)
+    except ValueError:  # ragged nested lists: as_matrix says what is wrong
+        return False
+
+
 def _control_names(names: Sequence[str]) -> list[str]:
     """Return names as python-control takes them: it refuses a '.' (its subsystem mark)."""
     return [name.replace('.', '_') for name in names]
@@ -113,9 +123,8 @@ class LinearModel:
         b = as_matrix(prefix + 'B', B, rows=n)
         c = as_matrix(prefix + 'C', C, cols=n)
         m, p = b.shape[1], c.shape[0]
-        d = np.zeros((p, m)) if D is None or np.size(D) == 0 else \
-            as_matrix(prefix + 'D', D, rows=p, cols=m)
-        g = np.eye(n) if G is None or np.size(G) == 0 else as_matrix(prefix + 'G', G, rows=n)
+        d = np.zeros((p, m)) if _absent(D) else as_matrix(prefix + 'D', D, rows=p, cols=m)
+        g = np.eye(n) if _absent(G) else as_matrix(prefix + 'G', G, rows=n)
         period = None if dt is None else as_positive('dt', dt, 's (the sample period)')
         for name, matrix in zip('ABCDG', (a, b, c, d, g)):
             largest = float(np.max(np.abs(matrix), initial=0.0))

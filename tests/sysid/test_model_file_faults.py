@@ -183,6 +183,25 @@ def test_the_written_model_files_still_read(files: dict[str, Path]) -> None:
     assert read_model_file(files['ss']).K.shape == (4, 1)
 
 
+def test_show_and_compare_take_a_feedthrough_beside_a_delay(
+        files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # y = x + u: the output follows the input at once, so the model has no pure delay to split
+    path = _edit(files['ss'], tmp_path / 'feedthrough.yaml', 'D: [0.0]', 'D: [1.0]')
+    assert main(['show', str(path)]) == 0, capsys.readouterr().err
+    assert '  delay:' not in capsys.readouterr().out
+
+
+@pytest.mark.parametrize('ragged', ['[[1.0, 2.0], [3.0]]', '[[1.0], 2.0]'])
+def test_a_ragged_matrix_is_one_line(files: dict[str, Path], tmp_path: Path,
+                                     ragged: str) -> None:
+    for name in ('D', 'A'):
+        lines = files['ss'].read_text().splitlines()
+        path = tmp_path / f'ragged_{name}.yaml'
+        path.write_text('\n'.join(f'      {name}: {ragged}' if line.startswith(f'      {name}: ')
+                                  else line for line in lines))  # both node sections
+        _refused(path, f'model.{name} must be a list of numbers')
+
+
 def test_show_takes_any_signal_name(files: dict[str, Path], tmp_path: Path,
                                     capsys: pytest.CaptureFixture[str]) -> None:
     path = _edit(files['fopdt'], tmp_path / 'dotted.yaml', 'input_names: ["u"]',
