@@ -208,7 +208,12 @@ def _run_greybox(args: argparse.Namespace, data: IOData, source: str) -> int:
     from sysid.cli.greybox import print_greybox, run_greybox
     from sysid.io.greybox_params import write_greybox_params
     fit, n = run_greybox(args, data.longest_stretch())
-    print_greybox(fit)
+    if args.json:
+        from sysid.cli._common import dump_json
+        from sysid.cli.greybox import greybox_json
+        print(dump_json(greybox_json(fit)))
+    else:
+        print_greybox(fit)
     if args.out:
         entry = args.model[len('entry:'):] if args.model.startswith('entry:') else None
         path = write_greybox_params(args.out, fit, data.dt, n, source=source, entry_point=entry)

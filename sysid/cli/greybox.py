@@ -3,19 +3,29 @@ The grey-box part of ``sysid fit``: --model tank | tanks2 | entry:NAME | entry:P
 
 Reads the aligned input/output data, starts the flows from an equation-error least-squares
 fit of dh/dt = (k_pump u - k_valve sqrt(h)) / area on the measured level (unless given by
---param), fits by output error (:func:`sysid.ident.greybox.fit_greybox`), prints the
-estimates with 95 % intervals and the free-run validation, and writes --out.
+--param), fits by output error from several starts (:func:`sysid.ident.greybox.fit_greybox`;
+progress on stderr), names what the data do not determine (``--strict``: refuses), prints
+the estimates with 95 % intervals and the free-run validation (``--json``: the same, with
+every start), and writes --out.
 """
 from __future__ import annotations
 
 import argparse
+import sys
+from typing import Any
 
 import numpy as np
 
 from sysid.cli.budget import check_work
 from sysid.errors import ConfigError
 from sysid.ident.data import IOData
-from sysid.ident.greybox import default_free, fit_greybox, free_run, GreyBoxFit
+from sysid.ident.greybox import (
+    default_free,
+    equation_error_start,
+    fit_greybox,
+    free_run,
+    GreyBoxFit,
+)
 from sysid.models.nonlinear import ModelFactory
 from sysid.models.tanks import model_factory
 
@@ -32,7 +42,8 @@ SECONDS_PER_SUBSTEP = 1e-5
 EQUATIONS = {
     'tank': 'dh/dt = (k_pump u - k_valve sqrt(h)) / area, y = h + offset',
     'tanks2': 'dh1/dt = (k_pump u - k_valve1 sqrt(h1)) / area1, dh2/dt = (k_valve1 sqrt(h1) '
-              '- k_valve2 sqrt(h2)) / area2, y = h2 + offset',
+              '+ overflow * spill - k_valve2 sqrt(h2)) / area2, y = gain h2 + offset (levels '
+              'held in [0, height]; spill: what a full upper tank overflows)',
 }
 
 
@@ -45,7 +56,15 @@ def add_greybox_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
                         help='grey-box: a fixed value or the start of a free one (repeat); '
                              'areas default to 1, height to the highest level measured when '
-                             'free (else no limit), offset to 0')
+                             'free (else no limit), offset to 0, gain to 1, overflow (tanks2: '
+                             'the fraction of the upper tank\'s overflow reaching the lower '
+                             'one) to 0, or 0.5 when free')
+    parser.add_argument('--starts', type=int, default=8, metavar='N',
+                        help='grey-box: starts screened by their free-run cost, the best 3 '
+                             'refined (default: %(default)s; 1: only the equation-error start)')
+    parser.add_argument('--strict', action='store_true',
+                        help='grey-box: refuse when the data do not determine a free parameter '
+                             '(default: name it, hold it at its start and fit the others)')
 
 
 def _pairs(items: list[str]) -> dict[str, float]:
@@ -90,25 +109,11 @@ def _check_start(factory: ModelFactory, params: dict[str, float], data: IOData,
     return model.n
 
 
-def _equation_error_start(data: IOData, offset: float) -> tuple[float, float]:
-    """k_pump, k_valve (area 1) from least squares of the level's slope on u and -sqrt(h)."""
-    h = np.clip(data.y - offset, 0.0, None)
-    slope = np.diff(h) / data.dt
-    rows = np.column_stack([data.u[:-1], -np.sqrt(h[:-1])])
-    coef, *_ = np.linalg.lstsq(rows, slope, rcond=None)
-    kp, kv = float(coef[0]), float(coef[1])
-    if not (kp > 0 and kv > 0):
-        raise ConfigError('cannot start the flows from the data (a least-squares slope fit '
-                          'gave non-positive k_pump or k_valve); give --param k_pump=.. '
-                          '--param k_valve=..')
-    return kp, kv
-
-
 def _start(model: str, data: IOData, given: dict[str, float], free: list[str]) -> dict[str, float]:
     params: dict[str, float] = {'dt': data.dt}
     if model in ('tank', 'tanks2'):
         offset = given.get('offset', 0.0)
-        kp, kv = _equation_error_start(data, offset)
+        kp, kv = equation_error_start(data.u, data.y, data.dt, offset, given.get('gain', 1.0))
         if model == 'tank':
             params.update(area=1.0, k_pump=kp, k_valve=kv)
         else:
@@ -116,7 +121,11 @@ def _start(model: str, data: IOData, given: dict[str, float], free: list[str]) -
             params.update(area1=1.0, area2=1.0, k_pump=kp, k_valve1=kv, k_valve2=kv)
         params['offset'] = offset
         if 'height' in free:
-            params['height'] = float(np.max(data.y)) - offset
+            params['height'] = (float(np.max(data.y)) - offset) / given.get('gain', 1.0)
+        if model == 'tanks2' and 'overflow' in free:
+            params['overflow'] = 0.5
+        if 'gain' in free:
+            params['gain'] = 1.0
     params.update(given)
     return params
 
@@ -134,9 +143,31 @@ def run_greybox(args: argparse.Namespace, data: IOData) -> tuple[GreyBoxFit, int
         raise ConfigError(f'--free is required for --model {model} (name the parameters to fit)')
     params = _start(model, data, _pairs(args.param), free)
     states = _check_start(factory, params, data, free)
+    if args.starts < 1:
+        raise ConfigError(f'--starts must be at least 1; got {args.starts}')
     fit = fit_greybox(factory, params, data.u, data.y, free=free,
-                      validation_fraction=args.validation_fraction, family=model)
+                      validation_fraction=args.validation_fraction, family=model,
+                      strict=args.strict, starts=args.starts,
+                      progress=None if args.json else _say)
     return fit, states
+
+
+def _say(line: str) -> None:
+    print(f'  {line}', file=sys.stderr, flush=True)
+
+
+def greybox_json(fit: GreyBoxFit) -> dict[str, Any]:
+    """Return the fit as JSON-ready data: estimates, intervals, validation, every start."""
+    return {'model': fit.family, 'parameters': fit.parameters, 'free': list(fit.free),
+            'estimate': fit.estimate, 'std': fit.std,
+            'ci95': {name: list(bounds) for name, bounds in fit.ci.items()},
+            'x0': fit.x0.tolist(), 'sigma2': fit.sigma2,
+            'n_estimation': fit.n_estimation, 'n_validation': fit.n_validation,
+            'nrmse_estimation': fit.nrmse_estimation,
+            'nrmse_validation': fit.nrmse_validation, 'rms_validation': fit.rms_validation,
+            'undetermined': fit.undetermined, 'notes': list(fit.notes),
+            'starts': [{'start': start.start, 'start_rms': start.start_rms, 'rms': start.rms,
+                        'evaluations': start.evaluations} for start in fit.starts]}
 
 
 def print_greybox(fit: GreyBoxFit) -> None:

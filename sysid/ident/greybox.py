@@ -16,8 +16,10 @@ of the noise-free simulation from x_0 over the estimation part of the record (sc
 - **Several starts.** The given start (``sysid fit``: the equation-error fit,
   :func:`equation_error_start`) and ``starts - 1`` random ones around it (the flows
   scaled by log-normal factors, 3 at one standard deviation, seeded) are screened by
-  their free-run cost; the best :data:`REFINED_STARTS` are refined; the lowest final
-  cost is kept. Every start's outcome is in :attr:`GreyBoxFit.starts`.
+  their free-run cost; the given start and the best-screened others, :data:`REFINED_STARTS`
+  in all, are refined (the others first for a few iterations, then on only when they
+  come near the best); the lowest final cost is kept. Every start's outcome is in
+  :attr:`GreyBoxFit.starts`.
 - **What the data do not determine is named.** Before fitting, the Jacobian of the
   output errors in the scaled coordinates (each column normalised) is checked: a column
   of zeros (a height the levels never reach) or a condition number beyond
@@ -60,7 +62,7 @@ POSITIVE_PARAMETERS = ('area', 'area1', 'area2', 'k_pump', 'k_valve', 'k_valve1'
 FRACTIONS = ('overflow',)
 #: Flow constants the random starts scale (a grid of the others would not find more).
 _SCALED_BY_STARTS = ('k_pump', 'k_valve', 'k_valve1', 'k_valve2')
-#: Starts refined after the screening by free-run cost.
+#: Starts refined: the given one and the best others by their screened free-run cost.
 REFINED_STARTS = 3
 #: Iterations (per unknown) of the best-screened start, and of the probe of each other.
 FULL_ITERATIONS, PROBE_ITERATIONS = 30, 3
@@ -473,16 +475,18 @@ def _refine_starts(problem: _Problem, count: int, seed: int,
                    say: Callable[[str], None]) -> tuple[Any, tuple[StartOutcome, ...]]:
     candidates = _random_starts(problem, count, seed)
     screened = [_rms(problem.residuals(z)) for z in candidates]
-    chosen = sorted(range(count), key=lambda i: screened[i])[:REFINED_STARTS]
+    # The given start is refined in any case: a start's own cost says little of where its
+    # refinement ends (an equation-error start screened last reached the optimum).
+    chosen = [0] + sorted(range(1, count), key=lambda i: screened[i])[:REFINED_STARTS - 1]
     refined: dict[int, Any] = {}
     for rank, i in enumerate(chosen, 1):
         before = problem.runs
-        # The best-screened start gets the full budget; the others a probe, continued
-        # only when it gets below the best so far (a poor start costs little).
+        # The given start gets the full budget; the others a probe, continued only when
+        # it comes within twice the best RMS so far (a poor start costs little).
         res = _least_squares(problem, candidates[i], FULL_ITERATIONS if rank == 1
                              else PROBE_ITERATIONS)
         best = min((r.cost for r in refined.values()), default=math.inf)
-        if rank > 1 and res.status == 0 and res.cost < best:
+        if rank > 1 and res.status == 0 and res.cost < 4.0 * best:
             res = _least_squares(problem, res.x, FULL_ITERATIONS)
         res.runs = problem.runs - before
         refined[i] = res

@@ -4,6 +4,7 @@ params file it writes: the plant and kalman (ekf) readers load it.
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 import re
 
@@ -118,3 +119,25 @@ def test_bad_grey_box_options_give_one_line_errors(tmp_path: Path,
     assert "no entry point 'nowhere_xyz' in group" in capsys.readouterr().err
     assert main(['fit', str(bag), '--model', 'pipe']) == 1
     assert 'tank, tanks2, entry:NAME or entry:PATH.py:FUNCTION' in capsys.readouterr().err
+
+
+def test_rig_record_from_a_csv_with_every_start_in_json_and_strict_refusal(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # Issue 21: `sysid fit --model tanks2 --free k_pump,k_valve1,k_valve2,offset,height`
+    # refused a real two-tank record after 50-70 s (singular Jacobian). On a rig-like record
+    # (tests/sysid/realistic_records.py) it fits; with the sensor gain free beside the
+    # levels' scale one parameter is named and held, and --strict refuses naming it.
+    from realistic_records import cascaded_tank_record, write_csv
+    csv = write_csv(cascaded_tank_record(), tmp_path / 'rig.csv')
+    base = ['fit', str(csv), '--input', 'u', '--output', 'y', '--model', 'tanks2', '--json']
+    assert main([*base, '--free', 'k_pump,k_valve1,k_valve2,offset,height,overflow']) == 0
+    fit = json.loads(capsys.readouterr().out)
+    assert fit['rms_validation'] < 0.026 and fit['undetermined'] == {}
+    assert len(fit['starts']) == 8 and sum(s['rms'] is not None for s in fit['starts']) == 3
+    free = 'k_pump,k_valve1,k_valve2,offset,height,overflow,gain'
+    assert main([*base, '--free', free]) == 0
+    held = json.loads(capsys.readouterr().out)['undetermined']
+    assert len(held) == 1 and 'condition number' in next(iter(held.values()))
+    assert main([*base, '--free', free, '--strict']) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('sysid: error: the data do not determine '), err
