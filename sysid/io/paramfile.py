@@ -78,12 +78,21 @@ def _section(node: str, fit: FopdtFit, dt: float, input_name: str, output_name: 
         f'      tau: {format_float(fit.tau)}',
         f'      input_names: [{quoted(input_name)}]',
         f'      output_names: [{quoted(output_name)}]',
+        *_operating_point(fit),
         '    noise:',
         f'      Q: [{format_float(fit.Q)}]    # process-noise covariance (1x1, on x), '
         'flat row-major',
         f'      R: [{format_float(fit.R)}]    # measurement-noise covariance (1x1), '
         'flat row-major',
     ]
+
+
+def _operating_point(fit: FopdtFit) -> list[str]:
+    """The fit's operating point, where it has one: the nodes then run on deviations."""
+    if fit.u0 == 0.0 and fit.y0 == 0.0:
+        return []
+    return [f'      u0: [{format_float(fit.u0)}]    # operating point: the model is y = y0 + x,',
+            f'      y0: [{format_float(fit.y0)}]    # dx/dt = -x/T + K (u - u0)']
 
 
 def _header(fit: FopdtFit, source: str) -> list[str]:
@@ -117,7 +126,8 @@ def write_fopdt_params(path: str | Path, fit: FopdtFit, dt: float | None = None,
     Write a ROS 2 parameter file with the identified FOPDT model for plant and kalman.
 
     Keys per node section: ``Ts``; ``model.type`` (fopdt), ``model.T`` [s], ``model.K``,
-    ``model.tau`` [s], ``model.input_names``, ``model.output_names``; ``noise.Q`` (1x1
+    ``model.tau`` [s], ``model.input_names``, ``model.output_names``, the operating point
+    ``model.u0`` and ``model.y0`` when the fit has one; ``noise.Q`` (1x1
     process-noise variance on x, per sample) and ``noise.R`` (1x1 measurement-noise
     variance), both flat lists. A comment header records the source, the date and the
     fit figures.

@@ -116,6 +116,23 @@ def test_cli_fits_the_heat_exchanger_csv(exchanger: Record, tmp_path: Path,
                    f'{line.strip()}')
 
 
+def test_the_params_file_of_an_offset_fit_carries_its_operating_point(
+        exchanger: Record, tmp_path: Path) -> None:
+    # A params file without u0, y0 described deviations while the nodes read it as absolute
+    # values: a kalman node on this record would have started 86 degrees off.
+    from sysid.io.config import load_params, model_from_params, operating_point
+    from sysid.io.paramfile import write_fopdt_params
+    data = IOData.from_arrays(exchanger.u, exchanger.y, exchanger.dt)
+    fit = fit_fopdt(data)
+    path = write_fopdt_params(tmp_path / 'hx.yaml', fit)
+    for node in ('plant', 'kalman'):
+        params = load_params(path, node)
+        u0, y0 = operating_point(params, model_from_params(params))
+        assert (u0[0], y0[0]) == (fit.u0, fit.y0) and 80.0 < fit.y0 < 90.0
+    plain = write_fopdt_params(tmp_path / 'plain.yaml', fit_fopdt(two_path_record()))
+    assert 'u0:' not in plain.read_text()  # no operating point, no keys
+
+
 def two_path_record(seed: int = 18) -> IOData:
     """A slow delayed path (T 5 s, tau 2 s) plus a fast direct one of opposite sign."""
     from sysid import make_excitation
