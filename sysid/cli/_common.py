@@ -55,6 +55,11 @@ def read_io(bag: str, args: argparse.Namespace) -> tuple[IOData, str]:
     return data, source
 
 
+#: Fewest samples a record downsampled to a model's Ts may keep (the anti-alias filter and
+#: the initial-state fit need some; 0 gave a NaN table, a huge factor a LinAlgError).
+MIN_DOWNSAMPLED = 10
+
+
 def at_model_dt(data: IOData, model_dt: float | None,
                 model: str) -> tuple[IOData, str | None]:
     """
@@ -76,6 +81,11 @@ def at_model_dt(data: IOData, model_dt: float | None,
         raise ConfigError(f'model file {model} has Ts = {model_dt:g} s, not a whole multiple '
                           f"of the data's dt = {data.dt:g} s (ratio {ratio:.6g}); compare on "
                           'data sampled at its Ts or a whole fraction of it')
+    if data.N // factor < MIN_DOWNSAMPLED:
+        raise ConfigError(f'model file {model} has Ts = {model_dt:g} s, {factor} x the data\'s '
+                          f'dt = {data.dt:g} s: downsampled to it, the {data.N} samples leave '
+                          f'{data.N // factor}, fewer than {MIN_DOWNSAMPLED}; compare on a '
+                          'longer record')
     from sysid.ident.preprocess import downsample, prepare
     resampled = downsample(prepare(data), factor).data
     return resampled, (f'note: model {model}: Ts = {model_dt:g} s is {factor} x the data\'s '

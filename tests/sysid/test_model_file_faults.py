@@ -222,3 +222,13 @@ def test_compare_refuses_an_unstable_model_in_one_line(
     assert err.count('\n') == 1 and err.startswith('sysid: error: '), err
     assert 'unstable' in err and f'{float(pole):g}' in err, err
     assert main(['show', str(path)]) == 0  # its poles are shown
+
+
+@pytest.mark.parametrize('ts', ['100.0', '1.0e9'])
+def test_compare_refuses_a_model_ts_that_leaves_too_few_samples(
+        files: dict[str, Path], tmp_path: Path, ts: str,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    path = _edit(files['fopdt'], tmp_path / 'slow.yaml', 'Ts: 0.1', f'Ts: {ts}')
+    assert main(['compare', str(files['bag']), str(path)]) == 1  # was a nan table / LinAlgError
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'samples' in err and f'{float(ts):g}' in err, err
