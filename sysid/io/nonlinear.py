@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping, TYPE_CHECKING, Union
 
-from sysid.checks import as_count, as_matrix, as_positive
+from sysid.checks import as_count, as_matrix, as_number, as_positive
 from sysid.errors import ConfigError
 from sysid.estimators.kalman import KalmanFilter
 from sysid.estimators.rls import KalmanParameterTracker, RecursiveLeastSquares
@@ -61,16 +61,22 @@ def is_nonlinear(params: Params) -> bool:
 
 def physical_parameters(params: Params) -> dict[str, float]:
     """Return the ``model.parameter_names`` / ``model.parameter_values`` pairs as a mapping."""
-    names = list(_get(params, 'model.parameter_names', []))
-    values = list(_get(params, 'model.parameter_values', []))
+    names = _get(params, 'model.parameter_names', [])
+    values = _get(params, 'model.parameter_values', [])
+    if not isinstance(names, (list, tuple)) or not all(isinstance(n, str) for n in names):
+        raise ConfigError(f'model.parameter_names must be a list of names, e.g. [area, '
+                          f'k_pump]; got {names!r}'[:300])
+    if not isinstance(values, (list, tuple)) or \
+            any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in values):
+        raise ConfigError(f'model.parameter_values must be a list of numbers; got '
+                          f'{values!r}'[:300])
     if len(names) != len(values):
         raise ConfigError(f'model.parameter_names and model.parameter_values must have the '
                           f'same length; got {len(names)} and {len(values)}')
-    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in values):
-        raise ConfigError(f'model.parameter_values must be numbers; got {values!r}')
     if len(set(names)) != len(names):
         raise ConfigError(f'model.parameter_names repeats a name: {names!r}')
-    return {str(n): float(v) for n, v in zip(names, values)}
+    return {name: as_number(f'model.parameter_values[{i}] ({name})', value)
+            for i, (name, value) in enumerate(zip(names, values))}
 
 
 def nonlinear_model_from_params(params: Params) -> NonlinearModel:

@@ -232,3 +232,16 @@ def test_compare_refuses_a_model_ts_that_leaves_too_few_samples(
     assert main(['compare', str(files['bag']), str(path)]) == 1  # was a nan table / LinAlgError
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and 'samples' in err and f'{float(ts):g}' in err, err
+
+
+@pytest.mark.parametrize(('names', 'values', 'says'), [
+    (0, [1.0], 'model.parameter_names must be a list of names'),
+    (['area', 3], [1.0, 2.0], 'model.parameter_names must be a list of names'),
+    (['area'], 1.0, 'model.parameter_values must be a list of numbers'),
+    (['area'], [10**400], r'model.parameter_values\[0\] \(area\) must be a finite number')])
+def test_nonlinear_parameter_lists_are_checked(names: Any, values: Any, says: str) -> None:
+    from sysid.io.nonlinear import plant_model_from_params
+    params = {'Ts': 1.0, 'model.type': 'tank', 'model.parameter_names': names,
+              'model.parameter_values': values}
+    with pytest.raises(ConfigError, match=says):
+        plant_model_from_params(params)
