@@ -114,7 +114,7 @@ MODEL = (
          'never evaluated)', kind=T.STRING),
     Spec('model.parameter_names', None, 'tank | tanks2 | entry: names of the physical '
          'parameters (tank: area, k_pump, k_valve, height, offset; tanks2: area1, area2, '
-         'k_pump, k_valve1, k_valve2, height, offset)', kind=T.STRING_ARRAY),
+         'k_pump, k_valve1, k_valve2, height, offset, gain, overflow)', kind=T.STRING_ARRAY),
     Spec('model.parameter_values', None, 'tank | tanks2 | entry: their values, same order',
          kind=T.DOUBLE_ARRAY),
     Spec('model.substeps', None, 'tank | tanks2 | entry: RK4 steps per Ts (default 10)',
