@@ -89,6 +89,9 @@ def run(args: argparse.Namespace) -> int:
                           f'and --amplitude {args.amplitude:g} overflow a float); give '
                           'smaller values')
     t = np.arange(args.samples) * args.dt
+    if not np.isfinite(t[-1]):
+        raise ConfigError(f'the sample times are not finite (--samples {args.samples} times '
+                          f'--dt {args.dt:g} s overflow a float); give a smaller --dt')
     print(f'{args.type}: {args.samples} samples at dt = {args.dt:g} s; mean {u.mean():.4g}, '
           f'min {u.min():.4g}, max {u.max():.4g}, crest factor {crest_factor(u):.3f}')
     if args.out:

@@ -106,7 +106,7 @@ def test_show_pade_and_state_count_are_bounded(tmp_path: Path,
     small = diagonal_model(tmp_path / 'small.yaml', 2)
     one_error(capsys, ['show', str(small), '--pade', '1000'],
               '--pade must be an integer >= 1 and <= 20')
-    one_error(capsys, ['show', str(diagonal_model(tmp_path / 'big.yaml', 400)), '--bode',
+    one_error(capsys, ['show', str(diagonal_model(tmp_path / 'big.yaml', 100)), '--bode',
                        str(tmp_path / 'b.png')], 'sysid show handles models of at most')
 
 
