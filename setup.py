@@ -16,6 +16,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+        ('share/' + package_name + '/foxglove', glob('layouts/*.json')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -34,6 +35,7 @@ setup(
             'replay = estimation_nodes.replay:main',
             'sysid = sysid.cli:main',
             'demo = estimation_nodes.demo:main',
+            'live = estimation_nodes.live:main',
         ],
     },
 )
