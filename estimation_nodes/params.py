@@ -110,8 +110,8 @@ MODEL = (
          kind=T.DOUBLE, low=0.0),
     Spec('model.K', None, 'fopdt: input gain K (DC gain is K*T)', kind=T.DOUBLE),
     Spec('model.tau', None, 'fopdt: input delay tau [s]', kind=T.DOUBLE, low=0.0),
-    Spec('model.entry_point', None, 'entry: the model factory "module:function" (imported, '
-         'never evaluated)', kind=T.STRING),
+    Spec('model.entry_point', None, 'entry: the model factory, NAME (an entry point of group '
+         'estimation_nodes.models) or PATH.py:FUNCTION (a module file)', kind=T.STRING),
     Spec('model.parameter_names', None, 'tank | tanks2 | entry: names of the physical '
          'parameters (tank: area, k_pump, k_valve, height, offset; tanks2: area1, area2, '
          'k_pump, k_valve1, k_valve2, height, offset, gain, overflow)', kind=T.STRING_ARRAY),
