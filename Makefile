@@ -13,7 +13,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 ROS_DOMAIN_ID ?= $(shell $(PYTHON) -c 'import os; print(os.getpid() % 90 + 5)')
 export ROS_DOMAIN_ID
 
-.PHONY: setup install lint test test-unit fuzz demo bags clean bench
+.PHONY: setup install lint test test-unit fuzz demo bags clean bench test-browser
 
 setup: $(VENV)/.deps-installed
 
@@ -42,7 +42,7 @@ $(UNIT_VENV)/.deps-installed: requirements-unit.txt constraints.txt
 test-unit: $(UNIT_VENV)/.deps-installed
 	$(UNIT_VENV)/bin/python -c 'import importlib.util as u, sys; \
 	    sys.exit("rclpy is installed in $(UNIT_VENV)" if u.find_spec("rclpy") else 0)'
-	$(UNIT_VENV)/bin/python -m pytest tests/sysid -m 'not slow' -q
+	$(UNIT_VENV)/bin/python -m pytest tests/sysid -m 'not slow and not browser' -q
 
 # The fuzz suite with 2000 cases per reader (make test runs it with 200, in test-unit).
 fuzz: $(UNIT_VENV)/.deps-installed
@@ -52,6 +52,13 @@ fuzz: $(UNIT_VENV)/.deps-installed
 # what test-unit leaves out (node tests over DDS, and the slow tests) with ROS.
 test: lint test-unit install
 	$(PY) -m pytest tests -m 'ros or slow'
+
+# sysid report in a real browser (not part of `make test`): installs Debian's chromium with
+# apt-get (root), opens the report of bags/fopdt_prbs headless, checks the console and the
+# screenshot's pixels.
+test-browser: setup
+	command -v chromium >/dev/null || (apt-get update && apt-get install -y chromium)
+	$(PY) -m pytest tests/sysid/test_report.py -m browser -q -p no:cacheprovider
 
 demo: install
 	$(VENV)/lib/estimation_nodes/demo --out $(OUT)
