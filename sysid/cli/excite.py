@@ -28,6 +28,8 @@ __all__ = ['add_arguments', 'run']
 #: values, the output table and its text) and seconds per sample (the CSV or bag writer).
 BYTES_PER_SAMPLE = 80
 SECONDS_PER_SAMPLE = 5e-6
+#: Stamps of a bag are ROS times with int32 seconds.
+MAX_BAG_SECONDS = 2**31 - 1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -92,6 +94,10 @@ def run(args: argparse.Namespace) -> int:
     if not np.isfinite(t[-1]):
         raise ConfigError(f'the sample times are not finite (--samples {args.samples} times '
                           f'--dt {args.dt:g} s overflow a float); give a smaller --dt')
+    if args.out and Path(args.out).suffix != '.csv' and t[-1] >= MAX_BAG_SECONDS:
+        raise ConfigError(f'the last sample time {t[-1]:g} s is beyond what a bag stamp holds '
+                          f'(ROS time: {MAX_BAG_SECONDS} s); give fewer --samples or a '
+                          'smaller --dt')
     print(f'{args.type}: {args.samples} samples at dt = {args.dt:g} s; mean {u.mean():.4g}, '
           f'min {u.min():.4g}, max {u.max():.4g}, crest factor {crest_factor(u):.3f}')
     if args.out:

@@ -101,6 +101,9 @@ CASES = [
          'is not finite'),
     Case('excite_inf_times', lambda folder: _excite(folder, '--samples', '3', '--dt',
                                                     '1e308'), 'sample times are not finite'),
+    Case('excite_bag_beyond_ros_time', lambda folder: [
+        'excite', '--dt', '356913957', '--samples', '10', '--out', str(folder / 'bag')],
+        'beyond what a bag stamp holds'),
     # rosbags' WriterError traceback; a name written that replay refuses.
     Case('convert_topic_twice', lambda folder: ['convert', _csv(folder), '--out',
                                                 str(folder / 'bag'), '--topic', 'p:a',
