@@ -78,8 +78,8 @@ class RlsNode(EstimatorNode[Any]):
 
     specs = RLS
 
-    def __init__(self) -> None:
-        super().__init__('rls')
+    def __init__(self, argv: Sequence[str] = ()) -> None:
+        super().__init__('rls', argv)
         self.parameters_pub = self.create_publisher(JointState, '~/parameters', DATA_QOS)
         self.gate = self._gate(self.params)
         target = str(self.params.get('adapt.target') or '')

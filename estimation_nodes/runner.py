@@ -1,7 +1,6 @@
 """Start, spin and stop a node the same way for every executable of the package."""
 from __future__ import annotations
 
-import inspect
 import signal
 import sys
 from typing import Any, Callable, Sequence
@@ -67,24 +66,17 @@ def fail_start(node: Node, name: str, message: str) -> None:
     node.exit_code = 1  # type: ignore[attr-defined]
 
 
-def _make(make_node: Callable[..., Node], argv: Sequence[str]) -> Node:
-    """Build the node, giving it the command line when it takes one (``argv``)."""
-    try:
-        takes_argv = bool(inspect.signature(make_node).parameters)
-    except (TypeError, ValueError):  # a callable without a signature
-        takes_argv = True
-    return make_node(argv) if takes_argv else make_node()
-
-
-def run(name: str, make_node: Callable[..., Node], args: Sequence[str] | None = None) -> int:
+def run(name: str, make_node: Callable[[Sequence[str]], Node],
+        args: Sequence[str] | None = None) -> int:
     """
     Init rclpy, build the node, spin until it is finished or stopped, and clean up.
 
-    ``make_node`` gets the command line if it takes an argument (for the params files it
-    names). A node whose
-    parameters are bad is not started: one line ``NAME: error: ...`` on stderr and exit
-    code 2. SIGINT and SIGTERM end the spin normally. A node may set
-    ``finished = True`` to stop by itself and ``exit_code`` to report a result.
+    ``make_node`` always gets the command line: every node checks the params files it names
+    by the same rules (estimation_nodes.params.params_files_from_args); a node that could
+    be built without it would skip them without a word. A node whose parameters are bad
+    is not started: one line ``NAME: error: ...`` on stderr and exit code 2. SIGINT and
+    SIGTERM end the spin normally. A node may set ``finished = True`` to stop by itself
+    and ``exit_code`` to report a result.
 
     """
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
@@ -95,7 +87,7 @@ def run(name: str, make_node: Callable[..., Node], args: Sequence[str] | None = 
         return 0
 
 
-def _run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None) -> int:
+def _run(name: str, make_node: Callable[[Sequence[str]], Node], args: Sequence[str] | None) -> int:
     argv = list(args) if args is not None else sys.argv
     problem = _unreadable_params_file(argv)
     if problem:
@@ -113,7 +105,7 @@ def _run(name: str, make_node: Callable[[], Node], args: Sequence[str] | None) -
         # own construction (rclpy then complains from a half-made executor's __del__).
         executor = make_executor()
         try:
-            node = _make(make_node, argv)
+            node = make_node(argv)
         except (SysidError, ParameterException, InvalidQosOverridesError) as err:
             print(f'{name}: error: {_one_line(err)}', file=sys.stderr)
             return EXIT_BAD_PARAMETERS
