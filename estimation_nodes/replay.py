@@ -35,6 +35,10 @@ from sysid.timebase import clock_for_replay, header_stamp_ns, to_stamp
 __all__ = ['ReplayNode', 'main']
 
 WAIT_POLL_S = 0.05
+#: While waiting for subscribers: the first report after this long [s], then one every
+#: WAIT_REPORT_EVERY_S (a wait that ends sooner, the usual case, logs nothing).
+WAIT_FIRST_REPORT_S = 1.0
+WAIT_REPORT_EVERY_S = 5.0
 #: Longest playing time: a timer period is an int64 of nanoseconds (about 292 years).
 MAX_PLAY_NS = 2**62
 
@@ -90,6 +94,7 @@ class ReplayNode(Node):
         self.index = 0
         self.start_ns = 0
         self.wait_until = time.monotonic() + self.wait_timeout
+        self.next_wait_report = time.monotonic() + WAIT_FIRST_REPORT_S
         self.get_logger().info(f'playing {len(self.messages)} messages on '
                                f'{len(self.publishers_by_topic)} topics from {bag} at rate '
                                f'{self.rate}')
@@ -122,8 +127,10 @@ class ReplayNode(Node):
         waited = dict(self.publishers_by_topic)
         if self.clock_pub is not None:
             waited['/clock'] = self.clock_pub
-        short = [t for t, p in waited.items() if p.get_subscription_count() < self.wait_for]
+        counts = {t: p.get_subscription_count() for t, p in waited.items()}
+        short = [t for t, count in counts.items() if count < self.wait_for]
         if short and time.monotonic() < self.wait_until:
+            self._report_wait({t: counts[t] for t in short})
             return
         if short:
             self.get_logger().error(f'timed out after {self.wait_timeout} s waiting for '
@@ -134,6 +141,18 @@ class ReplayNode(Node):
         self.destroy_timer(self.timer)
         self.start_ns = time.monotonic_ns()
         self.timer = self.create_timer(0.0, self._play)
+
+    def _report_wait(self, short: dict[str, int]) -> None:
+        """Every few seconds of the wait, name the topics that lack subscribers."""
+        now = time.monotonic()
+        if now < self.next_wait_report:
+            return
+        self.next_wait_report = now + WAIT_REPORT_EVERY_S
+        topics = ', '.join(f'{topic} ({count} of {self.wait_for})'
+                           for topic, count in short.items())
+        self.get_logger().info(f'still waiting for subscribers (wait_for_subscribers = '
+                               f'{self.wait_for}) on {topics}; '
+                               f'{self.wait_until - now:.0f} s left of wait_timeout')
 
     def _due_ns(self, message: RawMessage) -> int:
         """Monotonic time [ns] at which a message is due: log-time offset divided by rate."""
