@@ -13,7 +13,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 ROS_DOMAIN_ID ?= $(shell $(PYTHON) -c 'import os; print(os.getpid() % 90 + 5)')
 export ROS_DOMAIN_ID
 
-.PHONY: setup install lint test test-unit fuzz demo bags clean bench test-browser
+.PHONY: setup install lint docs test test-unit fuzz demo bags clean bench test-browser
 
 setup: $(VENV)/.deps-installed
 
@@ -48,9 +48,16 @@ test-unit: $(UNIT_VENV)/.deps-installed
 fuzz: $(UNIT_VENV)/.deps-installed
 	SYSID_FUZZ_EXAMPLES=2000 $(UNIT_VENV)/bin/python -m pytest tests/sysid/fuzz -q
 
+# The manual (docs/, Sphinx): warnings are errors, the API pages import sysid and the nodes,
+# then every internal link and anchor of the built pages must resolve (no network needed).
+docs: setup
+	$(PY) -m sphinx -b html -E -W --keep-going -q docs docs/_build/html
+	$(PY) docs/check_links.py docs/_build/html
+
 # Everything, each test once: the checks, the ROS-free tests without ROS (test-unit), then
-# what test-unit leaves out (node tests over DDS, and the slow tests) with ROS.
-test: lint test-unit install
+# what test-unit leaves out (node tests over DDS, and the slow tests) with ROS; the manual
+# builds first (make docs).
+test: lint docs test-unit install
 	$(PY) -m pytest tests -m 'ros or slow'
 
 # sysid report in a real browser (not part of `make test`): installs Debian's chromium with
@@ -64,7 +71,7 @@ demo: install
 	$(VENV)/lib/estimation_nodes/demo --out $(OUT)
 
 clean:
-	rm -rf build $(VENV) $(UNIT_VENV) *.egg-info out
+	rm -rf build $(VENV) $(UNIT_VENV) *.egg-info out docs/_build
 
 # The sample bags of bags/, made by the package's own plant and record nodes.
 BAG_RUN = $(VENV)/lib/estimation_nodes
