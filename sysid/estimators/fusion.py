@@ -1,0 +1,623 @@
+"""
+Several sensors, one Kalman estimate: partial asynchronous updates and out-of-sequence data.
+
+Each :class:`Sensor` measures some outputs of the model (its rows of C) with its own noise
+covariance R, at its own stamps. :class:`FusionSession` takes input and measurement events
+as they come (stamps in ns) and keeps one estimate:
+
+- the filter predicts over the real interval between two events (a continuous model: exact
+  ZOH at the interval, process noise scaled by interval / Ts as in
+  :class:`~sysid.estimators.stamped.StampedEstimator`; a discrete model: whole Ts steps),
+  the input held from its stamp on;
+- the measurements of one stamp are one update with their rows of C and their R stacked;
+- a history of ``history_length`` seconds (posterior states and covariances, inputs and
+  measurements) is kept: a measurement or input older than the newest measurement used is
+  inserted at its stamp and the filter re-runs from the state before it, so the result is
+  that of in-order arrival; older than the history it is dropped and counted (``late``);
+- every estimate goes to a :class:`FusionSink`, marked with the re-run counter and the stamp
+  the re-run restarted from, so a consumer can tell a re-published estimate;
+- counters per sensor (samples, rate, last stamp, late, duplicates, rejected, gated,
+  timeouts, NIS) for the diagnostics.
+
+:func:`run_fused` is the offline runner: the same session on recorded streams, in stamp order.
+"""
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass, field, replace
+from typing import Any, Mapping, Protocol, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sysid.design.kalman_gains import filter_gain, joseph_update, solve_small
+from sysid.errors import ConfigError
+from sysid.estimators.guard import gate_threshold
+from sysid.estimators.stamped import IntervalModels
+from sysid.models.statespace import LinearModel
+from sysid.timebase import to_seconds
+
+__all__ = ['FusedRun', 'FusedStep', 'FusionSession', 'FusionSink', 'Sensor', 'SensorCounts',
+           'run_fused']
+
+Array = NDArray[np.float64]
+
+FUSION_MODES = ('time_varying', 'steady_state')
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """
+    One sensor: which model outputs it measures, and how precisely.
+
+    Attributes
+    ----------
+    name : str
+        Its name (``sensors.NAME`` in the params).
+    outputs : tuple of int
+        Its rows of C, in the order of its values.
+    R : (q, q) ndarray
+        Its noise covariance, q = len(outputs), positive definite.
+    timeout : float
+        Silence [s] after which the diagnostics warn; 0 = never.
+
+    """
+
+    name: str
+    outputs: tuple[int, ...]
+    R: Array
+    timeout: float = 0.0
+
+
+@dataclass(frozen=True)
+class FusedStep:
+    """
+    The estimate after the measurements of one stamp.
+
+    Attributes
+    ----------
+    stamp_ns : int
+        Their stamp.
+    sensors : tuple of str
+        The sensors used in the update (gated ones left out).
+    x_post, P_post : ndarray
+        x(t|t) and P(t|t).
+    innovation : (q,) ndarray
+        e = y - C_S x(t|t-) - D_S u of the stacked rows of the sensors used.
+    S : (q, q) ndarray
+        Its covariance.
+    nis : float
+        e^T S^-1 e (0 when no sensor was used).
+    reruns : int
+        How many re-runs the session has made so far (0: none yet).
+    restart_ns : int or None
+        The stamp this estimate's re-run started from; None on first arrival.
+
+    """
+
+    stamp_ns: int
+    sensors: tuple[str, ...]
+    x_post: Array
+    P_post: Array
+    innovation: Array
+    S: Array
+    nis: float
+    reruns: int = 0
+    restart_ns: int | None = None
+
+
+class FusionSink(Protocol):
+    """Where a fusion session's estimates go (a node publishes them; run_fused keeps them)."""
+
+    def fused(self, step: FusedStep) -> None:
+        """Take the estimate of one stamp (again, marked, after a re-run)."""
+
+    def notice(self, kind: str, text: str) -> None:
+        """Take a warning of one kind (the sink says it at most now and then)."""
+
+
+@dataclass
+class SensorCounts:
+    """What the diagnostics say of one sensor."""
+
+    samples: int = 0
+    late: int = 0
+    duplicates: int = 0
+    rejected: int = 0
+    gated: int = 0
+    timeouts: int = 0
+    first_stamp_ns: int | None = None
+    last_stamp_ns: int | None = None
+    last_arrival_ns: int | None = None
+    silent: bool = False
+    nis_sum: float = 0.0
+    nis_count: int = 0
+    gate_nis: float = float('inf')
+
+    def rate(self) -> float:
+        """Return the samples per second over their stamps (0 before two)."""
+        if self.samples < 2 or self.first_stamp_ns is None or self.last_stamp_ns is None or \
+                self.last_stamp_ns <= self.first_stamp_ns:
+            return 0.0
+        return (self.samples - 1) / to_seconds(self.last_stamp_ns - self.first_stamp_ns)
+
+    def values(self) -> dict[str, object]:
+        """Return the counters as diagnostic values."""
+        nis = self.nis_sum / self.nis_count if self.nis_count else float('nan')
+        return {'samples': self.samples, 'rate': round(self.rate(), 6),
+                'last_stamp_ns': self.last_stamp_ns, 'late': self.late,
+                'duplicates': self.duplicates, 'rejected': self.rejected,
+                'gated': self.gated, 'timeouts': self.timeouts, 'nis_mean': nis,
+                'gate_nis': f'{self.gate_nis:.4g}'}
+
+
+@dataclass
+class _Posterior:
+    """The estimate at a stamp (``prior``: x(t|t-) and P(t|t-) at the first stamp instead)."""
+
+    stamp_ns: int | None
+    x: Array
+    P: Array
+    prior: bool = False
+
+
+@dataclass
+class _History:
+    """Measurements (by stamp and sensor), inputs and posteriors kept for re-runs."""
+
+    groups: dict[int, dict[str, Array]] = field(default_factory=dict)
+    stamps: list[int] = field(default_factory=list)  # sorted keys of groups
+    posteriors: dict[int, _Posterior] = field(default_factory=dict)  # of stamps processed
+    input_stamps: list[int] = field(default_factory=list)
+    inputs: list[Array] = field(default_factory=list)
+
+
+class FusionSession:
+    """
+    One Kalman estimate from several sensors' stamped measurements (see the module).
+
+    Parameters
+    ----------
+    model : LinearModel
+        Discrete model (its Ts is that of Q); observable with all sensors together.
+    Q : (g, g) array_like
+        Process-noise covariance per Ts.
+    sensors : sequence of Sensor
+        The sensors, their rows of C and their R.
+    sink : FusionSink
+        Gets every estimate and notice.
+    continuous : LinearModel or None
+        Continuous model for prediction over real intervals; None: whole Ts steps (stamps
+        on the grid of the first one, off-grid ones rejected).
+    history_length : float
+        Seconds of history kept for out-of-sequence data (0: none, late is dropped).
+    x0, P0 : array_like, optional
+        Prior at the first stamp (default zeros and identity).
+    mode : str
+        'time_varying' or 'steady_state' (a gain per set of sensors, computed once).
+    gate_false_alarm : float
+        Per-sensor NIS gate (0: none): a sensor whose NIS exceeds its chi-square quantile is
+        left out of its update and counted.
+    u0, y0 : array_like, optional
+        Operating point: the model describes u - u0 and y - y0.
+
+    """
+
+    def __init__(self, model: LinearModel, Q: Any, sensors: Sequence[Sensor], sink: FusionSink,
+                 continuous: LinearModel | None = None, history_length: float = 1.0,
+                 x0: Any = None, P0: Any = None, mode: str = 'time_varying',
+                 gate_false_alarm: float = 0.0, u0: Any = None, y0: Any = None) -> None:
+        model.require_discrete('the fused Kalman filter')
+        if mode not in FUSION_MODES:
+            raise ConfigError(f'mode must be one of {", ".join(FUSION_MODES)} for several '
+                              f'sensors; got {mode!r}')
+        if not history_length >= 0.0 or not np.isfinite(history_length):
+            raise ConfigError(f'history_length must be a finite number of seconds >= 0; got '
+                              f'{history_length!r}')
+        self.model, self.mode, self.sink = model, mode, sink
+        self.sensors = {sensor.name: _checked_sensor(sensor, model.p) for sensor in sensors}
+        if not self.sensors:
+            raise ConfigError('sensors must name at least one sensor')
+        self.Q = np.asarray(Q, dtype=float)
+        self._GQG = model.G @ self.Q @ model.G.T
+        self._dt_ns = int(round(float(model.dt or 0.0) * 1e9))
+        self._models = None if continuous is None else IntervalModels(continuous)
+        self._history_ns = int(round(history_length * 1e9))
+        self._u0 = np.zeros(model.m) if u0 is None else np.asarray(u0, dtype=float)
+        self._y0 = np.zeros(model.p) if y0 is None else np.asarray(y0, dtype=float)
+        n = model.n
+        x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).reshape(n)
+        P0 = np.eye(n) if P0 is None else np.asarray(P0, dtype=float).reshape(n, n)
+        self._base = _Posterior(None, x0, P0, prior=True)
+        self._history = _History()
+        self._gains: dict[tuple[str, ...], tuple[Array, Array, Array]] = {}
+        self._feedthrough = bool(np.any(model.D))
+        self.counts = {name: SensorCounts(gate_nis=gate_threshold(gate_false_alarm,
+                                                                  len(sensor.outputs)))
+                       for name, sensor in self.sensors.items()}
+        self.totals = {'updates': 0, 'reruns': 0, 'late_inputs': 0, 'rejected_inputs': 0,
+                       'off_grid': 0}
+        self.restart_ns: int | None = None  # the stamp the last re-run started from
+        self._gated: set[tuple[int, str]] = set()
+
+    # -- events --------------------------------------------------------------------------
+    @property
+    def newest_ns(self) -> int | None:
+        """The newest measurement stamp used, or None before the first."""
+        stamps = self._history.stamps
+        return stamps[-1] if stamps else self._base.stamp_ns
+
+    def add_measurement(self, sensor: str, stamp_ns: int, values: Any,
+                        now_ns: int | None = None) -> None:
+        """Take one sensor's measurement stamped ``stamp_ns`` (arriving at ``now_ns``)."""
+        counts = self.counts[sensor]
+        y = np.asarray(values, dtype=float).reshape(-1)
+        if y.shape != (len(self.sensors[sensor].outputs),) or not np.all(np.isfinite(y)):
+            counts.rejected += 1
+            return
+        counts.last_arrival_ns = stamp_ns if now_ns is None else now_ns
+        counts.silent = False
+        if not self._on_grid(stamp_ns):
+            counts.rejected += 1
+            self.totals['off_grid'] += 1
+            return
+        if self._too_old(stamp_ns):
+            counts.late += 1
+            self.sink.notice(f'{sensor} late', f'sensor {sensor}: dropped a measurement '
+                                               f'stamped {stamp_ns} ns, older than the '
+                                               f'history_length before the newest one used '
+                                               f'(late: {counts.late})')
+            return
+        history = self._history
+        group = history.groups.get(stamp_ns)
+        if group is not None and sensor in group:
+            counts.duplicates += 1
+            return
+        counts.samples += 1
+        if counts.first_stamp_ns is None or stamp_ns < counts.first_stamp_ns:
+            counts.first_stamp_ns = stamp_ns
+        if counts.last_stamp_ns is None or stamp_ns > counts.last_stamp_ns:
+            counts.last_stamp_ns = stamp_ns
+        newest = self.newest_ns
+        if group is None:
+            history.groups[stamp_ns] = {sensor: y - self._y0[list(self.sensors[sensor].outputs)]}
+            bisect.insort(history.stamps, stamp_ns)
+        else:
+            group[sensor] = y - self._y0[list(self.sensors[sensor].outputs)]
+        if newest is None or stamp_ns > newest:
+            self._run_from(stamp_ns, rerun=False)
+        else:
+            self._run_from(stamp_ns, rerun=True)
+        self._prune()
+
+    def add_input(self, stamp_ns: int, values: Any) -> None:
+        """Take an input stamped ``stamp_ns``; it holds from its stamp until the next one."""
+        u = np.asarray(values, dtype=float).reshape(-1)
+        if u.shape != (self.model.m,) or not np.all(np.isfinite(u)):
+            self.totals['rejected_inputs'] += 1
+            return
+        if self._too_old(stamp_ns) or (not self._base.prior and
+                                       stamp_ns <= int(self._base.stamp_ns or 0)):
+            self.totals['late_inputs'] += 1
+            return
+        history = self._history
+        at = bisect.bisect_right(history.input_stamps, stamp_ns)
+        if at and history.input_stamps[at - 1] == stamp_ns:
+            history.inputs[at - 1] = u - self._u0  # a re-sent input replaces the one before
+        else:
+            history.input_stamps.insert(at, stamp_ns)
+            history.inputs.insert(at, u - self._u0)
+        newest = self.newest_ns
+        if newest is not None and (stamp_ns < newest or
+                                   (stamp_ns == newest and self._feedthrough)):
+            # the input changes the predictions after its stamp (and y at it with D)
+            first = stamp_ns if self._feedthrough else stamp_ns + 1
+            self._run_from(first, rerun=True)
+
+    def check_timeouts(self, now_ns: int) -> list[str]:
+        """Count the sensors silent longer than their timeout; return those newly silent."""
+        silent = []
+        for name, sensor in self.sensors.items():
+            counts = self.counts[name]
+            last = counts.last_arrival_ns
+            if sensor.timeout <= 0.0 or last is None or counts.silent:
+                continue
+            if now_ns - last > sensor.timeout * 1e9:
+                counts.silent = True
+                counts.timeouts += 1
+                silent.append(name)
+        return silent
+
+    def predict_to(self, now_ns: int) -> tuple[int, Array, Array]:
+        """
+        Return the estimate predicted to ``now_ns`` (inputs held) and its covariance.
+
+        Before the first measurement, the prior; at or before the newest stamp used, the
+        estimate there (the filter does not smooth back). Returns (stamp_ns, x, P).
+
+        """
+        latest = self._latest()
+        if latest.prior or latest.stamp_ns is None:  # no measurement yet: the prior
+            return now_ns, latest.x.copy(), latest.P.copy()
+        if now_ns <= latest.stamp_ns:
+            return latest.stamp_ns, latest.x.copy(), latest.P.copy()
+        x, P = self._predict(latest.x, latest.P, latest.stamp_ns, now_ns)
+        return now_ns, x, P
+
+    def diagnostics(self) -> dict[str, dict[str, object]]:
+        """Per sensor its counters, and under '' the session's."""
+        values: dict[str, dict[str, object]] = {name: counts.values()
+                                                for name, counts in self.counts.items()}
+        values[''] = {**self.totals, 'restart_ns': self.restart_ns,
+                      'history_stamps': len(self._history.stamps)}
+        return values
+
+    # -- filter --------------------------------------------------------------------------
+    def _latest(self) -> _Posterior:
+        stamps = self._history.stamps
+        posteriors = self._history.posteriors
+        for stamp in reversed(stamps):
+            if stamp in posteriors:
+                return posteriors[stamp]
+        return self._base
+
+    def _run_from(self, first_ns: int, rerun: bool) -> None:
+        """Process every kept stamp at or after ``first_ns`` from the estimate before it."""
+        history = self._history
+        at = bisect.bisect_left(history.stamps, first_ns)
+        for stamp in history.stamps[at:]:
+            history.posteriors.pop(stamp, None)
+        if rerun:
+            self.totals['reruns'] += 1
+            self.restart_ns = first_ns
+        state = self._base if at == 0 else history.posteriors[history.stamps[at - 1]]
+        for stamp in history.stamps[at:]:
+            state = self._update(state, stamp, first_ns if rerun else None)
+            history.posteriors[stamp] = state
+
+    def _update(self, before: _Posterior, stamp: int, restart_ns: int | None) -> _Posterior:
+        if before.prior or before.stamp_ns is None:
+            x, P = before.x, before.P
+        else:
+            x, P = self._predict(before.x, before.P, before.stamp_ns, stamp)
+        group = self._history.groups[stamp]
+        u = self._input_at(stamp)
+        used = tuple(name for name in self.sensors if name in group and
+                     not self._gate(stamp, name, group[name], x, P, u))
+        rows = [row for name in used for row in self.sensors[name].outputs]
+        C, D = self.model.C[rows], self.model.D[rows]
+        R = _block_diagonal([self.sensors[name].R for name in used])
+        e = np.concatenate([group[name] for name in used]) - C @ x - D @ u if used \
+            else np.zeros(0)
+        S = C @ P @ C.T + R
+        if self.mode == 'steady_state' and used:
+            M, _, P_post = self._steady_gain(used, rows, R)
+        else:
+            M = solve_small(S, C @ P.T).T if used else np.zeros((self.model.n, 0))
+            P_post = joseph_update(P, M, C, R) if used else P
+        x_post = x + M @ e
+        nis = float(e @ solve_small(S, e)) if used else 0.0
+        self.totals['updates'] += 1
+        self.sink.fused(FusedStep(stamp, used, x_post, P_post, e, S, nis,
+                                  self.totals['reruns'], restart_ns))
+        return _Posterior(stamp, x_post, P_post)
+
+    def _gate(self, stamp: int, name: str, y: Array, x: Array, P: Array, u: Array) -> bool:
+        """Whether this sensor's measurement lies beyond its NIS gate (counted once)."""
+        sensor, counts = self.sensors[name], self.counts[name]
+        rows = list(sensor.outputs)
+        C = self.model.C[rows]
+        e = y - C @ x - self.model.D[rows] @ u
+        nis = float(e @ solve_small(C @ P @ C.T + sensor.R, e))
+        first_time = (stamp, name) not in self._gated
+        if nis > counts.gate_nis:
+            if first_time:
+                counts.gated += 1
+                self._gated.add((stamp, name))
+            return True
+        counts.nis_sum += nis
+        counts.nis_count += 1
+        return False
+
+    def _steady_gain(self, used: tuple[str, ...], rows: list[int],
+                     R: Array) -> tuple[Array, Array, Array]:
+        """Return the steady filter gain of one set of sensors, computed once."""
+        gain = self._gains.get(used)
+        if gain is None:
+            names = self.model.output_names
+            model = replace(self.model, C=self.model.C[rows], D=self.model.D[rows],
+                            output_names=tuple(names[r] for r in rows) if names else names)
+            gain = filter_gain(model, self.Q, R)
+            self._gains[used] = gain
+        return gain
+
+    def _predict(self, x: Array, P: Array, start_ns: int, end_ns: int) -> tuple[Array, Array]:
+        """Predict from ``start_ns`` to ``end_ns``, each input held from its stamp."""
+        history = self._history
+        at = bisect.bisect_right(history.input_stamps, start_ns)
+        t = start_ns
+        u = self._input_at(start_ns)
+        while t < end_ns:
+            change = history.input_stamps[at] if at < len(history.input_stamps) else end_ns
+            until = min(change, end_ns)
+            if until > t:
+                x, P = self._predict_interval(x, P, u, until - t)
+                t = until
+            if t == change and at < len(history.input_stamps):
+                u = history.inputs[at]
+                at += 1
+        return x, P
+
+    def _predict_interval(self, x: Array, P: Array, u: Array,
+                          interval_ns: int) -> tuple[Array, Array]:
+        if self._models is None:  # whole Ts steps on the grid
+            A, B = self.model.A, self.model.B
+            for _ in range(int(round(interval_ns / self._dt_ns))):
+                x = A @ x + B @ u
+                P = A @ P @ A.T + self._GQG
+        else:
+            model = self._models.at(interval_ns)
+            x = model.A @ x + model.B @ u
+            P = model.A @ P @ model.A.T + (interval_ns / self._dt_ns) * self._GQG
+        return x, 0.5 * (P + P.T)
+
+    def _input_at(self, stamp: int) -> Array:
+        history = self._history
+        at = bisect.bisect_right(history.input_stamps, stamp)
+        return history.inputs[at - 1] if at else np.zeros(self.model.m)
+
+    # -- history -------------------------------------------------------------------------
+    def _too_old(self, stamp_ns: int) -> bool:
+        newest = self.newest_ns
+        if newest is None:
+            return False
+        if not self._base.prior and self._base.stamp_ns is not None and \
+                stamp_ns <= self._base.stamp_ns:
+            return True
+        return stamp_ns < newest - self._history_ns
+
+    def _on_grid(self, stamp_ns: int) -> bool:
+        if self._models is not None or self.newest_ns is None:
+            return True
+        offset = (stamp_ns - self.newest_ns) % self._dt_ns
+        return min(offset, self._dt_ns - offset) <= max(1000, self._dt_ns // 1000)
+
+    def _prune(self) -> None:
+        """Forget what lies more than history_length before the newest stamp used."""
+        history = self._history
+        newest = history.stamps[-1]
+        keep = bisect.bisect_left(history.stamps, newest - self._history_ns)
+        if keep == 0:
+            return
+        self._base = history.posteriors[history.stamps[keep - 1]]
+        for stamp in history.stamps[:keep]:
+            del history.groups[stamp]
+            history.posteriors.pop(stamp, None)
+        del history.stamps[:keep]
+        self._gated = {item for item in self._gated if item[0] > int(self._base.stamp_ns or 0)}
+        held = bisect.bisect_right(history.input_stamps, int(self._base.stamp_ns or 0)) - 1
+        if held > 0:  # the input held at the base stays; older ones are not needed
+            del history.input_stamps[:held]
+            del history.inputs[:held]
+
+
+def _checked_sensor(sensor: Sensor, outputs: int) -> Sensor:
+    rows = tuple(int(row) for row in sensor.outputs)
+    if not rows or len(set(rows)) != len(rows) or min(rows) < 0 or max(rows) >= outputs:
+        raise ConfigError(f'sensors.{sensor.name}.outputs must name distinct model outputs '
+                          f'(0 to {outputs - 1}); got {list(sensor.outputs)}')
+    R = np.asarray(sensor.R, dtype=float)
+    if R.ndim < 2:
+        R = np.diag(np.broadcast_to(R.reshape(-1), (len(rows),)).astype(float))
+    if R.shape != (len(rows), len(rows)) or not np.all(np.isfinite(R)) or \
+            not np.allclose(R, R.T) or np.linalg.eigvalsh(R).min() <= 0.0:
+        raise ConfigError(f'sensors.{sensor.name}.R must be a positive definite '
+                          f'{len(rows)}x{len(rows)} matrix (or {len(rows)} variances); '
+                          f'got {R.tolist()}')
+    return replace(sensor, outputs=rows, R=R)
+
+
+def _block_diagonal(blocks: Sequence[Array]) -> Array:
+    size = sum(block.shape[0] for block in blocks)
+    out = np.zeros((size, size))
+    at = 0
+    for block in blocks:
+        q = block.shape[0]
+        out[at:at + q, at:at + q] = block
+        at += q
+    return out
+
+
+@dataclass(frozen=True)
+class FusedRun:
+    """
+    The final estimate of every stamp of :func:`run_fused`, in stamp order.
+
+    Attributes
+    ----------
+    stamp_ns : (N,) int ndarray
+    x_post : (N, n) ndarray
+    P_post : (N, n, n) ndarray
+    sensors : list of tuple of str
+        The sensors used at each stamp.
+    diagnostics : dict
+        :meth:`FusionSession.diagnostics` at the end.
+
+    """
+
+    stamp_ns: NDArray[np.int64]
+    x_post: Array
+    P_post: Array
+    sensors: list[tuple[str, ...]]
+    diagnostics: dict[str, dict[str, object]]
+
+
+class FusedSteps:
+    """A sink that keeps the latest estimate of every stamp (a re-run replaces it)."""
+
+    def __init__(self) -> None:
+        self.latest: dict[int, FusedStep] = {}
+        self.published: list[FusedStep] = []
+
+    def fused(self, step: FusedStep) -> None:
+        self.latest[step.stamp_ns] = step
+        self.published.append(step)
+
+    def notice(self, kind: str, text: str) -> None:
+        """Say nothing offline: the counts tell."""
+
+    def run(self, diagnostics: dict[str, dict[str, object]]) -> FusedRun:
+        stamps = sorted(self.latest)
+        steps = [self.latest[stamp] for stamp in stamps]
+        n = steps[0].x_post.shape[0] if steps else 0
+        return FusedRun(np.array(stamps, dtype=np.int64),
+                        np.array([s.x_post for s in steps]).reshape(len(steps), n),
+                        np.array([s.P_post for s in steps]).reshape(len(steps), n, n),
+                        [s.sensors for s in steps], diagnostics)
+
+
+def run_fused(model: LinearModel, Q: Any, sensors: Sequence[Sensor],
+              streams: Mapping[str, tuple[Sequence[int], Any]],
+              inputs: tuple[Sequence[int], Any] | None = None, **options: Any) -> FusedRun:
+    """
+    Run a :class:`FusionSession` over recorded streams, events in stamp order.
+
+    Parameters
+    ----------
+    model, Q, sensors
+        As :class:`FusionSession`.
+    streams : mapping of sensor name to (stamps_ns, values)
+        Each sensor's stamps [ns] and its values, (N, q).
+    inputs : (stamps_ns, values), optional
+        Input stamps and values (N, m); none: u = 0.
+    **options
+        ``continuous``, ``history_length``, ``x0``, ``P0``, ``mode``, ``gate_false_alarm``,
+        ``u0``, ``y0`` of :class:`FusionSession`.
+
+    Returns
+    -------
+    FusedRun
+        The estimate of every stamp (what a node publishes last for it).
+
+    """
+    unknown = set(streams) - {sensor.name for sensor in sensors}
+    if unknown:
+        raise ConfigError(f'streams name sensors that are not configured: '
+                          f'{", ".join(sorted(unknown))}; add them to sensors')
+    sink = FusedSteps()
+    session = FusionSession(model, Q, sensors, sink, **options)
+    events: list[tuple[int, int, str, Any]] = []
+    if inputs is not None:
+        stamps, values = inputs
+        us = np.asarray(values, dtype=float).reshape(len(stamps), model.m)
+        events += [(int(t), 0, '', us[k]) for k, t in enumerate(stamps)]
+    order = {sensor.name: k for k, sensor in enumerate(sensors)}
+    for name, (stamps, values) in streams.items():
+        ys = np.asarray(values, dtype=float).reshape(len(stamps), -1)
+        events += [(int(t), 1 + order[name], name, ys[k]) for k, t in enumerate(stamps)]
+    for stamp, kind, name, value in sorted(events, key=lambda event: event[:2]):
+        if kind == 0:
+            session.add_input(stamp, value)
+        else:
+            session.add_measurement(name, stamp, value)
+    return sink.run(session.diagnostics())

@@ -1,0 +1,266 @@
+"""
+Several sensors, one Kalman estimate (issue 23): sysid.estimators.fusion against a sequential
+Kalman filter written here with numpy alone, shuffled arrival against in-order, history bounds.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sysid.errors import ConfigError
+from sysid.estimators.fusion import FusedSteps, FusionSession, run_fused, Sensor
+from sysid.estimators.kalman import run_kalman
+from sysid.models.statespace import LinearModel
+
+TS = 0.05
+A_C = np.array([[0.0, 1.0], [-1.0, -1.0]])
+B_C = np.array([[0.0], [1.0]])
+C_ALL = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+Q = 0.01 * np.eye(2)
+P0 = np.diag([2.0, 0.5])
+X0 = np.array([0.3, -0.2])
+MS = 1_000_000
+SENSORS = (Sensor('ultrasonic', (0,), np.array([[0.04]])),
+           Sensor('pressure', (1,), np.array([[0.0004]])),
+           Sensor('flow', (2,), np.array([[0.01]])))
+RATES_MS = {'ultrasonic': 50, 'pressure': 500, 'flow': 143}  # 20, 2 and 7 Hz
+DELAY_MS = {'ultrasonic': 0, 'pressure': 300, 'flow': 20}  # the pressure comes 0.3 s late
+
+
+def expm(M: np.ndarray) -> np.ndarray:
+    """exp(M) by scaling and squaring of the Taylor series (numpy only)."""
+    squarings = max(0, int(np.ceil(np.log2(max(np.abs(M).sum(axis=1).max(), 1e-300) / 0.25))))
+    scaled = M / 2.0 ** squarings
+    term, out = np.eye(len(M)), np.eye(len(M))
+    for k in range(1, 25):
+        term = term @ scaled / k
+        out = out + term
+    for _ in range(squarings):
+        out = out @ out
+    return out
+
+
+def zoh(interval: float) -> tuple[np.ndarray, np.ndarray]:
+    block = np.zeros((3, 3))
+    block[:2, :2], block[:2, 2:] = A_C, B_C
+    E = expm(block * interval)
+    return E[:2, :2], E[:2, 2:]
+
+
+def sequential_filter(events: list[tuple[int, str, np.ndarray]], inputs: list[tuple[int, float]],
+                      sensors: tuple[Sensor, ...]) -> dict[int, np.ndarray]:
+    """An independent Kalman filter: one sensor at a time, in stamp order; x(t|t) per stamp."""
+    by_name = {s.name: s for s in sensors}
+    x, P, t = X0.copy(), P0.copy(), None
+    out: dict[int, np.ndarray] = {}
+    for stamp, name, y in sorted(events, key=lambda e: (e[0], [s.name for s in sensors]
+                                                         .index(e[1]))):
+        if t is not None and stamp > t:
+            points = sorted({t, stamp} | {s for s, _ in inputs if t < s < stamp})
+            for a, b in zip(points[:-1], points[1:]):
+                u = [v for s, v in inputs if s <= a]
+                u_now = np.array([u[-1] if u else 0.0])
+                Ad, Bd = zoh((b - a) / 1e9)
+                x = Ad @ x + Bd @ u_now
+                P = Ad @ P @ Ad.T + (b - a) / (TS * 1e9) * Q
+        t = stamp
+        sensor = by_name[name]
+        C = C_ALL[list(sensor.outputs)]
+        K = P @ C.T @ np.linalg.inv(C @ P @ C.T + sensor.R)
+        x = x + K @ (y - C @ x)
+        P = (np.eye(2) - K @ C) @ P
+        out[stamp] = x.copy()
+    return out
+
+
+def simulate(seconds: float, names: tuple[str, ...], seed: int = 3):
+    """Stamped measurements of each sensor and inputs held at 10 Hz, from one true run."""
+    rng = np.random.default_rng(seed)
+    inputs = [(k * 100 * MS, float(np.sin(0.7 * k))) for k in range(int(seconds * 10))]
+    fine_ms = 1
+    x, truth = np.zeros(2), {}
+    Ad, Bd = zoh(fine_ms / 1000)
+    for k in range(int(seconds * 1000)):
+        truth[k] = x.copy()
+        u = inputs[min(k // 100, len(inputs) - 1)][1]
+        x = Ad @ x + Bd[:, 0] * u + rng.normal(0, 0.002, 2)
+    events = []
+    for name in names:
+        sensor = next(s for s in SENSORS if s.name == name)
+        for t_ms in range(7, int(seconds * 1000), RATES_MS[name]):
+            C = C_ALL[list(sensor.outputs)]
+            y = C @ truth[t_ms] + rng.normal(0, np.sqrt(sensor.R[0, 0]), 1)
+            events.append((t_ms * MS, name, y))
+    return events, inputs
+
+
+def streams_of(events):
+    streams: dict[str, tuple[list[int], list[np.ndarray]]] = {}
+    for stamp, name, y in events:
+        streams.setdefault(name, ([], []))
+        streams[name][0].append(stamp)
+        streams[name][1].append(y)
+    return streams
+
+
+def continuous() -> LinearModel:
+    return LinearModel.from_matrices(A_C, B_C, C_ALL, np.zeros((3, 1)), np.eye(2))
+
+
+def discrete() -> LinearModel:
+    return continuous().discretize(TS)
+
+
+def fused(events, inputs, sensors, **options):
+    input_stamps = [s for s, _ in inputs]
+    values = np.array([[v] for _, v in inputs])
+    return run_fused(discrete(), Q, sensors, streams_of(events), (input_stamps, values),
+                     continuous=continuous(), x0=X0, P0=P0, **options)
+
+
+@pytest.mark.parametrize('names', [('ultrasonic', 'pressure'),
+                                   ('ultrasonic', 'pressure', 'flow')])
+def test_fused_run_equals_an_independent_sequential_filter(names):
+    sensors = tuple(s for s in SENSORS if s.name in names)
+    events, inputs = simulate(6.0, names)
+    run = fused(events, inputs, sensors, history_length=1.0)
+    reference = sequential_filter(events, inputs, sensors)
+    assert list(run.stamp_ns) == sorted(reference)
+    expected = np.array([reference[s] for s in run.stamp_ns])
+    np.testing.assert_allclose(run.x_post, expected, rtol=0, atol=1e-9)
+    # several sensors at one stamp (t = 7 ms: all of them) are one update
+    assert set(run.sensors[0]) == set(names)
+    assert run.diagnostics['pressure']['samples'] == 12
+
+
+def arrive(session: FusionSession, events, inputs, delays_ms) -> None:
+    """Feed events in the order of their arrival (stamp + delay), inputs with no delay."""
+    timeline = [(stamp + delays_ms[i] * MS, 1, i) for i, (stamp, _, _) in enumerate(events)]
+    timeline += [(stamp, 0, i) for i, (stamp, _) in enumerate(inputs)]
+    for now, kind, i in sorted(timeline):
+        if kind == 0:
+            session.add_input(inputs[i][0], [inputs[i][1]])
+        else:
+            stamp, name, y = events[i]
+            session.add_measurement(name, stamp, y, now_ns=now)
+
+
+def session_of(sink, sensors, history_length):
+    return FusionSession(discrete(), Q, sensors, sink, continuous=continuous(),
+                         history_length=history_length, x0=X0, P0=P0)
+
+
+def test_delayed_and_shuffled_arrival_equals_in_order_arrival():
+    names = ('ultrasonic', 'pressure', 'flow')
+    events, inputs = simulate(6.0, names, seed=5)
+    in_order = fused(events, inputs, SENSORS, history_length=1.0)
+    rng = np.random.default_rng(11)
+    delays = [DELAY_MS[name] + int(rng.integers(0, 600)) for _, name, _ in events]
+    sink = FusedSteps()
+    session = session_of(sink, SENSORS, history_length=1.0)
+    arrive(session, events, inputs, delays)
+    shuffled = sink.run(session.diagnostics())
+    np.testing.assert_array_equal(shuffled.stamp_ns, in_order.stamp_ns)
+    np.testing.assert_allclose(shuffled.x_post, in_order.x_post, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(shuffled.P_post, in_order.P_post, rtol=0, atol=1e-9)
+    totals = session.diagnostics()['']
+    assert totals['reruns'] > 0 and sum(session.diagnostics()[n]['late'] for n in names) == 0
+    reran = [step for step in sink.published if step.restart_ns is not None]
+    assert reran and all(step.stamp_ns >= step.restart_ns for step in reran)
+
+
+def test_a_measurement_older_than_the_history_is_dropped_and_counted():
+    names = ('ultrasonic', 'pressure')
+    events, inputs = simulate(4.0, names, seed=8)
+    late_index = next(i for i, (stamp, name, _) in enumerate(events)
+                      if name == 'pressure' and stamp > 2000 * MS)
+    delays = [1500 if i == late_index else 0 for i in range(len(events))]
+    sink = FusedSteps()
+    session = session_of(sink, SENSORS[:2], history_length=1.0)
+    arrive(session, events, inputs, delays)
+    assert session.diagnostics()['pressure']['late'] == 1
+    without = [e for i, e in enumerate(events) if i != late_index]
+    expected = fused(without, inputs, SENSORS[:2], history_length=1.0)
+    got = sink.run(session.diagnostics())
+    np.testing.assert_allclose(got.x_post, expected.x_post, rtol=0, atol=1e-9)
+
+
+def test_a_late_input_reruns_the_predictions_after_it():
+    names = ('ultrasonic',)
+    events, inputs = simulate(3.0, names, seed=2)
+    in_order = fused(events, inputs, SENSORS[:1], history_length=1.0)
+    sink = FusedSteps()
+    session = session_of(sink, SENSORS[:1], history_length=1.0)
+    timeline = [(stamp, 1, i) for i, (stamp, _, _) in enumerate(events)]
+    timeline += [(stamp + 250 * MS, 0, i) for i, (stamp, _) in enumerate(inputs)]
+    for _, kind, i in sorted(timeline):
+        if kind == 0:
+            session.add_input(inputs[i][0], [inputs[i][1]])
+        else:
+            session.add_measurement(events[i][1], events[i][0], events[i][2])
+    np.testing.assert_allclose(sink.run({}).x_post, in_order.x_post, rtol=0, atol=1e-9)
+
+
+def test_predict_to_now_holds_the_input_over_the_real_interval():
+    events, inputs = simulate(1.0, ('ultrasonic',))
+    sink = FusedSteps()
+    session = session_of(sink, SENSORS[:1], history_length=1.0)
+    arrive(session, events, inputs, [0] * len(events))
+    last = sink.published[-1]
+    stamp, x, _ = session.predict_to(last.stamp_ns + 30 * MS)
+    Ad, Bd = zoh(0.030)
+    np.testing.assert_allclose(x, Ad @ last.x_post + Bd[:, 0] * inputs[-1][1], atol=1e-12)
+    assert stamp == last.stamp_ns + 30 * MS
+
+
+def test_steady_state_single_sensor_on_the_grid_equals_the_kalman_filter():
+    model = discrete()
+    sensor = Sensor('all', (0, 1, 2), np.diag([0.04, 0.0004, 0.01]))
+    rng = np.random.default_rng(1)
+    y = rng.normal(0, 0.1, (40, 3))
+    u = rng.normal(0, 1, (40, 1))
+    stamps = [k * int(TS * 1e9) for k in range(40)]
+    run = run_fused(model, Q, [sensor], {'all': (stamps, y)}, (stamps, u),
+                    mode='steady_state', x0=X0)
+    reference = run_kalman(model, Q, sensor.R, u, y, x0=X0, mode='steady_state')
+    np.testing.assert_allclose(run.x_post, reference.x_post, rtol=0, atol=1e-9)
+
+
+def test_grid_mode_equals_the_kalman_filter_with_all_outputs():
+    model = discrete()
+    sensor = Sensor('all', (0, 1, 2), np.diag([0.04, 0.0004, 0.01]))
+    rng = np.random.default_rng(4)
+    y = rng.normal(0, 0.1, (30, 3))
+    u = rng.normal(0, 1, (30, 1))
+    stamps = [k * int(TS * 1e9) for k in range(30)]
+    run = run_fused(model, Q, [sensor], {'all': (stamps, y)}, (stamps, u), x0=X0, P0=P0)
+    reference = run_kalman(model, Q, sensor.R, u, y, x0=X0, P0=P0)
+    np.testing.assert_allclose(run.x_post, reference.x_post, rtol=0, atol=1e-9)
+
+
+def test_timeouts_rejections_and_duplicates_are_counted_per_sensor():
+    sink = FusedSteps()
+    sensors = (Sensor('a', (0,), np.array([[0.1]]), timeout=0.5), SENSORS[1])
+    session = session_of(sink, sensors, history_length=1.0)
+    session.add_measurement('a', 0, [1.0])
+    session.add_measurement('a', 0, [1.0])
+    session.add_measurement('a', 10 * MS, [float('nan')])
+    session.add_measurement('pressure', 10 * MS, [1.0, 2.0])
+    assert session.check_timeouts(400 * MS) == []
+    assert session.check_timeouts(600 * MS) == ['a']
+    assert session.check_timeouts(900 * MS) == []  # counted once per silence
+    values = session.diagnostics()
+    assert (values['a']['duplicates'], values['a']['rejected'], values['a']['timeouts'],
+            values['pressure']['rejected']) == (1, 1, 1, 1)
+
+
+@pytest.mark.parametrize('sensor, words', [
+    (Sensor('bad', (3,), np.array([[1.0]])), 'sensors.bad.outputs'),
+    (Sensor('bad', (0, 0), np.eye(2)), 'sensors.bad.outputs'),
+    (Sensor('bad', (0,), np.array([[-1.0]])), 'sensors.bad.R'),
+    (Sensor('bad', (0, 1), np.eye(3)), 'sensors.bad.R'),
+])
+def test_a_wrong_sensor_is_refused_in_one_line(sensor, words):
+    with pytest.raises(ConfigError, match=words) as error:
+        FusionSession(discrete(), Q, [sensor], FusedSteps())
+    assert '\n' not in str(error.value)
