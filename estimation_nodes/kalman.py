@@ -36,7 +36,7 @@ __all__ = ['KalmanNode', 'main']
 
 
 # Any: the contract's Estimator.model is a LinearModel, the EKF's and UKF's a NonlinearModel.
-class KalmanNode(EstimatorNode[Any]):
+class KalmanNode(EstimatorNode):
     """The kalman node."""
 
     specs = KALMAN
@@ -72,9 +72,10 @@ class KalmanNode(EstimatorNode[Any]):
 
     def apply(self, candidate: Any) -> None:
         noise, model_changed = candidate
+        assert self.session is not None  # apply runs only on a configured node
         if model_changed:
             # A new model: rebuild on it from the running estimate and covariance.
-            self.estimator = estimator_from_params(
+            self.session.estimator = estimator_from_params(
                 self.params, x0=self.estimator.x_prior, P0=self.estimator.P_prior)
         else:
             self.estimator.set_noise(noise.Q, noise.R)

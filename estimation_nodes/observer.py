@@ -21,7 +21,7 @@ from sysid.io.config import observer_from_params, poles_from_params
 __all__ = ['ObserverNode', 'main']
 
 
-class ObserverNode(EstimatorNode[LuenbergerObserver]):
+class ObserverNode(EstimatorNode):
     """The observer node."""
 
     specs = OBSERVER
@@ -45,8 +45,7 @@ class ObserverNode(EstimatorNode[LuenbergerObserver]):
         return poles_from_params(params, self.model.plant_order, self.model.dt or 0.0)
 
     def apply(self, candidate: Any) -> None:
-        assert self.runner is not None
-        self.runner.estimator.set_poles(candidate)
+        self.estimator.set_poles(candidate)
 
 
 def main(args: Sequence[str] | None = None) -> int:

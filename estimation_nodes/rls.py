@@ -73,7 +73,7 @@ def parameter_values(estimator: Any, step: RlsStep) -> list[float]:
     return [float(v) for v in values]
 
 
-class RlsNode(EstimatorNode[Any]):
+class RlsNode(EstimatorNode):
     """The rls node."""
 
     specs = RLS
@@ -112,8 +112,9 @@ class RlsNode(EstimatorNode[Any]):
 
     def apply(self, candidate: Any) -> None:
         params, restart, fresh, gate = candidate
+        assert self.session is not None  # apply runs only on a configured node
         if restart:
-            self.estimator = fresh
+            self.session.estimator = fresh
             self.model = self.model_for(params)
         elif hasattr(self.estimator, 'set_forgetting'):
             self.estimator.set_forgetting(params['forgetting'])

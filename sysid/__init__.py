@@ -51,6 +51,7 @@ if TYPE_CHECKING:
     )
     from sysid.estimators import (
         align_by_stamp,
+        EstimationSession,
         Estimator,
         hold_missing_inputs,
         KalmanFilter,
@@ -149,6 +150,7 @@ if TYPE_CHECKING:
 _EXPORTS = {
     'timing_from_params': 'sysid.io',
     'run_stamped': 'sysid.estimators',
+    'EstimationSession': 'sysid.estimators',
     'continuous_model_from_params': 'sysid.io',
     'Timing': 'sysid.estimators',
     'StampedEstimator': 'sysid.estimators',
@@ -273,6 +275,7 @@ __all__ = [
     'DataError',
     'DataFileError',
     'DimensionError',
+    'EstimationSession',
     'Estimator',
     'EulerFit',
     'Excitation',

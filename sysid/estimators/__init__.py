@@ -30,11 +30,13 @@ if TYPE_CHECKING:
         StampPairer,
         Timing,
     )
+    from sysid.estimators.session import EstimationSession
     from sysid.estimators.stamped import run_stamped, StampedEstimator, StampedRun
 
 # Loaded on first use (sysid._lazy): importing one subpackage does not import all.
 _EXPORTS = {
     'run_stamped': 'sysid.estimators.stamped',
+    'EstimationSession': 'sysid.estimators.session',
     'Timing': 'sysid.estimators.pairing',
     'StampedSample': 'sysid.estimators.pairing',
     'StampedRun': 'sysid.estimators.stamped',
@@ -61,6 +63,7 @@ _EXPORTS = {
 __getattr__ = lazy_getattr(__name__, _EXPORTS, globals())
 
 __all__ = [
+    'EstimationSession',
     'Estimator',
     'KALMAN_MODES',
     'KalmanFilter',

@@ -108,6 +108,11 @@ def _model_scale(model: Any) -> float:
     return max([1.0, *entries])
 
 
+#: How far beyond the largest magnitude used so far a value of an estimator without a model
+#: may lie (a measurement of 1e60 among values of order 1 put an rls node's a1 at -7e41).
+DATA_SCALE_FACTOR = 1e6
+
+
 def value_limit(model: Any) -> float:
     """
     Largest magnitude of an input, measurement or estimate the guard lets through.
@@ -290,6 +295,10 @@ class GuardedEstimator(Generic[EstimatorT]):
         self._rebuild = rebuild
         self.settings = settings or GuardSettings()
         self.limit = value_limit(getattr(estimator, 'model', None))
+        # An estimator without a model (the recursive identifiers) has no scale of its own:
+        # its data bound them, DATA_SCALE_FACTOR times the largest magnitude used so far.
+        self._data_scale = None if getattr(estimator, 'model', None) is not None else \
+            {'u': 1.0, 'y': 1.0}
         outputs = int(getattr(getattr(estimator, 'model', None), 'p', 1))
         self.threshold = gate_threshold(self.settings.gate_false_alarm, outputs)
         self.counts = {'numerical_failures': 0, 'gated': 0, 'reinitializations': 0,
@@ -321,6 +330,8 @@ class GuardedEstimator(Generic[EstimatorT]):
         Counts the rejection as ``rejected_magnitude``.
 
         """
+        if self._data_scale is not None:
+            return self._check_data_scale(part, values)
         if within(values, self.limit):
             return None
         largest = float(np.abs(values).max())
@@ -328,6 +339,19 @@ class GuardedEstimator(Generic[EstimatorT]):
         what = 'input' if part == 'u' else 'measurement'
         return (f'{what} magnitude {largest:.3g} beyond {self.limit:.3g} (1e100 / the model '
                 'scale): cannot be estimated with')
+
+    def _check_data_scale(self, part: str, values: Array) -> str | None:
+        """Check a value of an estimator without a model against the data's own scale."""
+        assert self._data_scale is not None
+        scale = self._data_scale[part]
+        largest = float(np.abs(values).max()) if values.size else 0.0
+        if not math.isfinite(largest) or largest > DATA_SCALE_FACTOR * scale:
+            self.counts['rejected_magnitude'] += 1
+            what = 'input' if part == 'u' else 'measurement'
+            return (f'{what} magnitude {largest:.3g} beyond {DATA_SCALE_FACTOR:.0e} times the '
+                    f'largest so far ({scale:.3g}, at least 1): cannot be estimated with')
+        self._data_scale[part] = max(scale, largest)
+        return None
 
     def reset(self) -> None:
         """Re-initialize the estimator to its initial state; gating restarts."""

@@ -122,10 +122,6 @@ class RlsStep:
         Equation-error variance estimate.
     updated : bool
         False while the regressor still lacks past samples, or without a measurement.
-    nis : float
-        e_k^2 over its predicted variance before the update (NaN while there is none): the
-        guard gates a measurement far beyond the data's scale with it, as the Kalman
-        filter's.
 
     """
 
@@ -136,7 +132,6 @@ class RlsStep:
     std: Array
     sigma2: float
     updated: bool
-    nis: float = math.nan
 
 
 class _ArxRecursion:
@@ -253,16 +248,13 @@ class RecursiveLeastSquares(_ArxRecursion):
         y_k = None if y is None else (float(as_vector('y', y, 1)[0]) if np.ndim(y)
                                       else as_number('y', y))
         phi = self.regressor() if y_k is not None else None
-        e = nis = math.nan
+        e = math.nan
         if phi is not None and y_k is not None:
             lam, P, C = self._lam, self._P, self._C
             e = y_k - float(phi @ self.theta)
             Pphi = P @ phi
             gain = Pphi / (lam + float(phi @ Pphi))
             scale = 1.0 + float(phi @ C @ phi)
-            s2 = self.sigma2  # before this sample: an outlier must not scale its own test
-            if s2 > 0.0:
-                nis = e * e / (s2 * scale)
             self.theta = self.theta + gain * e
             P = (P - np.outer(gain, Pphi)) / lam
             self._P = 0.5 * (P + P.T)
@@ -276,7 +268,7 @@ class RecursiveLeastSquares(_ArxRecursion):
         cov = self.covariance()
         return RlsStep(x_post=self.theta.copy(), x_pred=self.theta.copy(), P_post=cov,
                        innovation=np.array([e]), std=np.sqrt(np.clip(np.diag(cov), 0, None)),
-                       sigma2=self.sigma2, updated=phi is not None, nis=nis)
+                       sigma2=self.sigma2, updated=phi is not None)
 
 
 class KalmanParameterTracker(_ArxRecursion):
@@ -319,11 +311,10 @@ class KalmanParameterTracker(_ArxRecursion):
                                       else as_number('y', y))
         phi = self.regressor() if y_k is not None else None
         P = self._P + self.q * np.eye(self.theta.size)
-        e = nis = math.nan
+        e = math.nan
         if phi is not None and y_k is not None:
             e = y_k - float(phi @ self.theta)
             S = float(phi @ P @ phi) + self.r
-            nis = e * e / S
             gain = P @ phi / S
             self.theta = self.theta + gain * e
             Imk = np.eye(phi.size) - np.outer(gain, phi)
@@ -333,7 +324,7 @@ class KalmanParameterTracker(_ArxRecursion):
         self.remember(u_k, y_k)
         return RlsStep(x_post=self.theta.copy(), x_pred=self.theta.copy(), P_post=self._P.copy(),
                        innovation=np.array([e]), std=np.sqrt(np.diag(self._P)), sigma2=self.r,
-                       updated=phi is not None, nis=nis)
+                       updated=phi is not None)
 
 
 class AdaptationGate:

@@ -8,7 +8,8 @@ between two measurements (exact ZOH at that interval, cached by :class:`Interval
 anything else runs on the Ts grid. A node may begin a step with its measurement before
 the input is known (:meth:`StampedEstimator.begin`; no feedthrough) and finish it when
 the pairer releases the sample: the numbers are those of one step. :func:`run_stamped` is
-the offline equivalent of a node, used by the live-equals-offline tests.
+the offline equivalent of a node (the same :class:`~sysid.estimators.session.EstimationSession`),
+used by the live-equals-offline tests.
 """
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ from numpy.typing import NDArray
 
 from sysid.errors import ConfigError
 from sysid.estimators.guard import GuardedEstimator, GuardedStep, GuardSettings
-from sysid.estimators.pairing import SNAP_NS, StampedSample, StampPairer, Timing
+from sysid.estimators.pairing import SNAP_NS, StampedSample, Timing
 from sysid.models.statespace import LinearModel
 from sysid.timebase import to_seconds
 
@@ -219,9 +220,13 @@ class StampedRun:
 
 def run_stamped(make: Callable[[], Any], timing: Timing, continuous: LinearModel | None,
                 u_stamps_ns: Sequence[int], u: Any, y_stamps_ns: Sequence[int],
-                y: Any, guard: GuardSettings | None = None) -> StampedRun:
+                y: Any, guard: GuardSettings | None = None, u0: Any = None,
+                y0: Any = None) -> StampedRun:
     """
     Run an estimator over stamped input and measurement events, exactly as the nodes do.
+
+    The events go through the same :class:`~sysid.estimators.session.EstimationSession`
+    a node drives, in stamp order (an input before a measurement of the same stamp).
 
     Parameters
     ----------
@@ -242,6 +247,9 @@ def run_stamped(make: Callable[[], Any], timing: Timing, continuous: LinearModel
     guard : GuardSettings, optional
         The node's gate settings (:func:`sysid.io.config.guard_settings_from_params`);
         default no gating.
+    u0, y0 : array_like, optional
+        Operating point (``model.u0``, ``model.y0``; :func:`sysid.io.config.operating_point`):
+        the estimator runs on u - u0 and y - y0, as the node does.
 
     Returns
     -------
@@ -251,26 +259,48 @@ def run_stamped(make: Callable[[], Any], timing: Timing, continuous: LinearModel
         ``input_wait``).
 
     """
-    runner = StampedEstimator(make, timing, continuous, guard)
-    m = runner.estimator.model.m
+    from sysid.estimators.session import EstimationSession  # it builds on this module
+    steps = _Steps()
+    m = make().model.m
+    session = EstimationSession(make, timing, continuous, guard, m, steps, u0, y0)
     us = np.asarray(u, dtype=float).reshape(len(u_stamps_ns), m)
     ys = np.asarray(y, dtype=float).reshape(len(y_stamps_ns), -1)
-    pairer = StampPairer(timing, m)
     events = sorted([(int(t), 0, k) for k, t in enumerate(u_stamps_ns)] +
                     [(int(t), 1, k) for k, t in enumerate(y_stamps_ns)])
-    samples: list[StampedSample] = []
     for stamp, kind, k in events:
-        samples += pairer.add_input(stamp, us[k]) if kind == 0 else \
-            pairer.add_measurement(stamp, ys[k])
-    samples += pairer.flush()  # the end of the data: what still waits has all its inputs
-    stepped = [(s, runner.step(s).result) for s in samples]
-    samples = [s for s, result in stepped if result is not None]
-    results = [result for _, result in stepped if result is not None]
-    stacked: dict[str, Array] = {}
-    if results:
-        for item in fields(results[0]):
-            values = [getattr(r, item.name) for r in results]
-            if isinstance(values[0], np.ndarray) or np.isscalar(values[0]):
-                stacked[item.name] = np.array(values, dtype=float)
-    return StampedRun(np.array([s.stamp_ns for s in samples], dtype=np.int64),
-                      np.array([s.prediction_ns for s in samples], dtype=np.int64), stacked)
+        if kind == 0:
+            session.add_input(stamp, us[k])
+        else:
+            session.add_measurement(stamp, ys[k])
+    session.flush()  # the end of the data: what still waits has all its inputs
+    return steps.stacked()
+
+
+class _Steps:
+    """The sink of :func:`run_stamped`: keeps every whole step."""
+
+    def __init__(self) -> None:
+        self.stamps: list[int] = []
+        self.predictions: list[int] = []
+        self.results: list[Any] = []
+
+    def corrected(self, result: Any, stamp_ns: int, corrected: bool) -> None:
+        """Ignore x(k|k) alone: the whole step comes with :meth:`predicted`."""
+
+    def predicted(self, result: Any, stamp_ns: int, prediction_ns: int) -> None:
+        self.stamps.append(stamp_ns)
+        self.predictions.append(prediction_ns)
+        self.results.append(result)
+
+    def notice(self, kind: str, text: str) -> None:
+        """Say nothing offline: the counts tell."""
+
+    def stacked(self) -> StampedRun:
+        fields_: dict[str, Array] = {}
+        if self.results:
+            for item in fields(self.results[0]):
+                values = [getattr(r, item.name) for r in self.results]
+                if isinstance(values[0], np.ndarray) or np.isscalar(values[0]):
+                    fields_[item.name] = np.array(values, dtype=float)
+        return StampedRun(np.array(self.stamps, dtype=np.int64),
+                          np.array(self.predictions, dtype=np.int64), fields_)

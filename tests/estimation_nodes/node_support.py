@@ -14,8 +14,16 @@ import numpy as np
 import pytest
 
 from estimation_nodes.pipeline import Collector, executable
-from sysid.estimators.kalman import run_kalman
-from sysid.io.config import load_params, model_from_params, noise_from_params, operating_point
+from sysid.estimators.stamped import run_stamped
+from sysid.io.config import (
+    continuous_model_from_params,
+    guard_settings_from_params,
+    kalman_from_params,
+    load_params,
+    model_from_params,
+    operating_point,
+    timing_from_params,
+)
 
 from support import REPO
 
@@ -139,18 +147,30 @@ class Graph:
 def kalman_node_equals_offline(series: dict[str, Any], params: Path, u: Any,
                                y: Any) -> tuple[Any, Any, Any, Any]:
     """
-    Check a kalman node's estimates against ``run_kalman`` on the same data, to 1e-9.
+    Check a kalman node's estimates against ``run_stamped`` on the same stamped data, to 1e-9.
 
-    Returns the model, the offline run and the operating point (u0, y0) of the params file.
+    The offline run gets the messages the node got (the series of plant/input and
+    plant/measurement) and the node's own parameters, operating point included: nothing
+    of the node's work is redone here. ``u`` and ``y`` (the recorded arrays) must be what
+    the series carry.
+
+    Returns the model, the offline x(k|k) (N, n) and the operating point (u0, y0).
 
     """
     section = load_params(params, 'kalman')
     model = model_from_params(section)
-    noise = noise_from_params(section, model, require_r_definite=True)
     u0, y0 = operating_point(section, model)
-    offline = run_kalman(model, noise.Q, noise.R, u - u0, y - y0)
-    live = series['kalman/estimate'].values()
-    assert live.shape == offline.x_post.shape
-    err = float(np.max(np.abs(live - offline.x_post)))
+    u_series, y_series = series['plant/input'], series['plant/measurement']
+    np.testing.assert_array_equal(u_series.values(), np.asarray(u).reshape(len(u), -1))
+    np.testing.assert_array_equal(y_series.values(), np.asarray(y).reshape(len(y), -1))
+    offline = run_stamped(lambda: kalman_from_params(section),
+                          timing_from_params(section, model),
+                          continuous_model_from_params(section), u_series.stamps,
+                          u_series.values(), y_series.stamps, y_series.values(),
+                          guard_settings_from_params(section), u0, y0)
+    live = series['kalman/estimate']
+    assert live.stamps == list(offline.stamp_ns)
+    x_post = offline.fields['x_post']
+    err = float(np.max(np.abs(live.values() - x_post)))
     assert err <= 1e-9, f'max |node - offline| = {err:.3g}'
-    return model, offline, u0, y0
+    return model, x_post, u0, y0

@@ -1,7 +1,7 @@
 """
 The identified-model round trip through real nodes: ``sysid fit --model ss|arx|armax --out
 m.yaml`` on a bag, then a ``kalman`` node with ``--params-file m.yaml`` over a replay of the
-same bag. Its estimates equal the offline Kalman filter (sysid.kalman.run_kalman) on the
+same bag. Its estimates equal the offline run (sysid.run_stamped, the same session) on the
 bag's samples minus the model's operating point, to 1e-9: the params file carries
 model.u0/model.y0 and the node applies them.
 
@@ -56,8 +56,8 @@ def test_kalman_node_runs_the_identified_model(ros_domain: int, tmp_path: Path, 
                                         'topics': '[/plant/input, /plant/measurement]'})
     series = run_pipeline(ros_domain, replay, [kalman], SAMPLES, tmp_path / 'run',
                           source_topics=('plant/input', 'plant/measurement'))
-    m, offline, u0, y0 = kalman_node_equals_offline(series, params, u, y)
+    m, x_post, u0, y0 = kalman_node_equals_offline(series, params, u, y)
     assert u0[0] == pytest.approx(5.0, abs=0.1) and y0[0] == pytest.approx(3.0, abs=0.5)
     # The filter tracks the output: its prediction error is near the noise level 0.02.
-    y_hat = offline.x_post @ m.C.T + (u - u0) @ m.D.T + y0
+    y_hat = x_post @ m.C.T + (u - u0) @ m.D.T + y0
     assert float(np.sqrt(np.mean((y_hat - y)[50:] ** 2))) < 0.05

@@ -62,9 +62,9 @@ def test_kalman_node_runs_a_two_by_two_identified_model(ros_domain: int,
                                         'topics': '[/plant/input, /plant/measurement]'})
     series = run_pipeline(ros_domain, replay, [kalman], SAMPLES, tmp_path / 'run',
                           source_topics=('plant/input', 'plant/measurement'))
-    m, offline, u0, y0 = kalman_node_equals_offline(series, params, u, y)
+    m, x_post, u0, y0 = kalman_node_equals_offline(series, params, u, y)
     assert (m.m, m.p, m.n) == (2, 2, 2)
     # The filtered output tracks both measurements to about their noise (std 0.05, 0.5).
-    y_hat = offline.x_post @ m.C.T + (u - u0) @ m.D.T + y0
+    y_hat = x_post @ m.C.T + (u - u0) @ m.D.T + y0
     rms = np.sqrt(np.mean((y_hat - y)[50:] ** 2, axis=0))
     assert rms[0] < 0.1 and rms[1] < 1.0, rms

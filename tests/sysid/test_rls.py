@@ -156,17 +156,21 @@ def test_bad_settings_are_refused() -> None:
     RecursiveLeastSquares(na=1, nb=1, delay=DELAY, dt=DT, forgetting=0.99),
     KalmanParameterTracker(na=1, nb=1, delay=DELAY, dt=DT, q=1e-6, r=3e-4)],
     ids=['rls', 'kalman_tracker'])
-def test_one_measurement_far_beyond_the_datas_scale_is_gated(estimator: Any) -> None:
+def test_one_measurement_far_beyond_the_datas_scale_is_refused(estimator: Any) -> None:
     # Issue 25, item 6: one y of 1e60 (below the 1e100 magnitude bound) put a1 at -7e41
-    # and T, K at NaN for every later sample (r: the equation error of v_k - a v_{k-1} +
-    # process noise, about 2.1e-4, with a margin). Its NIS (e^2 over the predicted variance
-    # before the update) is about 1e124: the guard gates it, as the Kalman filter's.
+    # and T, K at NaN for every later sample. An estimator without a model has no scale
+    # of its own: the guard bounds its values by the data's, 1e6 times the largest used
+    # so far; the 1e60 is refused as a node refuses it (counted), the run goes on.
     u, y = _fopdt_with_a_step_in_T()
     y = y.copy()
     y[1000] = 1e60
     guarded = GuardedEstimator(estimator, lambda: estimator, GuardSettings())
     for k in range(CHANGE):
-        result = guarded.step(np.array([u[k]]), np.array([y[k]]))
-    assert guarded.counts['gated'] == 1 and guarded.counts['reinitializations'] == 0
+        uk, yk = np.array([u[k]]), np.array([y[k]])
+        refused = guarded.check_value('u', uk) or guarded.check_value('y', yk)
+        result = guarded.step(uk, None if refused else yk)
+        if k == 1000:
+            assert refused and 'beyond 1e+06 times the largest so far' in refused
+    assert guarded.counts['rejected_magnitude'] == 1 and guarded.counts['gated'] == 0
     first = first_order_from_arx(result.result.x_post, result.result.P_post, DT, DELAY)
     assert first is not None and abs(first.T - 5.0) < 0.25 and abs(first.K - 2.0) < 0.1
