@@ -246,7 +246,8 @@ def run_linear(args: argparse.Namespace, data: IOData, source: str) -> int:
         header += ['noise.Q = K lambda K^T and noise.R = lambda of the innovation form; the '
                    'cross-covariance S = K lambda is in the sysid section (the nodes model '
                    'w and v as independent).',
-                   'Load with: --ros-args --params-file THIS_FILE (sections plant and kalman).']
+                   'Load with: --ros-args --params-file THIS_FILE (section /**: plant and kalman '
+                   'nodes of any name).']
         info: dict[str, Any] = {'label': label, 'structure': args.model}
         K = identified.K
         if poly is not None:
@@ -264,7 +265,7 @@ def run_linear(args: argparse.Namespace, data: IOData, source: str) -> int:
         path = write_model_file(args.out, model, identified.Q, identified.R, u0=identified.u0,
                                 y0=identified.y0, K=K, S=S, info=info, header=header)
         if not args.json:
-            print(f'wrote {path} (sections plant, kalman, sysid)')
+            print(f'wrote {path} (section /** for plant and kalman nodes of any name; sysid)')
     if args.plot:
         _plot(args.plot, identified, val, est, sub)
         if not args.json:

@@ -59,7 +59,7 @@ def run_mimo(args: argparse.Namespace, u_sig: SignalLike, y_sig: SignalLike,
     if args.out:
         _write(args.out, label, source, fit, data)
         if not args.json:
-            print(f'wrote {args.out} (sections plant, kalman, sysid)')
+            print(f'wrote {args.out} (section /** for plant and kalman nodes of any name; sysid)')
     return 0
 
 
@@ -118,7 +118,8 @@ def _write(path: str, label: str, source: str, fit: MimoFit, data: MimoData) -> 
                       f'{score.sim_fit_percent:.2f} %')
     header += ['noise.Q = K R K^T and noise.R = R of the innovation form; the cross-covariance '
                'S = K R is in the sysid section (the nodes model w and v as independent).',
-               'Load with: --ros-args --params-file THIS_FILE (sections plant and kalman).']
+               'Load with: --ros-args --params-file THIS_FILE (section /**: plant and kalman '
+               'nodes of any name).']
     S = np.vstack([fit.subspace.S, np.zeros((im.K.shape[0] - fit.subspace.S.shape[0],
                                              im.K.shape[1]))])
     m = im.model

@@ -87,7 +87,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='sample period [s] (default: the median step of the output '
                              'stamps)')
     parser.add_argument('--out', metavar='YAML',
-                        help='write a params file (plant and kalman sections) with the model')
+                        help='write a params file with the model: one /** section, for plant '
+                             'and kalman nodes of any name')
     parser.add_argument('--plot', metavar='PNG', help='write a four-panel PNG of the fit')
     parser.add_argument('--segment', type=int, metavar='N',
                         help='a recording whose stamps start again holds several runs: fit '
@@ -173,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
         from sysid.io.paramfile import write_fopdt_params
         written = write_fopdt_params(args.out, fit, source=source)
         if not args.json:
-            print(f'wrote {written} (sections plant, kalman)')
+            print(f'wrote {written} (section /**: plant and kalman nodes of any name)')
     if args.plot:
         from sysid.plots import plot_fopdt_fit
         plotted = plot_fopdt_fit(fit, data, args.plot)
@@ -217,7 +218,8 @@ def _run_greybox(args: argparse.Namespace, data: IOData, source: str) -> int:
     if args.out:
         entry = args.model[len('entry:'):] if args.model.startswith('entry:') else None
         path = write_greybox_params(args.out, fit, data.dt, n, source=source, entry_point=entry)
-        print(f'wrote {path} (sections plant, kalman with mode ekf)')
+        print(f'wrote {path} (section /**: plant and kalman nodes of any name; '
+              'kalman with mode ekf)')
     return 0
 
 

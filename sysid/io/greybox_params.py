@@ -1,8 +1,9 @@
 """
 ROS 2 parameter files for ``plant`` and ``kalman`` (mode ekf) from a grey-box fit.
 
-One file, two sections with the same ``Ts``, ``model.*`` and ``noise.*``; each node reads its
-own section (``--params-file``). Numbers are written with repr precision.
+One ``/**`` section (every node, of any name: ``-r __node:=kalman_fit`` reads it too) with
+``Ts``, ``model.*``, ``noise.*``, ``x0`` and the kalman node's ``mode: ekf`` and ``P0``, which
+the plant ignores with one info line. Numbers are written with repr precision.
 """
 from __future__ import annotations
 
@@ -12,7 +13,15 @@ from pathlib import Path
 import numpy as np
 
 from sysid.ident.greybox import GreyBoxFit
-from sysid.io.paramfile import comment_lines, flow, format_float, quoted, write_params_text
+from sysid.io.paramfile import (
+    ANY_NODE,
+    comment_lines,
+    flow,
+    format_float,
+    LOAD_HINT,
+    quoted,
+    write_params_text,
+)
 
 __all__ = ['write_greybox_params']
 
@@ -21,7 +30,7 @@ def write_greybox_params(path: str | Path, fit: GreyBoxFit, dt: float, n: int,
                          source: str = '', entry_point: str | None = None,
                          process_noise: float | None = None) -> Path:
     """
-    Write the fitted model as ``plant`` and ``kalman`` (mode ekf) sections.
+    Write the fitted model for plant and kalman (mode ekf) nodes of any name (``/**``).
 
     Parameters
     ----------
@@ -63,22 +72,20 @@ def write_greybox_params(path: str | Path, fit: GreyBoxFit, dt: float, n: int,
                                      f'NRMSE fit {fit.nrmse_validation:.2f} %, RMS '
                                      f'{fit.rms_validation:.4g}'),
         'noise.R: residual variance; noise.Q: sigma2/100 on each state (not identified).',
-        'Load with: --ros-args --params-file THIS_FILE (sections plant and kalman).',
+        LOAD_HINT,
     ]
-    lines = comment_lines(header)
-    kind = 'entry' if entry_point else fit.family
-    for node in ('plant', 'kalman'):
-        lines += [f'{node}:', '  ros__parameters:', f'    Ts: {format_float(dt)}',
-                  '    model:', f'      type: {kind}']
-        if entry_point:
-            lines.append(f'      entry_point: {quoted(entry_point)}')
-        lines += [f'      parameter_names: [{", ".join(names)}]',
-                  f'      parameter_values: {flow(values)}']
-        if 'substeps' in fit.parameters:
-            lines.append(f'      substeps: {int(fit.parameters["substeps"])}')
-        lines += ['    noise:', f'      Q: {flow(qmat)}', f'      R: {flow([fit.sigma2])}',
-                  f'    x0: {flow(list(fit.x0))}']
-        if node == 'kalman':
-            p0 = (fit.sigma2 * np.eye(n)).reshape(-1).tolist()
-            lines += ['    mode: ekf', f'    P0: {flow(p0)}']
+    lines = comment_lines(header) + [f'{ANY_NODE}:', '  ros__parameters:',
+                                     f'    Ts: {format_float(dt)}', '    model:',
+                                     f'      type: {"entry" if entry_point else fit.family}']
+    if entry_point:
+        lines.append(f'      entry_point: {quoted(entry_point)}')
+    lines += [f'      parameter_names: [{", ".join(names)}]',
+              f'      parameter_values: {flow(values)}']
+    if 'substeps' in fit.parameters:
+        lines.append(f'      substeps: {int(fit.parameters["substeps"])}')
+    p0 = (fit.sigma2 * np.eye(n)).reshape(-1).tolist()
+    lines += ['    noise:', f'      Q: {flow(qmat)}', f'      R: {flow([fit.sigma2])}',
+              f'    x0: {flow(list(fit.x0))}',
+              '    mode: ekf    # kalman: the extended filter (the plant ignores mode, P0)',
+              f'    P0: {flow(p0)}']
     return write_params_text(path, lines)

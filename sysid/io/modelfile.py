@@ -1,7 +1,7 @@
 """
 Params files of identified state-space models, read by the plant and kalman nodes.
 
-One YAML file holds ``plant:`` and ``kalman:`` sections with ``Ts``, ``model.type:
+One YAML file holds a ``/**:`` section (every node, of any name) with ``Ts``, ``model.type:
 state_space``, ``model.continuous: false``, ``model.A/B/C/D`` (flat row-major),
 ``model.u0``/``model.y0`` (the operating point), names and ``noise.Q``/``noise.R``, and a
 ``sysid:`` section that no node reads: the innovation gain K, the cross-covariance S and
@@ -30,7 +30,14 @@ from sysid.io.config import (
     parameters_section,
     read_params_document,
 )
-from sysid.io.paramfile import comment_lines, flow, format_float, quoted, write_params_text
+from sysid.io.paramfile import (
+    ANY_NODE,
+    comment_lines,
+    flow,
+    format_float,
+    quoted,
+    write_params_text,
+)
 from sysid.models.statespace import LinearModel, MAX_ENTRY
 from sysid.userfiles import field_vector, library_errors
 
@@ -84,7 +91,7 @@ class IdentifiedModel:
 def write_model_file(path: str | Path, model: LinearModel, Q: Any, R: Any, *,
                      u0: Any = None, y0: Any = None, K: Any = None, S: Any = None,
                      info: Mapping[str, Any] | None = None, header: Sequence[str] = (),
-                     nodes: Sequence[str] = ('plant', 'kalman')) -> Path:
+                     section: str = ANY_NODE) -> Path:
     """
     Write the params file of a discrete state-space model for the plant and kalman nodes.
 
@@ -106,8 +113,8 @@ def write_model_file(path: str | Path, model: LinearModel, Q: Any, R: Any, *,
         More ``sysid`` entries: strings, numbers or lists of numbers.
     header : sequence of str
         Comment lines for the top of the file.
-    nodes : sequence of str
-        Node sections to write.
+    section : str
+        The section to write: ``/**`` (default; any node) or one node's name.
 
     Returns
     -------
@@ -121,31 +128,37 @@ def write_model_file(path: str | Path, model: LinearModel, Q: Any, R: Any, *,
     r = np.asarray(R, dtype=float).reshape(model.p, model.p)
     uu = np.zeros(model.m) if u0 is None else np.asarray(u0, dtype=float).reshape(model.m)
     yy = np.zeros(model.p) if y0 is None else np.asarray(y0, dtype=float).reshape(model.p)
-    lines = comment_lines(header)
-    for node in nodes:
-        lines += [
-            f'{node}:', '  ros__parameters:', f'    Ts: {format_float(model.dt)}', '    model:',
-            '      type: state_space', '      continuous: false',
-            f'      A: {flow(model.A.ravel())}', f'      B: {flow(model.B.ravel())}',
-            f'      C: {flow(model.C.ravel())}', f'      D: {flow(model.D.ravel())}',
-            f'      u0: {flow(uu)}    # operating point: the model sees u - u0',
-            f'      y0: {flow(yy)}    # y = y0 + C x + D (u - u0) + v',
-            f'      input_names: {_names(model.input_names)}',
-            f'      output_names: {_names(model.output_names)}',
-            '    noise:', f'      Q: {flow(q.ravel())}', f'      R: {flow(r.ravel())}']
-    lines += ['sysid:', '  ros__parameters:']
+    lines = comment_lines(header) + [
+        f'{section}:', '  ros__parameters:', f'    Ts: {format_float(model.dt)}', '    model:',
+        '      type: state_space', '      continuous: false',
+        f'      A: {flow(model.A.ravel())}', f'      B: {flow(model.B.ravel())}',
+        f'      C: {flow(model.C.ravel())}', f'      D: {flow(model.D.ravel())}',
+        f'      u0: {flow(uu)}    # operating point: the model sees u - u0',
+        f'      y0: {flow(yy)}    # y = y0 + C x + D (u - u0) + v',
+        f'      input_names: {_names(model.input_names)}',
+        f'      output_names: {_names(model.output_names)}',
+        '    noise:', f'      Q: {flow(q.ravel())}', f'      R: {flow(r.ravel())}']
+    extra = _sysid_entries(K, S, info or {})
+    # rcl refuses the whole file for a ros__parameters without a value: no empty section.
+    lines += ['sysid:', '  ros__parameters:', *extra] if extra else []
+    return write_params_text(path, lines)
+
+
+def _sysid_entries(K: Any, S: Any, info: Mapping[str, Any]) -> list[str]:
+    """Return the lines of the ``sysid`` section: gain, cross-covariance and info."""
+    lines = []
     if K is not None:
         lines.append(f'    K: {flow(np.asarray(K, dtype=float).ravel())}    # innovation gain')
     if S is not None:
         lines.append(f'    S: {flow(np.asarray(S, dtype=float).ravel())}    # cov(w, v)')
-    for key, value in (info or {}).items():
+    for key, value in info.items():
         if isinstance(value, str):
             lines.append(f'    {key}: {quoted(value)}')
         elif isinstance(value, (list, tuple, np.ndarray)):
             lines.append(f'    {key}: {flow(np.asarray(value, dtype=float).ravel())}')
         else:
             lines.append(f'    {key}: {format_float(float(value))}')
-    return write_params_text(path, lines)
+    return lines
 
 
 def read_model_file(path: str | Path) -> IdentifiedModel:

@@ -1,14 +1,15 @@
 r"""
 ROS 2 parameter files for the ``plant`` and ``kalman`` nodes, written from identified models.
 
-One YAML file holds a ``plant`` and a ``kalman`` section with the same ``Ts``, ``model.*``
-and ``noise.*`` keys; each node reads its own section (``--params-file``), so one file
-serves both. Numbers are written with repr precision (they read back bit for bit); the
-layout is written by hand to keep the comments and the flow lists of the shipped config
-files, but every string that comes from a bag (signal names) is written by the YAML
-emitter, double-quoted, and the comment header has every line break and control
-character replaced by a space (YAML breaks lines at \n, \r, \x85, \u2028 and \u2029):
-a hostile topic or signal name cannot add keys.
+One YAML file holds one ``/**`` section with the ``Ts``, ``model.*`` and ``noise.*`` keys
+(``--params-file``): it applies to every node, so plant and kalman nodes of any name
+(``-r __node:=kalman_fit``) read it, and a node ignores the keys it does not use with one
+info line (the params-file rule of estimation_nodes.params). Numbers are written with
+repr precision (they read back bit for bit); the layout is written by hand to keep the
+comments and the flow lists of the shipped config files, but every string that comes from
+a bag (signal names) is written by the YAML emitter, double-quoted, and the comment header
+has every line break and control character replaced by a space (YAML breaks lines at \n,
+\r, \x85, \u2028 and \u2029): a hostile topic or signal name cannot add keys.
 """
 from __future__ import annotations
 
@@ -25,11 +26,15 @@ from sysid.errors import OutputError
 if TYPE_CHECKING:
     from sysid.ident.fopdt import FopdtFit
 
-__all__ = ['NODE_SECTIONS', 'comment_lines', 'comment_text', 'flow', 'format_float', 'quoted',
-           'write_fopdt_params', 'write_params_text']
+__all__ = ['ANY_NODE', 'LOAD_HINT', 'comment_lines', 'comment_text', 'flow', 'format_float',
+           'quoted', 'write_fopdt_params', 'write_params_text']
 
-#: The node sections written, in this order.
-NODE_SECTIONS = ('plant', 'kalman')
+#: The section the writers put the model in: every node, whatever its name. A section named
+#: after a node (``kalman:``) would be ignored by rcl for a node renamed at start.
+ANY_NODE = '/**'
+#: The header line of every params file written from a model.
+LOAD_HINT = ('Load with: --ros-args --params-file THIS_FILE (section /**: plant and kalman '
+             'nodes of any name)')
 
 
 def quoted(value: str) -> str:
@@ -114,18 +119,18 @@ def _header(fit: FopdtFit, source: str) -> list[str]:
         f'{"white" if fit.whiteness.white else "not white"} '
         f'(Ljung-Box p = {fit.whiteness.p_value:.3g})',
         'noise.Q and noise.R: maximum likelihood from the output-error residuals.',
-        'Load with: --ros-args --params-file THIS_FILE (sections plant and kalman).',
+        LOAD_HINT,
     ]
     return comment_lines(lines)
 
 
 def write_fopdt_params(path: str | Path, fit: FopdtFit, dt: float | None = None,
                        input_name: str | None = None, output_name: str | None = None,
-                       source: str = '', nodes: Iterable[str] = NODE_SECTIONS) -> Path:
+                       source: str = '', section: str = ANY_NODE) -> Path:
     """
     Write a ROS 2 parameter file with the identified FOPDT model for plant and kalman.
 
-    Keys per node section: ``Ts``; ``model.type`` (fopdt), ``model.T`` [s], ``model.K``,
+    Keys of the section: ``Ts``; ``model.type`` (fopdt), ``model.T`` [s], ``model.K``,
     ``model.tau`` [s], ``model.input_names``, ``model.output_names``, the operating point
     ``model.u0`` and ``model.y0`` when the fit has one; ``noise.Q`` (1x1
     process-noise variance on x, per sample) and ``noise.R`` (1x1 measurement-noise
@@ -144,8 +149,8 @@ def write_fopdt_params(path: str | Path, fit: FopdtFit, dt: float | None = None,
         Signal names; default the fitted data's names.
     source : str
         Where the data came from (bag path and topics), for the header.
-    nodes : iterable of str
-        Node sections to write; default plant and kalman.
+    section : str
+        The section to write: ``/**`` (default; any node) or one node's name.
 
     Returns
     -------
@@ -153,10 +158,9 @@ def write_fopdt_params(path: str | Path, fit: FopdtFit, dt: float | None = None,
         The file written.
 
     """
-    lines = _header(fit, source)
-    for node in nodes:
-        lines += _section(node, fit, fit.dt if dt is None else float(dt),
-                          input_name or fit.data.input_name, output_name or fit.data.output_name)
+    lines = _header(fit, source) + _section(
+        section, fit, fit.dt if dt is None else float(dt), input_name or fit.data.input_name,
+        output_name or fit.data.output_name)
     return write_params_text(path, lines)
 
 

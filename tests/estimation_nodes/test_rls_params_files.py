@@ -8,36 +8,13 @@ rest is ignored with one info line, as plant, kalman and observer do.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
-import signal
-import subprocess
-import time
 
-from node_support import config_file, node_executable, run_node
+from startup import start_and_stop
+
+from node_support import config_file, run_node
 
 STARTED = 'ARX(1, 1)'  # the rls node's start line
-
-
-def _start_and_stop(*ros_args: str, timeout: float = 30.0) -> tuple[int, str]:
-    """Start the installed rls node; SIGINT it once it has logged its start line."""
-    proc = subprocess.Popen([str(node_executable('rls')), '--ros-args', *ros_args],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=dict(os.environ))
-    assert proc.stdout is not None
-    log = []
-    deadline = time.monotonic() + timeout
-    for line in proc.stdout:
-        log.append(line)
-        if STARTED in line or time.monotonic() > deadline:
-            proc.send_signal(signal.SIGINT)
-            break
-    try:
-        log.append(proc.communicate(timeout=15)[0])
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        log.append(proc.communicate()[0])
-    return proc.returncode, ''.join(log)
 
 
 def test_a_file_without_an_rls_section_stops_rls(ros_domain: int, tmp_path: Path) -> None:
@@ -51,7 +28,7 @@ def test_a_file_without_an_rls_section_stops_rls(ros_domain: int, tmp_path: Path
 
 
 def test_rls_reads_the_shared_tank_file(ros_domain: int) -> None:
-    code, log = _start_and_stop('--params-file', str(config_file('tank.yaml')))
+    code, log = start_and_stop('rls', STARTED, '--params-file', str(config_file('tank.yaml')))
     assert code == 0, log
     assert 'Ts = 0.1 s' in log and 'ignoring' in log and 'model.A' in log, log
     assert 'unknown parameter' not in log
@@ -61,7 +38,7 @@ def test_rls_reads_a_wildcard_section_with_ts_and_noise_r(ros_domain: int,
                                                           tmp_path: Path) -> None:
     shared = tmp_path / 'shared.yaml'
     shared.write_text('/**:\n  ros__parameters:\n    Ts: 0.2\n    noise:\n      R: [0.01]\n')
-    code, log = _start_and_stop('--params-file', str(shared))
+    code, log = start_and_stop('rls', STARTED, '--params-file', str(shared))
     assert code == 0, log
     assert 'Ts = 0.2 s' in log and 'noise.R' in log, log
 

@@ -62,8 +62,8 @@ def test_fit_prints_writes_params_and_plot(prbs_bag: Path, tmp_path: Path,
     assert 'delay search' in cap.err  # progress goes to stderr
 
     params = yaml.safe_load(out_yaml.read_text())
-    assert set(params) == {'plant', 'kalman'}
-    for node in ('plant', 'kalman'):
+    assert set(params) == {'/**'}  # plant and kalman nodes of any name
+    for node in ('/**',):
         section = params[node]['ros__parameters']
         assert set(section) == {'Ts', 'model', 'noise'}
         assert section['Ts'] == 0.1
@@ -91,7 +91,7 @@ def test_params_file_numbers_read_back_exactly(prbs_bag: Path, tmp_path: Path) -
                     read_signal(prbs_bag, 'plant/measurement'))
     fit = fit_fopdt(data)
     path = write_fopdt_params(tmp_path / 'p.yaml', fit, source='test')
-    model = yaml.safe_load(path.read_text())['kalman']['ros__parameters']['model']
+    model = yaml.safe_load(path.read_text())['/**']['ros__parameters']['model']
     assert (model['T'], model['K'], model['tau']) == (fit.T, fit.K, fit.tau)  # repr precision
 
 

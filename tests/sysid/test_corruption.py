@@ -114,7 +114,7 @@ def test_hostile_names_cannot_inject_keys(tmp_path: Path, name: str) -> None:
     fit = fit_fopdt(IOData.from_arrays(u, y, DT, input_name=name, output_name=name + 'o'))
     out = write_fopdt_params(tmp_path / 'model.yaml', fit, source=f'bag {name}, topic {name}')
     document = yaml.safe_load(out.read_text(encoding='utf-8'))
-    assert set(document) == {'plant', 'kalman'}
+    assert set(document) == {'/**'}
     for section in document.values():
         params = section['ros__parameters']
         assert set(params) == {'Ts', 'model', 'noise'}
@@ -140,9 +140,9 @@ def test_hostile_names_cannot_inject_keys_into_model_and_greybox_files(
     out = write_model_file(tmp_path / 'ss.yaml', model, [[1e-4]], [[0.01]],
                            info={'label': name}, header=[f'fitted on bag {name}'])
     document = yaml.safe_load(out.read_text(encoding='utf-8'))
-    assert set(document) == {'plant', 'kalman', 'sysid'}
+    assert set(document) == {'/**', 'sysid'}
     assert document['sysid']['ros__parameters'] == {'label': name}
-    for node in ('plant', 'kalman'):
+    for node in ('/**',):
         params = document[node]['ros__parameters']
         assert set(params) == {'Ts', 'model', 'noise'}
         assert params['model']['input_names'] == [name]
@@ -154,11 +154,10 @@ def test_hostile_names_cannot_inject_keys_into_model_and_greybox_files(
     out = write_greybox_params(tmp_path / 'gb.yaml', fit, DT, 1, source=f'bag {name}',
                                entry_point=f'pkg.mod:{name}')
     document = yaml.safe_load(out.read_text(encoding='utf-8'))
-    assert set(document) == {'plant', 'kalman'}
+    assert set(document) == {'/**'}
     for section in document.values():
         params = section['ros__parameters']
-        assert set(params) == {'Ts', 'model', 'noise', 'x0'} | \
-            ({'mode', 'P0'} if 'mode' in params else set())
+        assert set(params) == {'Ts', 'model', 'noise', 'x0', 'mode', 'P0'}
         assert params['model']['entry_point'] == f'pkg.mod:{name}'
     for path in (tmp_path / 'ss.yaml', tmp_path / 'gb.yaml'):
         for line in path.read_text(encoding='utf-8').split('\n'):
