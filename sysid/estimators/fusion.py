@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import bisect
 from dataclasses import dataclass, field, replace
+import re
 from typing import Any, Mapping, Protocol, Sequence
 
 import numpy as np
@@ -37,12 +38,14 @@ from sysid.estimators.stamped import IntervalModels
 from sysid.models.statespace import LinearModel
 from sysid.timebase import to_seconds
 
-__all__ = ['FusedRun', 'FusedStep', 'FusionSession', 'FusionSink', 'Sensor', 'SensorCounts',
-           'run_fused']
+__all__ = ['FusedRun', 'FusedStep', 'FusedSteps', 'FusionSession', 'FusionSink', 'Sensor',
+           'SensorCounts', 'run_fused', 'sensors_from_params', 'session_from_params']
 
 Array = NDArray[np.float64]
 
 FUSION_MODES = ('time_varying', 'steady_state')
+#: A sensor's name: one token of a parameter name.
+_NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
 
 
 @dataclass(frozen=True)
@@ -621,3 +624,66 @@ def run_fused(model: LinearModel, Q: Any, sensors: Sequence[Sensor],
         else:
             session.add_measurement(name, stamp, value)
     return sink.run(session.diagnostics())
+
+
+def sensors_from_params(params: Mapping[str, Any], model: LinearModel,
+                        R: Any) -> list[Sensor]:
+    """
+    Read ``sensors`` and each ``sensors.NAME.outputs``, ``.R`` and ``.timeout``.
+
+    ``outputs`` names model outputs (default all); ``R`` is q*q row-major or q variances
+    (default the rows and columns of the full ``R`` of those outputs).
+
+    """
+    names = [str(name) for name in params.get('sensors') or ()]
+    if len(set(names)) != len(names) or not all(_NAME.fullmatch(name) for name in names):
+        raise ConfigError(f'sensors must be distinct names of letters, digits and _ (starting '
+                          f'with a letter); got {names}')
+    full_R = np.asarray(R, dtype=float).reshape(model.p, model.p)
+    sensors = []
+    for name in names:
+        given = params.get(f'sensors.{name}.outputs') or model.output_names
+        unknown = [out for out in given if out not in model.output_names]
+        if unknown:
+            raise ConfigError(f'sensors.{name}.outputs: {unknown[0]!r} is no model output; '
+                              f'the outputs are {", ".join(model.output_names)}')
+        rows = tuple(model.output_names.index(out) for out in given)
+        values = params.get(f'sensors.{name}.R')
+        if values is None or len(values) == 0:
+            sensor_R = full_R[np.ix_(rows, rows)]
+        elif len(values) == len(rows):
+            sensor_R = np.diag(np.asarray(values, dtype=float))
+        elif len(values) == len(rows) ** 2:
+            sensor_R = np.asarray(values, dtype=float).reshape(len(rows), len(rows))
+        else:
+            raise ConfigError(f'sensors.{name}.R must hold {len(rows)} variances or '
+                              f'{len(rows) ** 2} numbers ({len(rows)}x{len(rows)} row-major); '
+                              f'got {len(values)}')
+        timeout = float(params.get(f'sensors.{name}.timeout') or 0.0)
+        sensors.append(Sensor(name, rows, sensor_R, timeout))
+    return sensors
+
+
+def session_from_params(params: Mapping[str, Any], sink: FusionSink) -> FusionSession:
+    """Build the fusion session of a kalman node with ``sensors`` from its parameters."""
+    from sysid.io.config import (  # sysid.io.config builds on the estimators
+        continuous_model_from_params,
+        kalman_from_params,
+        operating_point,
+    )
+    mode = str(params.get('mode') or 'time_varying')
+    if mode not in FUSION_MODES:
+        raise ConfigError(f'mode must be one of {", ".join(FUSION_MODES)} with sensors (the '
+                          f'EKF and UKF take one measurement topic); got {mode!r}')
+    kalman = kalman_from_params(params)
+    model = kalman.model
+    Q, R = kalman.noise_covariances()
+    u0, y0 = operating_point(params, model)
+    history = params.get('history_length')
+    gate = params.get('gating.false_alarm')
+    return FusionSession(
+        model, Q, sensors_from_params(params, model, R), sink,
+        continuous=continuous_model_from_params(params),
+        history_length=1.0 if history is None else float(history),
+        x0=kalman.x_prior, P0=kalman.P_prior, mode=mode,
+        gate_false_alarm=0.0 if gate is None else float(gate), u0=u0, y0=y0)
