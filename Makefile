@@ -30,7 +30,7 @@ install: setup
 
 # Style (ruff: pycodestyle, pyflakes, pydocstyle numpy, import order) and mypy --strict.
 lint: setup
-	$(VENV)/bin/ruff check sysid estimation_nodes tests launch
+	$(VENV)/bin/ruff check sysid estimation_nodes tests launch docs
 	$(VENV)/bin/mypy
 
 # The ROS-free tests, in a venv without rclpy: sysid must not need ROS.
