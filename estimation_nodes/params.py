@@ -12,6 +12,13 @@ Parameters that cannot change at run time are read-only. Unset optional paramete
 NOT_SET; ``null`` or ``~`` for them in a params file (what ``ros2 param dump`` writes for
 an unset parameter) leaves them unset.
 
+``ros2 param load NODE dump.yaml`` of the node's own dump restores it. ros2param sends every
+value of the file as text re-read in YAML 1.1 (``_from_ros2cli``): a double (list) may
+arrive as the text of its numbers ('1e-06', '[0.0001, 0.0, 0.0, 1e-07]') and is taken as
+that double (list); an unset parameter arrives as 'None' and stays unset. Parameters sent
+with the value they already have are taken without a change, read-only ones too, so the
+whole dump loads; a read-only parameter given a new value is still refused.
+
 Params files: a section that names this node (``kalman:``, ``/kalman:``) may only hold the
 node's parameters; keys of wildcard sections (``/**:``) that the node does not use are
 ignored with one info line, so one shared file serves plant, kalman and observer. A params
@@ -34,8 +41,9 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from sysid.errors import ConfigError
+from sysid.errors import ConfigError, SysidError
 from sysid.io.config import parameters_section, read_params_document
+from sysid.userfiles import parse_yaml
 
 __all__ = ['COMMON_ESTIMATOR', 'EXCITATION', 'KALMAN', 'MODEL', 'NOISE', 'OBSERVER', 'PLANT',
            'ParamsFiles', 'RECORD', 'REPLAY', 'RLS', 'RUNTIME_MODEL', 'Spec', 'check_overrides',
@@ -302,7 +310,9 @@ _WHAT = {T.DOUBLE: 'a number', T.INTEGER: 'an integer', T.BOOL: 'true or false',
          T.STRING: 'a string', T.DOUBLE_ARRAY: 'a list of numbers',
          T.INTEGER_ARRAY: 'a list of integers', T.STRING_ARRAY: 'a list of strings',
          T.BOOL_ARRAY: 'a list of true/false'}
-_UNSET_WORDS = ('null', '~', 'Null', 'NULL')
+# 'None': what ros2param load sends for the null of an unset parameter (str(None)).
+_UNSET_WORDS = ('null', '~', 'Null', 'NULL', 'None')
+_ARRAYS = (T.BYTE_ARRAY, T.BOOL_ARRAY, T.INTEGER_ARRAY, T.DOUBLE_ARRAY, T.STRING_ARRAY)
 
 
 def widen_integers(param: Parameter, declared: Parameter.Type) -> Parameter:
@@ -318,6 +328,56 @@ def widen_integers(param: Parameter, declared: Parameter.Type) -> Parameter:
     if declared == T.DOUBLE_ARRAY and param.type_ == T.INTEGER_ARRAY:
         return Parameter(param.name, T.DOUBLE_ARRAY, [float(v) for v in param.value])
     return param
+
+
+def _from_ros2cli(param: Parameter, declared: Parameter.Type) -> Parameter:
+    """
+    Return a value in the form ros2param load sends it as the declared type, when it is one.
+
+    ros2param load reads the file, writes each value back as text (``str()``) and guesses
+    its type in YAML 1.1, where a number without a dot (``1e-07``, as ``str()`` writes it)
+    is a string: a list of numbers holding one arrives as the string '[0.0001, 0.0, 0.0,
+    1e-07]', a list of such numbers only as a string array (['1e-05']), the double 1e-06 as
+    '1e-06', and an empty list as an empty bool array. Those become the declared double
+    (list); anything else is returned unchanged (and refused with rclpy's reason if it is
+    of another type).
+
+    """
+    if declared in _ARRAYS and param.type_ in _ARRAYS and len(param.value) == 0:
+        return Parameter(param.name, declared, [])
+    if declared == T.DOUBLE_ARRAY and param.type_ == T.STRING_ARRAY:
+        numbers = [_number(item) for item in param.value]
+        return param if None in numbers else Parameter(param.name, declared, numbers)
+    if param.type_ != T.STRING or declared not in (T.DOUBLE, T.DOUBLE_ARRAY):
+        return param
+    try:
+        value = parse_yaml(param.value, f'parameter {param.name}')
+    except SysidError:
+        return param
+    items = value if declared == T.DOUBLE_ARRAY and isinstance(value, list) else [value]
+    numbers = [_number(item) for item in items]
+    if any(number is None for number in numbers) or (declared == T.DOUBLE and
+                                                     isinstance(value, list)):
+        return param
+    if declared == T.DOUBLE:
+        return Parameter(param.name, T.DOUBLE, numbers[0])
+    return Parameter(param.name, T.DOUBLE_ARRAY, numbers)
+
+
+def _number(value: Any) -> float | None:
+    """Return a YAML item as a float: a number, or the text of one; None otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        return None
+    try:
+        return float(value)
+    except ValueError:
+        return None
+
+
+def _is_unset_word(spec: Spec, param: Parameter) -> bool:
+    """Whether a value means 'unset' for this parameter (null in a file or from ros2cli)."""
+    return param.type_ == T.STRING and param.value in _UNSET_WORDS and \
+        (spec.type != T.STRING or spec.default is None)
 
 
 def _type_error(spec: Spec, param: Parameter) -> ConfigError:
@@ -349,9 +409,7 @@ def declare_all(node: Node, specs: Iterable[Spec]) -> dict[str, Any]:
             continue
         # null (what `ros2 param dump` writes for an unset parameter) reaches us as the
         # string 'null': unset, for any parameter that may be unset or is not a string.
-        unset_word = given.type_ == T.STRING and given.value in _UNSET_WORDS and \
-            (spec.type != T.STRING or spec.default is None)
-        if given.type_ == T.NOT_SET or unset_word:
+        if given.type_ == T.NOT_SET or _is_unset_word(spec, given):
             del overrides[spec.name]
             continue
         given = widen_integers(given, spec.type)
@@ -365,10 +423,59 @@ def declare_all(node: Node, specs: Iterable[Spec]) -> dict[str, Any]:
             reason = str(err.args[0]).split('Reason: ', 1)[-1]
             raise ConfigError(f'{spec.name}: {reason} (the range of its descriptor)') from err
     types = {spec.name: spec.type for spec in specs}
-    node.add_pre_set_parameters_callback(
-        lambda params: [widen_integers(p, types.get(p.name, T.NOT_SET)) for p in params])
+    node.add_pre_set_parameters_callback(lambda params: [_converted(p, types) for p in params])
     node.add_on_set_parameters_callback(lambda params: check_types(params, types))
+    _take_unchanged_values(node, {spec.name: spec for spec in specs})
     return parameter_values(node, (spec.name for spec in specs))
+
+
+def _converted(param: Parameter, types: dict[str, Parameter.Type]) -> Parameter:
+    """Apply the run-time conversions: integers widened for doubles, ros2param's text forms."""
+    declared = types.get(param.name, T.NOT_SET)
+    return _from_ros2cli(widen_integers(param, declared), declared)
+
+
+def _take_unchanged_values(node: Node, specs: dict[str, Spec]) -> None:
+    """
+    Let the parameter services take a value a parameter already has (and 'unset' for one).
+
+    rclpy refuses a read-only parameter even at its own value, and its pre-set callbacks
+    cannot drop a parameter (an empty list fails; NOT_SET undeclares it), so ``ros2 param
+    load`` of the node's own dump would fail for every read-only and every unset
+    parameter. The node's ``set_parameters_atomically``, which the services call once per
+    parameter (``set_parameters``) or once for all, is wrapped here: parameters whose
+    converted value equals the current one, or that say unset for an unset one, succeed
+    without a change; the rest go to rclpy as before.
+
+    """
+    set_atomically = node.set_parameters_atomically
+    types = {name: spec.type for name, spec in specs.items()}
+
+    def set_parameters_atomically(parameter_list: list[Parameter]) -> SetParametersResult:
+        changes = [p for p in parameter_list
+                   if not _unchanged(node, _converted(p, types), specs.get(p.name))]
+        if parameter_list and not changes:
+            return SetParametersResult(successful=True, reason='unchanged')
+        return set_atomically(changes)
+
+    node.set_parameters_atomically = set_parameters_atomically  # type: ignore[method-assign]
+
+
+def _unchanged(node: Node, param: Parameter, spec: Spec | None) -> bool:
+    """Whether setting param would leave the node's parameter as it is."""
+    if not node.has_parameter(param.name):
+        return False  # rclpy refuses an undeclared name with its own reason
+    current = node.get_parameter(param.name)
+    if current.type_ == T.NOT_SET:
+        return spec is not None and _is_unset_word(spec, param)
+    return current.type_ == param.type_ and bool(_plain(current.value) == _plain(param.value))
+
+
+def _plain(value: Any) -> Any:
+    """Return a parameter value comparable with ==: arrays (array.array, tuples) as lists."""
+    if isinstance(value, str):
+        return value
+    return list(value) if isinstance(value, Sequence) or hasattr(value, 'tolist') else value
 
 
 def check_types(params: Iterable[Parameter], types: dict[str, Parameter.Type]) -> Any:

@@ -71,3 +71,17 @@ def test_directives_name_spec_tables_that_exist() -> None:
             module, _, name = reference.rpartition(':')
             source = (REPO / (module.replace('.', '/') + '.py')) if module else None
             assert name in (_module_tuples(source) if source else params), reference
+
+
+#: A path in the repository that a page names (not one under an install prefix such as
+#: ``share/...`` or an output folder such as ``out/...``: those are preceded by a ``/``).
+REPO_PATH = re.compile(r'(?<![/\w.])((?:tests|sysid|estimation_nodes|bench|config|launch|docs)'
+                       r'/[\w/*.-]+\.(?:py|md|yaml|txt|json|png|svg))\b')
+
+
+def test_every_repository_path_named_exists() -> None:
+    texts = {**_pages(), 'README.md': README.read_text()}
+    named = {(match, page) for page, text in texts.items() for match in REPO_PATH.findall(text)}
+    assert len(named) > 20  # the pattern still finds what the pages name
+    missing = sorted((path, page) for path, page in named if not list(REPO.glob(path)))
+    assert not missing, missing
