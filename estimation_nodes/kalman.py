@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from typing import Any, Sequence, TYPE_CHECKING
 
+from rclpy.node import Node
+
 from estimation_nodes.conversions import covariance_names
 from estimation_nodes.estimator_node import EstimatorNode
 from estimation_nodes.params import KALMAN, RUNTIME_MODEL
@@ -91,9 +93,32 @@ class KalmanNode(EstimatorNode):
         return {} if self.nis is None else self.nis.summary()
 
 
+def make_kalman(argv: Sequence[str]) -> Node:
+    """
+    Build the kalman node: fusing sensors, or on the one topic of today.
+
+    The fusion node (estimation_nodes.fusion_node) runs for ``sensors``, ``input_topic: ''``
+    (no input) or ``publish_rate`` > 0; else the node of plant/input and plant/measurement.
+
+    The parameter overrides (params files, ``-p``) are those of the node's name and
+    namespace, remaps included: a node of the same name made and destroyed first reads them.
+
+    """
+    probe = Node('kalman', start_parameter_services=False, enable_rosout=False)
+    given = {name: param.value for name, param in probe._parameter_overrides.items()  # noqa: SLF001
+             if name in ('sensors', 'input_topic', 'publish_rate')}
+    probe.destroy_node()
+    rate = given.get('publish_rate')
+    if given.get('sensors') or given.get('input_topic') == '' or \
+            (isinstance(rate, (int, float)) and rate > 0):
+        from estimation_nodes.fusion_node import FusionNode
+        return FusionNode(argv)
+    return KalmanNode(argv)
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run estimation_nodes kalman``."""
-    return run('kalman', KalmanNode, args)
+    return run('kalman', make_kalman, args)
 
 
 if __name__ == '__main__':

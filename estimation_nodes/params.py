@@ -46,9 +46,9 @@ from sysid.io.config import parameters_section, read_params_document
 from sysid.userfiles import parse_yaml
 
 __all__ = ['COMMON_ESTIMATOR', 'EXCITATION', 'KALMAN', 'MODEL', 'NOISE', 'OBSERVER', 'PLANT',
-           'ParamsFiles', 'RECORD', 'REPLAY', 'RLS', 'RUNTIME_MODEL', 'Spec', 'check_overrides',
-           'check_types', 'declare_all', 'parameter_values', 'params_files_from_args',
-           'widen_integers']
+           'ParamsFiles', 'RECORD', 'REPLAY', 'RLS', 'RUNTIME_MODEL', 'SENSORS', 'Spec',
+           'check_overrides', 'check_types', 'declare_all', 'parameter_values',
+           'params_files_from_args', 'sensor_specs', 'widen_integers']
 
 INF = math.inf
 INT_MAX = 2**31 - 1
@@ -219,7 +219,38 @@ COMMON_ESTIMATOR = (
          '(ros2 lifecycle set); false: configures and activates itself'),
 )
 
-KALMAN = _runtime_model(MODEL) + NOISE + COMMON_ESTIMATOR + (
+#: Several sensors fused into one estimate (issue 23); ``sensors.NAME.*`` of each sensor
+#: (:func:`sensor_specs`) are declared once ``sensors`` is read.
+SENSORS = (
+    Spec('sensors', None, 'names of sensors fused into one estimate, each on its own topic '
+         'at its own rate (sensors.NAME.topic, .outputs, .R, .timeout); unset: one '
+         'measurement on plant/measurement with every output', kind=T.STRING_ARRAY),
+    Spec('input_topic', 'plant/input', 'with sensors: the input topic; empty: no input '
+         '(u = 0, a sensor-only estimator)'),
+    Spec('history_length', 1.0, 'with sensors: seconds of history kept for measurements '
+         'that arrive out of sequence (re-run from their stamp); older ones are dropped and '
+         'counted late', low=0.0, high=3600.0),
+    Spec('publish_rate', 0.0, 'with sensors: rate [Hz] of ~/estimate_now and '
+         '~/covariance_now, the estimate predicted to the time of the node clock; 0: off',
+         low=0.0, high=10000.0),
+)
+
+
+def sensor_specs(name: str) -> tuple[Spec, ...]:
+    """Return the parameters of one sensor named in ``sensors``."""
+    prefix = f'sensors.{name}.'
+    return (
+        Spec(prefix + 'topic', f'plant/{name}', 'the sensor\'s JointState topic'),
+        Spec(prefix + 'outputs', None, 'the model outputs (names) its message carries, rows '
+             'of C (default every output)', kind=T.STRING_ARRAY),
+        Spec(prefix + 'R', None, 'its noise covariance, q*q row-major or q variances '
+             '(default the rows of noise.R)', kind=T.DOUBLE_ARRAY),
+        Spec(prefix + 'timeout', 0.0, 'silence [s] after which its diagnostics warn; 0: '
+             'never', low=0.0),
+    )
+
+
+KALMAN = _runtime_model(MODEL) + NOISE + COMMON_ESTIMATOR + SENSORS + (
     Spec('mode', 'time_varying', 'time_varying (propagates P) | steady_state (fixed gain) | '
          'ekf (extended) | ukf (unscented); ekf and ukf run any model, the other two linear '
          'ones only'),

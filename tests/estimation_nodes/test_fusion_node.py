@@ -1,0 +1,191 @@
+"""
+The kalman node with sensors (issue 23), through real processes over DDS: two and three
+sensors at 20, 2 and 7 Hz, one 0.3 s late and the rest shuffled, equal the offline fused run
+and the numpy sequential filter of tests/fusion_reference.py to 1e-9; publish_rate 50 Hz on
+~/estimate_now within 2 %; per-sensor diagnostics.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import time
+
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+import yaml
+
+from estimation_nodes.conversions import joint_state
+from estimation_nodes.qos import DATA_QOS
+from fusion_reference import (
+    A_C,
+    B_C,
+    C_ALL,
+    DELAY_MS,
+    MS,
+    P0,
+    Q,
+    SENSORS,
+    sequential_filter,
+    simulate,
+    TS,
+    X0,
+    zoh,
+)
+from sysid.estimators.fusion import FusedSteps, session_from_params
+from sysid.io.config import load_params
+
+from node_support import Graph
+
+OUTPUTS = {'ultrasonic': 'y_level', 'pressure': 'y_rate', 'flow': 'y_sum'}
+BASE_NS = 1_000_000_000_000  # stamps start here (any time line will do)
+
+
+def params_file(folder: Path, names: tuple[str, ...], **extra: object) -> Path:
+    sensors = {name: {'topic': f'sensors/{name}', 'outputs': [OUTPUTS[name]],
+                      'R': [float(s.R[0, 0]) for s in SENSORS if s.name == name]}
+               for name in names}
+    section = {
+        'Ts': TS,
+        'model': {'type': 'state_space', 'continuous': True, 'A': A_C.ravel().tolist(),
+                  'B': B_C.ravel().tolist(), 'C': C_ALL.ravel().tolist(), 'D': [0.0] * 3,
+                  'state_names': ['position', 'velocity'], 'input_names': ['force'],
+                  'output_names': list(OUTPUTS.values())},
+        'noise': {'Q': Q.ravel().tolist(), 'R': np.diag([0.04, 0.0004, 0.01]).ravel().tolist()},
+        'x0': X0.tolist(), 'P0': P0.ravel().tolist(), 'gating': {'false_alarm': 0.0},
+        'sensors': list(names), **extra}
+    text = yaml.safe_dump({'kalman': {'ros__parameters': section}})
+    # sensors: [...] beside sensors.NAME.*: the per-sensor keys are written flat (ROS
+    # parameter names with dots; a list and a mapping under one key is not YAML).
+    for name, values in sensors.items():
+        for key, value in values.items():
+            flow = json.dumps(value)
+            text += f'    sensors.{name}.{key}: {flow}\n'
+    path = folder / 'fusion.yaml'
+    path.write_text(text)
+    return path
+
+
+def offline(path: Path, events, inputs):
+    section = load_params(path, 'kalman')
+    sink = FusedSteps()
+    session = session_from_params(section, sink)
+    timeline = [(stamp, 0, i) for i, (stamp, _) in enumerate(inputs)]
+    timeline += [(stamp, 1, i) for i, (stamp, _, _) in enumerate(events)]
+    for _, kind, i in sorted(timeline):
+        if kind == 0:
+            session.add_input(inputs[i][0], [inputs[i][1]])
+        else:
+            session.add_measurement(events[i][1], events[i][0], events[i][2])
+    return sink.run(session.diagnostics())
+
+
+def shifted(events, inputs):
+    return ([(BASE_NS + stamp, name, y) for stamp, name, y in events],
+            [(BASE_NS + stamp, u) for stamp, u in inputs])
+
+
+@pytest.mark.parametrize('names', [('ultrasonic', 'pressure'),
+                                   ('ultrasonic', 'pressure', 'flow')])
+def test_fusion_node_equals_offline_and_an_independent_filter(ros_domain, tmp_path, names,
+                                                              figures):
+    events, inputs = simulate(6.0, names, seed=21)
+    path = params_file(tmp_path, names, history_length=1.0)
+    graph = Graph(ros_domain, tmp_path)
+    try:
+        graph.collector.subscribe(['kalman/estimate'])
+        graph.start('kalman', 'kalman', '--params-file', str(path))
+        pubs = {name: graph.node.create_publisher(JointState, f'sensors/{name}', DATA_QOS)
+                for name in names}
+        pubs['input'] = graph.node.create_publisher(JointState, 'plant/input', DATA_QOS)
+        graph.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()),
+                         'the node subscribes to every sensor')
+        graph.collector.wait_matched(['kalman/estimate'], timeout=30.0)
+        graph.spin_until(lambda: graph.status('/kalman') is not None, 'first diagnostics')
+        rng = np.random.default_rng(5)
+        delays = [DELAY_MS[name] + int(rng.integers(0, 400)) for _, name, _ in events]
+        timeline = [(stamp + delays[i] * MS, 1, i) for i, (stamp, _, _) in enumerate(events)]
+        timeline += [(stamp, 0, i) for i, (stamp, _) in enumerate(inputs)]
+        for _, kind, i in sorted(timeline):
+            if kind == 0:
+                stamp, u = inputs[i]
+                pubs['input'].publish(joint_state(['force'], np.array([u]), BASE_NS + stamp))
+            else:
+                stamp, name, y = events[i]
+                pubs[name].publish(joint_state([OUTPUTS[name]], y, BASE_NS + stamp))
+            graph.spin(0.002)  # paced: the subscriptions are best-effort
+        series = graph.collector.series['kalman/estimate']
+        stamps = {BASE_NS + stamp for stamp, _, _ in events}
+        graph.spin_until(lambda: stamps <= set(series.stamps), 'an estimate of every stamp')
+        graph.spin(1.2)  # the diagnostics after the last message
+        late = graph.value('/kalman: pressure', 'late')
+    finally:
+        graph.close()
+    latest = dict(zip(series.stamps, series.values()))
+    live = np.array([latest[s] for s in sorted(stamps)])
+    shifted_events, shifted_inputs = shifted(events, inputs)
+    expected = offline(path, shifted_events, shifted_inputs)
+    assert list(expected.stamp_ns) == sorted(stamps)
+    err = float(np.max(np.abs(live - expected.x_post)))
+    figures.append(f'{len(names)} sensors, {len(stamps)} stamps: max |node - offline| = '
+                   f'{err:.3g}')
+    assert err <= 1e-9, f'max |node - offline| = {err:.3g}'
+    reference = sequential_filter(events, inputs, tuple(s for s in SENSORS if s.name in names))
+    independent = np.array([reference[s - BASE_NS] for s in sorted(stamps)])
+    err = float(np.max(np.abs(live - independent)))
+    figures.append(f'max |node - sequential filter| = {err:.3g}')
+    assert err <= 1e-9, f'max |node - sequential filter| = {err:.3g}'
+    assert late == '0'
+
+
+def test_publish_rate_gives_the_estimate_predicted_to_now_at_50_hz(ros_domain, tmp_path,
+                                                                   figures):
+    names = ('ultrasonic', 'pressure', 'flow')
+    path = params_file(tmp_path, names, publish_rate=50.0, input_topic='')
+    graph = Graph(ros_domain, tmp_path)
+    try:
+        graph.collector.subscribe(['kalman/estimate', 'kalman/estimate_now'])
+        graph.start('kalman', 'kalman', '--params-file', str(path))
+        pubs = {name: graph.node.create_publisher(JointState, f'sensors/{name}', DATA_QOS)
+                for name in names}
+        graph.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()),
+                         'the node subscribes to every sensor')
+        graph.collector.wait_matched(['kalman/estimate', 'kalman/estimate_now'], timeout=30.0)
+        clock = graph.node.get_clock()
+        periods = {'ultrasonic': 0.05, 'pressure': 0.5, 'flow': 1 / 7}
+        due = {name: time.monotonic() for name in names}
+        end = time.monotonic() + 4.0
+        rng = np.random.default_rng(2)
+        while time.monotonic() < end:
+            for name in names:
+                if time.monotonic() >= due[name]:
+                    pubs[name].publish(joint_state([OUTPUTS[name]], rng.normal(0, 0.1, 1),
+                                                   clock.now().nanoseconds))
+                    due[name] += periods[name]
+            graph.spin(0.002)
+        graph.spin(0.3)
+        status = graph.status('/kalman: ultrasonic')
+    finally:
+        graph.close()
+    now = graph.collector.series['kalman/estimate_now']
+    stamps = np.array(now.stamps[10:-5], dtype=np.int64)  # past the start-up
+    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9)
+    figures.append(f'~/estimate_now: {rate:.3f} Hz over {len(stamps)} messages')
+    assert abs(rate - 50.0) <= 1.0, f'{rate:.3f} Hz'
+    # each one the prediction to its stamp of one of the estimates before it (u = 0)
+    estimates = graph.collector.series['kalman/estimate']
+    fused = sorted(zip(estimates.stamps, map(tuple, estimates.values())))
+    fused_stamps = [s for s, _ in fused]
+    checked = 0
+    for stamp, x_now in zip(now.stamps[10:-5], now.values()[10:-5]):
+        at = int(np.searchsorted(fused_stamps, stamp, side='right'))
+        errors = []
+        for s, x in fused[max(0, at - 4):at]:
+            Ad, _ = zoh((stamp - s) / 1e9)
+            errors.append(float(np.max(np.abs(Ad @ np.array(x) - x_now))))
+        assert errors and min(errors) <= 1e-9, (stamp, errors)
+        checked += 1
+    assert checked > 150
+    assert status is not None and {v.key for v in status.values} >= {
+        'samples', 'rate', 'last_stamp_ns', 'late', 'rejected', 'timeouts', 'nis_mean',
+        'gate_nis'}
