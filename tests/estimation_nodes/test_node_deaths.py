@@ -16,9 +16,9 @@ from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 import numpy as np
 import pytest
+from rcl_interfaces.srv import SetParameters
 import rclpy.logging
 from rclpy.parameter import Parameter
-from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -102,13 +102,12 @@ def test_runtime_values_start_up_refuses_are_refused_and_reset_keeps_working(
     # Issue 25, item 7: x0, P0 and noise.Q of 1e300 were accepted by set_parameters; after
     # ~/reset every step failed (80 numerical failures, 40 estimates lost).
     graph.start('kalman', 'kalman', '--params-file', str(config_file('tank.yaml')))
-    client = AsyncParameterClient(graph.node, 'kalman')
-    graph.spin_until(lambda: client.services_are_ready(), 'parameter services of /kalman')
     for name, value in (('x0', [1e300, 0.0]), ('P0', [1e300, 0.0, 0.0, 1e-4]),
                         ('noise.Q', [1e300, 0.0, 0.0, 1e-7]), ('noise.R', [1e300])):
-        future = client.set_parameters([Parameter(name, value=value)])
-        graph.spin_until(future.done, f'set {name}')
-        result = future.result().results[0]
+        # Through Graph.call: a request sent again if its answer is lost (a refused
+        # change changes nothing, so sending it twice is harmless).
+        result = graph.call(SetParameters, '/kalman/set_parameters', SetParameters.Request(
+            parameters=[Parameter(name, value=value).to_parameter_msg()])).results[0]
         assert not result.successful, name
         assert 'beyond 1e+100' in result.reason, result.reason
     assert graph.call(Trigger, '/kalman/reset', Trigger.Request()).success

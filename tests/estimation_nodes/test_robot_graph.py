@@ -227,7 +227,9 @@ def test_params_file_of_which_no_section_applies_gives_one_line(tmp_path: Path) 
     assert result.returncode == 2 and 'applies to node /kalman_ss (sections: kalman)' in \
         result.stderr and len(result.stderr.strip().splitlines()) == 1
     typo = tmp_path / 'typo.yaml'
-    typo.write_text(TANK.read_text() + 'observer:\n  ros__parameters:\n    Trr: 1.0\n')
+    # In the file's own observer section (a second one would be a key given twice).
+    typo.write_text(TANK.read_text().replace('observer:\n  ros__parameters:\n',
+                                             'observer:\n  ros__parameters:\n    Trr: 1.0\n'))
     result = run_node('observer', '--params-file', str(typo))
     assert result.returncode == 2 and "unknown parameter 'Trr' for node 'observer'" in \
         result.stderr
