@@ -111,5 +111,6 @@ def shared_bags() -> Path:
     """The two rosbag2-recorded sample bags of ../shared/rosbag2-samples/."""
     path = SHARED / 'rosbag2-samples'
     if not path.is_dir():
-        pytest.skip(f'{path} is not there (it comes with the shared/ folder beside the repo)')
+        pytest.skip(f'{path} is not there (it comes with the shared/ folder beside the repo; '
+                    'ESTIMATION_NODES_SHARED=DIR names another)')
     return path

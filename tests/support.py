@@ -5,7 +5,10 @@ import os
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-SHARED = REPO.parent / 'shared'
+#: The shared/ folder of samples from outside the project (rosbag2-samples, labview-samples,
+#: real-data): $ESTIMATION_NODES_SHARED when set (a colcon workspace, where the repo is
+#: ws/src/estimation_nodes and shared/ lies elsewhere), else ../shared beside the repo.
+SHARED = Path(os.environ.get('ESTIMATION_NODES_SHARED') or REPO.parent / 'shared')
 
 #: Hypothesis examples per reader in the fuzz suite (tests/sysid/fuzz): 200 in `make test`,
 #: 2000 in `make fuzz` (which sets SYSID_FUZZ_EXAMPLES).

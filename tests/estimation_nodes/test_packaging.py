@@ -20,6 +20,7 @@ from node_support import node_executable
 from support import REPO
 
 EXECUTABLES = ('plant', 'kalman', 'observer', 'record', 'replay', 'sysid', 'demo')
+INDEX_MARKER = Path('share', 'ament_index', 'resource_index', 'packages', 'estimation_nodes')
 NODE_TABLES = {'plant': tables.PLANT, 'kalman': tables.KALMAN, 'observer': tables.OBSERVER,
                'rls': tables.RLS}
 
@@ -50,11 +51,36 @@ def test_install_layout_is_what_ros2_run_expects(colcon_style_install: Path) -> 
     assert (share / 'launch' / 'estimation.launch.py').is_file()
 
 
+def _indexed_prefix() -> Path:
+    """The first prefix of AMENT_PREFIX_PATH whose ament index names the package."""
+    for entry in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if (Path(entry) / INDEX_MARKER).is_file():
+            return Path(entry)
+    pytest.fail(f'no prefix of AMENT_PREFIX_PATH={os.environ.get("AMENT_PREFIX_PATH")!r} '
+                'holds the package: install it first (make install, or colcon build)')
+
+
 def test_ament_index_finds_the_installed_package() -> None:
+    # The venv (make install) or a colcon workspace's install/estimation_nodes: wherever
+    # AMENT_PREFIX_PATH leads, as ros2 run finds it.
     from ament_index_python.packages import get_package_prefix, get_package_share_directory
-    assert Path(get_package_prefix('estimation_nodes')) == Path(sys.prefix)
+    prefix = _indexed_prefix()
+    assert Path(get_package_prefix('estimation_nodes')) == prefix
+    assert node_executable('kalman') == prefix / 'lib' / 'estimation_nodes' / 'kalman'
     share = Path(get_package_share_directory('estimation_nodes'))
+    assert share == prefix / 'share' / 'estimation_nodes'
     assert (share / 'config' / 'tank.yaml').is_file()
+
+
+def test_the_packaging_tests_pass_in_a_colcon_workspace(colcon_style_install: Path) -> None:
+    # colcon test runs these tests with the workspace's install/ first on AMENT_PREFIX_PATH
+    # and with the interpreter of the ROS install (not the venv of make install).
+    env = dict(os.environ, AMENT_PREFIX_PATH=os.pathsep.join(
+        [str(colcon_style_install), os.environ.get('AMENT_PREFIX_PATH', sys.prefix)]))
+    done = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider',
+                           f'{Path(__file__)}::test_ament_index_finds_the_installed_package'],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
 
 
 def test_package_xml_is_format_3_ament_python() -> None:
