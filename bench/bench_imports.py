@@ -14,7 +14,7 @@ t0 = time.perf_counter()
 import {module}
 dt = time.perf_counter() - t0
 heavy = [m for m in ('scipy', 'scipy.linalg', 'scipy.stats', 'scipy.signal', 'control',
-                     'matplotlib', 'sysid.ident.fopdt', 'rosbags') if m in sys.modules]
+                     'matplotlib', 'sysid.ident.fopdt.fit', 'rosbags') if m in sys.modules]
 rss = [float(line.split()[1]) / 1024.0 for line in open('/proc/self/status')
        if line.startswith('VmRSS:')][0]
 print(json.dumps({{'s': dt, 'loaded': heavy, 'rss_mb': rss, 'modules': len(sys.modules)}}))

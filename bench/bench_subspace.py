@@ -4,7 +4,7 @@ N4SID against SIPPY's at 10^4 and 10^5 samples: time, poles, memory (one process
 Both identify order 2 with 20 block rows of past and future and D = 0
 (``fit_subspace(..., order=2, horizon=20, feedthrough=False)`` against
 ``system_identification(y, u, 'N4SID', SS_f=20, SS_p=20, SS_fixed_order=2)``) on the ARMAX
-system of tests/sysid/test_toolbox_subspace.py (A = 1 - 1.5 q^-1 + 0.7 q^-2, B = q^-1 +
+system of tests/sysid/test_subspace.py (A = 1 - 1.5 q^-1 + 0.7 q^-2, B = q^-1 +
 0.5 q^-2, C = 1 - 0.5 q^-1, e std 0.1, +/-1 random binary input, seed 1). Each
 (implementation, samples, BLAS threads) runs in a fresh process: one warm-up call on 2000
 samples, then the repetitions; the process reports its RSS before the first fit and its

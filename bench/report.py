@@ -63,7 +63,7 @@ def subspace_rows(sub: dict[str, Any]) -> list[str]:
         return []
     lines = ['', '## Subspace identification against SIPPY (issue 10)', '',
              'N4SID, order 2, 20 block rows of past and future, D = 0, on the ARMAX system of '
-             'tests/sysid/test_toolbox_subspace.py (bench/bench_subspace.py; one fresh process '
+             'tests/sysid/test_subspace.py (bench/bench_subspace.py; one fresh process '
              'per row, a warm-up fit on 2000 samples first). "Fit memory" is the peak RSS '
              'minus the RSS before the first fit (data and imports already loaded).', '',
              '| samples | BLAS threads | SIPPY | this package | ratio | goal | fit memory '

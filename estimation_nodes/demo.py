@@ -29,7 +29,7 @@ from sysid.bag.signals import read_signal
 from sysid.errors import SysidError
 from sysid.estimators.evaluation import align_by_stamp, rmse
 from sysid.ident.data import align_io
-from sysid.ident.fopdt import fit_fopdt
+from sysid.ident.fopdt.fit import fit_fopdt
 from sysid.io.config import load_params
 from sysid.io.paramfile import write_fopdt_params
 from sysid.plots.estimates import plot_estimates

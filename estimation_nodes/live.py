@@ -29,9 +29,9 @@ from rclpy.node import Node
 from estimation_nodes.params import check_overrides, declare_all, params_files_from_args, Spec
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.runner import fail_start, run
+from sysid.bag.datatypes import absolute_topic, RawMessage
 from sysid.bag.playing import playable
 from sysid.bag.reading import read_raw_messages
-from sysid.bag.records import absolute_topic, RawMessage
 from sysid.checks import as_positive
 from sysid.errors import BagError, ConfigError
 from sysid.view.channels import ChannelSpec, EstimatorTopics, LiveView, PlantTopics

@@ -25,9 +25,9 @@ from estimation_nodes.params import check_overrides, declare_all, params_files_f
 from estimation_nodes.qos import DATA_QOS
 from estimation_nodes.record import message_class
 from estimation_nodes.runner import fail_start, run
+from sysid.bag.datatypes import RawMessage
 from sysid.bag.playing import playable
 from sysid.bag.reading import read_raw_messages
-from sysid.bag.records import RawMessage
 from sysid.checks import as_count, as_nonnegative, as_positive
 from sysid.errors import BagError, ConfigError
 from sysid.timebase import clock_for_replay, header_stamp_ns, to_stamp

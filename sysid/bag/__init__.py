@@ -11,23 +11,23 @@ from typing import TYPE_CHECKING
 from sysid._lazy import lazy_getattr
 
 if TYPE_CHECKING:
+    from sysid.bag.datatypes import BagInfo, RawMessage, Signal, TopicInfo, USABLE_TYPES
     from sysid.bag.reading import bag_info, read_raw_messages
-    from sysid.bag.records import BagInfo, RawMessage, Signal, TopicInfo, USABLE_TYPES
     from sysid.bag.signals import parse_topic_spec, read_signal
     from sysid.bag.writing import BagWriter, write_joint_state_bag
 
 # Loaded on first use (sysid._lazy): importing one subpackage does not import all.
 _EXPORTS = {
     'bag_info': 'sysid.bag.reading',
-    'BagInfo': 'sysid.bag.records',
+    'BagInfo': 'sysid.bag.datatypes',
     'BagWriter': 'sysid.bag.writing',
     'parse_topic_spec': 'sysid.bag.signals',
-    'RawMessage': 'sysid.bag.records',
+    'RawMessage': 'sysid.bag.datatypes',
     'read_raw_messages': 'sysid.bag.reading',
     'read_signal': 'sysid.bag.signals',
-    'Signal': 'sysid.bag.records',
-    'TopicInfo': 'sysid.bag.records',
-    'USABLE_TYPES': 'sysid.bag.records',
+    'Signal': 'sysid.bag.datatypes',
+    'TopicInfo': 'sysid.bag.datatypes',
+    'USABLE_TYPES': 'sysid.bag.datatypes',
     'write_joint_state_bag': 'sysid.bag.writing',
 }
 __getattr__ = lazy_getattr(__name__, _EXPORTS, globals())

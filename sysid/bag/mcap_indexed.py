@@ -28,8 +28,8 @@ from mcap.stream_reader import CRCValidationError, get_chunk_data_stream
 import numpy as np
 from numpy.typing import NDArray
 
+from sysid.bag.datatypes import RawMessage, Scan, TopicStats, Wanted
 from sysid.bag.progress import ReadProgress
-from sysid.bag.records import RawMessage, Scan, TopicStats, Wanted
 from sysid.timebase import to_seconds
 
 __all__ = ['chunk_crc_error', 'scan_indexed', 'summary_crc_error']

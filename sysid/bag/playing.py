@@ -15,7 +15,7 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.bag.records import BagInfo, RawMessage
+from sysid.bag.datatypes import BagInfo, RawMessage
 from sysid.errors import BagError
 from sysid.timebase import iso_utc, to_seconds
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-from sysid.bag.records import (
+from sysid.bag.datatypes import (
     absolute_topic,
     BagInfo,
     RawMessage,

@@ -12,7 +12,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any, Callable
 
-from sysid.bag.records import Scan, Wanted
+from sysid.bag.datatypes import Scan, Wanted
 from sysid.bag.storage_mcap import scan_mcap_files
 from sysid.bag.storage_rosbags import scan_rosbags
 from sysid.errors import BagError

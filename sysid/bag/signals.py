@@ -14,7 +14,7 @@ from sysid.bag.cdr import (
     decode_numbers,
     JointStateColumns,
 )
-from sysid.bag.records import (
+from sysid.bag.datatypes import (
     absolute_topic,
     JOINT_STATE,
     RawMessage,
@@ -30,7 +30,7 @@ from sysid.errors import BagError, ConfigError
 from sysid.timebase import from_stamp, to_seconds
 
 if TYPE_CHECKING:
-    from sysid.datafiles.records import ReadOptions
+    from sysid.datafiles.channels import ReadOptions
 
 __all__ = ['parse_topic_spec', 'read_signal', 'without_duplicate_stamps']
 

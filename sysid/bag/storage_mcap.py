@@ -17,9 +17,9 @@ from mcap.stream_reader import breakup_chunk, StreamReader
 from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
 from rosbags.typesys.base import TypesysError
 
+from sysid.bag.datatypes import Scan, TopicStats, Wanted
 from sysid.bag.mcap_indexed import chunk_crc_error, scan_indexed
 from sysid.bag.progress import ReadProgress
-from sysid.bag.records import Scan, TopicStats, Wanted
 from sysid.errors import BagError
 from sysid.timebase import iso_utc, to_seconds
 from sysid.userfiles import regular_file

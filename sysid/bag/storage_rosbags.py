@@ -9,8 +9,8 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import get_typestore, Stores
 from rosbags.typesys.base import TypesysError
 
+from sysid.bag.datatypes import Scan, TopicStats, Wanted
 from sysid.bag.progress import ReadProgress
-from sysid.bag.records import Scan, TopicStats, Wanted
 from sysid.errors import BagError
 from sysid.userfiles import library_errors, regular_file
 

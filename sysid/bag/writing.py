@@ -14,7 +14,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.typesys import get_typestore, Stores
 
-from sysid.bag.records import absolute_topic, JOINT_STATE
+from sysid.bag.datatypes import absolute_topic, JOINT_STATE
 from sysid.errors import BagError, ConfigError
 from sysid.timebase import to_ns, to_stamp
 

@@ -7,7 +7,7 @@ import math
 from typing import Any
 
 from sysid.bag.signals import parse_topic_spec, read_signal
-from sysid.cli.datafile import add_file_arguments, file_options, is_file_input
+from sysid.cli._datafile import add_file_arguments, file_options, is_file_input
 from sysid.errors import ConfigError
 from sysid.ident.data import align_io, IOData
 

@@ -14,9 +14,8 @@ import numpy as np
 from sysid.cli._common import dump_json
 from sysid.design.kalman_gains import predictor_gain
 from sysid.errors import ConfigError
-from sysid.ident.compare import compare_model, Comparison
 from sysid.ident.data import IOData
-from sysid.ident.fopdt import FopdtFit
+from sysid.ident.fopdt.fit import FopdtFit
 from sysid.ident.mimo import with_delay
 from sysid.ident.order_selection import (
     arx_delay,
@@ -25,8 +24,8 @@ from sysid.ident.order_selection import (
     select_subspace_order,
     SubspaceSelection,
 )
-from sysid.ident.polymodel import PolynomialModel
-from sysid.ident.polynomial import fit_polynomial
+from sysid.ident.polynomial.fit import fit_polynomial
+from sysid.ident.polynomial.model import PolynomialModel
 from sysid.ident.preprocess import (
     clip_outliers,
     detrend,
@@ -39,6 +38,7 @@ from sysid.ident.preprocess import (
     split,
 )
 from sysid.ident.subspace import fit_subspace, SubspaceModel
+from sysid.ident.validation.compare import compare_model, Comparison
 from sysid.io.modelfile import IdentifiedModel, write_model_file
 
 __all__ = ['add_linear_arguments', 'check_no_linear_options', 'fopdt_json', 'run_linear']

@@ -15,7 +15,7 @@ import numpy as np
 
 from sysid.cli._common import add_data_arguments, at_model_dt, dump_json, read_io
 from sysid.errors import ConfigError
-from sysid.ident.compare import compare_model
+from sysid.ident.validation.compare import compare_model
 from sysid.io.modelfile import read_model_file
 
 __all__ = ['add_arguments', 'run']

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import argparse
 
-from sysid.cli.datafile import add_file_arguments, file_options, is_file_input
+from sysid.cli._datafile import add_file_arguments, file_options, is_file_input
 from sysid.datafiles import read_file
 from sysid.datafiles.convert import bag_to_file, file_to_bag, parse_topic_choice
 from sysid.timebase import iso_utc, to_seconds

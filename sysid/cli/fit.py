@@ -33,12 +33,12 @@ from pathlib import Path
 import sys
 
 from sysid.bag.signals import parse_topic_spec, read_signal
-from sysid.cli.datafile import add_file_arguments, file_options, is_file_input
+from sysid.cli._datafile import add_file_arguments, file_options, is_file_input
 from sysid.errors import ConfigError, IdentificationError, OutputError
-from sysid.ident.acceptance import model_problems
 from sysid.ident.batch import bags_in, BatchJob, fit_many, format_summary, write_table
 from sysid.ident.data import align_io, IOData
-from sysid.ident.fopdt import fit_fopdt, FOPDT_METHODS, FopdtFit
+from sysid.ident.fopdt.acceptance import model_problems
+from sysid.ident.fopdt.fit import fit_fopdt, FOPDT_METHODS, FopdtFit
 from sysid.ident.segments import select_segment
 from sysid.ident.subspace import SUBSPACE_METHODS
 
@@ -105,8 +105,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                             'tcp://host:8786 (its workers must see the bags at these paths)')
     batch.add_argument('--table', metavar='CSV', default='fopdt_fits.csv',
                        help='CSV table of the results (default: %(default)s)')
+    from sysid.cli._greybox import add_greybox_arguments
     from sysid.cli._linear_fit import add_linear_arguments
-    from sysid.cli.greybox import add_greybox_arguments
     add_linear_arguments(parser)
     add_greybox_arguments(parser)
 
@@ -206,12 +206,12 @@ def _run_many(args: argparse.Namespace, bags: list[str]) -> int:
 
 
 def _run_greybox(args: argparse.Namespace, data: IOData, source: str) -> int:
-    from sysid.cli.greybox import print_greybox, run_greybox
+    from sysid.cli._greybox import print_greybox, run_greybox
     from sysid.io.greybox_params import write_greybox_params
     fit, n = run_greybox(args, data.longest_stretch())
     if args.json:
         from sysid.cli._common import dump_json
-        from sysid.cli.greybox import greybox_json
+        from sysid.cli._greybox import greybox_json
         print(dump_json(greybox_json(fit)))
     else:
         print_greybox(fit)

@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import argparse
 
+from sysid.bag.datatypes import BagInfo
 from sysid.bag.reading import bag_info
-from sysid.bag.records import BagInfo
 from sysid.bag.verify import verify_bag
-from sysid.cli.datafile import add_file_arguments, file_options, format_file_info, is_file_input
+from sysid.cli._datafile import add_file_arguments, file_options, format_file_info, is_file_input
 from sysid.datafiles import file_info
 from sysid.errors import BagError
 from sysid.timebase import iso_utc

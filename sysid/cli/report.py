@@ -83,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
 def _model(spec: str, data: IOData, source: str, lags: int) -> ModelReport:
     from sysid.report.content import fopdt_model, matrix_parameters, model_report
     if spec == 'fopdt':
-        from sysid.ident.fopdt import fit_fopdt
+        from sysid.ident.fopdt.fit import fit_fopdt
         fit = fit_fopdt(data, progress=lambda f, t: _progress(0.1 + 0.5 * f, t))
         model, text, parameters = fopdt_model(fit, source)
         notes = (f'fitted on the first {fit.n_estimation} samples; validation fit '

@@ -13,7 +13,7 @@ import argparse
 import numpy as np
 
 from sysid.cli._common import add_data_arguments, at_model_dt, dump_json, read_io
-from sysid.ident.compare import residual_analysis
+from sysid.ident.validation.compare import residual_analysis
 from sysid.io.modelfile import read_model_file
 
 __all__ = ['add_arguments', 'run']

@@ -14,6 +14,14 @@ from typing import TYPE_CHECKING
 from sysid._lazy import lazy_getattr
 
 if TYPE_CHECKING:
+    from sysid.datafiles.channels import (
+        Channel,
+        ChannelInfo,
+        DataFile,
+        FileInfo,
+        ReadOptions,
+        to_signal,
+    )
     from sysid.datafiles.formats import (
         file_info,
         Format,
@@ -23,30 +31,22 @@ if TYPE_CHECKING:
         read_file_signal,
         sniff,
     )
-    from sysid.datafiles.records import (
-        Channel,
-        ChannelInfo,
-        DataFile,
-        FileInfo,
-        ReadOptions,
-        to_signal,
-    )
 
 # Loaded on first use (sysid._lazy): importing one subpackage does not import all.
 _EXPORTS = {
-    'Channel': 'sysid.datafiles.records',
-    'ChannelInfo': 'sysid.datafiles.records',
-    'DataFile': 'sysid.datafiles.records',
+    'Channel': 'sysid.datafiles.channels',
+    'ChannelInfo': 'sysid.datafiles.channels',
+    'DataFile': 'sysid.datafiles.channels',
     'file_info': 'sysid.datafiles.formats',
-    'FileInfo': 'sysid.datafiles.records',
+    'FileInfo': 'sysid.datafiles.channels',
     'Format': 'sysid.datafiles.formats',
     'FORMATS': 'sysid.datafiles.formats',
     'is_data_file': 'sysid.datafiles.formats',
     'read_file': 'sysid.datafiles.formats',
     'read_file_signal': 'sysid.datafiles.formats',
-    'ReadOptions': 'sysid.datafiles.records',
+    'ReadOptions': 'sysid.datafiles.channels',
     'sniff': 'sysid.datafiles.formats',
-    'to_signal': 'sysid.datafiles.records',
+    'to_signal': 'sysid.datafiles.channels',
 }
 __getattr__ = lazy_getattr(__name__, _EXPORTS, globals())
 

@@ -31,11 +31,11 @@ import numpy as np
 from numpy.typing import NDArray
 import scipy.io
 
+from sysid.bag.datatypes import Signal, USABLE_TYPES
 from sysid.bag.reading import bag_info
-from sysid.bag.records import Signal, USABLE_TYPES
 from sysid.bag.signals import read_signal
 from sysid.bag.writing import BagWriter
-from sysid.datafiles.records import Channel, DataFile
+from sysid.datafiles.channels import Channel, DataFile
 from sysid.errors import ConfigError, DataFileError
 from sysid.timebase import to_ns, to_stamp
 

@@ -20,7 +20,7 @@ quotes included. What it has no notion of is done here:
 Lines starting with ``#`` before the header are comments. Empty cells are NaN.
 
 Limits (the reader contract, :mod:`sysid.userfiles`): a file of at most
-:data:`~sysid.datafiles.records.MAX_TEXT_DATA_BYTES`, lines of at most
+:data:`~sysid.datafiles.channels.MAX_TEXT_DATA_BYTES`, lines of at most
 :data:`~sysid.userfiles.MAX_CSV_FIELD` characters (Python's csv module stops at 131072 by
 default), times within the time base (:data:`sysid.timebase.MAX_TIME_S`, years 1677 to
 2262 for absolute ones).
@@ -39,14 +39,14 @@ import re
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.datafiles.lvm import decode_text
-from sysid.datafiles.records import (
+from sysid.datafiles.channels import (
     Channel,
     DataFile,
     MAX_TEXT_DATA_BYTES,
     ReadOptions,
     times_checked,
 )
+from sysid.datafiles.lvm import decode_text
 from sysid.errors import DataFileError, SysidError
 from sysid.timebase import in_time_range, NS_PER_S, to_ns, to_seconds
 from sysid.userfiles import library_errors, MAX_CSV_FIELD, read_bytes

@@ -12,13 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
-from sysid.bag.records import Signal
-from sysid.datafiles.csvfile import read_csv
-from sysid.datafiles.lvm import MAGIC as LVM_MAGIC
-from sysid.datafiles.lvm import read_lvm
-from sysid.datafiles.matfile import MAGIC as MAT_MAGIC
-from sysid.datafiles.matfile import read_mat
-from sysid.datafiles.records import (
+from sysid.bag.datatypes import Signal
+from sysid.datafiles.channels import (
     DataFile,
     file_summary,
     FileInfo,
@@ -26,6 +21,11 @@ from sysid.datafiles.records import (
     ReadOptions,
     to_signal,
 )
+from sysid.datafiles.csvfile import read_csv
+from sysid.datafiles.lvm import MAGIC as LVM_MAGIC
+from sysid.datafiles.lvm import read_lvm
+from sysid.datafiles.matfile import MAGIC as MAT_MAGIC
+from sysid.datafiles.matfile import read_mat
 from sysid.datafiles.tdms import MAGIC as TDMS_MAGIC
 from sysid.datafiles.tdms import read_tdms
 from sysid.errors import DataFileError
@@ -188,7 +188,7 @@ def read_file_signal(path: str | Path, topic: str, names: Sequence[str] | None =
     Returns
     -------
     Signal
-        See :func:`sysid.datafiles.records.to_signal`.
+        See :func:`sysid.datafiles.channels.to_signal`.
 
     """
     return to_signal(read_file(path, options), topic, names)

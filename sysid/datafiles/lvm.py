@@ -37,7 +37,7 @@ import lvm_read  # type: ignore[import-untyped]  # no py.typed
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.datafiles.records import (
+from sysid.datafiles.channels import (
     Channel,
     DataFile,
     MAX_TEXT_DATA_BYTES,

@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 import scipy.io
 
-from sysid.datafiles.records import (
+from sysid.datafiles.channels import (
     Channel,
     DataFile,
     MIN_TIME_STEP_S,

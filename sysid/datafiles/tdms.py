@@ -2,7 +2,7 @@
 LabVIEW TDMS files, read with ``nptdms``: groups of channels with waveform timing.
 
 ``nptdms`` does all the format work (segments, raw data, DAQmx scaling, properties); this
-module only maps its groups and channels onto :class:`~sysid.datafiles.records.Channel`:
+module only maps its groups and channels onto :class:`~sysid.datafiles.channels.Channel`:
 
 - times: ``wf_start_offset + k * wf_increment`` (``TdmsChannel.time_track``) for a
   waveform channel; else a channel of the same group named ``time``/``t`` (numbers in
@@ -32,7 +32,7 @@ from nptdms.tdms import TdmsChannel, TdmsGroup  # type: ignore[import-untyped]
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.datafiles.records import (
+from sysid.datafiles.channels import (
     Channel,
     DataFile,
     MIN_TIME_STEP_S,

@@ -17,7 +17,8 @@ from sysid.checks import as_matrix, as_vector, check_psd, initial_covariance, in
 from sysid.design.kalman_gains import filter_gain, joseph_update, measurement_gain, solve_small
 from sysid.errors import ConfigError
 from sysid.estimators.base import run_estimator
-from sysid.estimators.fast import (
+from sysid.estimators.update import check_step_order, DataUpdate, Deferred, DeferredPrediction
+from sysid.estimators.whole_record import (
     converged,
     filter_record,
     FROZEN,
@@ -26,7 +27,6 @@ from sysid.estimators.fast import (
     normalized_innovations,
     steady_cholesky_nis,
 )
-from sysid.estimators.update import check_step_order, DataUpdate, Deferred, DeferredPrediction
 from sysid.models.statespace import LinearModel, noise_covariances, require_observable
 
 __all__ = ['KALMAN_MODES', 'KalmanFilter', 'KalmanRun', 'KalmanStep', 'kalman_schedule',
@@ -325,7 +325,7 @@ class KalmanFilter(DeferredPrediction):
         Filter a whole record at once (the fast path of :func:`run_estimator`).
 
         The covariances and gains come first (:func:`kalman_schedule`), then the data pass
-        is vectorized (:func:`sysid.estimators.fast.filter_record`). The filter's state is
+        is vectorized (:func:`sysid.estimators.whole_record.filter_record`). The filter's state is
         left where stepping would leave it.
 
         Parameters
@@ -440,7 +440,7 @@ def kalman_schedule(kf: KalmanFilter, present: NDArray[np.bool_]) -> KalmanSched
 
     The covariance recursion does not depend on the data, so it is run here alone, with
     :meth:`KalmanFilter.covariance_step` (the filter's own step). Once P(k+1|k) has
-    converged (:func:`sysid.estimators.fast.converged`) the gain is frozen until the next
+    converged (:func:`sysid.estimators.whole_record.converged`) the gain is frozen until the next
     missing measurement, from which the recursion runs again, as in
     :meth:`KalmanFilter.step`. Steady-state mode uses its fixed gain throughout.
 

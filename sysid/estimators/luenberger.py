@@ -18,8 +18,8 @@ from sysid.design.placement import luenberger_gain
 from sysid.design.poles import as_poles, check_stable
 from sysid.errors import ConfigError
 from sysid.estimators.base import run_estimator
-from sysid.estimators.fast import filter_record, FROZEN, MISSING
 from sysid.estimators.update import check_step_order, DataUpdate, Deferred, DeferredPrediction
+from sysid.estimators.whole_record import filter_record, FROZEN, MISSING
 from sysid.models.statespace import LinearModel, require_observable
 
 __all__ = ['LuenbergerObserver', 'ObserverRun', 'ObserverStep', 'run_observer']
@@ -197,7 +197,7 @@ class LuenbergerObserver(DeferredPrediction):
         Run the observer over a whole record at once (the fast path of run_estimator).
 
         With its fixed gain the observer is LTI between missing measurements, so the record
-        is filtered in one vectorized pass (:func:`sysid.estimators.fast.filter_record`);
+        is filtered in one vectorized pass (:func:`sysid.estimators.whole_record.filter_record`);
         the numbers equal the steps to 1e-9 relative. The state is left where stepping
         would leave it.
 

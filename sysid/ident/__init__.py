@@ -8,17 +8,10 @@ from typing import TYPE_CHECKING
 from sysid._lazy import lazy_getattr
 
 if TYPE_CHECKING:
-    from sysid.ident.compare import (
-        compare_model,
-        Comparison,
-        estimate_initial_state,
-        predict_k_step,
-        residual_analysis,
-        ResidualAnalysis,
-    )
     from sysid.ident.data import align_io, IOData
-    from sysid.ident.euler import euler_fopdt_ls, EulerFit
-    from sysid.ident.fopdt import fit_fopdt, FOPDT_METHODS, FopdtFit
+    from sysid.ident.fopdt.euler import euler_fopdt_ls, EulerFit
+    from sysid.ident.fopdt.fit import fit_fopdt, FOPDT_METHODS, FopdtFit
+    from sysid.ident.fopdt.noise import fopdt_noise_from_residuals
     from sysid.ident.lsq import least_squares, LeastSquaresResult
     from sysid.ident.mimo import (
         align_mimo,
@@ -28,7 +21,6 @@ if TYPE_CHECKING:
         OutputScore,
         score_outputs,
     )
-    from sysid.ident.noise import fopdt_noise_from_residuals
     from sysid.ident.nonparametric import (
         etfe,
         FrequencyResponse,
@@ -37,8 +29,8 @@ if TYPE_CHECKING:
         welch_tf,
     )
     from sysid.ident.order_selection import arx_delay, OrderCandidate, OrderSelection, select_order
-    from sysid.ident.polymodel import POLYNOMIAL_STRUCTURES, PolynomialModel
-    from sysid.ident.polynomial import fit_armax, fit_arx, fit_bj, fit_oe, fit_polynomial
+    from sysid.ident.polynomial.fit import fit_armax, fit_arx, fit_bj, fit_oe, fit_polynomial
+    from sysid.ident.polynomial.model import POLYNOMIAL_STRUCTURES, PolynomialModel
     from sysid.ident.preprocess import (
         bandpass,
         clip_outliers,
@@ -53,7 +45,15 @@ if TYPE_CHECKING:
         split,
     )
     from sysid.ident.subspace import fit_subspace, SUBSPACE_METHODS, SubspaceModel
-    from sysid.ident.validation import (
+    from sysid.ident.validation.compare import (
+        compare_model,
+        Comparison,
+        estimate_initial_state,
+        predict_k_step,
+        residual_analysis,
+        ResidualAnalysis,
+    )
+    from sysid.ident.validation.measures import (
         input_correlation,
         nrmse_fit,
         whiteness_test,
@@ -66,28 +66,28 @@ _EXPORTS = {
     'arx_delay': 'sysid.ident.order_selection',
     'bandpass': 'sysid.ident.preprocess',
     'clip_outliers': 'sysid.ident.preprocess',
-    'compare_model': 'sysid.ident.compare',
-    'Comparison': 'sysid.ident.compare',
+    'compare_model': 'sysid.ident.validation.compare',
+    'Comparison': 'sysid.ident.validation.compare',
     'detrend': 'sysid.ident.preprocess',
     'downsample': 'sysid.ident.preprocess',
-    'estimate_initial_state': 'sysid.ident.compare',
+    'estimate_initial_state': 'sysid.ident.validation.compare',
     'etfe': 'sysid.ident.nonparametric',
-    'euler_fopdt_ls': 'sysid.ident.euler',
-    'EulerFit': 'sysid.ident.euler',
-    'fit_armax': 'sysid.ident.polynomial',
-    'fit_arx': 'sysid.ident.polynomial',
-    'fit_bj': 'sysid.ident.polynomial',
-    'fit_fopdt': 'sysid.ident.fopdt',
-    'fit_oe': 'sysid.ident.polynomial',
-    'fit_polynomial': 'sysid.ident.polynomial',
+    'euler_fopdt_ls': 'sysid.ident.fopdt.euler',
+    'EulerFit': 'sysid.ident.fopdt.euler',
+    'fit_armax': 'sysid.ident.polynomial.fit',
+    'fit_arx': 'sysid.ident.polynomial.fit',
+    'fit_bj': 'sysid.ident.polynomial.fit',
+    'fit_fopdt': 'sysid.ident.fopdt.fit',
+    'fit_oe': 'sysid.ident.polynomial.fit',
+    'fit_polynomial': 'sysid.ident.polynomial.fit',
     'fit_subspace': 'sysid.ident.subspace',
-    'FOPDT_METHODS': 'sysid.ident.fopdt',
-    'fopdt_noise_from_residuals': 'sysid.ident.noise',
-    'FopdtFit': 'sysid.ident.fopdt',
+    'FOPDT_METHODS': 'sysid.ident.fopdt.fit',
+    'fopdt_noise_from_residuals': 'sysid.ident.fopdt.noise',
+    'FopdtFit': 'sysid.ident.fopdt.fit',
     'FrequencyResponse': 'sysid.ident.nonparametric',
     'impulse_correlation': 'sysid.ident.nonparametric',
     'ImpulseResponse': 'sysid.ident.nonparametric',
-    'input_correlation': 'sysid.ident.validation',
+    'input_correlation': 'sysid.ident.validation.measures',
     'IOData': 'sysid.ident.data',
     'least_squares': 'sysid.ident.lsq',
     'LeastSquaresResult': 'sysid.ident.lsq',
@@ -99,25 +99,25 @@ _EXPORTS = {
     'OutputScore': 'sysid.ident.mimo',
     'score_outputs': 'sysid.ident.mimo',
     'normalize': 'sysid.ident.preprocess',
-    'nrmse_fit': 'sysid.ident.validation',
+    'nrmse_fit': 'sysid.ident.validation.measures',
     'OrderCandidate': 'sysid.ident.order_selection',
     'OrderSelection': 'sysid.ident.order_selection',
-    'POLYNOMIAL_STRUCTURES': 'sysid.ident.polymodel',
-    'PolynomialModel': 'sysid.ident.polymodel',
-    'predict_k_step': 'sysid.ident.compare',
+    'POLYNOMIAL_STRUCTURES': 'sysid.ident.polynomial.model',
+    'PolynomialModel': 'sysid.ident.polynomial.model',
+    'predict_k_step': 'sysid.ident.validation.compare',
     'prepare': 'sysid.ident.preprocess',
     'Prepared': 'sysid.ident.preprocess',
     'remove_delay': 'sysid.ident.preprocess',
     'resample': 'sysid.ident.preprocess',
-    'residual_analysis': 'sysid.ident.compare',
-    'ResidualAnalysis': 'sysid.ident.compare',
+    'residual_analysis': 'sysid.ident.validation.compare',
+    'ResidualAnalysis': 'sysid.ident.validation.compare',
     'select_order': 'sysid.ident.order_selection',
     'split': 'sysid.ident.preprocess',
     'SUBSPACE_METHODS': 'sysid.ident.subspace',
     'SubspaceModel': 'sysid.ident.subspace',
     'welch_tf': 'sysid.ident.nonparametric',
-    'whiteness_test': 'sysid.ident.validation',
-    'WhitenessResult': 'sysid.ident.validation',
+    'whiteness_test': 'sysid.ident.validation.measures',
+    'WhitenessResult': 'sysid.ident.validation.measures',
 }
 __getattr__ = lazy_getattr(__name__, _EXPORTS, globals())
 

@@ -113,7 +113,7 @@ def fit_one(job: BatchJob) -> BatchRow:
     # Imported here so that a worker (or a Dask task) only loads what a fit needs.
     from sysid.bag.signals import parse_topic_spec, read_signal
     from sysid.ident.data import align_io
-    from sysid.ident.fopdt import fit_fopdt
+    from sysid.ident.fopdt.fit import fit_fopdt
     try:
         u_topic, u_names = parse_topic_spec(job.input)
         y_topic, y_names = parse_topic_spec(job.output)
@@ -179,7 +179,7 @@ def _load_fit_modules() -> None:
     # as the fits of a few small bags.
     import sysid.bag.signals  # noqa: F401
     import sysid.ident.data  # noqa: F401
-    import sysid.ident.fopdt  # noqa: F401
+    import sysid.ident.fopdt.fit  # noqa: F401
 
 
 def _worker_context() -> multiprocessing.context.BaseContext:

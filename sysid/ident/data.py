@@ -88,7 +88,7 @@ def grid_breaks(t: Array, dt: float) -> NDArray[np.intp]:
 
 
 class SignalLike(Protocol):
-    """What :func:`align_io` needs of a :class:`sysid.bag.records.Signal` (read-only)."""
+    """What :func:`align_io` needs of a :class:`sysid.bag.datatypes.Signal` (read-only)."""
 
     @property
     def topic(self) -> str:
@@ -247,7 +247,7 @@ def align_io(u: SignalLike, y: SignalLike, dt: float | None = None) -> IOData:
 
     Parameters
     ----------
-    u, y : sysid.bag.records.Signal
+    u, y : sysid.bag.datatypes.Signal
         Input and output signals, one value column each (``values`` (N, 1), ``t`` (N,) [s]).
     dt : float, optional
         Sample period [s]; default the median step of y's stamps.

@@ -47,7 +47,7 @@ from scipy import optimize, stats
 
 from sysid.checks import as_number, as_vector
 from sysid.errors import ConfigError, IdentificationError, SysidError
-from sysid.ident.validation import nrmse_fit
+from sysid.ident.validation.measures import nrmse_fit
 from sysid.models.nonlinear import ModelFactory, NonlinearModel
 
 __all__ = ['GreyBoxFit', 'MAX_CONDITION', 'POSITIVE_PARAMETERS', 'REFINED_STARTS',

@@ -19,11 +19,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sysid.errors import ConfigError, IdentificationError
-from sysid.ident.compare import estimate_initial_state, predict_k_step, simulate_from
 from sysid.ident.data import align_io, MAX_MAGNITUDE, SignalLike
+from sysid.ident.identified_model import IdentifiedModel
 from sysid.ident.subspace import fit_subspace, SubspaceModel
-from sysid.ident.validation import nrmse_fit
-from sysid.io.modelfile import IdentifiedModel
+from sysid.ident.validation.compare import estimate_initial_state, predict_k_step, simulate_from
+from sysid.ident.validation.measures import nrmse_fit
 
 __all__ = ['MimoData', 'MimoFit', 'OutputScore', 'align_mimo', 'fit_subspace_mimo',
            'score_outputs', 'with_delay']

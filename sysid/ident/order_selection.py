@@ -20,10 +20,10 @@ from scipy import signal as sps
 
 from sysid.errors import ConfigError, IdentificationError
 from sysid.ident.arx import arx_regressors
-from sysid.ident.polymodel import as_signal, PolynomialModel
-from sysid.ident.polynomial import fit_polynomial
+from sysid.ident.polynomial.fit import fit_polynomial
+from sysid.ident.polynomial.model import as_signal, PolynomialModel
 from sysid.ident.subspace import fit_subspace, SubspaceModel
-from sysid.ident.validation import nrmse_fit
+from sysid.ident.validation.measures import nrmse_fit
 
 __all__ = ['OrderCandidate', 'OrderSelection', 'SubspaceSelection', 'arx_delay', 'select_order',
            'select_subspace_order']

@@ -62,7 +62,7 @@ def select_segment(u: SignalT, y: SignalT,
 
     Parameters
     ----------
-    u, y : sysid.bag.records.Signal
+    u, y : sysid.bag.datatypes.Signal
         Input and output signals (frozen dataclasses with ``t`` and ``values``).
     segment : int, optional
         Which segment, counting from 1; default the one with the most output samples.

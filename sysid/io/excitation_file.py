@@ -14,7 +14,7 @@ bare column of values too and words its errors for the node's parameters.
 
 It reads under the reader contract (:mod:`sysid.userfiles`), with the CSV reader's limits:
 a regular file only (``/dev/zero`` or a FIFO is refused before anything is read), UTF-8,
-at most :data:`~sysid.datafiles.records.MAX_TEXT_DATA_BYTES`, lines of at most
+at most :data:`~sysid.datafiles.channels.MAX_TEXT_DATA_BYTES`, lines of at most
 :data:`~sysid.userfiles.MAX_CSV_FIELD` characters.
 """
 from __future__ import annotations
@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from sysid.datafiles.channels import MAX_TEXT_DATA_BYTES
 from sysid.datafiles.csvfile import sniff_sample, split_rows, split_unit, TIME_NAMES
-from sysid.datafiles.records import MAX_TEXT_DATA_BYTES
 from sysid.errors import ConfigError
 from sysid.userfiles import read_text
 

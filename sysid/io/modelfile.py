@@ -11,7 +11,6 @@ the structure, for ``sysid compare``, ``resid`` and ``show``. Written by hand (a
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass
 import math
 from pathlib import Path
 from typing import Any, Iterator, Mapping, Sequence
@@ -22,6 +21,7 @@ from numpy.typing import NDArray
 from sysid.design.kalman_gains import predictor_gain
 from sysid.errors import ConfigError
 from sysid.estimators.guard import value_limit
+from sysid.ident.identified_model import IdentifiedModel
 from sysid.io.config import (
     model_from_params,
     noise_from_params,
@@ -48,44 +48,6 @@ Array = NDArray[np.float64]
 
 def _names(values: Sequence[str]) -> str:
     return '[' + ', '.join(quoted(v) for v in values) + ']'
-
-
-@dataclass(frozen=True)
-class IdentifiedModel:
-    """
-    A model read from a params file, with what validation needs.
-
-    Attributes
-    ----------
-    model : LinearModel
-        Discrete model (deviation coordinates).
-    Q, R : ndarray
-        Noise covariances of the kalman section.
-    u0, y0 : ndarray
-        Operating point (m,), (p,).
-    K : (n, p) ndarray
-        Innovation (one-step predictor) gain: the ``sysid`` section's, else the steady-state
-        Kalman predictor gain of (Q, R).
-    info : dict
-        The rest of the ``sysid`` section (structure, orders, ...), flat.
-    path : str
-        Where it was read from.
-
-    """
-
-    model: LinearModel
-    Q: Array
-    R: Array
-    u0: Array
-    y0: Array
-    K: Array
-    info: dict[str, Any]
-    path: str
-
-    @property
-    def name(self) -> str:
-        """Label for tables: the structure if recorded, else the file name."""
-        return str(self.info.get('label') or Path(self.path).name)
 
 
 def write_model_file(path: str | Path, model: LinearModel, Q: Any, R: Any, *,

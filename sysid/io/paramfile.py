@@ -24,7 +24,7 @@ import yaml
 from sysid.errors import OutputError
 
 if TYPE_CHECKING:
-    from sysid.ident.fopdt import FopdtFit
+    from sysid.ident.fopdt.fit import FopdtFit
 
 __all__ = ['ANY_NODE', 'LOAD_HINT', 'comment_lines', 'comment_text', 'flow', 'format_float',
            'quoted', 'write_fopdt_params', 'write_params_text']
@@ -142,7 +142,7 @@ def write_fopdt_params(path: str | Path, fit: FopdtFit, dt: float | None = None,
     path : str or pathlib.Path
         YAML file to write (overwritten if it exists).
     fit : FopdtFit
-        Result of :func:`sysid.ident.fopdt.fit_fopdt`.
+        Result of :func:`sysid.ident.fopdt.fit.fit_fopdt`.
     dt : float, optional
         Sample period Ts [s]; default the fit's.
     input_name, output_name : str, optional

@@ -16,7 +16,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
     from sysid.ident.data import IOData
-    from sysid.ident.fopdt import FopdtFit
+    from sysid.ident.fopdt.fit import FopdtFit
 
 __all__ = ['plot_fopdt_fit']
 

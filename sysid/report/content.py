@@ -2,11 +2,13 @@
 What an identification report holds, computed (no HTML here: :mod:`sysid.report.html`).
 
 For a record (u, y) and each model: the parameters (with 95 % intervals when the fit gives
-them), the free-run comparison and k-step predictions (:func:`sysid.ident.compare.compare_model`),
-the residual whiteness and input cross-correlation with their 99 % bounds
-(:func:`sysid.ident.compare.residual_analysis`), the step response and the frequency response
-of the model, and the params file the nodes load. The record's nonparametric frequency
-responses (smoothed ETFE and Welch, :mod:`sysid.ident.nonparametric`) go beside the models'.
+them), the free-run comparison and k-step predictions
+(:func:`sysid.ident.validation.compare.compare_model`), the residual whiteness and input
+cross-correlation with their 99 % bounds
+(:func:`sysid.ident.validation.compare.residual_analysis`), the step response and the
+frequency response of the model, and the params file the nodes load. The record's
+nonparametric frequency responses (smoothed ETFE and Welch,
+:mod:`sysid.ident.nonparametric`) go beside the models'.
 """
 from __future__ import annotations
 
@@ -18,10 +20,15 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.ident.compare import compare_model, Comparison, residual_analysis, ResidualAnalysis
 from sysid.ident.data import IOData
-from sysid.ident.fopdt import FopdtFit
+from sysid.ident.fopdt.fit import FopdtFit
 from sysid.ident.nonparametric import etfe, FrequencyResponse, welch_tf
+from sysid.ident.validation.compare import (
+    compare_model,
+    Comparison,
+    residual_analysis,
+    ResidualAnalysis,
+)
 from sysid.io.modelfile import IdentifiedModel, read_model_file
 
 __all__ = ['ModelReport', 'Parameter', 'Report', 'fopdt_model', 'matrix_parameters',

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import threading
 from typing import Sequence
 
-from sysid.bag.records import RawMessage
+from sysid.bag.datatypes import RawMessage
 from sysid.checks import as_positive
 
 __all__ = ['PlayerState', 'RatedPlayer']

@@ -16,7 +16,7 @@ from sysid.bag.cdr import (
     JointStateDecoder,
     JointStateEncoder,
 )
-from sysid.bag.records import JOINT_STATE, SCALAR_TYPES, USABLE_TYPES
+from sysid.bag.datatypes import JOINT_STATE, SCALAR_TYPES, USABLE_TYPES
 from sysid.bag.scan import scan_bag
 from sysid.bag.signals import _build_signal, _sample
 

@@ -196,7 +196,7 @@ def test_duplicate_stamps_are_dropped_and_counted(tmp_path: Path,
 
 def test_align_io_drops_duplicate_stamps_of_any_signal() -> None:
     """Signals built by API users go through the same rule (the first of each stamp kept)."""
-    from sysid.bag.records import Signal
+    from sysid.bag.datatypes import Signal
     from sysid.ident.data import align_io
     t = np.arange(10) * 0.1
     u = Signal('u', '', ('u',), t, np.ones((10, 1)), 'header', ())

@@ -9,8 +9,8 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 
+from sysid.bag.datatypes import USABLE_TYPES
 from sysid.bag.reading import bag_info, read_raw_messages
-from sysid.bag.records import USABLE_TYPES
 from sysid.bag.signals import parse_topic_spec, read_signal
 from sysid.bag.writing import BagWriter, write_joint_state_bag
 from sysid.errors import BagError, ConfigError

@@ -16,8 +16,8 @@ from sysid.bag.writing import BagWriter, write_joint_state_bag
 from sysid.cli import main
 from sysid.cli.budget import check_work, memory_limit
 from sysid.cli.options import Range
+from sysid.datafiles.channels import Channel, DataFile
 from sysid.datafiles.convert import file_to_bag, JOINT_STATE, ros_topic_problem
-from sysid.datafiles.records import Channel, DataFile
 from sysid.errors import ConfigError, DataFileError
 from sysid.io.modelfile import write_model_file
 from sysid.models.statespace import LinearModel

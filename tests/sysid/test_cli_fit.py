@@ -84,7 +84,7 @@ def test_fit_prints_writes_params_and_plot(prbs_bag: Path, tmp_path: Path,
 def test_params_file_numbers_read_back_exactly(prbs_bag: Path, tmp_path: Path) -> None:
     from sysid.bag.signals import read_signal
     from sysid.ident.data import align_io
-    from sysid.ident.fopdt import fit_fopdt
+    from sysid.ident.fopdt.fit import fit_fopdt
     from sysid.io.paramfile import write_fopdt_params
 
     data = align_io(read_signal(prbs_bag, 'plant/input'),
@@ -134,7 +134,7 @@ def test_shared_rosbag2_bags_have_no_usable_numbers(shared_bags: Path, name: str
 def test_params_file_builds_the_nodes_model_and_noise(prbs_bag: Path, tmp_path: Path) -> None:
     from sysid.bag.signals import read_signal
     from sysid.ident.data import align_io
-    from sysid.ident.fopdt import fit_fopdt
+    from sysid.ident.fopdt.fit import fit_fopdt
     from sysid.io.config import load_params, model_from_params, noise_from_params
     from sysid.io.paramfile import write_fopdt_params
 

@@ -104,7 +104,7 @@ def test_info_loads_no_identification_code() -> None:
     # imports (1.5 s, 90 MB of scipy.signal, python-control and the FOPDT fit).
     bag = Path(__file__).resolve().parents[2] / 'bags' / 'tank_step'
     code = ('import sys; from sysid.cli import main; code = main(["info", sys.argv[1]]); '
-            'heavy = [m for m in ("sysid.ident.fopdt", "sysid.cli.fit", "scipy.signal", '
+            'heavy = [m for m in ("sysid.ident.fopdt.fit", "sysid.cli.fit", "scipy.signal", '
             '"control", "matplotlib") if m in sys.modules]; print(code, heavy)')
     done = subprocess.run([sys.executable, '-c', code, str(bag)], capture_output=True,
                           text=True, timeout=120, check=True)

@@ -15,7 +15,7 @@ import yaml
 from sysid.bag.writing import BagWriter, write_joint_state_bag
 from sysid.cli import main
 from sysid.ident.data import IOData
-from sysid.ident.fopdt import fit_fopdt
+from sysid.ident.fopdt.fit import fit_fopdt
 from sysid.ident.greybox import GreyBoxFit
 from sysid.io.greybox_params import write_greybox_params
 from sysid.io.modelfile import write_model_file

@@ -160,7 +160,7 @@ def test_a_minimum_inside_the_range_is_kept_when_the_second_round_runs_out() -> 
     """Round 1 found tau inside; round 2 (whole range) ran to its end: keep round 1's."""
     from types import SimpleNamespace
 
-    from sysid.ident.fopdt_methods import _pick, _Refinement
+    from sysid.ident.fopdt.methods import _pick, _Refinement
     rec = heat_exchanger_record(n=600)
     u, y = rec.u - rec.u[:400].mean(), rec.y
     inside = SimpleNamespace(x=np.array([20.0, -0.45, 5.0, 0.0, 85.0]), cost=10.0, status=2)

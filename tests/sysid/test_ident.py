@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 import scipy.signal as sps
 
-from sysid.bag.records import Signal
+from sysid.bag.datatypes import Signal
 from sysid.errors import ConfigError, IdentificationError
 from sysid.ident.data import align_io, IOData
-from sysid.ident.fopdt import fit_fopdt
-from sysid.ident.noise import fopdt_noise_from_residuals
+from sysid.ident.fopdt.fit import fit_fopdt
+from sysid.ident.fopdt.noise import fopdt_noise_from_residuals
 from sysid.models.fopdt import first_order_plus_dead_time, simulate_fopdt
 from sysid.sim.excitation import make_excitation
 from sysid.sim.plant import simulate

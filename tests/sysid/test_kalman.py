@@ -9,8 +9,8 @@ import scipy.linalg
 
 from sysid.design.kalman_gains import continuous_kalman_gain, filter_gain, predictor_gain
 from sysid.errors import ConfigError, DimensionError
-from sysid.estimators.fast import FROZEN
 from sysid.estimators.kalman import kalman_schedule, KalmanFilter, run_kalman
+from sysid.estimators.whole_record import FROZEN
 from sysid.models.fopdt import first_order_plus_dead_time
 from sysid.models.statespace import LinearModel
 from sysid.sim.excitation import make_excitation

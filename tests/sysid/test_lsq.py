@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from sysid.errors import IdentificationError
-from sysid.ident.euler import euler_fopdt_ls
+from sysid.ident.fopdt.euler import euler_fopdt_ls
 from sysid.ident.lsq import least_squares
 
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from sysid import write_joint_state_bag
-from sysid.bag.records import Signal
+from sysid.bag.datatypes import Signal
 from sysid.cli import main
 from sysid.ident.data import align_io
 from sysid.ident.mimo import align_mimo, fit_subspace_mimo

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from sysid.ident.data import IOData
-from sysid.ident.fopdt import fit_fopdt
+from sysid.ident.fopdt.fit import fit_fopdt
 from sysid.models.fopdt import simulate_fopdt
 from sysid.sim.excitation import make_excitation
 

@@ -21,7 +21,7 @@ from sysid import write_joint_state_bag
 from sysid.cli import main
 from sysid.errors import IdentificationError
 from sysid.ident.data import IOData
-from sysid.ident.polynomial import fit_polynomial
+from sysid.ident.polynomial.fit import fit_polynomial
 from sysid.ident.preprocess import detrend, normalize, prepare, split
 from sysid.ident.subspace import fit_subspace
 from sysid.io.modelfile import read_model_file

@@ -6,7 +6,7 @@ import pytest
 from scipy import signal as sps
 
 from sysid.errors import DimensionError
-from sysid.ident.validation import input_correlation, nrmse_fit, whiteness_test
+from sysid.ident.validation.measures import input_correlation, nrmse_fit, whiteness_test
 
 
 def test_nrmse_perfect_mean_and_known_value() -> None:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from sysid.bag.cdr import JointStateEncoder
-from sysid.bag.records import RawMessage
+from sysid.bag.datatypes import RawMessage
 from sysid.view.channels import (
     DiagnosticStatusValues,
     EstimatorTopics,

@@ -1,5 +1,5 @@
 """
-Subspace identification on the system of test_toolbox_polynomial (ARMAX form):
+Subspace identification on the system of test_polynomial (ARMAX form):
 y = B/A u + C/A e with A = 1 - 1.5 q^-1 + 0.7 q^-2 (poles 0.75 +/- 0.3708j), B = q^-1 + 0.5
 q^-2, C = 1 - 0.5 q^-1, e of std 0.1, 5000 samples of a +/-1 random binary input, seed 1.
 """

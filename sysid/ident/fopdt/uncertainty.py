@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from scipy import stats
 
 from sysid.errors import IdentificationError
-from sysid.ident.euler import EulerFit
+from sysid.ident.fopdt.euler import EulerFit
 
 __all__ = ['euler_covariance', 'intervals', 'oe_covariance']
 
@@ -55,7 +55,8 @@ def euler_covariance(fit: EulerFit, dt: float) -> Array:
     """
     Covariance of (T, K) from the LS covariance of theta = (a, b) by the delta method.
 
-    sysid.ident.euler.euler_fopdt_ls fits y[k+1] = a y[k] + b u[k-d] with a = 1 - dt/T, b = K dt,
+    sysid.ident.fopdt.euler.euler_fopdt_ls fits y[k+1] = a y[k] + b u[k-d] with a = 1 - dt/T,
+    b = K dt,
     so T = dt/(1 - a), dT/da = dt/(1 - a)^2 and K = b/dt, dK/db = 1/dt.
     """
     a = float(np.asarray(fit.result.theta, dtype=float)[0])

@@ -21,7 +21,7 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.bag.records import Signal
+from sysid.bag.datatypes import Signal
 from sysid.errors import DataFileError
 from sysid.timebase import MAX_TIME_S
 

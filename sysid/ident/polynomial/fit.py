@@ -2,7 +2,7 @@ r"""
 Fitting the polynomial models ARX, ARMAX, output error (OE) and Box-Jenkins (BJ).
 
 The model structure A y = B/F u[t - nk] + C/D e and its polynomials are described in
-:mod:`sysid.ident.polymodel`.
+:mod:`sysid.ident.polynomial.model`.
 
 ARX is linear least squares theta = Phi \ Y (:func:`sysid.ident.lsq.least_squares`). ARMAX, OE
 and BJ minimize the sum of squared one-step prediction errors
@@ -24,7 +24,7 @@ from scipy import signal as sps
 from sysid.errors import ConfigError, IdentificationError
 from sysid.ident.arx import arx_regressors
 from sysid.ident.lsq import least_squares
-from sysid.ident.polymodel import (
+from sysid.ident.polynomial.model import (
     as_signal,
     Orders,
     POLYNOMIAL_STRUCTURES,

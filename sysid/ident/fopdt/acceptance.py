@@ -14,7 +14,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from sysid.ident.fopdt import FopdtFit
+    from sysid.ident.fopdt.fit import FopdtFit
 
 __all__ = ['model_problems']
 
@@ -26,7 +26,7 @@ def model_problems(fit: FopdtFit) -> list[str]:
     Parameters
     ----------
     fit : FopdtFit
-        Result of :func:`sysid.ident.fopdt.fit_fopdt`.
+        Result of :func:`sysid.ident.fopdt.fit.fit_fopdt`.
 
     Returns
     -------

@@ -1,5 +1,5 @@
 """
-The two FOPDT fitting methods behind :func:`sysid.ident.fopdt.fit_fopdt`.
+The two FOPDT fitting methods behind :func:`sysid.ident.fopdt.fit.fit_fopdt`.
 
 'oe': ARX delay search, then output-error refinement of T, K, tau and x0 on the exactly
 sampled model (``scipy.optimize.least_squares``). 'euler-ls': the course's Euler least
@@ -19,9 +19,9 @@ from scipy import optimize
 from sysid.errors import IdentificationError
 from sysid.ident.arx import arx_delay_scan, first_order_arx
 from sysid.ident.data import IOData
-from sysid.ident.euler import euler_fopdt_ls
-from sysid.ident.fastfit import OutputErrorProblem
-from sysid.ident.uncertainty import euler_covariance
+from sysid.ident.fopdt.euler import euler_fopdt_ls
+from sysid.ident.fopdt.output_error import OutputErrorProblem
+from sysid.ident.fopdt.uncertainty import euler_covariance
 from sysid.models.fopdt import simulate_fopdt
 from sysid.timebase import split_samples
 
@@ -94,7 +94,7 @@ def _solve_oe(u: Array, y: Array, dt: float, start: int, stop: int, p0: Array,
     p0, scale, lo, hi = p0[keep], scale[keep], lo[keep], hi[keep]
     p0 = np.clip(p0, lo, hi)
     # The N-sample problem compressed to n + 1 rows with the same J^T J, J^T r and r^T r
-    # (sysid.ident.fastfit): least_squares takes the same steps on it.
+    # (sysid.ident.fopdt.output_error): least_squares takes the same steps on it.
     problem = OutputErrorProblem(u, y, dt, start, stop, tau_fixed, offset)
     return optimize.least_squares(problem.residuals, p0, jac=problem.jacobian,
                                   bounds=(lo, hi), x_scale=scale, ftol=1e-10, xtol=1e-10,

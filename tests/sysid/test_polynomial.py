@@ -15,7 +15,7 @@ import pytest
 from scipy import signal as sps
 
 from sysid.ident.order_selection import arx_delay, select_order
-from sysid.ident.polynomial import fit_armax, fit_arx, fit_bj, fit_oe
+from sysid.ident.polynomial.fit import fit_armax, fit_arx, fit_bj, fit_oe
 
 A = np.array([1.0, -1.5, 0.7])
 B = np.array([1.0, 0.5])

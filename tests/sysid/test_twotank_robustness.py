@@ -17,9 +17,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sysid.ident.compare import compare_model
 from sysid.ident.order_selection import select_order
 from sysid.ident.subspace import fit_subspace
+from sysid.ident.validation.compare import compare_model
 from sysid.io.modelfile import IdentifiedModel
 from sysid.sim.excitation import make_excitation
 

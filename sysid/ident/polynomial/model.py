@@ -2,7 +2,7 @@ r"""
 Polynomial input-output models: ARX, ARMAX, output error (OE) and Box-Jenkins (BJ).
 
 This module holds the model object (:class:`PolynomialModel`, with its conversions) and
-the prediction-error filter; :mod:`sysid.ident.polynomial` fits the models and
+the prediction-error filter; :mod:`sysid.ident.polynomial.fit` fits the models and
 :mod:`sysid.ident.order_selection` chooses their orders.
 
 The general single-input single-output structure, in the backward shift q^-1, is
@@ -13,7 +13,7 @@ with A = 1 + a1 q^-1 + ... + a_na q^-na, B = b0 + b1 q^-1 + ... + b_(nb-1) q^-(n
 coefficients, the first at lag nk), C, D, F monic like A. ARX has C = D = F = 1, ARMAX
 D = F = 1, OE A = C = D = 1, BJ A = 1.
 
-ARX is linear least squares theta = Phi \ Y (:func:`sysid.lsq.least_squares`). ARMAX, OE
+ARX is linear least squares theta = Phi \ Y (:func:`sysid.ident.lsq.least_squares`). ARMAX, OE
 and BJ minimize the sum of squared one-step prediction errors
 e = D/C (A y - B/F u[t - nk]) with ``scipy.optimize.least_squares``, started from ARX
 (ARMAX: the Hannan-Rissanen two-stage estimate) or from instrumental variables (OE, BJ).

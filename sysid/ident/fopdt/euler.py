@@ -3,7 +3,7 @@ The course's least squares on the Euler-discretised FOPDT model, with a GIVEN de
 
 y[k+1] = (1 - dt/T) y[k] + K dt u[k - d]: biased by output noise (y[k] is a regressor) and by
 the Euler approximation (1 - dt/T instead of exp(-dt/T)); kept for comparison with the
-output-error fit of :mod:`sysid.ident.fopdt`.
+output-error fit of :mod:`sysid.ident.fopdt.fit`.
 """
 from __future__ import annotations
 

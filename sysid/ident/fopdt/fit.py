@@ -21,10 +21,10 @@ from numpy.typing import NDArray
 
 from sysid.errors import ConfigError, IdentificationError
 from sysid.ident.data import IOData
-from sysid.ident.fopdt_methods import fit_euler, fit_oe, FitSplit
-from sysid.ident.noise import fopdt_noise_from_residuals
-from sysid.ident.uncertainty import intervals, oe_covariance
-from sysid.ident.validation import nrmse_fit, whiteness_test, WhitenessResult
+from sysid.ident.fopdt.methods import fit_euler, fit_oe, FitSplit
+from sysid.ident.fopdt.noise import fopdt_noise_from_residuals
+from sysid.ident.fopdt.uncertainty import intervals, oe_covariance
+from sysid.ident.validation.measures import nrmse_fit, whiteness_test, WhitenessResult
 from sysid.models.fopdt import first_order_plus_dead_time, simulate_fopdt
 from sysid.models.statespace import LinearModel
 from sysid.timebase import split_samples
@@ -73,7 +73,8 @@ class FopdtFit:
     residuals : (n_estimation - fit_start,) ndarray
         Output error y - y_sim on the estimation part.
     nrmse_estimation, nrmse_validation : float
-        Fit [%] (:func:`sysid.ident.validation.nrmse_fit`) on each part; validation is None
+        Fit [%] (:func:`sysid.ident.validation.measures.nrmse_fit`) on each part; validation
+        is None
         without a validation part.
     whiteness : WhitenessResult
         Whiteness test of the one-step prediction errors of the identified model with its
@@ -220,7 +221,7 @@ def fit_fopdt(data: IOData, *, method: str = 'oe', max_delay: float | None = Non
     With ``tau`` given, method 'oe' keeps the delay fixed and fits T, K and x0.
 
     Method 'euler-ls': the course material's least squares on the Euler discretization
-    (:func:`sysid.ident.euler.euler_fopdt_ls`) with the given ``tau``; intervals from its LS
+    (:func:`sysid.ident.fopdt.euler.euler_fopdt_ls`) with the given ``tau``; intervals from its LS
     covariance. It carries the Euler discretization error (1 - dt/T instead of
     exp(-dt/T)) and the equation-error noise bias described above.
 

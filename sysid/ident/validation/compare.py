@@ -5,10 +5,11 @@ Free-run simulation starts from an initial state estimated by least squares; k-s
 predictions use the innovation-form predictor.
 
 The model is the innovation form x[k+1] = A x + B (u - u0) + K e, y = y0 + C x + D (u - u0)
-+ e of :class:`sysid.toolbox.modelfile.IdentifiedModel`. Simulations use
-:func:`sysid.toolbox.subspace.filter_state_space` (compiled ``lfilter``); the fit figures
-are :func:`sysid.validation.nrmse_fit` (MATLAB ``compare``'s definition); the residual
-tests :func:`sysid.validation.whiteness_test` and :func:`sysid.validation.input_correlation`.
++ e of :class:`sysid.ident.identified_model.IdentifiedModel`. Simulations use
+:func:`sysid.ident.subspace.filter_state_space` (compiled ``lfilter``); the fit figures
+are :func:`sysid.ident.validation.measures.nrmse_fit` (MATLAB ``compare``'s definition); the
+residual tests :func:`sysid.ident.validation.measures.whiteness_test` and
+:func:`sysid.ident.validation.measures.input_correlation`.
 """
 from __future__ import annotations
 
@@ -21,9 +22,14 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 
 from sysid.errors import IdentificationError
+from sysid.ident.identified_model import IdentifiedModel
 from sysid.ident.subspace import filter_state_space
-from sysid.ident.validation import input_correlation, nrmse_fit, whiteness_test, WhitenessResult
-from sysid.io.modelfile import IdentifiedModel
+from sysid.ident.validation.measures import (
+    input_correlation,
+    nrmse_fit,
+    whiteness_test,
+    WhitenessResult,
+)
 from sysid.models.statespace import LinearModel
 
 __all__ = ['Comparison', 'ResidualAnalysis', 'compare_model', 'estimate_initial_state',

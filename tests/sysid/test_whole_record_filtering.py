@@ -17,9 +17,9 @@ from sysid import (
     simulate,
 )
 from sysid.estimators.base import hold_missing_inputs, run_estimator
-from sysid.estimators.fast import lti_states
 from sysid.estimators.kalman import KalmanFilter, KalmanRun
 from sysid.estimators.luenberger import LuenbergerObserver, ObserverRun
+from sysid.estimators.whole_record import lti_states
 
 
 def run_kalman_stepping(model: LinearModel, Q: Any, R: Any, u: Any, y: Any,

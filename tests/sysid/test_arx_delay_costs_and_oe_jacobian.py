@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from sysid import align_io, fit_fopdt, IOData, make_excitation, read_signal, simulate_fopdt
-from sysid.ident.arx import first_order_arx
-from sysid.ident.fastfit import arx_delay_costs, fopdt_oe_jacobian, OutputErrorProblem
+from sysid.ident.arx import arx_delay_costs, first_order_arx
+from sysid.ident.fopdt.output_error import fopdt_oe_jacobian, OutputErrorProblem
 
 HERE = Path(__file__).resolve().parent
 BAGS = HERE.parents[1] / 'bags'

@@ -1,13 +1,7 @@
 """
-The array-speed parts of :func:`sysid.ident.fopdt.fit_fopdt`: the delay search and the Jacobian.
+The output error of the FOPDT model in array form: its Jacobian and the compressed problem.
 
-Delay search: the ARX fits y[k+1] = a y[k] + b u[k-d], d = 0..d_max, on one common sample
-set differ only in the lagged input column, so their normal equations come from a few
-sums: y[k] y[k], y[k] y[k+1], y[k+1] y[k+1] once, and for every d the lagged products
-y[k] u[k-d], y[k+1] u[k-d] (one BLAS pass per delay) and u[k-d]^2 (a cumulative sum),
-instead of building and solving an N x 2 least squares per delay. The few best delays
-are then refitted exactly, so the pick and the starting values are those of the per-delay
-least squares.
+What :func:`sysid.ident.fopdt.methods.fit_oe` hands ``scipy.optimize.least_squares``.
 
 Output error: the simulated output y_sim = x0 a^s + F_s, F_s = a F_(s-1) + f_(s-1) with
 f = b1 u[k-d] + b2 u[k-d-1] (:func:`sysid.models.fopdt.simulate_fopdt`). Its derivatives are
@@ -32,54 +26,9 @@ from scipy import signal as sps
 
 from sysid.models.fopdt import fopdt_coefficients
 
-__all__ = ['OutputErrorProblem', 'arx_delay_costs', 'fopdt_oe_jacobian']
+__all__ = ['OutputErrorProblem', 'fopdt_oe_jacobian']
 
 Array = NDArray[np.float64]
-
-
-def arx_delay_costs(u: Array, y: Array, n_est: int, d_max: int) -> tuple[Array, Array]:
-    """
-    ARX y[k+1] = a y[k] + b u[k-d] for every d = 0..d_max on k = d_max..n_est-2.
-
-    Parameters
-    ----------
-    u, y : (N,) ndarray
-        Input and output.
-    n_est : int
-        Samples of the estimation part.
-    d_max : int
-        Longest delay [samples].
-
-    Returns
-    -------
-    costs : (d_max + 1,) ndarray
-        Residual sum of squares per delay (from the normal equations).
-    theta : (d_max + 1, 2) ndarray
-        (a, b) per delay.
-
-    """
-    y0, y1 = y[d_max:n_est - 1], y[d_max + 1:n_est]
-    lagged = u[:n_est - 1]  # u[k-d] for k in the sample set and d in 0..d_max
-    # One pass per delay over the lagged input: two products y[k] u[k-d], y[k+1] u[k-d]
-    # as a (2, L) x (L,) matrix-vector product (BLAS). np.correlate in 'valid' mode is
-    # no faster here, and an FFT correlation would round differently per delay.
-    both = np.vstack([y0, y1])
-    L = y0.size
-    prods = np.empty((d_max + 1, 2))
-    for d in range(d_max + 1):
-        prods[d] = both @ lagged[d_max - d:d_max - d + L]
-    yu, y1u = prods[:, 0], prods[:, 1]
-    sq = np.concatenate([[0.0], np.cumsum(lagged * lagged)])
-    lags = np.arange(d_max + 1)
-    uu = sq[n_est - 1 - lags] - sq[d_max - lags]
-    yy, yy1, y1y1 = float(y0 @ y0), float(y0 @ y1), float(y1 @ y1)
-    det = yy * uu - yu * yu
-    with np.errstate(divide='ignore', invalid='ignore'):
-        a = (uu * yy1 - yu * y1u) / det
-        b = (yy * y1u - yu * yy1) / det
-    costs = y1y1 - a * yy1 - b * y1u
-    costs[~np.isfinite(costs)] = np.inf
-    return costs, np.column_stack([a, b])
 
 
 def fopdt_oe_jacobian(T: float, K: float, tau: float, x0: float, u: Array, dt: float,
