@@ -34,7 +34,12 @@ from estimation_nodes.qos import IncompatibleQosLog, INPUT_QOS, overriding
 from estimation_nodes.throttle import Throttle
 from sysid.bag.cdr import JointStateDecoder
 from sysid.errors import ConfigError
-from sysid.estimators.fusion import FusedStep, FusionSession, session_from_params
+from sysid.estimators.fusion import (
+    check_sensor_names,
+    FusedStep,
+    FusionSession,
+    session_from_params,
+)
 from sysid.io.config import model_from_params
 from sysid.timebase import to_seconds
 
@@ -56,7 +61,7 @@ class FusionNode(Node):
         self.params = declare_all(self, KALMAN)
         # No sensors named (a sensor-only estimator or publish_rate on the one topic): the
         # one sensor 'measurement' on plant/measurement with every output.
-        names = [str(name) for name in self.params.get('sensors') or ()] or ['measurement']
+        names = check_sensor_names(self.params.get('sensors') or ()) or ['measurement']
         self.params['sensors'] = names
         specs = tuple(spec for name in names for spec in sensor_specs(name))
         self.params.update(declare_all(self, specs))

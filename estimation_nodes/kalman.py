@@ -109,7 +109,8 @@ def make_kalman(argv: Sequence[str]) -> Node:
              if name in ('sensors', 'input_topic', 'publish_rate')}
     probe.destroy_node()
     rate = given.get('publish_rate')
-    if given.get('sensors') or given.get('input_topic') == '' or \
+    sensors = given.get('sensors')  # 'null' (of a ros2 param dump) is unset
+    if (isinstance(sensors, (list, tuple)) and sensors) or given.get('input_topic') == '' or \
             (isinstance(rate, (int, float)) and rate > 0):
         from estimation_nodes.fusion_node import FusionNode
         return FusionNode(argv)

@@ -39,7 +39,8 @@ from sysid.models.statespace import LinearModel
 from sysid.timebase import to_seconds
 
 __all__ = ['FusedRun', 'FusedStep', 'FusedSteps', 'FusionSession', 'FusionSink', 'Sensor',
-           'SensorCounts', 'run_fused', 'sensors_from_params', 'session_from_params']
+           'SensorCounts', 'check_sensor_names', 'run_fused', 'sensors_from_params',
+           'session_from_params']
 
 Array = NDArray[np.float64]
 
@@ -626,6 +627,15 @@ def run_fused(model: LinearModel, Q: Any, sensors: Sequence[Sensor],
     return sink.run(session.diagnostics())
 
 
+def check_sensor_names(names: Sequence[Any]) -> list[str]:
+    """Return the names of ``sensors``: distinct tokens of a parameter name (else ConfigError)."""
+    names = [str(name) for name in names]
+    if len(set(names)) != len(names) or not all(_NAME.fullmatch(name) for name in names):
+        raise ConfigError(f'sensors must be distinct names of letters, digits and _ (starting '
+                          f'with a letter); got {names}')
+    return names
+
+
 def sensors_from_params(params: Mapping[str, Any], model: LinearModel,
                         R: Any) -> list[Sensor]:
     """
@@ -635,10 +645,7 @@ def sensors_from_params(params: Mapping[str, Any], model: LinearModel,
     (default the rows and columns of the full ``R`` of those outputs).
 
     """
-    names = [str(name) for name in params.get('sensors') or ()]
-    if len(set(names)) != len(names) or not all(_NAME.fullmatch(name) for name in names):
-        raise ConfigError(f'sensors must be distinct names of letters, digits and _ (starting '
-                          f'with a letter); got {names}')
+    names = check_sensor_names(params.get('sensors') or ())
     full_R = np.asarray(R, dtype=float).reshape(model.p, model.p)
     sensors = []
     for name in names:

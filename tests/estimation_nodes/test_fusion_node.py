@@ -35,7 +35,7 @@ from fusion_reference import (
 from sysid.estimators.fusion import FusedSteps, session_from_params
 from sysid.io.config import load_params
 
-from node_support import Graph
+from node_support import Graph, run_node
 
 OUTPUTS = {'ultrasonic': 'y_level', 'pressure': 'y_rate', 'flow': 'y_sum'}
 BASE_NS = 1_000_000_000_000  # stamps start here (any time line will do)
@@ -189,3 +189,24 @@ def test_publish_rate_gives_the_estimate_predicted_to_now_at_50_hz(ros_domain, t
     assert status is not None and {v.key for v in status.values} >= {
         'samples', 'rate', 'last_stamp_ns', 'late', 'rejected', 'timeouts', 'nis_mean',
         'gate_nis'}
+
+
+@pytest.mark.parametrize(('override', 'expected'), [
+    ("sensors.ultrasonic.outputs:=['nope']", "sensors.ultrasonic.outputs: 'nope' is no model"),
+    ('sensors.ultrasonic.R:=[1.0, 2.0]', 'sensors.ultrasonic.R must hold 1 variances'),
+    ('sensors.ultrasonic.R:=[-1.0]', 'sensors.ultrasonic.R must be a positive definite'),
+    ('mode:=ekf', 'mode must be one of time_varying, steady_state with sensors'),
+    ("sensors:=['a/b']", 'sensors must be distinct names'),
+    ("sensors:=['pressure', 'pressure']", 'sensors must be distinct names'),
+    ('sensors.flow.topic:=x', "unknown parameter 'sensors.flow.topic'"),
+    ('lifecycle:=true', 'lifecycle: true is not available with sensors'),
+    ('history_length:=-1.0', 'history_length'),
+])
+def test_a_bad_sensor_parameter_stops_the_node_in_one_line(ros_domain, tmp_path, override,
+                                                            expected):
+    path = params_file(tmp_path, ('ultrasonic', 'pressure'))
+    result = run_node('kalman', '--params-file', str(path), '-p', override, timeout=60)
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and 'Traceback' not in result.stderr, result.stderr
+    assert len(lines) == 1 and lines[0].startswith('kalman: error:'), lines
+    assert expected in lines[0], lines[0]
