@@ -64,6 +64,8 @@ class Sensor:
         Its noise covariance, q = len(outputs), positive definite.
     timeout : float
         Silence [s] after which the diagnostics warn; 0 = never.
+    use_message_variance : bool
+        Its messages carry their variance, which replaces R (time-varying mode only).
 
     """
 
@@ -71,6 +73,7 @@ class Sensor:
     outputs: tuple[int, ...]
     R: Array
     timeout: float = 0.0
+    use_message_variance: bool = False
 
 
 @dataclass(frozen=True)
@@ -174,6 +177,8 @@ class _History:
     posteriors: dict[int, _Posterior] = field(default_factory=dict)  # of stamps processed
     input_stamps: list[int] = field(default_factory=list)
     inputs: list[Array] = field(default_factory=list)
+    noise: dict[tuple[int, str], Array] = field(default_factory=dict)  # R from messages
+    nis: dict[tuple[int, str], float] = field(default_factory=dict)  # of each sensor used
 
 
 class FusionSession:
@@ -222,6 +227,11 @@ class FusionSession:
         self.sensors = {sensor.name: _checked_sensor(sensor, model.p) for sensor in sensors}
         if not self.sensors:
             raise ConfigError('sensors must name at least one sensor')
+        varying = [name for name, sensor in self.sensors.items() if sensor.use_message_variance]
+        if varying and mode == 'steady_state':
+            raise ConfigError(f'sensors.{varying[0]}.use_message_variance needs mode '
+                              'time_varying (a steady-state gain is computed once, for a fixed '
+                              'R); set mode: time_varying or use_message_variance: false')
         self.Q = np.asarray(Q, dtype=float)
         self._GQG = model.G @ self.Q @ model.G.T
         self._dt_ns = int(round(float(model.dt or 0.0) * 1e9))
@@ -252,11 +262,20 @@ class FusionSession:
         return stamps[-1] if stamps else self._base.stamp_ns
 
     def add_measurement(self, sensor: str, stamp_ns: int, values: Any,
-                        now_ns: int | None = None) -> None:
-        """Take one sensor's measurement stamped ``stamp_ns`` (arriving at ``now_ns``)."""
+                        now_ns: int | None = None, R: Any = None) -> None:
+        """
+        Take one sensor's measurement stamped ``stamp_ns`` (arriving at ``now_ns``).
+
+        ``R``: its noise covariance from the message (q x q, or a variance for q = 1)
+        instead of the sensor's; one that is not finite and positive definite is rejected.
+
+        """
         counts = self.counts[sensor]
         y = np.asarray(values, dtype=float).reshape(-1)
-        if y.shape != (len(self.sensors[sensor].outputs),) or not np.all(np.isfinite(y)):
+        q = len(self.sensors[sensor].outputs)
+        noise = None if R is None else np.asarray(R, dtype=float).reshape(-1)
+        if y.shape != (q,) or not np.all(np.isfinite(y)) or \
+                (noise is not None and not _positive_definite(noise, q)):
             counts.rejected += 1
             return
         counts.last_arrival_ns = stamp_ns if now_ns is None else now_ns
@@ -283,6 +302,8 @@ class FusionSession:
         if counts.last_stamp_ns is None or stamp_ns > counts.last_stamp_ns:
             counts.last_stamp_ns = stamp_ns
         newest = self.newest_ns
+        if noise is not None:
+            history.noise[(stamp_ns, sensor)] = noise.reshape(q, q)
         if group is None:
             history.groups[stamp_ns] = {sensor: y - self._y0[list(self.sensors[sensor].outputs)]}
             bisect.insort(history.stamps, stamp_ns)
@@ -350,8 +371,11 @@ class FusionSession:
 
     def diagnostics(self) -> dict[str, dict[str, object]]:
         """Per sensor its counters, and under '' the session's."""
-        values: dict[str, dict[str, object]] = {name: counts.values()
-                                                for name, counts in self.counts.items()}
+        values: dict[str, dict[str, object]] = {}
+        for name, counts in self.counts.items():
+            kept = [nis for (_, sensor), nis in self._history.nis.items() if sensor == name]
+            values[name] = replace(counts, nis_sum=counts.nis_sum + sum(kept),
+                                   nis_count=counts.nis_count + len(kept)).values()
         values[''] = {**self.totals, 'restart_ns': self.restart_ns,
                       'history_stamps': len(self._history.stamps)}
         return values
@@ -390,7 +414,7 @@ class FusionSession:
                      not self._gate(stamp, name, group[name], x, P, u))
         rows = [row for name in used for row in self.sensors[name].outputs]
         C, D = self.model.C[rows], self.model.D[rows]
-        R = _block_diagonal([self.sensors[name].R for name in used])
+        R = _block_diagonal([self._noise(stamp, name) for name in used])
         e = np.concatenate([group[name] for name in used]) - C @ x - D @ u if used \
             else np.zeros(0)
         S = C @ P @ C.T + R
@@ -412,16 +436,21 @@ class FusionSession:
         rows = list(sensor.outputs)
         C = self.model.C[rows]
         e = y - C @ x - self.model.D[rows] @ u
-        nis = float(e @ solve_small(C @ P @ C.T + sensor.R, e))
+        nis = float(e @ solve_small(C @ P @ C.T + self._noise(stamp, name), e))
         first_time = (stamp, name) not in self._gated
         if nis > counts.gate_nis:
             if first_time:
                 counts.gated += 1
                 self._gated.add((stamp, name))
+            self._history.nis.pop((stamp, name), None)
             return True
-        counts.nis_sum += nis
-        counts.nis_count += 1
+        self._history.nis[(stamp, name)] = nis  # a re-run replaces it: the in-order value
         return False
+
+    def _noise(self, stamp: int, name: str) -> Array:
+        """Return the R of one measurement: from its message, else the sensor's."""
+        noise = self._history.noise.get((stamp, name))
+        return self.sensors[name].R if noise is None else noise
 
     def _steady_gain(self, used: tuple[str, ...], rows: list[int],
                      R: Array) -> tuple[Array, Array, Array]:
@@ -495,7 +524,12 @@ class FusionSession:
             return
         self._base = history.posteriors[history.stamps[keep - 1]]
         for stamp in history.stamps[:keep]:
-            del history.groups[stamp]
+            for name in history.groups.pop(stamp):
+                history.noise.pop((stamp, name), None)
+                nis = history.nis.pop((stamp, name), None)
+                if nis is not None:  # final now: into the sensor's NIS sum
+                    self.counts[name].nis_sum += nis
+                    self.counts[name].nis_count += 1
             history.posteriors.pop(stamp, None)
         del history.stamps[:keep]
         self._gated = {item for item in self._gated if item[0] > int(self._base.stamp_ns or 0)}
@@ -519,6 +553,13 @@ def _checked_sensor(sensor: Sensor, outputs: int) -> Sensor:
                           f'{len(rows)}x{len(rows)} matrix (or {len(rows)} variances); '
                           f'got {R.tolist()}')
     return replace(sensor, outputs=rows, R=R)
+
+
+def _positive_definite(values: Array, q: int) -> bool:
+    if values.size != q * q or not np.all(np.isfinite(values)):
+        return False
+    matrix = values.reshape(q, q)
+    return bool(np.allclose(matrix, matrix.T) and np.linalg.eigvalsh(matrix).min() > 0.0)
 
 
 def _block_diagonal(blocks: Sequence[Array]) -> Array:

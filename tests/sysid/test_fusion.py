@@ -4,6 +4,8 @@ Kalman filter written here with numpy alone, shuffled arrival against in-order, 
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -198,3 +200,52 @@ def test_a_wrong_sensor_is_refused_in_one_line(sensor, words):
     with pytest.raises(ConfigError, match=words) as error:
         FusionSession(discrete(), Q, [sensor], FusedSteps())
     assert '\n' not in str(error.value)
+
+
+def test_a_variance_from_the_message_replaces_the_sensors_R():
+    names = ('ultrasonic', 'pressure')
+    events, inputs = simulate(3.0, names, seed=9)
+    rng = np.random.default_rng(3)
+    variances = [float(rng.uniform(0.01, 0.09)) if name == 'ultrasonic' else None
+                 for _, name, _ in events]
+    sensors = (replace(SENSORS[0], use_message_variance=True), SENSORS[1])
+    sink = FusedSteps()
+    session = session_of(sink, sensors, history_length=1.0)
+    timeline = sorted([(s, 0, i) for i, (s, _) in enumerate(inputs)] +
+                      [(s, 1, i) for i, (s, _, _) in enumerate(events)])
+    for _, kind, i in timeline:
+        if kind == 0:
+            session.add_input(inputs[i][0], [inputs[i][1]])
+        else:
+            session.add_measurement(events[i][1], events[i][0], events[i][2], R=variances[i])
+    # the reference: one sensor per message, with the message's R
+    per_message = tuple(Sensor(f'm{i}', SENSORS[0].outputs, np.array([[v]]))
+                        for i, v in enumerate(variances) if v is not None) + (SENSORS[1],)
+    renamed = [(s, f'm{i}' if variances[i] is not None else name, y)
+               for i, (s, name, y) in enumerate(events)]
+    reference = sequential_filter(renamed, inputs, per_message)
+    got = sink.run({})
+    np.testing.assert_allclose(got.x_post, [reference[s] for s in got.stamp_ns], rtol=0,
+                               atol=1e-9)
+    session.add_measurement('ultrasonic', 10**10, [0.0], R=-1.0)
+    session.add_measurement('ultrasonic', 10**10, [0.0], R=float('nan'))
+    assert session.diagnostics()['ultrasonic']['rejected'] == 2
+
+
+def test_message_variance_is_refused_in_steady_state_mode():
+    sensors = (replace(SENSORS[0], use_message_variance=True),)
+    with pytest.raises(ConfigError, match='sensors.ultrasonic.use_message_variance needs mode'):
+        FusionSession(discrete(), Q, sensors, FusedSteps(), mode='steady_state')
+
+
+def test_the_nis_of_a_shuffled_run_is_that_of_the_in_order_run():
+    names = ('ultrasonic', 'pressure', 'flow')
+    events, inputs = simulate(4.0, names, seed=6)
+    in_order = fused(events, inputs, SENSORS, history_length=1.0)
+    sink = FusedSteps()
+    session = session_of(sink, SENSORS, history_length=1.0)
+    rng = np.random.default_rng(12)
+    arrive(session, events, inputs, [int(rng.integers(0, 500)) for _ in events])
+    for name in names:
+        got = session.diagnostics()[name]['nis_mean']
+        assert got == pytest.approx(in_order.diagnostics[name]['nis_mean'], rel=1e-9)
