@@ -18,7 +18,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import FluidPressure, JointState, Range, Temperature
 from std_srvs.srv import Trigger
 
 from estimation_nodes.conversions import covariance_names, joint_state_values, RejectedMessage
@@ -43,7 +43,12 @@ from sysid.estimators.fusion import (
 from sysid.io.config import model_from_params
 from sysid.timebase import to_seconds
 
-__all__ = ['FusionNode', 'TIMEOUT_CHECK_S']
+__all__ = ['FusionNode', 'MESSAGE_TYPES', 'TIMEOUT_CHECK_S']
+
+#: The message type of each sensors.NAME.type, and its value field (JointState: by name).
+MESSAGE_TYPES: dict[str, tuple[Any, str | None]] = {
+    'joint_state': (JointState, None), 'fluid_pressure': (FluidPressure, 'fluid_pressure'),
+    'temperature': (Temperature, 'temperature'), 'range': (Range, 'range')}
 
 #: How often sensors are checked for silence beyond their timeout [s].
 TIMEOUT_CHECK_S = 0.1
@@ -82,8 +87,14 @@ class FusionNode(Node):
                            lambda: str(self.params.get('frame_id') or ''))
         for name, sensor in self.session.sensors.items():
             outputs = [self.model.output_names[row] for row in sensor.outputs]
-            self._subscribe(str(self.params[f'sensors.{name}.topic']),
-                            self._measurement_taker(name, outputs))
+            topic = str(self.params[f'sensors.{name}.topic'])
+            kind = str(self.params.get(f'sensors.{name}.type') or 'joint_state')
+            if kind == 'joint_state' and not sensor.use_message_variance:
+                self._subscribe(topic, self._measurement_taker(name, outputs))
+            else:
+                self._subscribe(topic, self._message_taker(name, kind, outputs,
+                                                           sensor.use_message_variance),
+                                MESSAGE_TYPES[kind][0])
         input_topic = str(self.params.get('input_topic') or '')
         if input_topic and self.model.m:
             self._subscribe(input_topic, self._input_taker(list(self.model.input_names)))
@@ -100,10 +111,12 @@ class FusionNode(Node):
             f'history {self.params.get("history_length")} s')
 
     # -- messages in -------------------------------------------------------------------
-    def _subscribe(self, topic: str, take: Callable[[bytes], None]) -> None:
+    def _subscribe(self, topic: str, take: Callable[[Any], None],
+                   message_type: Any = None) -> None:
+        """Subscribe ``take`` to a topic: raw JointState bytes, or messages of a type."""
         resolved = self.resolve_topic_name(topic)
 
-        def on_message(data: bytes) -> None:
+        def on_message(data: Any) -> None:
             try:
                 take(data)
             except RejectedMessage as err:
@@ -113,8 +126,9 @@ class FusionNode(Node):
                 self.throttle.error(f'error {topic}', f'a message on {topic} could not be '
                                     f'processed: {type(err).__name__}: {err}')
         self.create_subscription(
-            JointState, topic, on_message, INPUT_QOS, qos_overriding_options=overriding(),
-            raw=True, event_callbacks=SubscriptionEventCallbacks(
+            message_type or JointState, topic, on_message, INPUT_QOS,
+            qos_overriding_options=overriding(), raw=message_type is None,
+            event_callbacks=SubscriptionEventCallbacks(
                 incompatible_qos=self.qos_log.callback(resolved, 'requests')))
 
     def _measurement_taker(self, sensor: str, outputs: list[str]) -> Callable[[bytes], None]:
@@ -128,6 +142,31 @@ class FusionNode(Node):
                 raise
             self.session.add_measurement(sensor, stamp, values,
                                          self.get_clock().now().nanoseconds)
+        return take
+
+    def _message_taker(self, sensor: str, kind: str, outputs: list[str],
+                       use_variance: bool) -> Callable[[Any], None]:
+        """Take a typed message: its value (JointState: by name) and maybe its variance."""
+        value_field = MESSAGE_TYPES[kind][1]
+
+        def take(msg: Any) -> None:
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if value_field is not None:
+                values = [float(getattr(msg, value_field))]
+                variance = [float(msg.variance)] if use_variance else None
+            else:
+                index = {str(n): k for k, n in enumerate(msg.name)}
+                missing = [name for name in outputs if name not in index]
+                if missing or (use_variance and len(msg.effort) != len(msg.name)):
+                    self.session.counts[sensor].rejected += 1
+                    raise RejectedMessage(f'no {missing[0]!r} in it' if missing else
+                                          'effort (the variances) must have one entry per '
+                                          'name')
+                values = [float(msg.position[index[name]]) for name in outputs]
+                variance = list(np.diag([float(msg.effort[index[name]]) for name in outputs])
+                                .ravel()) if use_variance else None
+            self.session.add_measurement(sensor, stamp, values,
+                                         self.get_clock().now().nanoseconds, variance)
         return take
 
     def _input_taker(self, names: list[str]) -> Callable[[bytes], None]:

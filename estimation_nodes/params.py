@@ -247,6 +247,11 @@ def sensor_specs(name: str) -> tuple[Spec, ...]:
              '(default the rows of noise.R)', kind=T.DOUBLE_ARRAY),
         Spec(prefix + 'timeout', 0.0, 'silence [s] after which its diagnostics warn; 0: '
              'never', low=0.0),
+        Spec(prefix + 'type', 'joint_state', 'its message type: joint_state | fluid_pressure '
+             '| temperature | range (sensor_msgs; the last three carry one output)'),
+        Spec(prefix + 'use_message_variance', False, 'R from each message: the variance '
+             'field of fluid_pressure and temperature, effort (one variance per name) of '
+             'joint_state; range has none (refused); time_varying mode only'),
     )
 
 

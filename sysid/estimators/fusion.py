@@ -39,12 +39,15 @@ from sysid.models.statespace import LinearModel
 from sysid.timebase import to_seconds
 
 __all__ = ['FusedRun', 'FusedStep', 'FusedSteps', 'FusionSession', 'FusionSink', 'Sensor',
-           'SensorCounts', 'check_sensor_names', 'run_fused', 'sensors_from_params',
-           'session_from_params']
+           'SENSOR_TYPES', 'SensorCounts', 'check_sensor_names', 'run_fused',
+           'sensors_from_params', 'session_from_params']
 
 Array = NDArray[np.float64]
 
 FUSION_MODES = ('time_varying', 'steady_state')
+#: Message types a sensor may publish, with the field that carries its variance (None: none).
+SENSOR_TYPES = {'joint_state': 'effort', 'fluid_pressure': 'variance',
+                'temperature': 'variance', 'range': None}
 #: A sensor's name: one token of a parameter name.
 _NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
 
@@ -696,6 +699,7 @@ def sensors_from_params(params: Mapping[str, Any], model: LinearModel,
             raise ConfigError(f'sensors.{name}.outputs: {unknown[0]!r} is no model output; '
                               f'the outputs are {", ".join(model.output_names)}')
         rows = tuple(model.output_names.index(out) for out in given)
+        use_variance = _message_variance(params, name, len(rows))
         values = params.get(f'sensors.{name}.R')
         if values is None or len(values) == 0:
             sensor_R = full_R[np.ix_(rows, rows)]
@@ -708,8 +712,24 @@ def sensors_from_params(params: Mapping[str, Any], model: LinearModel,
                               f'{len(rows) ** 2} numbers ({len(rows)}x{len(rows)} row-major); '
                               f'got {len(values)}')
         timeout = float(params.get(f'sensors.{name}.timeout') or 0.0)
-        sensors.append(Sensor(name, rows, sensor_R, timeout))
+        sensors.append(Sensor(name, rows, sensor_R, timeout, use_variance))
     return sensors
+
+
+def _message_variance(params: Mapping[str, Any], name: str, outputs: int) -> bool:
+    """Check ``sensors.NAME.type`` and ``.use_message_variance``; return the latter."""
+    kind = str(params.get(f'sensors.{name}.type') or 'joint_state')
+    if kind not in SENSOR_TYPES:
+        raise ConfigError(f'sensors.{name}.type must be one of {", ".join(SENSOR_TYPES)}; '
+                          f'got {kind!r}')
+    if kind != 'joint_state' and outputs != 1:
+        raise ConfigError(f'sensors.{name}.outputs must name one output for type {kind} (its '
+                          f'message carries one value); got {outputs}')
+    use = bool(params.get(f'sensors.{name}.use_message_variance'))
+    if use and SENSOR_TYPES[kind] is None:
+        raise ConfigError(f'sensors.{name}.use_message_variance: a {kind} message carries no '
+                          f'variance; set it false and give sensors.{name}.R')
+    return use
 
 
 def session_from_params(params: Mapping[str, Any], sink: FusionSink) -> FusionSession:

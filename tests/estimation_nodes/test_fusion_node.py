@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 import pytest
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import FluidPressure, JointState
 import yaml
 
 from estimation_nodes.conversions import joint_state
@@ -41,9 +41,11 @@ OUTPUTS = {'ultrasonic': 'y_level', 'pressure': 'y_rate', 'flow': 'y_sum'}
 BASE_NS = 1_000_000_000_000  # stamps start here (any time line will do)
 
 
-def params_file(folder: Path, names: tuple[str, ...], **extra: object) -> Path:
+def params_file(folder: Path, names: tuple[str, ...], per_sensor: dict | None = None,
+                **extra: object) -> Path:
     sensors = {name: {'topic': f'sensors/{name}', 'outputs': [OUTPUTS[name]],
-                      'R': [float(s.R[0, 0]) for s in SENSORS if s.name == name]}
+                      'R': [float(s.R[0, 0]) for s in SENSORS if s.name == name],
+                      **(per_sensor or {}).get(name, {})}
                for name in names}
     section = {
         'Ts': TS,
@@ -66,7 +68,7 @@ def params_file(folder: Path, names: tuple[str, ...], **extra: object) -> Path:
     return path
 
 
-def offline(path: Path, events, inputs):
+def offline(path: Path, events, inputs, variances=None):
     section = load_params(path, 'kalman')
     sink = FusedSteps()
     session = session_from_params(section, sink)
@@ -76,7 +78,8 @@ def offline(path: Path, events, inputs):
         if kind == 0:
             session.add_input(inputs[i][0], [inputs[i][1]])
         else:
-            session.add_measurement(events[i][1], events[i][0], events[i][2])
+            session.add_measurement(events[i][1], events[i][0], events[i][2],
+                                    R=None if variances is None else variances[i])
     return sink.run(session.diagnostics())
 
 
@@ -201,12 +204,68 @@ def test_publish_rate_gives_the_estimate_predicted_to_now_at_50_hz(ros_domain, t
     ('sensors.flow.topic:=x', "unknown parameter 'sensors.flow.topic'"),
     ('lifecycle:=true', 'lifecycle: true is not available with sensors'),
     ('history_length:=-1.0', 'history_length'),
+    ("sensors.pressure.type:=range", 'sensors.pressure.use_message_variance: a range message'),
+    ("sensors.pressure.type:=sonar", 'sensors.pressure.type must be one of joint_state'),
+    ("sensors.pressure.outputs:=['y_rate', 'y_sum']", 'must name one output for type'),
 ])
 def test_a_bad_sensor_parameter_stops_the_node_in_one_line(ros_domain, tmp_path, override,
                                                             expected):
-    path = params_file(tmp_path, ('ultrasonic', 'pressure'))
+    path = params_file(tmp_path, ('ultrasonic', 'pressure'), {'pressure': {
+        'type': 'fluid_pressure', 'use_message_variance': True}})
     result = run_node('kalman', '--params-file', str(path), '-p', override, timeout=60)
     lines = result.stderr.strip().splitlines()
     assert result.returncode == 2 and 'Traceback' not in result.stderr, result.stderr
     assert len(lines) == 1 and lines[0].startswith('kalman: error:'), lines
     assert expected in lines[0], lines[0]
+
+
+def test_the_variance_of_fluid_pressure_messages_is_their_r(ros_domain, tmp_path, figures):
+    names = ('ultrasonic', 'pressure')
+    events, inputs = simulate(4.0, names, seed=31)
+    rng = np.random.default_rng(8)
+    variances = [float(rng.uniform(1e-4, 1e-3)) if name == 'pressure' else None
+                 for _, name, _ in events]
+    path = params_file(tmp_path, names, {'pressure': {'type': 'fluid_pressure',
+                                                      'use_message_variance': True}})
+    graph = Graph(ros_domain, tmp_path)
+    try:
+        graph.collector.subscribe(['kalman/estimate'])
+        graph.start('kalman', 'kalman', '--params-file', str(path))
+        pubs = {'ultrasonic': graph.node.create_publisher(JointState, 'sensors/ultrasonic',
+                                                          DATA_QOS),
+                'pressure': graph.node.create_publisher(FluidPressure, 'sensors/pressure',
+                                                        DATA_QOS),
+                'input': graph.node.create_publisher(JointState, 'plant/input', DATA_QOS)}
+        graph.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()),
+                         'the node subscribes to every sensor')
+        graph.collector.wait_matched(['kalman/estimate'], timeout=30.0)
+        timeline = sorted([(s, 0, i) for i, (s, _) in enumerate(inputs)] +
+                          [(s, 1, i) for i, (s, _, _) in enumerate(events)])
+        for _, kind, i in timeline:
+            if kind == 0:
+                stamp, u = inputs[i]
+                pubs['input'].publish(joint_state(['force'], np.array([u]), BASE_NS + stamp))
+            elif events[i][1] == 'pressure':
+                stamp, _, y = events[i]
+                msg = FluidPressure(fluid_pressure=float(y[0]), variance=variances[i])
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(BASE_NS + stamp, 10**9)
+                pubs['pressure'].publish(msg)
+            else:
+                stamp, name, y = events[i]
+                pubs[name].publish(joint_state([OUTPUTS[name]], y, BASE_NS + stamp))
+            graph.spin(0.002)
+        series = graph.collector.series['kalman/estimate']
+        stamps = {BASE_NS + stamp for stamp, _, _ in events}
+        graph.spin_until(lambda: stamps <= set(series.stamps), 'an estimate of every stamp')
+    finally:
+        graph.close()
+    latest = dict(zip(series.stamps, series.values()))
+    live = np.array([latest[s] for s in sorted(stamps)])
+    shifted_events, shifted_inputs = shifted(events, inputs)
+    expected = offline(path, shifted_events, shifted_inputs, variances)
+    err = float(np.max(np.abs(live - expected.x_post)))
+    figures.append(f'FluidPressure variance as R: max |node - offline| = {err:.3g}')
+    assert err <= 1e-9
+    # and not the sensor's fixed R
+    fixed = offline(path, shifted_events, shifted_inputs)
+    assert float(np.max(np.abs(live - fixed.x_post))) > 1e-6
