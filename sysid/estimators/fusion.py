@@ -45,6 +45,9 @@ __all__ = ['FusedRun', 'FusedStep', 'FusedSteps', 'FusionSession', 'FusionSink',
 Array = NDArray[np.float64]
 
 FUSION_MODES = ('time_varying', 'steady_state')
+#: Most stamps kept for re-runs, whatever history_length says: a late measurement re-runs at
+#: most this many updates (a few tens of ms), so a long history at a high rate cannot stall.
+MAX_HISTORY = 2000
 #: Message types a sensor may publish, with the field that carries its variance (None: none).
 SENSOR_TYPES = {'joint_state': 'effort', 'fluid_pressure': 'variance',
                 'temperature': 'variance', 'range': None}
@@ -202,7 +205,8 @@ class FusionSession:
         Continuous model for prediction over real intervals; None: whole Ts steps (stamps
         on the grid of the first one, off-grid ones rejected).
     history_length : float
-        Seconds of history kept for out-of-sequence data (0: none, late is dropped).
+        Seconds of history kept for out-of-sequence data (0: none, late is dropped); at
+        most MAX_HISTORY stamps.
     x0, P0 : array_like, optional
         Prior at the first stamp (default zeros and identity).
     mode : str
@@ -519,10 +523,11 @@ class FusionSession:
         return min(offset, self._dt_ns - offset) <= max(1000, self._dt_ns // 1000)
 
     def _prune(self) -> None:
-        """Forget what lies more than history_length before the newest stamp used."""
+        """Forget what lies more than history_length (or MAX_HISTORY stamps) back."""
         history = self._history
         newest = history.stamps[-1]
-        keep = bisect.bisect_left(history.stamps, newest - self._history_ns)
+        keep = max(bisect.bisect_left(history.stamps, newest - self._history_ns),
+                   len(history.stamps) - MAX_HISTORY)
         if keep == 0:
             return
         self._base = history.posteriors[history.stamps[keep - 1]]

@@ -249,3 +249,29 @@ def test_the_nis_of_a_shuffled_run_is_that_of_the_in_order_run():
     for name in names:
         got = session.diagnostics()[name]['nis_mean']
         assert got == pytest.approx(in_order.diagnostics[name]['nis_mean'], rel=1e-9)
+
+
+def test_the_history_keeps_at_most_max_history_stamps(monkeypatch):
+    import sysid.estimators.fusion as fusion
+    monkeypatch.setattr(fusion, 'MAX_HISTORY', 20)
+    sink = FusedSteps()
+    session = session_of(sink, SENSORS[:2], history_length=3600.0)
+    for k in range(100):
+        session.add_measurement('ultrasonic', k * MS, [0.1])
+    session.add_measurement('pressure', 90 * MS, [0.0])  # 10 stamps back: kept, re-run
+    session.add_measurement('pressure', 60 * MS, [0.0])  # 40 back: beyond 20 stamps
+    values = session.diagnostics()
+    assert values['pressure']['late'] == 1 and values['pressure']['samples'] == 1
+    assert values['']['history_stamps'] <= 20
+
+
+def test_a_late_measurement_at_1_khz_with_a_long_history_reruns_quickly():
+    import time
+    sink = FusedSteps()
+    session = session_of(sink, SENSORS[:2], history_length=3600.0)
+    for k in range(5000):
+        session.add_measurement('ultrasonic', k * MS, [0.1])
+    started = time.perf_counter()
+    session.add_measurement('pressure', 3100 * MS, [0.0])
+    assert time.perf_counter() - started < 1.0
+    assert session.diagnostics()['pressure']['late'] == 0
