@@ -48,7 +48,8 @@ from sysid.userfiles import parse_yaml
 __all__ = ['COMMON_ESTIMATOR', 'EXCITATION', 'KALMAN', 'MODEL', 'NOISE', 'OBSERVER', 'PLANT',
            'ParamsFiles', 'RECORD', 'REPLAY', 'RLS', 'RUNTIME_MODEL', 'SENSORS', 'Spec',
            'check_overrides', 'check_types', 'declare_all', 'parameter_values',
-           'params_files_from_args', 'sensor_specs', 'widen_integers']
+           'params_files_from_args', 'plant_sensor_specs', 'PLANT_SENSORS', 'sensor_specs',
+           'widen_integers']
 
 INF = math.inf
 INT_MAX = 2**31 - 1
@@ -181,7 +182,32 @@ def _runtime_model(specs: tuple[Spec, ...]) -> tuple[Spec, ...]:
                  for spec in specs)
 
 
-PLANT = _runtime_model(MODEL) + NOISE + EXCITATION + (
+#: The plant's outputs on several topics (issue 23): ``sensors.NAME.*`` of each
+#: (:func:`plant_sensor_specs`) are declared once ``sensors`` is read.
+PLANT_SENSORS = (
+    Spec('sensors', None, 'also publish outputs as sensors, each on its own topic, every '
+         'few samples, with a delay (sensors.NAME.topic, .outputs, .every, .delay); '
+         'plant/measurement still carries every output at every sample',
+         kind=T.STRING_ARRAY),
+)
+
+
+def plant_sensor_specs(name: str) -> tuple[Spec, ...]:
+    """Return the plant's parameters of one sensor named in ``sensors``."""
+    prefix = f'sensors.{name}.'
+    return (
+        Spec(prefix + 'topic', f'plant/{name}', "the sensor's JointState topic"),
+        Spec(prefix + 'outputs', None, 'the model outputs (names) it publishes (default every '
+             'output)', kind=T.STRING_ARRAY),
+        Spec(prefix + 'every', 1, 'publish every this many samples (rate 1/(every Ts))',
+             low=1),
+        Spec(prefix + 'delay', 0.0, 'publish this many seconds (simulated) after the '
+             "sample's stamp, stamped with the sample (a late gateway)", low=0.0,
+             high=3600.0),
+    )
+
+
+PLANT = _runtime_model(MODEL) + NOISE + EXCITATION + PLANT_SENSORS + (
     Spec('x0', None, 'initial state (n numbers, or the plant states only)',
          kind=T.DOUBLE_ARRAY),
     Spec('seed', 0, 'seed of the process and measurement noise', low=0),

@@ -13,8 +13,10 @@ change at run time: the state carries on under the new model.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+import heapq
 import time
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -30,6 +32,7 @@ from estimation_nodes.params import (
     declare_all,
     params_files_from_args,
     PLANT,
+    plant_sensor_specs,
     RUNTIME_MODEL,
 )
 from estimation_nodes.qos import DATA_QOS, INPUT_QOS, overriding
@@ -57,6 +60,9 @@ class PlantNode(Node):
         super().__init__('plant')
         files = params_files_from_args(argv, self.get_fully_qualified_name())
         self.params = declare_all(self, PLANT)
+        names = _sensor_names(self.params.get('sensors') or ())
+        sensor_params = tuple(spec for name in names for spec in plant_sensor_specs(name))
+        self.params.update(declare_all(self, sensor_params))
         self.throttle = Throttle(WARN_EVERY_S, self.get_logger())
         self.model = plant_model_from_params(self.params)
         self.simulator = simulator_from_params(self.params, self.model, self._count('seed'))
@@ -85,11 +91,13 @@ class PlantNode(Node):
                                   qos_overriding_options=overriding())
             for topic in ('plant/input', 'plant/measurement', 'plant/state'))
         self.acks = AckTracker((self.input_pub, self.measurement_pub, self.state_pub))
+        self.sensors = [self._sensor(name) for name in names]
+        self._delayed: list[tuple[float, int, Any, JointState]] = []  # a heap by release
         self.ack_timeout = as_nonnegative('ack_timeout', self.params.get('ack_timeout'), 's')
         if self.excitation is None:
             self.create_subscription(JointState, 'plant/command', self._on_command, INPUT_QOS,
                                      qos_overriding_options=overriding())
-        check_overrides(self, PLANT, files)
+        check_overrides(self, PLANT + sensor_params, files)
         self.add_on_set_parameters_callback(self._check_noise)
         period = self.dt / self.rate
         self.timer = self.create_timer(min(period, 0.1), self._tick)
@@ -97,6 +105,19 @@ class PlantNode(Node):
             f'simulating {self.model.n} states at Ts = {self.model.dt} s, '
             f'{self.rate:g}x real time, '
             f'{self.samples or "unlimited"} samples, input: {self.params["excitation.type"]}')
+
+    def _sensor(self, name: str) -> _PlantSensor:
+        """Make the publisher and settings of one sensor of ``sensors``."""
+        outputs = list(self.params.get(f'sensors.{name}.outputs') or self.model.output_names)
+        unknown = [out for out in outputs if out not in self.model.output_names]
+        if unknown:
+            raise ConfigError(f'sensors.{name}.outputs: {unknown[0]!r} is no model output; '
+                              f'the outputs are {", ".join(self.model.output_names)}')
+        rows = [self.model.output_names.index(out) for out in outputs]
+        publisher = self.create_publisher(JointState, str(self.params[f'sensors.{name}.topic']),
+                                          DATA_QOS, qos_overriding_options=overriding())
+        return _PlantSensor(outputs, rows, self._count(f'sensors.{name}.every'),
+                            float(self.params[f'sensors.{name}.delay']), publisher)
 
     def _count(self, name: str) -> int:
         return as_count(name, self.params.get(name))
@@ -140,6 +161,7 @@ class PlantNode(Node):
                 return
             self.started_at = time.monotonic()
             self.start_ns = now
+        self._release_delayed()
         due = int((time.monotonic() - self.started_at) * self.rate / self.dt) + 1
         for _ in range(min(due - self.index, MAX_SAMPLES_PER_TICK)):
             if self.samples and self.index >= self.samples:
@@ -157,15 +179,49 @@ class PlantNode(Node):
         self.input_pub.publish(joint_state(self.model.input_names, u, stamp, frame))
         self.measurement_pub.publish(joint_state(self.model.output_names, y, stamp, frame))
         self.state_pub.publish(joint_state(self.model.state_names, x, stamp, frame))
+        for sensor in self.sensors:
+            if self.index % sensor.every == 0:
+                msg = joint_state(sensor.outputs, y[sensor.rows], stamp, frame)
+                if sensor.delay > 0.0:  # stamped now, sent delay simulated seconds later
+                    release = time.monotonic() + sensor.delay / self.rate
+                    heapq.heappush(self._delayed, (release, self.index, sensor.pub, msg))
+                else:
+                    sensor.pub.publish(msg)
         self.acks.sent()
         self.index += 1
 
+    def _release_delayed(self, everything: bool = False) -> None:
+        """Publish the delayed sensor messages that are due (all of them at the end)."""
+        now = time.monotonic()
+        while self._delayed and (everything or self._delayed[0][0] <= now):
+            _, _, publisher, msg = heapq.heappop(self._delayed)
+            publisher.publish(msg)
+
     def _finish(self) -> None:
         self.timer.cancel()
+        self._release_delayed(everything=True)
         missing = self.acks.finish(self.ack_timeout)
         log = self.get_logger().warning if missing else self.get_logger().info
         log(self.acks.report('samples', missing, self.ack_timeout) + '; done')
         self.finished = True
+
+
+def _sensor_names(names: Sequence[str]) -> list[str]:
+    if not names:
+        return []
+    from sysid.estimators.fusion import check_sensor_names  # only a plant with sensors
+    return check_sensor_names(names)
+
+
+@dataclass(frozen=True)
+class _PlantSensor:
+    """One sensor of the plant: its outputs, rows of y, every how many samples, delay [s]."""
+
+    outputs: list[str]
+    rows: list[int]
+    every: int
+    delay: float
+    pub: Any
 
 
 def main(args: Sequence[str] | None = None) -> int:

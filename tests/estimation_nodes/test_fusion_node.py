@@ -35,7 +35,7 @@ from fusion_reference import (
 from sysid.estimators.fusion import FusedSteps, session_from_params
 from sysid.io.config import load_params
 
-from node_support import Graph, run_node
+from node_support import config_file, Graph, run_node
 
 OUTPUTS = {'ultrasonic': 'y_level', 'pressure': 'y_rate', 'flow': 'y_sum'}
 BASE_NS = 1_000_000_000_000  # stamps start here (any time line will do)
@@ -269,3 +269,81 @@ def test_the_variance_of_fluid_pressure_messages_is_their_r(ros_domain, tmp_path
     # and not the sensor's fixed R
     fixed = offline(path, shifted_events, shifted_inputs)
     assert float(np.max(np.abs(live - fixed.x_post))) > 1e-6
+
+
+SENSOR_TOPICS = ('plant/ultrasonic', 'plant/pressure', 'plant/flow')
+
+
+def test_the_tank_fusion_rig_plant_and_kalman(ros_domain, tmp_path, figures):
+    """config/tank_fusion.yaml: the plant's three sensor topics, fused by kalman."""
+    config = config_file('tank_fusion.yaml')
+    graph = Graph(ros_domain, tmp_path)
+    try:
+        topics = [*SENSOR_TOPICS, 'plant/input', 'plant/state', 'kalman/estimate']
+        graph.collector.subscribe(topics)
+        graph.node.create_subscription(JointState, 'plant/measurement', lambda m: None,
+                                       DATA_QOS)
+        graph.node.create_subscription(JointState, 'plant/measurement', lambda m: None,
+                                       DATA_QOS)
+        graph.start('kalman', 'kalman', '--params-file', str(config))
+        graph.spin_until(lambda: graph.status('/kalman') is not None, 'kalman diagnostics')
+        graph.start('plant', 'plant', '--params-file', str(config), '-p', 'samples:=240',
+                    '-p', 'real_time_factor:=4.0', '-p', 'wait_for_subscribers:=2')
+        series = graph.collector.series
+        graph.spin_until(lambda: len(series['plant/state'].stamps) >= 240, 'the plant run',
+                         timeout=60.0)
+        graph.spin_until(lambda: set(series['plant/pressure'].stamps) <=
+                         set(series['kalman/estimate'].stamps), 'the late pressure used')
+        graph.spin(0.5)
+        assert graph.stop('plant') == 0, graph.log('plant')
+    finally:
+        graph.close()
+    counts = {topic: len(series[topic].stamps) for topic in SENSOR_TOPICS}
+    assert counts == {'plant/ultrasonic': 240, 'plant/pressure': 24, 'plant/flow': 80}
+    streams = {topic.split('/')[1]: (series[topic].stamps, series[topic].values())
+               for topic in SENSOR_TOPICS}
+    section = load_params(config, 'kalman')
+    inputs = (series['plant/input'].stamps, series['plant/input'].values())
+    expected = _fused_offline(section, streams, inputs)
+    live = series['kalman/estimate']
+    latest = dict(zip(live.stamps, live.values()))
+    got = np.array([latest[s] for s in expected.stamp_ns])
+    err = float(np.max(np.abs(got - expected.x_post)))
+    figures.append(f'tank_fusion: max |node - offline| = {err:.3g} over '
+                   f'{len(expected.stamp_ns)} stamps')
+    assert err <= 1e-9
+    truth = dict(zip(series['plant/state'].stamps, series['plant/state'].values()[:, 0]))
+    rmse = {}
+    truth_stamps = sorted(truth)
+    for label, names in (('fused', ('ultrasonic', 'pressure', 'flow')),
+                         ('ultrasonic alone', ('ultrasonic',)),
+                         ('pressure alone', ('pressure',))):
+        # the estimate at every sample (predicted from the last update), as a controller
+        # sampling at 20 Hz gets it, in stamp order
+        _, at = _fused_offline({**section, 'sensors': list(names)},
+                               {n: streams[n] for n in names}, inputs, truth_stamps)
+        level = at[:, 0] - np.array([truth[s] for s in truth_stamps])
+        rmse[label] = float(np.sqrt(np.mean(level[len(level) // 4:] ** 2)))
+    figures.append('level RMSE (last 3/4): ' + ', '.join(f'{k} {v:.4f}'
+                                                         for k, v in rmse.items()))
+    assert rmse['fused'] < rmse['ultrasonic alone'] and rmse['fused'] < rmse['pressure alone']
+
+
+def _fused_offline(section, streams, inputs, at=None):
+    """The fused run in stamp order; with ``at``, also the estimate predicted to each."""
+    sink = FusedSteps()
+    session = session_from_params(section, sink)
+    events = [(int(t), 0, '', u) for t, u in zip(*inputs)]
+    for name, (stamps, values) in streams.items():
+        events += [(int(t), 1, name, y) for t, y in zip(stamps, values)]
+    events += [(int(t), 2, '', None) for t in at or ()]
+    predicted = []
+    for stamp, kind, name, value in sorted(events, key=lambda e: e[:3]):
+        if kind == 0:
+            session.add_input(stamp, value)
+        elif kind == 1:
+            session.add_measurement(name, stamp, value)
+        else:
+            predicted.append(session.predict_to(stamp)[1])
+    run = sink.run(session.diagnostics())
+    return run if at is None else (run, np.array(predicted))
