@@ -38,7 +38,8 @@ from sysid.estimators.stamped import IntervalModels
 from sysid.models.statespace import LinearModel
 from sysid.timebase import to_seconds
 
-__all__ = ['FusedRun', 'FusedStep', 'FusedSteps', 'FusionSession', 'FusionSink', 'Sensor',
+__all__ = ['FusedRun', 'FusedStep', 'FusedSteps', 'FusionSession', 'FusionSink', 'IntervalZoh',
+           'Sensor',
            'SENSOR_TYPES', 'SensorCounts', 'check_sensor_names', 'run_fused',
            'sensors_from_params', 'session_from_params']
 
@@ -117,6 +118,54 @@ class FusedStep:
     nis: float
     reruns: int = 0
     restart_ns: int | None = None
+
+
+class IntervalZoh:
+    """
+    Exact ZOH (A, B) of a continuous model at any interval [ns], composed from cached pieces.
+
+    Sensors' stamps jitter, so nearly every interval is new: discretizing each (an expm)
+    cost 60 % of an update. The interval is split into base-256 digits of nanoseconds and
+    the ZOH of each digit's piece (cached, at most 256 per digit) is composed:
+    A(t1 + t2) = A(t2) A(t1), B(t1 + t2) = A(t2) B(t1) + B(t2), exact for a held input,
+    equal to the direct expm to round-off.
+
+    """
+
+    DIGITS = 5  # 256**5 ns = 1100 s; longer intervals are discretized directly
+
+    def __init__(self, continuous: LinearModel) -> None:
+        self.models = IntervalModels(continuous, size=16)
+        self._pieces: dict[int, tuple[Array, Array]] = {}
+
+    def _piece(self, interval_ns: int) -> tuple[Array, Array]:
+        piece = self._pieces.get(interval_ns)
+        if piece is None:
+            model = self.models.continuous.discretize(to_seconds(interval_ns))
+            piece = self._pieces[interval_ns] = (model.A, model.B)
+        return piece
+
+    def at(self, interval_ns: int) -> tuple[Array, Array]:
+        """Return (A, B) of the ZOH over ``interval_ns``."""
+        if interval_ns >= 256 ** self.DIGITS:
+            model = self.models.at(interval_ns)
+            return model.A, model.B
+        A: Array | None = None
+        B: Array | None = None
+        scale = 1
+        while interval_ns:
+            interval_ns, digit = divmod(interval_ns, 256)
+            if digit:
+                A_piece, B_piece = self._piece(digit * scale)
+                if A is None or B is None:
+                    A, B = A_piece, B_piece
+                else:  # the earlier part first: x -> A_piece (A x + B u) + B_piece u
+                    A, B = A_piece @ A, A_piece @ B + B_piece
+            scale *= 256
+        if A is None or B is None:
+            n = self.models.continuous.n
+            return np.eye(n), np.zeros((n, self.models.continuous.m))
+        return A, B
 
 
 class FusionSink(Protocol):
@@ -242,7 +291,7 @@ class FusionSession:
         self.Q = np.asarray(Q, dtype=float)
         self._GQG = model.G @ self.Q @ model.G.T
         self._dt_ns = int(round(float(model.dt or 0.0) * 1e9))
-        self._models = None if continuous is None else IntervalModels(continuous)
+        self._models = None if continuous is None else IntervalZoh(continuous)
         self._history_ns = int(round(history_length * 1e9))
         self._u0 = np.zeros(model.m) if u0 is None else np.asarray(u0, dtype=float)
         self._y0 = np.zeros(model.p) if y0 is None else np.asarray(y0, dtype=float)
@@ -496,9 +545,9 @@ class FusionSession:
                 x = A @ x + B @ u
                 P = A @ P @ A.T + self._GQG
         else:
-            model = self._models.at(interval_ns)
-            x = model.A @ x + model.B @ u
-            P = model.A @ P @ model.A.T + (interval_ns / self._dt_ns) * self._GQG
+            A, B = self._models.at(interval_ns)
+            x = A @ x + B @ u
+            P = A @ P @ A.T + (interval_ns / self._dt_ns) * self._GQG
         return x, 0.5 * (P + P.T)
 
     def _input_at(self, stamp: int) -> Array:

@@ -275,3 +275,14 @@ def test_a_late_measurement_at_1_khz_with_a_long_history_reruns_quickly():
     session.add_measurement('pressure', 3100 * MS, [0.0])
     assert time.perf_counter() - started < 1.0
     assert session.diagnostics()['pressure']['late'] == 0
+
+
+def test_the_composed_zoh_equals_the_direct_one_at_jittered_intervals():
+    from sysid.estimators.fusion import IntervalZoh
+    zoh_pieces = IntervalZoh(continuous())
+    rng = np.random.default_rng(0)
+    for interval in [1, 255, 256, 49_999_871, *rng.integers(1, 2 * 10**9, 50)]:
+        A, B = zoh_pieces.at(int(interval))
+        Ad, Bd = zoh(int(interval) / 1e9)
+        np.testing.assert_allclose(A, Ad, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(B, Bd, rtol=0, atol=1e-13)
