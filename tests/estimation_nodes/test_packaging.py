@@ -102,6 +102,10 @@ def test_every_key_of_the_shipped_configs_is_declared_by_its_node(config: str) -
             declared = {spec.name for table in NODE_TABLES.values() for spec in table}
         else:
             declared = {spec.name for spec in NODE_TABLES[node]}
+            # sensors.NAME.* are declared for each name of sensors (issue 23)
+            per_sensor = tables.plant_sensor_specs if node == 'plant' else tables.sensor_specs
+            declared |= {spec.name for name in section['ros__parameters'].get('sensors', ())
+                         for spec in per_sensor(name)}
         assert keys <= declared, (node, keys - declared)
 
 
