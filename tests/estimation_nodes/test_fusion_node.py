@@ -10,6 +10,7 @@ import json
 from pathlib import Path
 import time
 
+from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 import pytest
 from sensor_msgs.msg import FluidPressure, JointState
@@ -296,6 +297,11 @@ def test_the_tank_fusion_rig_plant_and_kalman(ros_domain, tmp_path, figures):
                          set(series['kalman/estimate'].stamps), 'the late pressure used')
         graph.spin(0.5)
         assert graph.stop('plant') == 0, graph.log('plant')
+        # silent beyond its 0.5 s timeout: counted once, and the sensor's status warns
+        graph.wait_diagnostics('/kalman: ultrasonic', 'timeouts', '1')
+        silent = graph.status('/kalman: ultrasonic')
+        assert silent is not None and silent.level == DiagnosticStatus.WARN
+        assert 'silent beyond its timeout' in silent.message
     finally:
         graph.close()
     counts = {topic: len(series[topic].stamps) for topic in SENSOR_TOPICS}
