@@ -318,7 +318,7 @@ def to_signal(data: DataFile, topic: str, names: Sequence[str] | None = None) ->
 
 def times_checked(t: Array, what: str) -> Array:
     """
-    Return t if its times are finite, in range and increasing; DataFileError otherwise.
+    Return t if its times are finite, in range and not decreasing; DataFileError otherwise.
 
     Parameters
     ----------
@@ -336,8 +336,9 @@ def times_checked(t: Array, what: str) -> Array:
     ------
     DataFileError
         A time is not finite or beyond :data:`sysid.timebase.MAX_TIME_S` (what int64
-        nanoseconds hold), or times do not increase, or two are closer than
-        :data:`MIN_TIME_STEP_S` (the time base's resolution).
+        nanoseconds hold), or times go back, or two different ones are closer than
+        :data:`MIN_TIME_STEP_S` (the time base's resolution). Equal times (a sample given
+        twice) pass: the signal readers drop and count the duplicates.
 
     """
     if not np.all(np.isfinite(t)):
@@ -349,13 +350,15 @@ def times_checked(t: Array, what: str) -> Array:
                             f'{MAX_TIME_S:.4g} s (year 2262), the most the time base holds; '
                             'fix the time column or its unit')
     steps = np.diff(t)
-    if np.any(steps <= 0):
-        bad = int(np.flatnonzero(steps <= 0)[0])
+    # A time given twice is one sample sent twice: the signal readers keep the first and
+    # count the rest (sysid.bag.stamps), as for a bag. A time going back is refused.
+    if np.any(steps < 0):
+        bad = int(np.flatnonzero(steps < 0)[0])
         raise DataFileError(f'{what}: times are not increasing (sample {bad + 1} at '
                             f'{float(t[bad + 1])!r} s follows {float(t[bad])!r} s); sort the '
                             'rows or fix the time column')
     # Half of it: a step of exactly 1 ns computed in floats may come out a little below.
-    too_close = steps < 0.5 * MIN_TIME_STEP_S
+    too_close = (steps > 0) & (steps < 0.5 * MIN_TIME_STEP_S)
     if np.any(too_close):
         bad = int(np.flatnonzero(too_close)[0])
         raise DataFileError(f'{what}: samples {bad} and {bad + 1} are {float(steps[bad]):g} s '

@@ -2,7 +2,7 @@
 Extended Kalman filter on a :class:`~sysid.models.nonlinear.NonlinearModel`.
 
 Model: x[k+1] = f_d(x[k], u[k]) + G w, y = h(x, u) + v, w ~ N(0, Q), v ~ N(0, R). Each
-step corrects with y_k, then predicts with u_k (as :class:`sysid.kalman.KalmanFilter`):
+step corrects with y_k, then predicts with u_k (as :class:`sysid.estimators.kalman.KalmanFilter`):
 
     H = dh/dx at x(k|k-1),  S = H P H^T + R,  M = P H^T S^-1  (filter gain),
     x(k|k) = x(k|k-1) + M (y - h(x(k|k-1), u)),  P(k|k) Joseph form,

@@ -264,7 +264,7 @@ def run_observer(model: LinearModel, poles: Any, u: Any, y: Any, x0: Any = None)
         Discrete poles.
     u : (N, m) array_like
         Inputs; (N,) accepted for one input. A row of NaN is a missing input: the previous
-        one is held (:func:`sysid.estimators.pairing.hold_missing_inputs`), as the nodes do.
+        one is held (:func:`sysid.estimators.base.hold_missing_inputs`), as the nodes do.
     y : (N, p) array_like
         Measurements; (N,) accepted for one output. A row of NaN is a missing
         measurement (predicted through, as the nodes do).

@@ -6,7 +6,7 @@ empirical transfer-function estimate (ETFE) and from Welch spectral analysis.
 
 Spectra and coherence come from ``scipy.signal`` (``welch``, ``csd``, ``coherence``) and
 FFTs from numpy; the prewhitening filter is an AR model fitted by least squares
-(:func:`sysid.lsq.least_squares`). Written here: the correlation-analysis estimator and its
+(:func:`sysid.ident.lsq.least_squares`). Written here: the correlation-analysis estimator and its
 confidence band, which scipy does not offer.
 """
 from __future__ import annotations

@@ -6,7 +6,7 @@ state_space``, ``model.continuous: false``, ``model.A/B/C/D`` (flat row-major),
 ``model.u0``/``model.y0`` (the operating point), names and ``noise.Q``/``noise.R``, and a
 ``sysid:`` section that no node reads: the innovation gain K, the cross-covariance S and
 the structure, for ``sysid compare``, ``resid`` and ``show``. Written by hand (as
-:mod:`sysid.paramfile`) to keep flow lists and the comment header.
+:mod:`sysid.io.paramfile`) to keep flow lists and the comment header.
 """
 from __future__ import annotations
 
@@ -157,7 +157,8 @@ def read_model_file(path: str | Path) -> IdentifiedModel:
         K = _innovation_gain(source, extra.pop('K'), model)
     else:
         with _naming(source), library_errors(source, 'the Kalman predictor gain of noise.Q '
-                                             'and noise.R (no sysid.K given)', ConfigError):
+                                             'and noise.R (the sysid section gives no K)',
+                                             ConfigError):
             K, _ = predictor_gain(model, noise.Q, noise.R)
     return IdentifiedModel(model=model, Q=noise.Q, R=noise.R, u0=u0, y0=y0,
                            K=np.asarray(K, dtype=float), info=extra, path=str(path))

@@ -4,7 +4,7 @@ Node parameters -> nonlinear models, simulators and estimators (EKF, UKF, RLS).
 Keys, as flat ROS 2 names:
 
 - ``model.type``: ``tank`` | ``tanks2`` | ``entry`` (besides the linear ``state_space`` and
-  ``fopdt`` of :mod:`sysid.config`);
+  ``fopdt`` of :mod:`sysid.io.config`);
 - ``model.entry_point`` for ``entry``: ``NAME``, an entry point of the group
   ``estimation_nodes.models`` of an installed package, or ``PATH.py:FUNCTION``, a function of
   a module file (see :func:`sysid.models.tanks.load_entry_point`); nothing else is imported;

@@ -93,7 +93,7 @@ def _section(node: str, fit: FopdtFit, dt: float, input_name: str, output_name: 
 
 
 def _operating_point(fit: FopdtFit) -> list[str]:
-    """The fit's operating point, where it has one: the nodes then run on deviations."""
+    """Return the lines of the fit's operating point, if it has one (nodes run on deviations)."""
     if fit.u0 == 0.0 and fit.y0 == 0.0:
         return []
     return [f'      u0: [{format_float(fit.u0)}]    # operating point: the model is y = y0 + x,',

@@ -1,5 +1,5 @@
 """
-Simulation of a nonlinear plant with the same noise as :class:`sysid.simulate.PlantSimulator`.
+Simulation of a nonlinear plant with the same noise as :class:`sysid.sim.plant.PlantSimulator`.
 
 Each step draws first v = R^(1/2) z (p values), then w = Q^(1/2) z' (g values) from one
 ``numpy.random.default_rng(seed)``, exactly as the linear simulator does, so a seed gives

@@ -129,7 +129,7 @@ def test_csv_epoch_and_iso_times_become_the_start(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(('text', 'match'), [
     ('t;x\n0;1\n1;2;3\n', r'data line 3: 3 fields where the header has 2 .*ragged rows$'),
-    ('t;x\n0;1\n0;2\n', r'times are not increasing \(sample 1 at 0.0 s follows 0.0 s\)'),
+    ('t;x\n1;1\n0;2\n', r'times are not increasing \(sample 1 at 0.0 s follows 1.0 s\)'),
     ('t;x\n0;1\n1;abc\n', r"column 'x', row 2: 'abc' is not a number"),
 ])
 def test_csv_errors_are_one_line(tmp_path: Path, text: str, match: str) -> None:
