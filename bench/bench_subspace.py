@@ -43,7 +43,7 @@ def record(N):
     return u, sps.lfilter([0.0, 1.0, 0.5], A, u) + sps.lfilter([1.0, -0.5], A, e)
 
 if impl == 'sysid':
-    from sysid.ident.subspace import fit_subspace
+    from sysid.ident.subspace.fit import fit_subspace
     def fit(u, y):
         return fit_subspace(u, y, dt=1.0, order=2, horizon=20, feedthrough=False).model.A
 else:

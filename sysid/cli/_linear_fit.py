@@ -37,7 +37,8 @@ from sysid.ident.preprocess import (
     remove_delay,
     split,
 )
-from sysid.ident.subspace import fit_subspace, SubspaceModel
+from sysid.ident.subspace.fit import fit_subspace
+from sysid.ident.subspace.model import SubspaceModel
 from sysid.ident.validation.compare import compare_model, Comparison
 from sysid.io.modelfile import IdentifiedModel, write_model_file
 

@@ -40,7 +40,7 @@ from sysid.ident.data import align_io, IOData
 from sysid.ident.fopdt.acceptance import model_problems
 from sysid.ident.fopdt.fit import fit_fopdt, FOPDT_METHODS, FopdtFit
 from sysid.ident.segments import select_segment
-from sysid.ident.subspace import SUBSPACE_METHODS
+from sysid.ident.subspace.fit import SUBSPACE_METHODS
 
 __all__ = ['add_arguments', 'run']
 

@@ -44,7 +44,8 @@ if TYPE_CHECKING:
         resample,
         split,
     )
-    from sysid.ident.subspace import fit_subspace, SUBSPACE_METHODS, SubspaceModel
+    from sysid.ident.subspace.fit import fit_subspace, SUBSPACE_METHODS
+    from sysid.ident.subspace.model import SubspaceModel
     from sysid.ident.validation.compare import (
         compare_model,
         Comparison,
@@ -80,7 +81,7 @@ _EXPORTS = {
     'fit_fopdt': 'sysid.ident.fopdt.fit',
     'fit_oe': 'sysid.ident.polynomial.fit',
     'fit_polynomial': 'sysid.ident.polynomial.fit',
-    'fit_subspace': 'sysid.ident.subspace',
+    'fit_subspace': 'sysid.ident.subspace.fit',
     'FOPDT_METHODS': 'sysid.ident.fopdt.fit',
     'fopdt_noise_from_residuals': 'sysid.ident.fopdt.noise',
     'FopdtFit': 'sysid.ident.fopdt.fit',
@@ -113,8 +114,8 @@ _EXPORTS = {
     'ResidualAnalysis': 'sysid.ident.validation.compare',
     'select_order': 'sysid.ident.order_selection',
     'split': 'sysid.ident.preprocess',
-    'SUBSPACE_METHODS': 'sysid.ident.subspace',
-    'SubspaceModel': 'sysid.ident.subspace',
+    'SUBSPACE_METHODS': 'sysid.ident.subspace.fit',
+    'SubspaceModel': 'sysid.ident.subspace.model',
     'welch_tf': 'sysid.ident.nonparametric',
     'whiteness_test': 'sysid.ident.validation.measures',
     'WhitenessResult': 'sysid.ident.validation.measures',

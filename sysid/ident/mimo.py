@@ -6,7 +6,7 @@ the signals on the output's sample grid exactly as :func:`sysid.ident.data.align
 for one pair (it runs align_io on the row numbers, so the pairing, the dropped samples and
 the gaps are the same), :func:`fit_subspace_mimo` removes each channel's mean (the
 operating point), optionally divides by each channel's standard deviation, takes a common
-input delay out, fits :func:`sysid.ident.subspace.fit_subspace` on the first part and
+input delay out, fits :func:`sysid.ident.subspace.fit.fit_subspace` on the first part and
 scores each output on the held-out rest (:func:`score_outputs`: free-run simulation from
 an estimated initial state and k-step predictions, as ``sysid compare`` scores one).
 """
@@ -21,7 +21,8 @@ from numpy.typing import NDArray
 from sysid.errors import ConfigError, IdentificationError
 from sysid.ident.data import align_io, MAX_MAGNITUDE, SignalLike
 from sysid.ident.identified_model import IdentifiedModel
-from sysid.ident.subspace import fit_subspace, SubspaceModel
+from sysid.ident.subspace.fit import fit_subspace
+from sysid.ident.subspace.model import SubspaceModel
 from sysid.ident.validation.compare import estimate_initial_state, predict_k_step, simulate_from
 from sysid.ident.validation.measures import nrmse_fit
 
@@ -217,7 +218,7 @@ def fit_subspace_mimo(data: MimoData, *, nk: int = 1, order: int | None = None,
     nk : int
         Common input delay [samples] >= 0.
     order, method, horizon, max_order, stable
-        As :func:`sysid.ident.subspace.fit_subspace`.
+        As :func:`sysid.ident.subspace.fit.fit_subspace`.
     normalize : bool
         Divide each channel by its standard deviation for the fit.
     validation_fraction : float

@@ -22,7 +22,8 @@ from sysid.errors import ConfigError, IdentificationError
 from sysid.ident.arx import arx_regressors
 from sysid.ident.polynomial.fit import fit_polynomial
 from sysid.ident.polynomial.model import as_signal, PolynomialModel
-from sysid.ident.subspace import fit_subspace, SubspaceModel
+from sysid.ident.subspace.fit import fit_subspace
+from sysid.ident.subspace.model import SubspaceModel
 from sysid.ident.validation.measures import nrmse_fit
 
 __all__ = ['OrderCandidate', 'OrderSelection', 'SubspaceSelection', 'arx_delay', 'select_order',
@@ -239,7 +240,7 @@ def select_subspace_order(u: ArrayLike, y: ArrayLike, *, dt: float, max_order: i
     Choose the order of a subspace model as :func:`select_order` chooses polynomial orders.
 
     Candidates n = 1 .. max_order (at most horizon p - 1), each fitted by
-    :func:`sysid.ident.subspace.fit_subspace` on the first ``1 - validation_fraction`` of
+    :func:`sysid.ident.subspace.fit.fit_subspace` on the first ``1 - validation_fraction`` of
     the record with one common horizon. Loss V = det R, R the covariance of the
     innovations; d = n (m + 2 p) + p m (feedthrough) + n (x0) parameters. 'aic': N log V +
     2 d; 'fpe': V (1 + d/N) / (1 - d/N); 'fit': the free-run NRMSE on the validation part
@@ -255,7 +256,7 @@ def select_subspace_order(u: ArrayLike, y: ArrayLike, *, dt: float, max_order: i
     max_order : int
         Largest n tried.
     method, horizon, stable, feedthrough
-        As for :func:`sysid.ident.subspace.fit_subspace` (horizon default from max_order).
+        As for :func:`sysid.ident.subspace.fit.fit_subspace` (horizon default from max_order).
     criterion : str
         'aic', 'fpe' or 'fit'.
     validation_fraction : float

@@ -38,7 +38,7 @@ def test_the_model_files_hand_out_the_identification_layers_model() -> None:
 
 def test_identification_is_in_families() -> None:
     families = {path.name for path in IDENT.iterdir() if (path / '__init__.py').is_file()}
-    assert {'fopdt', 'polynomial', 'validation'} <= families
+    assert {'fopdt', 'polynomial', 'subspace', 'validation'} <= families
     for family in families:  # each says what it holds and why its seams are where they are
         assert ast.get_docstring(ast.parse((IDENT / family / '__init__.py').read_text()))
 

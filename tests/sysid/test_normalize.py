@@ -23,7 +23,7 @@ from sysid.errors import IdentificationError
 from sysid.ident.data import IOData
 from sysid.ident.polynomial.fit import fit_polynomial
 from sysid.ident.preprocess import detrend, normalize, prepare, split
-from sysid.ident.subspace import fit_subspace
+from sysid.ident.subspace.fit import fit_subspace
 from sysid.io.modelfile import read_model_file
 from sysid.sim.excitation import make_excitation
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy import signal as sps
 
-from sysid.ident.subspace import fit_subspace, hankel_lq
+from sysid.ident.subspace.fit import fit_subspace, hankel_lq
 
 A = [1.0, -1.5, 0.7]
 TRUE_POLES = np.sort_complex(np.roots(A))

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from sysid.ident.order_selection import select_order
-from sysid.ident.subspace import fit_subspace
+from sysid.ident.subspace.fit import fit_subspace
 from sysid.ident.validation.compare import compare_model
 from sysid.io.modelfile import IdentifiedModel
 from sysid.sim.excitation import make_excitation

@@ -6,7 +6,7 @@ predictions use the innovation-form predictor.
 
 The model is the innovation form x[k+1] = A x + B (u - u0) + K e, y = y0 + C x + D (u - u0)
 + e of :class:`sysid.ident.identified_model.IdentifiedModel`. Simulations use
-:func:`sysid.ident.subspace.filter_state_space` (compiled ``lfilter``); the fit figures
+:func:`sysid.ident.subspace.model.filter_state_space` (compiled ``lfilter``); the fit figures
 are :func:`sysid.ident.validation.measures.nrmse_fit` (MATLAB ``compare``'s definition); the
 residual tests :func:`sysid.ident.validation.measures.whiteness_test` and
 :func:`sysid.ident.validation.measures.input_correlation`.
@@ -23,7 +23,7 @@ from scipy import stats
 
 from sysid.errors import IdentificationError
 from sysid.ident.identified_model import IdentifiedModel
-from sysid.ident.subspace import filter_state_space
+from sysid.ident.subspace.model import filter_state_space
 from sysid.ident.validation.measures import (
     input_correlation,
     nrmse_fit,
