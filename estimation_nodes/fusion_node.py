@@ -199,11 +199,18 @@ class FusionNode(Node):
         """Publish the estimate predicted to the node clock's now (after a first update)."""
         if self.session.newest_ns is None:
             return
-        stamp, x, P = self.session.predict_to(self.get_clock().now().nanoseconds)
+        try:
+            stamp, x, P = self.session.predict_to(self.get_clock().now().nanoseconds)
+        except Exception as err:  # noqa: BLE001 - a timer must never end the node
+            self.callback_errors += 1
+            self.throttle.error('error estimate_now', 'the estimate could not be predicted '
+                                f'to now: {type(err).__name__}: {err}')
+            return
         self.out.send('estimate_now', self.model.state_names, x, stamp)
         self.out.send('covariance_now', self.labels, P.reshape(-1), stamp)
 
     def _check_timeouts(self) -> None:
+        """Warn of the sensors newly silent beyond their timeout (counted by the session)."""
         for name in self.session.check_timeouts(self.get_clock().now().nanoseconds):
             timeout = self.session.sensors[name].timeout
             self.throttle.warning(f'{name} timeout', f'sensor {name}: no message for more '

@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from sysid.design.kalman_gains import filter_gain, joseph_update, solve_small
 from sysid.errors import ConfigError
-from sysid.estimators.guard import gate_threshold
+from sysid.estimators.guard import gate_threshold, value_limit
 from sysid.estimators.stamped import IntervalModels
 from sysid.models.statespace import LinearModel
 from sysid.timebase import to_seconds
@@ -302,6 +302,7 @@ class FusionSession:
         self._history = _History()
         self._gains: dict[tuple[str, ...], tuple[Array, Array, Array]] = {}
         self._feedthrough = bool(np.any(model.D))
+        self._limit = value_limit(model)  # larger values are refused (as the guard does)
         self.counts = {name: SensorCounts(gate_nis=gate_threshold(gate_false_alarm,
                                                                   len(sensor.outputs)))
                        for name, sensor in self.sensors.items()}
@@ -330,7 +331,7 @@ class FusionSession:
         y = np.asarray(values, dtype=float).reshape(-1)
         q = len(self.sensors[sensor].outputs)
         noise = None if R is None else np.asarray(R, dtype=float).reshape(-1)
-        if y.shape != (q,) or not np.all(np.isfinite(y)) or \
+        if y.shape != (q,) or not np.all(np.abs(y) <= self._limit) or \
                 (noise is not None and not _positive_definite(noise, q)):
             counts.rejected += 1
             return
@@ -374,7 +375,7 @@ class FusionSession:
     def add_input(self, stamp_ns: int, values: Any) -> None:
         """Take an input stamped ``stamp_ns``; it holds from its stamp until the next one."""
         u = np.asarray(values, dtype=float).reshape(-1)
-        if u.shape != (self.model.m,) or not np.all(np.isfinite(u)):
+        if u.shape != (self.model.m,) or not np.all(np.abs(u) <= self._limit):
             self.totals['rejected_inputs'] += 1
             return
         if self._too_old(stamp_ns) or (not self._base.prior and

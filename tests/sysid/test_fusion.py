@@ -286,3 +286,13 @@ def test_the_composed_zoh_equals_the_direct_one_at_jittered_intervals():
         Ad, Bd = zoh(int(interval) / 1e9)
         np.testing.assert_allclose(A, Ad, rtol=0, atol=1e-13)
         np.testing.assert_allclose(B, Bd, rtol=0, atol=1e-13)
+
+
+def test_values_beyond_the_models_scale_are_rejected():
+    sink = FusedSteps()
+    fused = session_of(sink, SENSORS[:1], history_length=1.0)
+    fused.add_measurement('ultrasonic', 0, [1e200])
+    fused.add_input(0, [1e200])
+    values = fused.diagnostics()
+    assert values['ultrasonic']['rejected'] == 1 and values['']['rejected_inputs'] == 1
+    assert not sink.published
