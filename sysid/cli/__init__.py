@@ -2,7 +2,9 @@
 The ``sysid`` command line: one module per subcommand, each with add_arguments and run.
 
 Every numeric option is range-checked (:mod:`sysid.cli.options`) before the command runs.
-Errors a user can cause (SysidError, and OSError: a file that cannot be read or written)
+Progress lines (a long read, fit or report) go to stderr on a terminal only, never with
+``--json`` (:mod:`sysid.cli._progress`). Errors a user can cause (SysidError, and OSError: a
+file that cannot be read or written)
 print one line ``sysid: error: ...`` and exit 1, and so does a MemoryError (an allocation
 that the estimates of :mod:`sysid.cli.budget` did not foresee); a reader that closes the
 pipe early (``sysid info BAG | head -1``) ends the command quietly with exit code 141, as a program
@@ -17,6 +19,7 @@ import os
 import sys
 from typing import Sequence
 
+from sysid.cli import _progress
 from sysid.errors import SysidError
 
 __all__ = ['EXIT_BROKEN_PIPE', 'build_parser', 'main']
@@ -71,7 +74,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the sysid command line; return the exit code."""
     args_in = sys.argv[1:] if argv is None else list(argv)
     args = build_parser(_command_of(args_in)).parse_args(args_in)
-    _show_read_progress()
+    _progress.configure(args_in)
+    _show_read_progress(_progress.enabled())
     try:
         from sysid.cli.options import check_options, RULES
         if args.command in RULES:
@@ -112,9 +116,10 @@ class _StderrHandler(logging.StreamHandler):  # type: ignore[type-arg]
         super().emit(record)
 
 
-def _show_read_progress() -> None:
-    """Print the bag readers' progress lines (reads over 2 s) on stderr, once."""
+def _show_read_progress(shown: bool) -> None:
+    """Print the bag readers' progress lines (reads over 2 s) on stderr, or not."""
     log = logging.getLogger('sysid.bag.progress')
+    log.disabled = not shown
     if not log.handlers:
         handler = _StderrHandler()
         handler.setFormatter(logging.Formatter('sysid: %(message)s'))

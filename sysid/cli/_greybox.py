@@ -11,11 +11,11 @@ every start), and writes --out.
 from __future__ import annotations
 
 import argparse
-import sys
 from typing import Any
 
 import numpy as np
 
+from sysid.cli import _progress as progress
 from sysid.cli.budget import check_work
 from sysid.errors import ConfigError
 from sysid.ident.data import IOData
@@ -148,12 +148,8 @@ def run_greybox(args: argparse.Namespace, data: IOData) -> tuple[GreyBoxFit, int
     fit = fit_greybox(factory, params, data.u, data.y, free=free,
                       validation_fraction=args.validation_fraction, family=model,
                       strict=args.strict, starts=args.starts,
-                      progress=None if args.json else _say)
+                      progress=progress.say)
     return fit, states
-
-
-def _say(line: str) -> None:
-    print(f'  {line}', file=sys.stderr, flush=True)
 
 
 def greybox_json(fit: GreyBoxFit) -> dict[str, Any]:

@@ -33,6 +33,7 @@ from pathlib import Path
 import sys
 
 from sysid.bag.signals import parse_topic_spec, read_signal
+from sysid.cli import _progress as progress
 from sysid.cli._datafile import add_file_arguments, file_options, is_file_input
 from sysid.errors import ConfigError, IdentificationError, OutputError
 from sysid.ident.batch import bags_in, BatchJob, fit_many, format_summary, write_table
@@ -112,7 +113,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _progress(fraction: float, text: str) -> None:
-    print(f'  [{100 * fraction:3.0f} %] {text}', file=sys.stderr, flush=True)
+    progress.step(fraction, text)
 
 
 def _topic(spec: str, what: str, several: bool = False) -> tuple[str, tuple[str, ...] | None]:

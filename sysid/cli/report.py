@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-import sys
 from typing import TYPE_CHECKING
 
+from sysid.cli import _progress as progress
 from sysid.cli._common import add_data_arguments, at_model_dt, read_io
 from sysid.errors import ConfigError, OutputError
 from sysid.ident.data import IOData
@@ -43,8 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _progress(fraction: float, text: str) -> None:
-    if sys.stderr.isatty():
-        print(f'  [{100 * fraction:3.0f} %] {text}', file=sys.stderr, flush=True)
+    progress.step(fraction, text)
 
 
 def _check_out(path: str) -> Path:

@@ -6,14 +6,15 @@ from pathlib import Path
 import pytest
 
 from sysid.bag import progress
-from sysid.cli import main
+from sysid.cli import _progress, main
 
 BAG = Path(__file__).resolve().parents[2] / 'bags' / 'fopdt_prbs'
 
 
 @pytest.fixture
 def eager(monkeypatch: pytest.MonkeyPatch) -> None:
-    # Report from the first message on, as a read over 2 s would.
+    # Report from the first message on, as a read over 2 s would, on a terminal.
+    monkeypatch.setattr(_progress, '_on_terminal', lambda: True)
     monkeypatch.setattr(progress, 'AFTER_S', 0.0)
     monkeypatch.setattr(progress, 'EVERY_S', 0.0)
     monkeypatch.setattr(progress, '_CHECK_EVERY', 1)
@@ -31,5 +32,12 @@ def test_cli_prints_progress_of_a_long_read(eager: None, tmp_path: Path,
 
 
 def test_short_reads_say_nothing(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(['info', str(BAG)]) == 0
+    assert 'sysid: reading' not in capsys.readouterr().err
+
+
+def test_piped_reads_say_nothing(eager: None, monkeypatch: pytest.MonkeyPatch,
+                                 capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setattr(_progress, '_on_terminal', lambda: False)
     assert main(['info', str(BAG)]) == 0
     assert 'sysid: reading' not in capsys.readouterr().err
