@@ -493,6 +493,8 @@ class StampPairer:
 
     def _covered(self, stamp_ns: int) -> bool:
         """Whether an input stamped at or after ``stamp_ns`` (less the tolerance) is in."""
+        if not self.inputs:  # a model without inputs: a measurement waits for nothing
+            return True
         return bool(self._u_stamps) and self._u_stamps[-1] >= stamp_ns - self._tol_ns
 
     def _trim_inputs(self) -> None:
@@ -518,7 +520,7 @@ class StampPairer:
     def _input_at(self, stamp_ns: int) -> tuple[Array, bool]:
         where = bisect.bisect_right(self._u_stamps, stamp_ns + self._tol_ns)
         if where == 0:
-            return np.zeros(self.inputs), True
+            return np.zeros(self.inputs), self.inputs > 0  # no input held when there is none
         return self._u_values[where - 1], self._u_stamps[where - 1] < stamp_ns - self._tol_ns
 
     def _steps_for(self, stamp: int, y: Array, timed_out: bool) -> list[StampedSample]:
