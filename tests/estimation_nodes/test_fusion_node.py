@@ -353,3 +353,37 @@ def _fused_offline(section, streams, inputs, at=None):
             predicted.append(session.predict_to(stamp)[1])
     run = sink.run(session.diagnostics())
     return run if at is None else (run, np.array(predicted))
+
+
+def test_a_rerun_is_marked_and_a_measurement_beyond_the_history_is_counted(ros_domain,
+                                                                           tmp_path):
+    names = ('ultrasonic', 'pressure')
+    path = params_file(tmp_path, names, history_length=1.0, input_topic='')
+    graph = Graph(ros_domain, tmp_path)
+    try:
+        graph.collector.subscribe(['kalman/estimate', 'kalman/rerun'])
+        graph.start('kalman', 'kalman', '--params-file', str(path))
+        pubs = {name: graph.node.create_publisher(JointState, f'sensors/{name}', DATA_QOS)
+                for name in names}
+        graph.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()),
+                         'the node subscribes to every sensor')
+        graph.collector.wait_matched(['kalman/estimate', 'kalman/rerun'], timeout=30.0)
+        for k in range(60):  # 3 s of the ultrasonic sensor alone
+            pubs['ultrasonic'].publish(joint_state(['y_level'], np.array([0.1]),
+                                                   BASE_NS + k * 50 * MS))
+            graph.spin(0.002)
+        estimates = graph.collector.series['kalman/estimate']
+        graph.spin_until(lambda: len(estimates.stamps) >= 60, 'the ultrasonic estimates')
+        late_stamp, kept_stamp = BASE_NS + 510 * MS, BASE_NS + 2460 * MS
+        pubs['pressure'].publish(joint_state(['y_rate'], np.array([0.0]), late_stamp))
+        pubs['pressure'].publish(joint_state(['y_rate'], np.array([0.0]), kept_stamp))
+        reruns = graph.collector.series['kalman/rerun']
+        graph.spin_until(lambda: len(reruns.stamps) >= 11, 'the re-run estimates')
+        graph.wait_diagnostics('/kalman: pressure', 'late', '1')
+        assert graph.value('/kalman: pressure', 'samples') == '1'
+    finally:
+        graph.close()
+    # the re-run from the kept one's stamp re-published the estimates from there on
+    assert reruns.stamps == [kept_stamp] + [BASE_NS + k * 50 * MS for k in range(50, 60)]
+    np.testing.assert_allclose(reruns.values()[:, 1], kept_stamp / 1e9, rtol=0, atol=1e-9)
+    assert kept_stamp in estimates.stamps and late_stamp not in estimates.stamps
