@@ -59,7 +59,7 @@ def test_fit_prints_writes_params_and_plot(prbs_bag: Path, tmp_path: Path,
         assert lo < true < hi, label
     assert re.search(r'NRMSE fit: validation (\d+\.\d+) %', cap.out)
     assert re.search(r'prediction errors: (white|not white) \(Ljung-Box Q = .*p = ', cap.out)
-    assert 'delay search' in cap.err  # progress goes to stderr
+    assert cap.err == ''  # progress goes to stderr on a terminal only (test_progress.py)
 
     params = yaml.safe_load(out_yaml.read_text())
     assert set(params) == {'/**'}  # plant and kalman nodes of any name
