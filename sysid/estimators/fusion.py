@@ -301,6 +301,7 @@ class FusionSession:
         self._base = _Posterior(None, x0, P0, prior=True)
         self._history = _History()
         self._gains: dict[tuple[str, ...], tuple[Array, Array, Array]] = {}
+        self._stacks: dict[tuple[str, ...], tuple[list[int], Array, Array, Array]] = {}
         self._feedthrough = bool(np.any(model.D))
         self._limit = value_limit(model)  # larger values are refused (as the guard does)
         self.counts = {name: SensorCounts(gate_nis=gate_threshold(gate_false_alarm,
@@ -469,9 +470,9 @@ class FusionSession:
         u = self._input_at(stamp)
         used = tuple(name for name in self.sensors if name in group and
                      not self._gate(stamp, name, group[name], x, P, u))
-        rows = [row for name in used for row in self.sensors[name].outputs]
-        C, D = self.model.C[rows], self.model.D[rows]
-        R = _block_diagonal([self._noise(stamp, name) for name in used])
+        rows, C, D, R = self._stacked(used)
+        if self._history.noise:  # some message brought its own R
+            R = _block_diagonal([self._noise(stamp, name) for name in used])
         e = np.concatenate([group[name] for name in used]) - C @ x - D @ u if used \
             else np.zeros(0)
         S = C @ P @ C.T + R
@@ -489,10 +490,9 @@ class FusionSession:
 
     def _gate(self, stamp: int, name: str, y: Array, x: Array, P: Array, u: Array) -> bool:
         """Whether this sensor's measurement lies beyond its NIS gate (counted once)."""
-        sensor, counts = self.sensors[name], self.counts[name]
-        rows = list(sensor.outputs)
-        C = self.model.C[rows]
-        e = y - C @ x - self.model.D[rows] @ u
+        counts = self.counts[name]
+        _, C, D, _ = self._stacked((name,))
+        e = y - C @ x - D @ u
         nis = float(e @ solve_small(C @ P @ C.T + self._noise(stamp, name), e))
         first_time = (stamp, name) not in self._gated
         if nis > counts.gate_nis:
@@ -503,6 +503,16 @@ class FusionSession:
             return True
         self._history.nis[(stamp, name)] = nis  # a re-run replaces it: the in-order value
         return False
+
+    def _stacked(self, used: tuple[str, ...]) -> tuple[list[int], Array, Array, Array]:
+        """Return the rows, C, D and R of a set of sensors together (cached by the set)."""
+        stacked = self._stacks.get(used)
+        if stacked is None:
+            rows = [row for name in used for row in self.sensors[name].outputs]
+            stacked = (rows, self.model.C[rows], self.model.D[rows],
+                       _block_diagonal([self.sensors[name].R for name in used]))
+            self._stacks[used] = stacked
+        return stacked
 
     def _noise(self, stamp: int, name: str) -> Array:
         """Return the R of one measurement: from its message, else the sensor's."""
