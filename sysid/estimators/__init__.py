@@ -30,12 +30,12 @@ if TYPE_CHECKING:
         StampPairer,
         Timing,
     )
-    from sysid.estimators.session import EstimationSession
-    from sysid.estimators.stamped import run_stamped, StampedEstimator, StampedRun
+    from sysid.estimators.session import EstimationSession, run_stamped
+    from sysid.estimators.stamped import StampedEstimator, StampedRun
 
 # Loaded on first use (sysid._lazy): importing one subpackage does not import all.
 _EXPORTS = {
-    'run_stamped': 'sysid.estimators.stamped',
+    'run_stamped': 'sysid.estimators.session',
     'EstimationSession': 'sysid.estimators.session',
     'Timing': 'sysid.estimators.pairing',
     'StampedSample': 'sysid.estimators.pairing',

@@ -15,26 +15,26 @@ values as numbers) and runs one estimator on them:
 - runtime changes deferred while a begun step is half done;
 - the counters, and the diagnostics as a pure function of them (:func:`assess`).
 
-What a step gives goes to a :class:`Sink`: the kalman node publishes it, :func:`run_stamped
-<sysid.estimators.stamped.run_stamped>` stacks it. So the node keeps only ROS (parameters,
+What a step gives goes to a :class:`Sink`: the kalman node publishes it, :func:`run_stamped`
+(the offline run) stacks it. So the node keeps only ROS (parameters,
 QoS, messages, services, lifecycle, publishing), and its output over a run equals the
 offline run on the same stamped data.
 """
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import fields, replace
 import operator
-from typing import Any, Callable, Protocol
+from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 from sysid.estimators.guard import GuardSettings
 from sysid.estimators.pairing import StampedSample, StampPairer, Timing
-from sysid.estimators.stamped import StampedEstimator
+from sysid.estimators.stamped import StampedEstimator, StampedRun
 from sysid.models.statespace import LinearModel
 
-__all__ = ['EstimationSession', 'PAIRING_COUNTERS', 'Sink', 'assess']
+__all__ = ['EstimationSession', 'PAIRING_COUNTERS', 'Sink', 'assess', 'run_stamped']
 
 Array = NDArray[np.float64]
 
@@ -291,3 +291,90 @@ def assess(values: dict[str, Any]) -> tuple[list[str], list[str]]:
         (values.get('restarts'), f'{values.get("restarts")} restarts on a new time line'))
         if count]
     return problems, notes
+
+
+def run_stamped(make: Callable[[], Any], timing: Timing, continuous: LinearModel | None,
+                u_stamps_ns: Sequence[int], u: Any, y_stamps_ns: Sequence[int],
+                y: Any, guard: GuardSettings | None = None, u0: Any = None,
+                y0: Any = None) -> StampedRun:
+    """
+    Run an estimator over stamped input and measurement events, exactly as the nodes do.
+
+    The events go through the same :class:`EstimationSession` a node drives, in stamp
+    order (an input before a measurement of the same stamp).
+
+    Parameters
+    ----------
+    make : callable
+        Returns a fresh estimator (e.g. ``lambda: kalman_from_params(params)``).
+    timing : Timing
+        Sample period, mode and tolerances (:func:`timing_from_params`).
+    continuous : LinearModel or None
+        Continuous model for real-interval prediction (:func:`continuous_model_from_params`).
+    u_stamps_ns : (Nu,) sequence of int
+        Input stamps [ns]; inputs may come at any times (only on change, say).
+    u : (Nu, m) array_like
+        Inputs.
+    y_stamps_ns : (Ny,) sequence of int
+        Measurement stamps [ns].
+    y : (Ny, p) array_like
+        Measurements.
+    guard : GuardSettings, optional
+        The node's gate settings (:func:`sysid.io.config.guard_settings_from_params`);
+        default no gating.
+    u0, y0 : array_like, optional
+        Operating point (``model.u0``, ``model.y0``; :func:`sysid.io.config.operating_point`):
+        the estimator runs on u - u0 and y - y0, as the node does.
+
+    Returns
+    -------
+    StampedRun
+        Every step that gave an estimate, in stamp order (what would wait for a later
+        message in a node is used at the end of the data, as a node does after
+        ``input_wait``).
+
+    """
+    steps = _Steps()
+    m = make().model.m
+    session = EstimationSession(make, timing, continuous, guard, m, steps, u0, y0)
+    us = np.asarray(u, dtype=float).reshape(len(u_stamps_ns), m)
+    ys = np.asarray(y, dtype=float).reshape(len(y_stamps_ns), -1)
+    events = sorted([(int(t), 0, k) for k, t in enumerate(u_stamps_ns)] +
+                    [(int(t), 1, k) for k, t in enumerate(y_stamps_ns)])
+    for stamp, kind, k in events:
+        if kind == 0:
+            session.add_input(stamp, us[k])
+        else:
+            session.add_measurement(stamp, ys[k])
+    session.flush()  # the end of the data: what still waits has all its inputs
+    return steps.stacked()
+
+
+class _Steps:
+    """The sink of :func:`run_stamped`: keeps every whole step."""
+
+    def __init__(self) -> None:
+        self.stamps: list[int] = []
+        self.predictions: list[int] = []
+        self.results: list[Any] = []
+
+    def corrected(self, result: Any, stamp_ns: int, corrected: bool) -> None:
+        """Ignore x(k|k) alone: the whole step comes with :meth:`predicted`."""
+
+    def predicted(self, result: Any, stamp_ns: int, prediction_ns: int) -> None:
+        self.stamps.append(stamp_ns)
+        self.predictions.append(prediction_ns)
+        self.results.append(result)
+
+    def notice(self, kind: str, text: str) -> None:
+        """Say nothing offline: the counts tell."""
+
+    def stacked(self) -> StampedRun:
+        fields_: dict[str, Array] = {}
+        if self.results:
+            for item in fields(self.results[0]):
+                values = [getattr(r, item.name) for r in self.results]
+                if isinstance(values[0], np.ndarray) or np.isscalar(values[0]):
+                    fields_[item.name] = np.array(values, dtype=float)
+        return StampedRun(np.array(self.stamps, dtype=np.int64),
+                          np.array(self.predictions, dtype=np.int64), fields_)

@@ -7,15 +7,15 @@ Estimators stepped on stamped samples: prediction over real intervals, live and 
 between two measurements (exact ZOH at that interval, cached by :class:`IntervalModels`),
 anything else runs on the Ts grid. A node may begin a step with its measurement before
 the input is known (:meth:`StampedEstimator.begin`; no feedthrough) and finish it when
-the pairer releases the sample: the numbers are those of one step. :func:`run_stamped` is
-the offline equivalent of a node (the same :class:`~sysid.estimators.session.EstimationSession`),
-used by the live-equals-offline tests.
+the pairer releases the sample: the numbers are those of one step. The offline equivalent
+of a node is :func:`sysid.estimators.session.run_stamped`: the session a node drives, fed
+recorded events.
 """
 from __future__ import annotations
 
 from collections import OrderedDict
-from dataclasses import dataclass, fields
-from typing import Any, Callable, Protocol, Sequence
+from dataclasses import dataclass
+from typing import Any, Callable, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,7 +26,7 @@ from sysid.estimators.pairing import SNAP_NS, StampedSample, Timing
 from sysid.models.statespace import LinearModel
 from sysid.timebase import to_seconds
 
-__all__ = ['IntervalModels', 'StampedEstimator', 'StampedRun', 'run_stamped']
+__all__ = ['IntervalModels', 'StampedEstimator', 'StampedRun']
 
 Array = NDArray[np.float64]
 
@@ -216,91 +216,3 @@ class StampedRun:
     stamp_ns: NDArray[np.int64]
     prediction_ns: NDArray[np.int64]
     fields: dict[str, Array]
-
-
-def run_stamped(make: Callable[[], Any], timing: Timing, continuous: LinearModel | None,
-                u_stamps_ns: Sequence[int], u: Any, y_stamps_ns: Sequence[int],
-                y: Any, guard: GuardSettings | None = None, u0: Any = None,
-                y0: Any = None) -> StampedRun:
-    """
-    Run an estimator over stamped input and measurement events, exactly as the nodes do.
-
-    The events go through the same :class:`~sysid.estimators.session.EstimationSession`
-    a node drives, in stamp order (an input before a measurement of the same stamp).
-
-    Parameters
-    ----------
-    make : callable
-        Returns a fresh estimator (e.g. ``lambda: kalman_from_params(params)``).
-    timing : Timing
-        Sample period, mode and tolerances (:func:`timing_from_params`).
-    continuous : LinearModel or None
-        Continuous model for real-interval prediction (:func:`continuous_model_from_params`).
-    u_stamps_ns : (Nu,) sequence of int
-        Input stamps [ns]; inputs may come at any times (only on change, say).
-    u : (Nu, m) array_like
-        Inputs.
-    y_stamps_ns : (Ny,) sequence of int
-        Measurement stamps [ns].
-    y : (Ny, p) array_like
-        Measurements.
-    guard : GuardSettings, optional
-        The node's gate settings (:func:`sysid.io.config.guard_settings_from_params`);
-        default no gating.
-    u0, y0 : array_like, optional
-        Operating point (``model.u0``, ``model.y0``; :func:`sysid.io.config.operating_point`):
-        the estimator runs on u - u0 and y - y0, as the node does.
-
-    Returns
-    -------
-    StampedRun
-        Every step that gave an estimate, in stamp order (what would wait for a later
-        message in a node is used at the end of the data, as a node does after
-        ``input_wait``).
-
-    """
-    from sysid.estimators.session import EstimationSession  # it builds on this module
-    steps = _Steps()
-    m = make().model.m
-    session = EstimationSession(make, timing, continuous, guard, m, steps, u0, y0)
-    us = np.asarray(u, dtype=float).reshape(len(u_stamps_ns), m)
-    ys = np.asarray(y, dtype=float).reshape(len(y_stamps_ns), -1)
-    events = sorted([(int(t), 0, k) for k, t in enumerate(u_stamps_ns)] +
-                    [(int(t), 1, k) for k, t in enumerate(y_stamps_ns)])
-    for stamp, kind, k in events:
-        if kind == 0:
-            session.add_input(stamp, us[k])
-        else:
-            session.add_measurement(stamp, ys[k])
-    session.flush()  # the end of the data: what still waits has all its inputs
-    return steps.stacked()
-
-
-class _Steps:
-    """The sink of :func:`run_stamped`: keeps every whole step."""
-
-    def __init__(self) -> None:
-        self.stamps: list[int] = []
-        self.predictions: list[int] = []
-        self.results: list[Any] = []
-
-    def corrected(self, result: Any, stamp_ns: int, corrected: bool) -> None:
-        """Ignore x(k|k) alone: the whole step comes with :meth:`predicted`."""
-
-    def predicted(self, result: Any, stamp_ns: int, prediction_ns: int) -> None:
-        self.stamps.append(stamp_ns)
-        self.predictions.append(prediction_ns)
-        self.results.append(result)
-
-    def notice(self, kind: str, text: str) -> None:
-        """Say nothing offline: the counts tell."""
-
-    def stacked(self) -> StampedRun:
-        fields_: dict[str, Array] = {}
-        if self.results:
-            for item in fields(self.results[0]):
-                values = [getattr(r, item.name) for r in self.results]
-                if isinstance(values[0], np.ndarray) or np.isscalar(values[0]):
-                    fields_[item.name] = np.array(values, dtype=float)
-        return StampedRun(np.array(self.stamps, dtype=np.int64),
-                          np.array(self.predictions, dtype=np.int64), fields_)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from estimation_nodes.pipeline import Collector, executable
-from sysid.estimators.stamped import run_stamped
+from sysid.estimators.session import run_stamped
 from sysid.io.config import (
     continuous_model_from_params,
     guard_settings_from_params,

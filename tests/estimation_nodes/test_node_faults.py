@@ -17,7 +17,7 @@ import time
 import numpy as np
 import pytest
 
-from sysid.estimators.stamped import run_stamped
+from sysid.estimators.session import run_stamped
 from sysid.io.config import (
     continuous_model_from_params,
     guard_settings_from_params,

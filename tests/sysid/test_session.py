@@ -11,8 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sysid.estimators.session import assess, EstimationSession
-from sysid.estimators.stamped import run_stamped
+from sysid.estimators.session import assess, EstimationSession, run_stamped
 from sysid.io.config import (
     continuous_model_from_params,
     kalman_from_params,
