@@ -7,12 +7,10 @@ names the file and, where there is one, the field.
 """
 from __future__ import annotations
 
-import contextlib
 import os
 from pathlib import Path
-import signal
 import struct
-from typing import Any, Iterator
+from typing import Any
 
 from nptdms import ChannelObject, TdmsWriter  # type: ignore[import-untyped]
 import numpy as np
@@ -25,23 +23,13 @@ from sysid.io.excitation_file import read_excitation_csv
 from sysid.timebase import iso_utc
 from sysid.userfiles import MAX_CSV_FIELD
 
+from support import within
+
 N = 50
 U = np.sin(np.arange(N) * 0.3)
 Y = np.cos(np.arange(N) * 0.3)
 
 
-@contextlib.contextmanager
-def within(seconds: float) -> Iterator[None]:
-    """Fail (rather than hang the suite) when the block runs longer than ``seconds``."""
-    def on_alarm(signum: int, frame: Any) -> None:
-        raise TimeoutError(f'still running after {seconds} s')
-    previous = signal.signal(signal.SIGALRM, on_alarm)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
 
 
 def refused(path: Path, match: str, options: ReadOptions | None = None) -> str:

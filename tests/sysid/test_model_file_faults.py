@@ -8,11 +8,9 @@ of :mod:`sysid.userfiles` too).
 """
 from __future__ import annotations
 
-import contextlib
 import os
 from pathlib import Path
-import signal
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 import pytest
@@ -26,21 +24,11 @@ from sysid.models.fopdt import first_order_plus_dead_time
 from sysid.sim.excitation import make_excitation
 from sysid.sim.plant import simulate
 
+from support import within
+
 DT = 0.1
 
 
-@contextlib.contextmanager
-def _within(seconds: float) -> Iterator[None]:
-    """Turn a hang (a FIFO read today) into a test failure."""
-    def on_alarm(signum: int, frame: Any) -> None:
-        raise TimeoutError(f'still running after {seconds} s')
-    previous = signal.signal(signal.SIGALRM, on_alarm)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
 
 
 @pytest.fixture(scope='module')
@@ -68,7 +56,7 @@ def _edit(source: Path, target: Path, old: str, new: str) -> Path:
 
 
 def _refused(path: Path, *parts: str) -> str:
-    with _within(10.0), pytest.raises(SysidError) as err:
+    with within(10.0), pytest.raises(SysidError) as err:
         read_model_file(path)
     message = str(err.value)
     assert '\n' not in message, message
@@ -155,11 +143,11 @@ def test_params_files_keep_the_reader_contract(files: dict[str, Path], tmp_path:
     for name, text in cases.items():
         path = tmp_path / name
         path.write_text(text)
-        with _within(10.0), pytest.raises(ConfigError, match=says[name]) as err:
+        with within(10.0), pytest.raises(ConfigError, match=says[name]) as err:
             load_params(path, 'kalman')
         assert str(path) in str(err.value) and '\n' not in str(err.value)
     os.mkfifo(tmp_path / 'fifo.yaml')
-    with _within(10.0), pytest.raises(ConfigError, match='is a FIFO'):
+    with within(10.0), pytest.raises(ConfigError, match='is a FIFO'):
         load_params(tmp_path / 'fifo.yaml', 'kalman')
 
 
