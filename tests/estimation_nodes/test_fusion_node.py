@@ -9,11 +9,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 import time
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 import pytest
-from sensor_msgs.msg import FluidPressure, JointState
+from sensor_msgs.msg import FluidPressure, JointState, Temperature
 import yaml
 
 from estimation_nodes.conversions import joint_state
@@ -220,21 +221,36 @@ def test_a_bad_sensor_parameter_stops_the_node_in_one_line(ros_domain, tmp_path,
     assert expected in lines[0], lines[0]
 
 
-def test_the_variance_of_fluid_pressure_messages_is_their_r(ros_domain, tmp_path, figures):
+def _variance_message(kind: str, value: float, variance: float, stamp: int) -> Any:
+    """A FluidPressure, Temperature or JointState (effort: the variance) message."""
+    if kind == 'joint_state':
+        msg = joint_state(['y_rate'], np.array([value]), stamp)
+        msg.effort = [variance]
+        return msg
+    msg = FluidPressure(fluid_pressure=value, variance=variance) if kind == 'fluid_pressure' \
+        else Temperature(temperature=value, variance=variance)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
+    return msg
+
+
+@pytest.mark.parametrize('kind', ['fluid_pressure', 'temperature', 'joint_state'])
+def test_the_variance_a_message_carries_is_its_r(ros_domain, tmp_path, figures, kind):
     names = ('ultrasonic', 'pressure')
     events, inputs = simulate(4.0, names, seed=31)
     rng = np.random.default_rng(8)
     variances = [float(rng.uniform(1e-4, 1e-3)) if name == 'pressure' else None
                  for _, name, _ in events]
-    path = params_file(tmp_path, names, {'pressure': {'type': 'fluid_pressure',
+    path = params_file(tmp_path, names, {'pressure': {'type': kind,
                                                       'use_message_variance': True}})
+    message_type = {'fluid_pressure': FluidPressure, 'temperature': Temperature,
+                    'joint_state': JointState}[kind]
     graph = Graph(ros_domain, tmp_path)
     try:
         graph.collector.subscribe(['kalman/estimate'])
         graph.start('kalman', 'kalman', '--params-file', str(path))
         pubs = {'ultrasonic': graph.node.create_publisher(JointState, 'sensors/ultrasonic',
                                                           DATA_QOS),
-                'pressure': graph.node.create_publisher(FluidPressure, 'sensors/pressure',
+                'pressure': graph.node.create_publisher(message_type, 'sensors/pressure',
                                                         DATA_QOS),
                 'input': graph.node.create_publisher(JointState, 'plant/input', DATA_QOS)}
         graph.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()),
@@ -242,15 +258,14 @@ def test_the_variance_of_fluid_pressure_messages_is_their_r(ros_domain, tmp_path
         graph.collector.wait_matched(['kalman/estimate'], timeout=30.0)
         timeline = sorted([(s, 0, i) for i, (s, _) in enumerate(inputs)] +
                           [(s, 1, i) for i, (s, _, _) in enumerate(events)])
-        for _, kind, i in timeline:
-            if kind == 0:
+        for _, event, i in timeline:
+            if event == 0:
                 stamp, u = inputs[i]
                 pubs['input'].publish(joint_state(['force'], np.array([u]), BASE_NS + stamp))
             elif events[i][1] == 'pressure':
                 stamp, _, y = events[i]
-                msg = FluidPressure(fluid_pressure=float(y[0]), variance=variances[i])
-                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(BASE_NS + stamp, 10**9)
-                pubs['pressure'].publish(msg)
+                pubs['pressure'].publish(_variance_message(kind, float(y[0]), variances[i],
+                                                           BASE_NS + stamp))
             else:
                 stamp, name, y = events[i]
                 pubs[name].publish(joint_state([OUTPUTS[name]], y, BASE_NS + stamp))
@@ -265,7 +280,7 @@ def test_the_variance_of_fluid_pressure_messages_is_their_r(ros_domain, tmp_path
     shifted_events, shifted_inputs = shifted(events, inputs)
     expected = offline(path, shifted_events, shifted_inputs, variances)
     err = float(np.max(np.abs(live - expected.x_post)))
-    figures.append(f'FluidPressure variance as R: max |node - offline| = {err:.3g}')
+    figures.append(f'{kind} variance as R: max |node - offline| = {err:.3g}')
     assert err <= 1e-9
     # and not the sensor's fixed R
     fixed = offline(path, shifted_events, shifted_inputs)
