@@ -41,6 +41,7 @@ _START = int(os.environ['ROS_DOMAIN_ID']) - 1 \
     else random.Random(os.getpid()).randrange(100)
 _DOMAINS = itertools.cycle((_START + i) % 100 + 1 for i in range(100))
 _FIGURES: list[tuple[str, str]] = []
+FIGURES_SECTION = 'Captured figures call'  # what pytest names the section of add_report_section
 _LOCKS = Path(tempfile.gettempdir()) / 'estimation_nodes-test-domains'
 
 
@@ -50,6 +51,13 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:  # by place in tests/, not by name: the clone may be called so too
         if Path(str(item.fspath)).resolve().is_relative_to(node_tests):
             item.add_marker(pytest.mark.ros)
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    """Keep the figures section of each test's report for the summary (xdist workers too)."""
+    if report.when == 'teardown':  # the fixture adds the section as it is torn down
+        _FIGURES.extend((report.nodeid, text) for name, text in report.sections
+                        if name == FIGURES_SECTION)
 
 
 def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
@@ -70,7 +78,6 @@ def figures(request: pytest.FixtureRequest) -> Iterator[list[str]]:
     if lines:
         text = '\n'.join(lines)
         request.node.add_report_section('call', 'figures', text)
-        _FIGURES.append((request.node.nodeid, text))
 
 
 def _claim_domain(stack: contextlib.ExitStack) -> int:
