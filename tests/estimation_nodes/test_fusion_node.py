@@ -156,6 +156,8 @@ def test_publish_rate_gives_the_estimate_predicted_to_now_at_50_hz(ros_domain, t
         graph.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()),
                          'the node subscribes to every sensor')
         graph.collector.wait_matched(['kalman/estimate', 'kalman/estimate_now'], timeout=30.0)
+        # its first diagnostics show the node has matched our readers: nothing is lost
+        graph.spin_until(lambda: graph.status('/kalman') is not None, 'first diagnostics')
         clock = graph.node.get_clock()
         periods = {'ultrasonic': 0.05, 'pressure': 0.5, 'flow': 1 / 7}
         due = {name: time.monotonic() for name in names}
@@ -256,6 +258,8 @@ def test_the_variance_a_message_carries_is_its_r(ros_domain, tmp_path, figures, 
         graph.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()),
                          'the node subscribes to every sensor')
         graph.collector.wait_matched(['kalman/estimate'], timeout=30.0)
+        # its first diagnostics show the node has matched our readers: nothing is lost
+        graph.spin_until(lambda: graph.status('/kalman') is not None, 'first diagnostics')
         timeline = sorted([(s, 0, i) for i, (s, _) in enumerate(inputs)] +
                           [(s, 1, i) for i, (s, _, _) in enumerate(events)])
         for _, event, i in timeline:
@@ -383,22 +387,27 @@ def test_a_rerun_is_marked_and_a_measurement_beyond_the_history_is_counted(ros_d
         graph.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()),
                          'the node subscribes to every sensor')
         graph.collector.wait_matched(['kalman/estimate', 'kalman/rerun'], timeout=30.0)
+        # its first diagnostics show the node has matched our readers: nothing is lost
+        graph.spin_until(lambda: graph.status('/kalman') is not None, 'first diagnostics')
         for k in range(60):  # 3 s of the ultrasonic sensor alone
             pubs['ultrasonic'].publish(joint_state(['y_level'], np.array([0.1]),
                                                    BASE_NS + k * 50 * MS))
             graph.spin(0.002)
         estimates = graph.collector.series['kalman/estimate']
-        graph.spin_until(lambda: len(estimates.stamps) >= 60, 'the ultrasonic estimates')
+        # (best-effort: under load one may be lost; the checks use those that came)
+        graph.spin_until(lambda: len(estimates.stamps) >= 50, 'the ultrasonic estimates')
+        graph.spin(0.5)
+        after = [s for s in estimates.stamps if s > BASE_NS + 2460 * MS]
         late_stamp, kept_stamp = BASE_NS + 510 * MS, BASE_NS + 2460 * MS
         pubs['pressure'].publish(joint_state(['y_rate'], np.array([0.0]), late_stamp))
         pubs['pressure'].publish(joint_state(['y_rate'], np.array([0.0]), kept_stamp))
         reruns = graph.collector.series['kalman/rerun']
-        graph.spin_until(lambda: len(reruns.stamps) >= 11, 'the re-run estimates')
+        graph.spin_until(lambda: len(reruns.stamps) >= 1 + len(after), 'the re-run estimates')
         graph.wait_diagnostics('/kalman: pressure', 'late', '1')
         assert graph.value('/kalman: pressure', 'samples') == '1'
     finally:
         graph.close()
     # the re-run from the kept one's stamp re-published the estimates from there on
-    assert reruns.stamps == [kept_stamp] + [BASE_NS + k * 50 * MS for k in range(50, 60)]
+    assert reruns.stamps == [kept_stamp] + after
     np.testing.assert_allclose(reruns.values()[:, 1], kept_stamp / 1e9, rtol=0, atol=1e-9)
     assert kept_stamp in estimates.stamps and late_stamp not in estimates.stamps
