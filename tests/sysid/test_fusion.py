@@ -296,3 +296,31 @@ def test_values_beyond_the_models_scale_are_rejected():
     values = fused.diagnostics()
     assert values['ultrasonic']['rejected'] == 1 and values['']['rejected_inputs'] == 1
     assert not sink.published
+
+
+def test_steady_state_uses_one_gain_per_sensor_set_computed_once():
+    from dataclasses import replace as replaced
+
+    from sysid.design.kalman_gains import filter_gain
+    model = discrete()
+    sensors = SENSORS[:2]
+    rng = np.random.default_rng(7)
+    stamps = [k * int(TS * 1e9) for k in range(40)]
+    streams = {'ultrasonic': (stamps, rng.normal(0, 0.1, (40, 1))),
+               'pressure': (stamps[::10], rng.normal(0, 0.1, (4, 1)))}
+    run = run_fused(model, Q, sensors, streams, mode='steady_state', x0=X0)
+    # by hand: the steady filter gain of each set (rows of C, R stacked), x predicted on Ts
+    gains = {}
+    for rows, R in (((0,), np.diag([0.04])), ((0, 1), np.diag([0.04, 0.0004]))):
+        part = replaced(model, C=model.C[list(rows)], D=model.D[list(rows)], output_names=())
+        gains[rows] = filter_gain(part, Q, R)[0]
+    x, expected = X0.copy(), []
+    for k, stamp in enumerate(stamps):
+        if k:
+            x = model.A @ x
+        rows = (0, 1) if k % 10 == 0 else (0,)
+        y = np.array([streams['ultrasonic'][1][k, 0]] +
+                     ([streams['pressure'][1][k // 10, 0]] if rows == (0, 1) else []))
+        x = x + gains[rows] @ (y - model.C[list(rows)] @ x)
+        expected.append(x)
+    np.testing.assert_allclose(run.x_post, expected, rtol=0, atol=1e-9)
