@@ -289,6 +289,10 @@ def select_subspace_order(u: ArrayLike, y: ArrayLike, *, dt: float, max_order: i
 
     first = fit(None)
     top = min(max_order, first.horizon * p - 1)
+    if top < 1:  # a horizon of one block row (one output) leaves no order to compare
+        raise ConfigError(f'horizon {first.horizon} leaves no model order to choose from '
+                          f'(orders up to horizon x outputs - 1 = {first.horizon * p - 1}); '
+                          'give a longer --horizon or a fixed --order')
     rows: list[OrderCandidate] = []
     models: list[SubspaceModel] = []
     scores: list[float] = []

@@ -73,6 +73,10 @@ CASES = [
     # ValueError tracebacks from the subspace and ARX code before.
     Case('fit_ss_horizon_0', _fit('--model', 'ss', '--horizon', '0'),
          '--horizon must be an integer >= 1'),
+    # Found by the fuzz suite in a fresh-clone run: the order table of --model ss had no
+    # candidate with one block row (numpy's "zero-size array to reduction" traceback).
+    Case('fit_ss_horizon_1', _fit('--model', 'ss', '--horizon', '1'),
+         'horizon 1 leaves no model order to choose from'),
     Case('fit_lowpass_nan', _fit('--model', 'arx', '--lowpass', 'nan'),
          '--lowpass must be a finite number'),
     Case('fit_lowpass_1e-9', _fit('--model', 'arx', '--lowpass', '1e-9'),
