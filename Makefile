@@ -6,6 +6,9 @@ UNIT_VENV ?= .venv-unit
 OUT ?= out/demo
 PY := $(VENV)/bin/python
 PREFIX := $(abspath $(VENV))
+# pytest-xdist workers of make test's node and slow tests (each test holds a ROS domain id of
+# its own, tests/conftest.py); 0: one after another in one process.
+TEST_WORKERS ?= 2
 
 # Keep DDS on loopback; a domain id of this run's own (override: make test ROS_DOMAIN_ID=7).
 export AMENT_PREFIX_PATH := $(PREFIX)
@@ -58,7 +61,7 @@ docs: setup
 # what test-unit leaves out (node tests over DDS, and the slow tests) with ROS; the manual
 # builds first (make docs).
 test: lint docs test-unit install
-	$(PY) -m pytest tests -m 'ros or slow'
+	$(PY) -m pytest tests -m 'ros or slow' -n $(TEST_WORKERS)
 
 # sysid report in a real browser (not part of `make test`): installs Debian's chromium with
 # apt-get (root), opens the report of bags/fopdt_prbs headless, checks the console and the
