@@ -81,8 +81,10 @@ def summary_crc_error(file: BinaryIO) -> str | None:
     file.seek(footer)
     record = file.read(_FOOTER_SIZE)
     start, _, crc = struct.unpack_from('<QQI', record, 9)
-    if record[0] != 0x02 or crc == 0 or start == 0 or not 0 < start <= footer:
+    if record[0] != 0x02 or crc == 0 or start == 0:
         return None
+    if start > footer:  # the CRC cannot say so: the footer itself is damaged
+        return f'the footer is corrupt: its summary start {start} lies beyond the file'
     file.seek(start)
     actual = zlib.crc32(file.read(footer + _FOOTER_SIZE - 4 - start))
     if actual == crc:

@@ -61,6 +61,16 @@ def _renamed_in_summary(folder: Path) -> list[str]:
     return ['info', '--verify', str(bag)]
 
 
+def _footer_summary_start_beyond_the_file(folder: Path) -> list[str]:
+    """A flip in the footer's summary start (not covered by any CRC) passed --verify."""
+    bag = _bag(folder)
+    mcap = next(bag.glob('*.mcap'))
+    data = bytearray(mcap.read_bytes())
+    data[len(data) - 8 - 29 + 9 + 4] ^= 0x80  # a high byte of summary_start
+    mcap.write_bytes(bytes(data))
+    return ['info', '--verify', str(bag)]
+
+
 def _non_utf8_path(folder: Path) -> list[str]:
     """A bag folder named with byte 0xff: UnicodeEncodeError writing the params file."""
     bag = _bag(folder / os.fsdecode(b'b\xffg'))
@@ -71,5 +81,7 @@ CASES = [
     *[_metadata(make) for make in ('fifo', 'dev_zero', 'deep', 'nul')],
     Case('bag_truncated_db3', _truncated_db3, 'CorruptError'),
     Case('bag_renamed_in_summary', _renamed_in_summary, 'the summary fails its CRC'),
+    Case('bag_footer_summary_start_beyond_the_file', _footer_summary_start_beyond_the_file,
+         'the footer is corrupt: its summary start'),
     Case('bag_non_utf8_path_with_out', _non_utf8_path),
 ]
