@@ -128,7 +128,11 @@ def simulate_fopdt(T: float, K: float, tau: float, x0: float, u: ArrayLike, dt: 
     forcing = b1 * padded[start + 1:inp.size] + b2 * padded[start:inp.size - 1]
     # a^s as exp(s log a): the vectorized exp, far faster than a float power over 10^6
     # samples, equal to round-off.
-    out = np.exp(np.arange(inp.size - start) * math.log(a))
+    if a > 0.0:
+        out = np.exp(np.arange(inp.size - start) * math.log(a))
+    else:  # exp(-dt/T) underflowed (T below dt/745): a^0 = 1, every later power 0
+        out = np.zeros(inp.size - start)
+        out[:1] = 1.0
     out *= x0
     if forcing.size:
         from scipy import signal as sps  # here: building a model needs no scipy.signal

@@ -195,9 +195,11 @@ def _fill_rows(rows: Array, T: float, K: float, tau: float, x0: float, u: Array,
     fu = sps.lfilter([1.0], den, u1)
     dv = sps.lfilter([1.0], den, u2 - u1)
     # a^s as exp(s log a), as in simulate_fopdt; 0 once it underflows (s log a < -745).
-    reach = length if a >= 1.0 else min(length, int(746.0 / -math.log(a)) + 2)
+    # a = 0 when exp(-dt/T) underflows (T below dt/745): a^0 = 1, every later power 0.
+    reach = length if a >= 1.0 else min(length, 1) if a <= 0.0 else \
+        min(length, int(746.0 / -math.log(a)) + 2)
     steps = np.arange(reach, dtype=float)
-    powers = np.exp(steps * math.log(a))
+    powers = np.exp(steps * math.log(a)) if a > 0.0 else np.ones(reach)
     col_x0 = rows[-2]
     col_x0[:reach] = powers
     col_x0[reach:] = 0.0

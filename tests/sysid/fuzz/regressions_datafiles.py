@@ -74,7 +74,19 @@ LVM = ('LabVIEW Measurement\t\nWriter_Version\t2\nReader_Version\t2\nSeparator\t
        'Y_Unit_Label\tV\t\nX_Dimension\tTime\t\nX0\t0\t\nDelta_X\t0.1\t\n'
        '***End_of_Header***\t\t\nX_Value\ty\tComment\n\t1\n\t2\n\t3\n')
 
+def _lvm_nan_cells(folder: Path) -> list[str]:
+    """'nan' in two cells of the synthetic LVM: the FOPDT refinement met T below dt/745."""
+    from test_fuzz_datafiles import FIT, lvm_texts, mutate_lines
+    raw, _ = lvm_texts()[0]
+    path = folder / 'run.lvm'
+    path.write_text(mutate_lines(raw.decode('latin-1'), [(0, 325, 'nan'), (2, 319, 'nan')]))
+    return ['fit', str(path), *FIT]
+
+
 CASES = [
+    # math domain error in the FOPDT Jacobian (log of exp(-dt/T) = 0), found in a
+    # fresh-clone run of the fuzz suite.
+    Case('lvm_nan_cells_fopdt_fit', _lvm_nan_cells),
     Case('mat_ts_string', _mat('ts', _iddata(Ts='abc')), 'Ts must be a number'),
     Case('mat_ts_empty', _mat('ts', _iddata(Ts=np.zeros(0))), 'Ts must be a number'),
     Case('mat_ts_vector', _mat('ts', _iddata(Ts=np.array([0.1, 0.2]))), 'Ts must be a number'),
