@@ -47,9 +47,10 @@ test-unit: $(UNIT_VENV)/.deps-installed
 	    sys.exit("rclpy is installed in $(UNIT_VENV)" if u.find_spec("rclpy") else 0)'
 	$(UNIT_VENV)/bin/python -m pytest tests/sysid -m 'not slow and not browser' -q
 
-# The fuzz suite with 2000 cases per reader (make test runs it with 200, in test-unit).
+# The fuzz suite with 2000 new cases per reader each run (make test runs the same 200 each
+# time, in test-unit: tests/conftest.py's hypothesis profile 'fixed').
 fuzz: $(UNIT_VENV)/.deps-installed
-	SYSID_FUZZ_EXAMPLES=2000 $(UNIT_VENV)/bin/python -m pytest tests/sysid/fuzz -q
+	SYSID_FUZZ_EXAMPLES=2000 SYSID_FUZZ_PROFILE=explore $(UNIT_VENV)/bin/python -m pytest tests/sysid/fuzz -q
 
 # The manual (docs/, Sphinx): warnings are errors, the API pages import sysid and the nodes,
 # then every internal link and anchor of the built pages must resolve (no network needed).

@@ -24,9 +24,17 @@ import sys
 import tempfile
 from typing import Iterator
 
+from hypothesis import settings
 import pytest
 
 from support import SHARED
+
+# Property and fuzz tests draw the same examples on every run of make test (a run that
+# drew a new failing case would fail a landing that changed nothing there); make fuzz
+# explores: SYSID_FUZZ_PROFILE=explore draws new ones each time (and 2000 per reader).
+settings.register_profile('fixed', derandomize=True)
+settings.register_profile('explore', derandomize=False)
+settings.load_profile(os.environ.get('SYSID_FUZZ_PROFILE', 'fixed'))
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
