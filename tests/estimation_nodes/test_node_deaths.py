@@ -116,12 +116,18 @@ def test_runtime_values_start_up_refuses_are_refused_and_reset_keeps_working(
     graph.collector.subscribe(['kalman/estimate'])
     graph.collector.wait_matched(['kalman/estimate'], WAIT_S)
     graph.spin_until(lambda: all(p.get_subscription_count() for p in pubs), 'subscriptions')
-    for k in range(20):
+    # Samples until 20 estimates are back: the node's best-effort reader may match our
+    # publishers a little after they matched it, and what goes out before is lost.
+    estimates = graph.collector.series['kalman/estimate']
+    for k in range(400):
+        if len(estimates.stamps) >= 20:
+            break
         stamp = START + k * 100_000_000
         pubs[0].publish(joint_state(['pump'], np.array([1.0]), stamp))
         pubs[1].publish(joint_state(['level'], np.array([0.5]), stamp))
-        graph.spin(0.005)
-    estimates = graph.collector.series['kalman/estimate']
-    graph.spin_until(lambda: len(estimates.stamps) == 20, '20 estimates')
-    graph.wait_diagnostics('/kalman', 'samples', '20')
+        graph.spin(0.02)
+    graph.spin_until(lambda: len(estimates.stamps) >= 20, '20 estimates after the reset')
+    graph.spin_until(lambda: int(graph.value('/kalman', 'samples') or 0) >= 20,
+                     'diagnostics of 20 samples')
     assert graph.value('/kalman', 'numerical_failures') == '0'
+    assert graph.value('/kalman', 'reinitializations') == '0'
