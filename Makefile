@@ -7,8 +7,11 @@ OUT ?= out/demo
 PY := $(VENV)/bin/python
 PREFIX := $(abspath $(VENV))
 # pytest-xdist workers of make test's node and slow tests (each test holds a ROS domain id of
-# its own, tests/conftest.py); 0: one after another in one process.
-TEST_WORKERS ?= 2
+# its own, tests/conftest.py); 0 (the default): one after another in one process. Two
+# workers take 5 instead of 9 minutes here, but on two cores the nodes of two tests at once
+# made timing-bound tests fail now and then (a late reader, a SIGINT racing a teardown), and
+# a flaky test blocks every landing: make test TEST_WORKERS=2 to try it.
+TEST_WORKERS ?= 0
 
 # Keep DDS on loopback; a domain id of this run's own (override: make test ROS_DOMAIN_ID=7).
 export AMENT_PREFIX_PATH := $(PREFIX)

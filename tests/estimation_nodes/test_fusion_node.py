@@ -314,7 +314,8 @@ def test_the_tank_fusion_rig_plant_and_kalman(ros_domain, tmp_path, figures):
                          timeout=60.0)
         graph.spin_until(lambda: set(series['plant/pressure'].stamps) <=
                          set(series['kalman/estimate'].stamps), 'the late pressure used')
-        graph.spin(0.5)
+        # The plant ends by itself (samples); a SIGINT during its teardown would race it.
+        graph.spin_until(lambda: graph.procs['plant'].poll() is not None, 'the plant to end')
         assert graph.stop('plant') == 0, graph.log('plant')
         # silent beyond its 0.5 s timeout: counted once, and the sensor's status warns
         graph.wait_diagnostics('/kalman: ultrasonic', 'timeouts', '1')

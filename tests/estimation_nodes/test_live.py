@@ -140,7 +140,10 @@ def test_clients_get_the_kalman_estimate_and_covariance_of_the_ros_topics(
 def _assert_band(client: FoxgloveClient) -> None:
     """The band is the estimate +- 2 sqrt(P[i,i]) of the covariance of the same stamp."""
     covariance = {_stamp(m): m['values'] for m in client.received('/kalman/covariance')}
-    bands = client.received('/kalman/estimate_band')
+    # A client may miss a covariance the server sent while it subscribed: the bands of the
+    # covariances it has are checked (nearly all of them).
+    bands = [band for band in client.received('/kalman/estimate_band')
+             if _stamp(band) in covariance]
     assert len(bands) >= 100
     for band in bands:
         p = covariance[_stamp(band)]
