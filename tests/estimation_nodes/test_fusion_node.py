@@ -312,8 +312,14 @@ def test_the_tank_fusion_rig_plant_and_kalman(ros_domain, tmp_path, figures):
         series = graph.collector.series
         graph.spin_until(lambda: len(series['plant/state'].stamps) >= 240, 'the plant run',
                          timeout=60.0)
-        graph.spin_until(lambda: set(series['plant/pressure'].stamps) <=
-                         set(series['kalman/estimate'].stamps), 'the late pressure used')
+        # The late sensor's last stamps are estimated (the collector, a late joiner, may
+        # miss an early estimate: nearly all of the pressure stamps, and the last one).
+        def late_pressure_used() -> bool:
+            pressure = series['plant/pressure'].stamps
+            estimated = set(series['kalman/estimate'].stamps)
+            return bool(pressure) and pressure[-1] in estimated and \
+                sum(stamp in estimated for stamp in pressure) >= 0.9 * len(pressure)
+        graph.spin_until(late_pressure_used, 'the late pressure used')
         # The plant ends by itself (samples); a SIGINT during its teardown would race it.
         graph.spin_until(lambda: graph.procs['plant'].poll() is not None, 'the plant to end')
         assert graph.stop('plant') == 0, graph.log('plant')
