@@ -19,6 +19,9 @@ as they come (stamps in ns) and keeps one estimate:
 - counters per sensor (samples, rate, last stamp, late, duplicates, rejected, gated,
   timeouts, NIS) for the diagnostics.
 
+The numbers of each mode (linear Kalman, EKF, UKF, Luenberger observer) are in
+:mod:`sysid.estimators.fusion_math`; this module keeps the history, order and counters.
+
 :func:`run_fused` is the offline runner: the same session on recorded streams, in stamp order.
 """
 from __future__ import annotations
@@ -31,10 +34,11 @@ from typing import Any, Mapping, Protocol, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid.design.kalman_gains import filter_gain, joseph_update, solve_small
+from sysid.design.kalman_gains import solve_small
 from sysid.errors import ConfigError
+from sysid.estimators.fusion_math import fusion_math, FUSION_MODES, IntervalZoh, Stack
 from sysid.estimators.guard import gate_threshold, value_limit
-from sysid.estimators.stamped import IntervalModels
+from sysid.models.nonlinear import NonlinearModel
 from sysid.models.statespace import LinearModel
 from sysid.timebase import to_seconds
 
@@ -45,7 +49,6 @@ __all__ = ['FusedRun', 'FusedStep', 'FusedSteps', 'FusionSession', 'FusionSink',
 
 Array = NDArray[np.float64]
 
-FUSION_MODES = ('time_varying', 'steady_state')
 #: Most stamps kept for re-runs, whatever history_length says: a late measurement re-runs at
 #: most this many updates (a few tens of ms), so a long history at a high rate cannot stall.
 MAX_HISTORY = 2000
@@ -120,54 +123,6 @@ class FusedStep:
     restart_ns: int | None = None
 
 
-class IntervalZoh:
-    """
-    Exact ZOH (A, B) of a continuous model at any interval [ns], composed from cached pieces.
-
-    Sensors' stamps jitter, so nearly every interval is new: discretizing each (an expm)
-    cost 60 % of an update. The interval is split into base-256 digits of nanoseconds and
-    the ZOH of each digit's piece (cached, at most 256 per digit) is composed:
-    A(t1 + t2) = A(t2) A(t1), B(t1 + t2) = A(t2) B(t1) + B(t2), exact for a held input,
-    equal to the direct expm to round-off.
-
-    """
-
-    DIGITS = 5  # 256**5 ns = 1100 s; longer intervals are discretized directly
-
-    def __init__(self, continuous: LinearModel) -> None:
-        self.models = IntervalModels(continuous, size=16)
-        self._pieces: dict[int, tuple[Array, Array]] = {}
-
-    def _piece(self, interval_ns: int) -> tuple[Array, Array]:
-        piece = self._pieces.get(interval_ns)
-        if piece is None:
-            model = self.models.continuous.discretize(to_seconds(interval_ns))
-            piece = self._pieces[interval_ns] = (model.A, model.B)
-        return piece
-
-    def at(self, interval_ns: int) -> tuple[Array, Array]:
-        """Return (A, B) of the ZOH over ``interval_ns``."""
-        if interval_ns >= 256 ** self.DIGITS:
-            model = self.models.at(interval_ns)
-            return model.A, model.B
-        A: Array | None = None
-        B: Array | None = None
-        scale = 1
-        while interval_ns:
-            interval_ns, digit = divmod(interval_ns, 256)
-            if digit:
-                A_piece, B_piece = self._piece(digit * scale)
-                if A is None or B is None:
-                    A, B = A_piece, B_piece
-                else:  # the earlier part first: x -> A_piece (A x + B u) + B_piece u
-                    A, B = A_piece @ A, A_piece @ B + B_piece
-            scale *= 256
-        if A is None or B is None:
-            n = self.models.continuous.n
-            return np.eye(n), np.zeros((n, self.models.continuous.m))
-        return A, B
-
-
 class FusionSink(Protocol):
     """Where a fusion session's estimates go (a node publishes them; run_fused keeps them)."""
 
@@ -238,12 +193,14 @@ class _History:
 
 class FusionSession:
     """
-    One Kalman estimate from several sensors' stamped measurements (see the module).
+    One estimate from several sensors' stamped measurements (see the module).
 
     Parameters
     ----------
-    model : LinearModel
-        Discrete model (its Ts is that of Q); observable with all sensors together.
+    model : LinearModel or NonlinearModel
+        Discrete linear model (its Ts is that of Q), observable with all sensors together;
+        or a nonlinear model (modes ekf and ukf; a continuous one is integrated over the
+        real intervals, a discrete one steps on the Ts grid).
     Q : (g, g) array_like
         Process-noise covariance per Ts.
     sensors : sequence of Sensor
@@ -251,31 +208,44 @@ class FusionSession:
     sink : FusionSink
         Gets every estimate and notice.
     continuous : LinearModel or None
-        Continuous model for prediction over real intervals; None: whole Ts steps (stamps
-        on the grid of the first one, off-grid ones rejected).
+        Continuous linear model for prediction over real intervals; None: whole Ts steps
+        (stamps on the grid of the first one, off-grid ones rejected). Not with a
+        nonlinear model.
     history_length : float
         Seconds of history kept for out-of-sequence data (0: none, late is dropped); at
         most MAX_HISTORY stamps.
     x0, P0 : array_like, optional
-        Prior at the first stamp (default zeros and identity).
+        Prior at the first stamp (default zeros and identity; the observer has no P0).
     mode : str
-        'time_varying' or 'steady_state' (a gain per set of sensors, computed once).
+        'time_varying', 'steady_state' (a gain per set of sensors, computed once), 'ekf',
+        'ukf' or 'observer' (a Luenberger gain per set of sensors, placed once; no
+        covariance: P is a (0, 0) array); see :mod:`sysid.estimators.fusion_math`.
     gate_false_alarm : float
         Per-sensor NIS gate (0: none): a sensor whose NIS exceeds its chi-square quantile is
-        left out of its update and counted.
+        left out of its update and counted (not with the observer, which has no S).
     u0, y0 : array_like, optional
         Operating point: the model describes u - u0 and y - y0.
+    poles : (plant_order,) array_like, optional
+        Discrete observer poles (mode observer).
+    ukf : (alpha, beta, kappa), optional
+        Sigma-point scaling (mode ukf; default :data:`sysid.estimators.ukf.UKF_DEFAULTS`).
 
     """
 
-    def __init__(self, model: LinearModel, Q: Any, sensors: Sequence[Sensor], sink: FusionSink,
-                 continuous: LinearModel | None = None, history_length: float = 1.0,
-                 x0: Any = None, P0: Any = None, mode: str = 'time_varying',
-                 gate_false_alarm: float = 0.0, u0: Any = None, y0: Any = None) -> None:
+    def __init__(self, model: LinearModel | NonlinearModel, Q: Any, sensors: Sequence[Sensor],
+                 sink: FusionSink, continuous: LinearModel | None = None,
+                 history_length: float = 1.0, x0: Any = None, P0: Any = None,
+                 mode: str = 'time_varying', gate_false_alarm: float = 0.0, u0: Any = None,
+                 y0: Any = None, poles: Any = None,
+                 ukf: tuple[float, float, float] | None = None) -> None:
         model.require_discrete('the fused Kalman filter')
         if mode not in FUSION_MODES:
             raise ConfigError(f'mode must be one of {", ".join(FUSION_MODES)} for several '
                               f'sensors; got {mode!r}')
+        nonlinear = isinstance(model, NonlinearModel)
+        if nonlinear and continuous is not None:
+            raise ConfigError('continuous: a nonlinear model integrates its own intervals; '
+                              'give no continuous linear model with it')
         if not history_length >= 0.0 or not np.isfinite(history_length):
             raise ConfigError(f'history_length must be a finite number of seconds >= 0; got '
                               f'{history_length!r}')
@@ -284,25 +254,33 @@ class FusionSession:
         if not self.sensors:
             raise ConfigError('sensors must name at least one sensor')
         varying = [name for name, sensor in self.sensors.items() if sensor.use_message_variance]
-        if varying and mode == 'steady_state':
+        if varying and mode in ('steady_state', 'observer'):
             raise ConfigError(f'sensors.{varying[0]}.use_message_variance needs mode '
-                              'time_varying (a steady-state gain is computed once, for a fixed '
-                              'R); set mode: time_varying or use_message_variance: false')
+                              f'time_varying, ekf or ukf ({mode} fixes its gains once, for a '
+                              'fixed R); set one of them or use_message_variance: false')
+        if mode == 'observer' and gate_false_alarm > 0.0:
+            raise ConfigError('gating.false_alarm: the observer has no innovation covariance '
+                              'to gate with; set it 0')
         self.Q = np.asarray(Q, dtype=float)
-        self._GQG = model.G @ self.Q @ model.G.T
+        self._math = fusion_math(mode, model, self.Q, continuous,
+                                 {name: s.outputs for name, s in self.sensors.items()},
+                                 poles=poles, ukf=ukf)
         self._dt_ns = int(round(float(model.dt or 0.0) * 1e9))
-        self._models = None if continuous is None else IntervalZoh(continuous)
+        self._real_intervals = continuous is not None or \
+            (isinstance(model, NonlinearModel) and model.continuous)
         self._history_ns = int(round(history_length * 1e9))
         self._u0 = np.zeros(model.m) if u0 is None else np.asarray(u0, dtype=float)
         self._y0 = np.zeros(model.p) if y0 is None else np.asarray(y0, dtype=float)
         n = model.n
         x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).reshape(n)
         P0 = np.eye(n) if P0 is None else np.asarray(P0, dtype=float).reshape(n, n)
+        if not self._math.covariance:
+            P0 = np.zeros((0, 0))
         self._base = _Posterior(None, x0, P0, prior=True)
         self._history = _History()
-        self._gains: dict[tuple[str, ...], tuple[Array, Array, Array]] = {}
-        self._stacks: dict[tuple[str, ...], tuple[list[int], Array, Array, Array]] = {}
-        self._feedthrough = bool(np.any(model.D))
+        self._stacks: dict[tuple[str, ...], Stack] = {}
+        # h of a nonlinear model may depend on u: an input at the newest stamp re-runs it
+        self._feedthrough = nonlinear or bool(np.any(getattr(model, 'D', 0.0)))
         self._limit = value_limit(model)  # larger values are refused (as the guard does)
         self.counts = {name: SensorCounts(gate_nis=gate_threshold(gate_false_alarm,
                                                                   len(sensor.outputs)))
@@ -470,19 +448,16 @@ class FusionSession:
         u = self._input_at(stamp)
         used = tuple(name for name in self.sensors if name in group and
                      not self._gate(stamp, name, group[name], x, P, u))
-        rows, C, D, R = self._stacked(used)
+        stack = self._stacked(used)
+        R = stack[3]
         if self._history.noise:  # some message brought its own R
             R = _block_diagonal([self._noise(stamp, name) for name in used])
-        e = np.concatenate([group[name] for name in used]) - C @ x - D @ u if used \
-            else np.zeros(0)
-        S = C @ P @ C.T + R
-        if self.mode == 'steady_state' and used:
-            M, _, P_post = self._steady_gain(used, rows, R)
+        if used:
+            y = np.concatenate([group[name] for name in used])
+            x_post, P_post, e, S = self._math.correct(x, P, u, used, stack, y, R)
+            nis = float(e @ solve_small(S, e)) if self._math.covariance else float('nan')
         else:
-            M = solve_small(S, C @ P.T).T if used else np.zeros((self.model.n, 0))
-            P_post = joseph_update(P, M, C, R) if used else P
-        x_post = x + M @ e
-        nis = float(e @ solve_small(S, e)) if used else 0.0
+            x_post, P_post, e, S, nis = x, P, np.zeros(0), np.zeros((0, 0)), 0.0
         self.totals['updates'] += 1
         self.sink.fused(FusedStep(stamp, used, x_post, P_post, e, S, nis,
                                   self.totals['reruns'], restart_ns))
@@ -490,10 +465,13 @@ class FusionSession:
 
     def _gate(self, stamp: int, name: str, y: Array, x: Array, P: Array, u: Array) -> bool:
         """Whether this sensor's measurement lies beyond its NIS gate (counted once)."""
+        if not self._math.covariance:  # the observer: no S, no NIS, no gate
+            return False
         counts = self.counts[name]
-        _, C, D, _ = self._stacked((name,))
-        e = y - C @ x - D @ u
-        nis = float(e @ solve_small(C @ P @ C.T + self._noise(stamp, name), e))
+        y_hat, S = self._math.predicted(x, P, u, self._stacked((name,)),
+                                        self._noise(stamp, name))
+        e = y - y_hat
+        nis = float(e @ solve_small(S, e))
         first_time = (stamp, name) not in self._gated
         if nis > counts.gate_nis:
             if first_time:
@@ -504,13 +482,15 @@ class FusionSession:
         self._history.nis[(stamp, name)] = nis  # a re-run replaces it: the in-order value
         return False
 
-    def _stacked(self, used: tuple[str, ...]) -> tuple[list[int], Array, Array, Array]:
+    def _stacked(self, used: tuple[str, ...]) -> Stack:
         """Return the rows, C, D and R of a set of sensors together (cached by the set)."""
         stacked = self._stacks.get(used)
         if stacked is None:
             rows = [row for name in used for row in self.sensors[name].outputs]
-            stacked = (rows, self.model.C[rows], self.model.D[rows],
-                       _block_diagonal([self.sensors[name].R for name in used]))
+            model = self.model
+            R = _block_diagonal([self.sensors[name].R for name in used])
+            stacked = (rows, model.C[rows], model.D[rows], R) \
+                if isinstance(model, LinearModel) else (rows, None, None, R)
             self._stacks[used] = stacked
         return stacked
 
@@ -518,18 +498,6 @@ class FusionSession:
         """Return the R of one measurement: from its message, else the sensor's."""
         noise = self._history.noise.get((stamp, name))
         return self.sensors[name].R if noise is None else noise
-
-    def _steady_gain(self, used: tuple[str, ...], rows: list[int],
-                     R: Array) -> tuple[Array, Array, Array]:
-        """Return the steady filter gain of one set of sensors, computed once."""
-        gain = self._gains.get(used)
-        if gain is None:
-            names = self.model.output_names
-            model = replace(self.model, C=self.model.C[rows], D=self.model.D[rows],
-                            output_names=tuple(names[r] for r in rows) if names else names)
-            gain = filter_gain(model, self.Q, R)
-            self._gains[used] = gain
-        return gain
 
     def _predict(self, x: Array, P: Array, start_ns: int, end_ns: int) -> tuple[Array, Array]:
         """Predict from ``start_ns`` to ``end_ns``, each input held from its stamp."""
@@ -541,25 +509,12 @@ class FusionSession:
             change = history.input_stamps[at] if at < len(history.input_stamps) else end_ns
             until = min(change, end_ns)
             if until > t:
-                x, P = self._predict_interval(x, P, u, until - t)
+                x, P = self._math.predict(x, P, u, until - t)
                 t = until
             if t == change and at < len(history.input_stamps):
                 u = history.inputs[at]
                 at += 1
         return x, P
-
-    def _predict_interval(self, x: Array, P: Array, u: Array,
-                          interval_ns: int) -> tuple[Array, Array]:
-        if self._models is None:  # whole Ts steps on the grid
-            A, B = self.model.A, self.model.B
-            for _ in range(int(round(interval_ns / self._dt_ns))):
-                x = A @ x + B @ u
-                P = A @ P @ A.T + self._GQG
-        else:
-            A, B = self._models.at(interval_ns)
-            x = A @ x + B @ u
-            P = A @ P @ A.T + (interval_ns / self._dt_ns) * self._GQG
-        return x, 0.5 * (P + P.T)
 
     def _input_at(self, stamp: int) -> Array:
         history = self._history
@@ -577,7 +532,7 @@ class FusionSession:
         return stamp_ns < newest - self._history_ns
 
     def _on_grid(self, stamp_ns: int) -> bool:
-        if self._models is not None or self.newest_ns is None:
+        if self._real_intervals or self.newest_ns is None:
             return True
         offset = (stamp_ns - self.newest_ns) % self._dt_ns
         return min(offset, self._dt_ns - offset) <= max(1000, self._dt_ns // 1000)
@@ -651,6 +606,7 @@ class FusedRun:
     stamp_ns : (N,) int ndarray
     x_post : (N, n) ndarray
     P_post : (N, n, n) ndarray
+        (N, 0, 0) for the observer, which has no covariance.
     sensors : list of tuple of str
         The sensors used at each stamp.
     diagnostics : dict
@@ -683,9 +639,10 @@ class FusedSteps:
         stamps = sorted(self.latest)
         steps = [self.latest[stamp] for stamp in stamps]
         n = steps[0].x_post.shape[0] if steps else 0
+        size = steps[0].P_post.shape[0] if steps else n  # 0: the observer has no P
         return FusedRun(np.array(stamps, dtype=np.int64),
                         np.array([s.x_post for s in steps]).reshape(len(steps), n),
-                        np.array([s.P_post for s in steps]).reshape(len(steps), n, n),
+                        np.array([s.P_post for s in steps]).reshape(len(steps), size, size),
                         [s.sensors for s in steps], diagnostics)
 
 
@@ -745,7 +702,7 @@ def check_sensor_names(names: Sequence[Any]) -> list[str]:
     return names
 
 
-def sensors_from_params(params: Mapping[str, Any], model: LinearModel,
+def sensors_from_params(params: Mapping[str, Any], model: LinearModel | NonlinearModel,
                         R: Any) -> list[Sensor]:
     """
     Read ``sensors`` and each ``sensors.NAME.outputs``, ``.R`` and ``.timeout``.
@@ -797,26 +754,69 @@ def _message_variance(params: Mapping[str, Any], name: str, outputs: int) -> boo
     return use
 
 
-def session_from_params(params: Mapping[str, Any], sink: FusionSink) -> FusionSession:
-    """Build the fusion session of a kalman node with ``sensors`` from its parameters."""
+def session_from_params(params: Mapping[str, Any], sink: FusionSink, *,
+                        observer: bool = False) -> FusionSession:
+    """
+    Build the fusion session of a kalman (or observer) node with ``sensors``.
+
+    Parameters
+    ----------
+    params : mapping
+        The node's flat parameters: ``mode`` time_varying | steady_state | ekf | ukf (ekf
+        and ukf on any model, :func:`sysid.io.nonlinear.plant_model_from_params`; a linear
+        one with a continuous model is predicted over real intervals in every mode).
+    sink : FusionSink
+        Gets every estimate.
+    observer : bool
+        The observer node: a Luenberger gain per sensor set with the node's pole design
+        (``design``, ``Tr``, ``poles_*``); no noise covariances, no gate.
+
+    """
+    from sysid.checks import as_matrix, as_number
     from sysid.io.config import (  # sysid.io.config builds on the estimators
         continuous_model_from_params,
-        kalman_from_params,
+        initial_state,
+        model_from_params,
+        noise_from_params,
         operating_point,
+        poles_from_params,
     )
-    mode = str(params.get('mode') or 'time_varying')
-    if mode not in FUSION_MODES:
-        raise ConfigError(f'mode must be one of {", ".join(FUSION_MODES)} with sensors (the '
-                          f'EKF and UKF take one measurement topic); got {mode!r}')
-    kalman = kalman_from_params(params)
-    model = kalman.model
-    Q, R = kalman.noise_covariances()
+    mode = 'observer' if observer else str(params.get('mode') or 'time_varying')
+    if mode not in FUSION_MODES[:4]:
+        raise ConfigError(f'mode must be one of {", ".join(FUSION_MODES[:4])} with sensors; '
+                          f'got {mode!r}')
+    if mode in ('ekf', 'ukf'):
+        from sysid.io.nonlinear import plant_model_from_params
+        model: LinearModel | NonlinearModel = plant_model_from_params(params)
+    else:
+        model = model_from_params(params)
+    linear = isinstance(model, LinearModel)
+    # every mode of a linear model predicts over real intervals when it has a continuous one
+    continuous = continuous_model_from_params({**params, 'mode': 'time_varying'}) \
+        if linear else None
+    if observer:
+        Q, R = np.zeros((model.G.shape[1],) * 2), np.eye(model.p)  # the observer uses neither
+        P0 = None
+    else:
+        noise = noise_from_params(params, model, require_r_definite=True)  # type: ignore[arg-type]
+        Q, R = noise.Q, noise.R
+        P0 = None if params.get('P0') is None or len(params['P0']) == 0 else \
+            as_matrix('P0', params['P0'], rows=model.n, cols=model.n)
     u0, y0 = operating_point(params, model)
     history = params.get('history_length')
-    gate = params.get('gating.false_alarm')
+    gate = None if observer else params.get('gating.false_alarm')
+    ukf = None
+    if mode == 'ukf':
+        from sysid.estimators.ukf import UKF_DEFAULTS
+        alpha, beta, kappa = (
+            as_number(f'ukf.{key}', default if params.get(f'ukf.{key}') is None
+                      else params[f'ukf.{key}'])
+            for key, default in zip(('alpha', 'beta', 'kappa'), UKF_DEFAULTS))
+        ukf = (alpha, beta, kappa)
     return FusionSession(
-        model, Q, sensors_from_params(params, model, R), sink,
-        continuous=continuous_model_from_params(params),
+        model, Q, sensors_from_params(params, model, R), sink, continuous=continuous,
         history_length=1.0 if history is None else float(history),
-        x0=kalman.x_prior, P0=kalman.P_prior, mode=mode,
-        gate_false_alarm=0.0 if gate is None else float(gate), u0=u0, y0=y0)
+        x0=initial_state(params, model), P0=P0, mode=mode,  # type: ignore[arg-type]
+        gate_false_alarm=0.0 if gate is None else float(gate), u0=u0, y0=y0,
+        poles=poles_from_params(params, model.plant_order, model.dt or 0.0)
+        if observer else None, ukf=ukf)

@@ -28,7 +28,7 @@ from sysid.estimators.gaussian import GaussianFilter
 from sysid.estimators.kalman import KalmanStep
 from sysid.models.nonlinear import NonlinearModel
 
-__all__ = ['UKF_DEFAULTS', 'UnscentedKalmanFilter', 'merwe_weights']
+__all__ = ['UKF_DEFAULTS', 'UnscentedKalmanFilter', 'merwe_weights', 'sigma_points']
 
 Array = NDArray[np.float64]
 
@@ -66,6 +66,31 @@ def merwe_weights(n: int, alpha: float, beta: float, kappa: float) -> tuple[Arra
     return wm, wc, lam
 
 
+def sigma_points(x: Array, P: Array, lam: float) -> Array:
+    """
+    Return the 2n+1 scaled sigma points of (x, P) as rows, (2n+1, n).
+
+    Parameters
+    ----------
+    x : (n,) ndarray
+        Mean.
+    P : (n, n) ndarray
+        Covariance, PSD (a singular one takes the symmetric root instead of Cholesky).
+    lam : float
+        lambda of :func:`merwe_weights`.
+
+    """
+    n = x.shape[0]
+    scaled = (n + lam) * 0.5 * (P + P.T)
+    try:
+        root = np.linalg.cholesky(scaled)
+    except np.linalg.LinAlgError:
+        # A PSD but singular P (a state clipped at its bound): the symmetric root works.
+        vals, vecs = np.linalg.eigh(scaled)
+        root = vecs * np.sqrt(np.clip(vals, 0.0, None))
+    return np.vstack([x, x + root.T, x - root.T])
+
+
 class UnscentedKalmanFilter(GaussianFilter):
     """
     Unscented Kalman filter (additive noise), one correct-then-predict step per sample.
@@ -99,15 +124,7 @@ class UnscentedKalmanFilter(GaussianFilter):
 
     def sigma_points(self, x: Array, P: Array) -> Array:
         """Return the 2n+1 sigma points of (x, P) as rows, (2n+1, n)."""
-        n = self.model.n
-        scaled = (n + self._lam) * 0.5 * (P + P.T)
-        try:
-            root = np.linalg.cholesky(scaled)
-        except np.linalg.LinAlgError:
-            # A PSD but singular P (a state clipped at its bound): the symmetric root works.
-            vals, vecs = np.linalg.eigh(scaled)
-            root = vecs * np.sqrt(np.clip(vals, 0.0, None))
-        return np.vstack([x, x + root.T, x - root.T])
+        return sigma_points(x, P, self._lam)
 
     def step(self, u: Any, y: Any) -> KalmanStep:
         """
