@@ -14,6 +14,7 @@ if TYPE_CHECKING:
     from sysid.bag.datatypes import BagInfo, RawMessage, Signal, TopicInfo, USABLE_TYPES
     from sysid.bag.reading import bag_info, read_raw_messages
     from sysid.bag.signals import parse_topic_spec, read_signal
+    from sysid.bag.streams import read_stamped_streams, StampedStream, StreamRequest
     from sysid.bag.writing import BagWriter, write_joint_state_bag
 
 # Loaded on first use (sysid._lazy): importing one subpackage does not import all.
@@ -25,6 +26,9 @@ _EXPORTS = {
     'RawMessage': 'sysid.bag.datatypes',
     'read_raw_messages': 'sysid.bag.reading',
     'read_signal': 'sysid.bag.signals',
+    'read_stamped_streams': 'sysid.bag.streams',
+    'StampedStream': 'sysid.bag.streams',
+    'StreamRequest': 'sysid.bag.streams',
     'Signal': 'sysid.bag.datatypes',
     'TopicInfo': 'sysid.bag.datatypes',
     'USABLE_TYPES': 'sysid.bag.datatypes',
@@ -37,11 +41,14 @@ __all__ = [
     'BagWriter',
     'RawMessage',
     'Signal',
+    'StampedStream',
+    'StreamRequest',
     'TopicInfo',
     'USABLE_TYPES',
     'bag_info',
     'parse_topic_spec',
     'read_raw_messages',
     'read_signal',
+    'read_stamped_streams',
     'write_joint_state_bag',
 ]

@@ -27,7 +27,8 @@ __all__ = ['EXIT_BROKEN_PIPE', 'build_parser', 'main']
 #: Exit code after a broken pipe: 128 + SIGPIPE, what a shell reports for such a program.
 EXIT_BROKEN_PIPE = 141
 
-SUBCOMMANDS = ('info', 'fit', 'convert', 'compare', 'resid', 'show', 'excite', 'report')
+SUBCOMMANDS = ('info', 'fit', 'convert', 'compare', 'resid', 'show', 'excite', 'report',
+               'fuse')
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:

@@ -85,6 +85,7 @@ RULES: Mapping[str, Mapping[str, Range]] = {
     'resid': {'dt': POSITIVE, 'lags': COUNT},
     'show': {'dt': POSITIVE, 'pade': Range(1, MAX_PADE_ORDER, integer=True)},
     'convert': {'dt': POSITIVE},
+    'fuse': {'skip': NONNEGATIVE},
     'excite': {'dt': POSITIVE, 'samples': Range(1, MAX_SAMPLES, integer=True),
                'level': FINITE, 'amplitude': FINITE, 'period': POSITIVE,
                'bits': Range(2, 24, integer=True), 'seed': Range(0, 2**63 - 1, integer=True),
