@@ -268,10 +268,10 @@ def observer_gains(A: np.ndarray, sensors, poles: np.ndarray) -> dict:
         used = tuple(n for k, n in enumerate(names) if mask >> k & 1)
         C = C_ALL[[r for s in sensors if s.name in used for r in s.outputs]]
         if C.shape[0] == 1:
-            O = np.vstack([C, C @ A])
+            observability = np.vstack([C, C @ A])
             coeffs = np.real(np.poly(poles))
             pA = A @ A + coeffs[1] * A + coeffs[2] * np.eye(2)
-            L = pA @ np.linalg.solve(O, np.array([[0.0], [1.0]]))
+            L = pA @ np.linalg.solve(observability, np.array([[0.0], [1.0]]))
         else:
             L = place_poles(A.T, C.T, poles, method='YT').gain_matrix.T
         gains[used] = np.linalg.solve(A, L)
