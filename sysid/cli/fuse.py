@@ -66,8 +66,8 @@ def run(args: argparse.Namespace) -> int:
     params = load_params(args.params, args.node)
     fused = fuse_bag(args.bag, params, args.order, args.state_topic or None)
     stamps = fused.run.stamp_ns
-    skip = int(np.searchsorted(stamps, stamps[0] + round(args.skip * 1e9))) if stamps.size \
-        else 0
+    since_first = (stamps - stamps[:1]) / 1e9  # seconds, float: any --skip compares
+    skip = int(np.searchsorted(since_first, args.skip))
     errors = fused.rmse(min(skip, max(stamps.size - 1, 0))) if stamps.size else None
     if args.json:
         print(dump_json(_summary(fused, errors)))

@@ -119,4 +119,19 @@ CASES = [
     Case('compare_ts_no_multiple', lambda folder: ['compare', _bag(folder),
                                                    _model(folder, 1, dt=0.15)],
          'not a whole multiple'),
+    # fuse --skip of 2^63 ns: an int64 overflow traceback (the options fuzz, issue 23).
+    Case('fuse_skip_beyond_int64', lambda folder: [
+        'fuse', _fusion_bag(folder), '--params',
+        str(Path(__file__).resolve().parents[3] / 'config' / 'tank_fusion.yaml'),
+        '--skip', '9223372037.0'], ''),
 ]
+
+
+def _fusion_bag(folder: Path) -> str:
+    """20 samples of config/tank_fusion.yaml's ultrasonic, pressure, flow and input topics."""
+    t = 1000.0 + np.arange(20) * 0.05
+    return str(write_joint_state_bag(folder / 'fusion', {
+        '/plant/ultrasonic': (t, ['level_ultrasonic'], np.ones((20, 1))),
+        '/plant/pressure': (t[::10], ['level_pressure'], np.ones((2, 1))),
+        '/plant/flow': (t[::5], ['outflow'], np.zeros((4, 1))),
+        '/plant/input': (t, ['pump'], np.zeros((20, 1)))}))

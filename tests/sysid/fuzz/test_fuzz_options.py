@@ -1,5 +1,5 @@
 """
-Fuzz the options of every ``sysid`` subcommand but info (issue 25, item 14).
+Fuzz the options of every ``sysid`` subcommand but info (issue 25, item 14; fuse: issue 23).
 
 Each example gives one subcommand a few options with hostile values (huge, tiny, negative,
 zero, NaN, inf, text, empty) on one small valid bag and model file, made once per module,
@@ -25,7 +25,7 @@ from sysid.models.statespace import LinearModel
 from sysid.sim.excitation import make_excitation
 from sysid.sim.plant import simulate
 
-from support import FUZZ_EXAMPLES
+from support import FUZZ_EXAMPLES, REPO
 
 FUZZ = settings(max_examples=FUZZ_EXAMPLES, deadline=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture,
@@ -74,7 +74,20 @@ def files() -> Iterator[dict[str, Path]]:
             models[name] = write_model_file(root / f'{name}.yaml', lm, np.eye(2) * 1e-3,
                                             np.eye(1) * 1e-2, u0=np.zeros(1), y0=np.zeros(1),
                                             K=np.zeros((2, 1)), info={'label': name})
-        yield {'bag': bag, **models}
+        yield {'bag': bag, **models, 'fusion_bag': _fusion_bag(root / 'fusion_bag')}
+
+
+def _fusion_bag(path: Path) -> Path:
+    """60 samples of config/tank_fusion.yaml's topics: three sensors, input and state."""
+    rng = np.random.default_rng(4)
+    t = 1000.0 + np.arange(60) * 0.05
+    level = 1.0 + np.cumsum(rng.normal(0.0, 0.01, 60))
+    return write_joint_state_bag(path, {
+        '/plant/ultrasonic': (t, ['level_ultrasonic'], level[:, None] + 0.1),
+        '/plant/pressure': (t[::10], ['level_pressure'], level[::10, None]),
+        '/plant/flow': (t[::3], ['outflow'], np.zeros((20, 1))),
+        '/plant/input': (t, ['pump'], np.full((60, 1), 5.0)),
+        '/plant/state': (t, ['level', 'disturbance'], np.c_[level, np.zeros(60)])})
 
 
 def _options(names: tuple[str, ...]) -> st.SearchStrategy[list[str]]:
@@ -152,4 +165,20 @@ def test_convert_options(files: dict[str, Path], specs: list[tuple[str, str]],
                     *[f'--topic={topic}:{channels}' for topic, channels in specs]]
         if dt is not None:
             argv.append(f'--dt={dt}')
+        assert_clean(argv)
+
+
+@FUZZ
+@given(skip=st.one_of(st.none(), VALUES), order=st.sampled_from(['stamp', 'arrival', 'x', '']),
+       state_topic=st.one_of(st.none(), TOPICS),
+       node=st.sampled_from(['kalman', 'plant', 'nope', '', '/**']), outputs=st.booleans())
+def test_fuse_options(files: dict[str, Path], skip: str | None, order: str,
+                      state_topic: str | None, node: str, outputs: bool) -> None:
+    with tempfile.TemporaryDirectory() as out:
+        argv = ['fuse', str(files['fusion_bag']), '--params',
+                str(REPO / 'config' / 'tank_fusion.yaml'), f'--node={node}', f'--order={order}']
+        argv += [] if skip is None else [f'--skip={skip}']
+        argv += [] if state_topic is None else [f'--state-topic={state_topic}']
+        if outputs:  # (the plot takes no option: drawn in tests/sysid/test_fuse_bag.py)
+            argv += ['--out', str(Path(out) / 'f.csv')]
         assert_clean(argv)
