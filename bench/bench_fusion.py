@@ -13,14 +13,15 @@ the input's stamp is never behind the newest measurement (no re-run).
 - Latency: each sensor at 100 Hz (300 messages/s) for LATENCY_SECONDS, publish to
   receipt of the message with its stamp, p50 and p99 over every message.
 - Load: each sensor at 333.3 Hz (1 kHz in total, plus the input at 333.3 Hz) for
-  LOAD_SECONDS: every sensor message sent, every message received, and the fusion node's
-  diagnostics counters over the run (samples per sensor equal to those sent, no late,
-  rejected, duplicate or gated message, no re-run, no callback error).
+  LOAD_SECONDS: every sensor message sent, every message received, whether the node kept
+  up (no backlog at the end), and the fusion node's diagnostics counters over the run
+  (samples per sensor equal to those sent, no late, rejected, duplicate or gated message,
+  no callback error; re-runs reported).
 
 Every run is bounded in messages and time; the script holds the lock of its domain id in
 the tests' lock directory (tests/conftest.py), so a test run started meanwhile takes
 another domain. ``FUSION_BENCH_PROFILE=DIR`` runs the fusion nodes under cProfile
-(bench/profiled_node.py) and writes DIR/NAME-REP.prof.
+(bench/profiled_node.py) and writes DIR/kalman-PID.prof.
 """
 from __future__ import annotations
 
@@ -60,6 +61,8 @@ SENSORS = (('ultrasonic', 'level_ultrasonic', 0.1), ('pressure', 'level_pressure
 TRUE_OUTPUT = {'level_ultrasonic': 1.0, 'level_pressure': 1.0, 'outflow': 0.0}
 #: Stamps start here [ns]; each phase goes on from where the last one ended.
 FIRST_STAMP_NS = 1_000_000_000
+#: A run whose last tenth has a median latency beyond this [ms] was queueing (not kept up).
+BACKLOG_MS = 20.0
 #: Counters of the fusion node's diagnostics that must not grow during a run.
 MUST_STAY = ('late', 'rejected', 'duplicates', 'gated')
 MUST_STAY_TOTAL = ('late_inputs', 'rejected_inputs', 'off_grid', 'callback_errors')
@@ -313,9 +316,18 @@ def counter_growth(before: dict[str, Any] | None,
     return growth
 
 
-def load_verdict(phase: Phase, growth: dict[str, int] | None, fusion: bool) -> bool:
-    """Nothing lost: every message came back, and (fusion) the node counted each one."""
-    ok = not phase.refused and phase.returned() == len(phase.sent)
+def load_verdict(phase: Phase, tail_p50_ms: float | None, growth: dict[str, int] | None,
+                 fusion: bool) -> bool:
+    """
+    Return whether nothing was lost and the node kept up.
+
+    Every message came back, none queued at the end (the median latency of the last tenth
+    under BACKLOG_MS), and (fusion) the node counted each one. A reliable keep-all reader
+    that falls behind loses nothing, but its latency grows without bound (bench_nodes.py's
+    sustained rate checks the same).
+    """
+    ok = not phase.refused and phase.returned() == len(phase.sent) and \
+        tail_p50_ms is not None and tail_p50_ms < BACKLOG_MS
     if fusion:
         ok = ok and growth is not None and all(
             growth[f'{name}.samples'] == phase.sent_per_sensor[name] and
@@ -348,14 +360,15 @@ def measure(name: str, rep: int) -> dict[str, Any]:
         growth = counter_growth(before, after)
         lat = phase.latency_ms()
         tail = lat[-max(1, lat.size // 10):] if lat.size else lat
+        tail_p50 = float(np.median(tail)) if tail.size else None
         out['load'] = {**rd.describe(lat), 'sent': len(phase.sent),
                        'sent_per_sensor': phase.sent_per_sensor,
                        'received': phase.returned(), 'messages': phase.messages,
                        'refused': phase.refused, 'send_seconds': phase.seconds,
-                       'tail_p50_ms': float(np.median(tail)) if tail.size else None,
+                       'tail_p50_ms': tail_p50,
                        'cpu_us': cpu / max(1, len(phase.sent)) * 1e6,
                        'counters': growth,
-                       'ok': load_verdict(phase, growth, name.startswith('fusion'))}
+                       'ok': load_verdict(phase, tail_p50, growth, name.startswith('fusion'))}
         out['load_average'] = os.getloadavg()[0]
         print(f'{name} rep {rep}: start-up {node.startup_s:.2f} s; 100 Hz each: p50 '
               f'{out["latency"]["p50"]:.3f} ms, p99 {out["latency"]["p99"]:.3f} ms, '
@@ -392,6 +405,31 @@ def domain_lock(timeout_s: float = 120.0) -> Iterator[None]:
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
+def code_measured() -> dict[str, Any]:
+    """
+    Return which code the fusion nodes ran: the commit, and the installed fusion files.
+
+    The nodes run the installed package (make install), which may hold uncommitted work of
+    the tree: the SHA-1 of each installed file tells runs of different code apart.
+    """
+    import hashlib
+
+    import estimation_nodes
+    import sysid
+    head = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=ROOT, text=True,
+                          capture_output=True, check=False).stdout.strip()
+    files = {}
+    for package, names in ((sysid, ('estimators/fusion.py', 'estimators/fusion_math.py')),
+                           (estimation_nodes, ('fusion_node.py',))):
+        folder = Path(package.__file__).parent
+        for name in names:
+            path = folder / name
+            if path.exists():
+                files[f'{package.__name__}/{name}'] = \
+                    hashlib.sha1(path.read_bytes()).hexdigest()[:12]
+    return {'head': head, 'installed_sha1': files}
+
+
 def summarize(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Median (min-max) over the repetitions of one node."""
     out: dict[str, Any] = {'startup_s': figure([r['startup_s'] for r in runs], 's'),
@@ -426,7 +464,7 @@ def main() -> int:
     res = {name: summarize(r) for name, r in runs.items()}
     res['setup'] = {'latency_rate_hz': LATENCY_RATE, 'latency_seconds': LATENCY_SECONDS,
                     'load_rate_hz': LOAD_RATE, 'load_seconds': LOAD_SECONDS, 'reps': REPS,
-                    'sensors': [name for name, _, _ in SENSORS]}
+                    'sensors': [name for name, _, _ in SENSORS], 'code': code_measured()}
     save_results('fusion', res)
     return 0
 

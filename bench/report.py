@@ -117,6 +117,80 @@ def two_message_rows(nodes: dict[str, Any], names: Any) -> list[str]:
     return lines
 
 
+def fusion_rows(fusion: dict[str, Any]) -> list[str]:
+    """Return the fusion rows of issue 23: three sensors against a relay of the three topics."""
+    relay = fusion.get('relay')
+    if not relay:
+        return []
+    setup = fusion.get('setup', {})
+    lines = ['', '## Several sensors, one estimate (issue 23)', '',
+             'bench/bench_fusion.py: the kalman node with `sensors` (config/tank_fusion.yaml, '
+             'x0 at the true state, publish_rate 0) takes three JointState sensor topics and '
+             'plant/input; per sample period the driver sends the input, then the three '
+             'sensors a third of the period apart (no two stamps coincide). The baseline '
+             '(bench/fusion_relay.py) republishes the three topics on rclpy\'s '
+             'SingleThreadedExecutor, as the relay of the table above. Both sides reliable '
+             'keep-all (the node through qos_overrides); the driver receives on the nodes\' '
+             'executor for all. Latency: publish to receipt of the output with the '
+             f'message\'s stamp, over every message of {setup.get("latency_seconds", "?")} s. '
+             f'The runs are interleaved ({setup.get("reps", "?")} repetitions of each); each '
+             'figure is the median (min-max) of the repetitions. The steady-state row\'s '
+             'third sensor is a second level sensor on the flow topic: the flow meter alone '
+             'does not observe the level, and no steady gain exists for it.', '',
+             '| what | relay of the three topics | this package | ratio | goal |',
+             '|---|---|---|---|---|']
+    names = [(key, label) for key, label in (
+        ('fusion_tv', 'kalman, three sensors, time-varying'),
+        ('fusion_ss', 'kalman, three sensors, steady-state'),
+        ('relay_cached', 'the relay on the nodes\' executor')) if key in fusion]
+    for phase, what in (('latency', 'three sensors at 100 Hz each'),
+                        ('load', '1 kHz in total (333 Hz each)')):
+        for key, label in names:
+            for q, goal in (('p50', 1.1), ('p99', 1.2)):
+                fig, ref = fusion[key].get(f'{phase}_{q}'), relay.get(f'{phase}_{q}')
+                r = ratio(fig, ref)
+                gtext = f'<= {goal}x: {verdict(r, goal, False)}' \
+                    if phase == 'latency' and key.startswith('fusion') else '- (measured)'
+                lines.append(f'| latency publish -> output, {what}, {q}, {label} | {fmt(ref)} '
+                             f'| {fmt(fig)} | {r:.2f}x | {gtext} |')
+    for key, label in [('relay', 'the relay of the three topics')] + names:
+        runs = fusion[key].get('load_runs', [])
+        if not runs:
+            continue
+        got = ', '.join(f'{run["received"]}/{run["sent"]}' for run in runs)
+        counters = [run.get('counters') or {} for run in runs]
+        reruns = ', '.join(str(c.get('reruns', '-')) for c in counters)
+        extra = f'; re-runs (an input served after a newer measurement) {reruns}' \
+            if key.startswith('fusion') else ''
+        tails = ', '.join(f'{run["tail_p50_ms"]:.2f}' for run in runs)
+        ok = all(run['ok'] for run in runs)
+        goal = ('every message back, no backlog at the end (under 20 ms), every one counted '
+                'by its sensor, no late, rejected, '
+                f'duplicate or gated one, no callback error: {"met" if ok else "NOT met"}'
+                if key.startswith('fusion') else '- (measured)')
+        lines.append(f'| 1 kHz in total for {setup.get("load_seconds", "?")} s, {label}: '
+                     f'received/sent per repetition | - | {got}{extra}; backlog at the end '
+                     f'(median latency of the last tenth) '
+                     f'{tails} ms '
+                     f'| - | {goal} |')
+    for phase, what in (('latency', '100 Hz each'), ('load', '1 kHz in total')):
+        for key, label in names:
+            fig, ref = fusion[key].get(f'{phase}_cpu_us'), relay.get(f'{phase}_cpu_us')
+            lines.append(f'| CPU of the node process per sensor message, {what}, {label} | '
+                         f'{fmt(ref)} | {fmt(fig)} | {ratio(fig, ref):.2f}x | - |')
+    loads = [v for entry in fusion.values() if isinstance(entry, dict)
+             for v in entry.get('load_average', [])]
+    if loads:
+        lines += ['', f'Load average (1 min) at the end of each run: {min(loads):.1f} to '
+                      f'{max(loads):.1f}.']
+    code = setup.get('code')
+    if code:
+        lines += ['', f'Code measured: commit {code["head"]}, installed '
+                      + ', '.join(f'{name} {sha}' for name, sha in
+                                  code['installed_sha1'].items()) + ' (SHA-1).']
+    return lines
+
+
 def _greybox_rows(greybox: dict[str, Any]) -> list[str]:
     """The tanks2 fits of a 1024-sample rig record (issue 21: under 10 s)."""
     rows = []
@@ -291,6 +365,7 @@ def main() -> int:
                      f'one process {fmt(w1)} | 2 worker processes {fmt(w2)} | speed-up '
                      f'{w1["median"] / w2["median"]:.2f}x | - | {was} |')
     lines += two_message_rows(nodes, names[:3])
+    lines += fusion_rows(res.get('fusion', {}))
     lines += subspace_rows(res.get('subspace', {}))
     lines += ['', '## Start-up imports', '',
               '| module | import time | RSS after import | modules | heavy modules loaded |',
