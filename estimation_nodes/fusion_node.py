@@ -1,14 +1,16 @@
 """
-The kalman node with ``sensors``: several sensors, each on its own topic, one estimate.
+The kalman and observer nodes with ``sensors``: several sensors on their topics, one estimate.
 
 The numbers come from :class:`sysid.estimators.fusion.FusionSession` (the same session
 :func:`sysid.estimators.fusion.run_fused` drives offline): each sensor's message updates
-with its rows of C and its R at its stamp, a message older than the newest one used is
-inserted and the filter re-runs from its stamp (within ``history_length``). The node
-publishes ~/estimate x(t|t) and ~/covariance P(t|t) at each stamp (again after a re-run,
-then also ~/rerun: the re-run count and the stamp [s] it restarted from),
+with its rows of C (ekf, ukf: of h) and its R at its stamp, a message older than the newest
+one used is inserted and the filter re-runs from its stamp (within ``history_length``). The
+node publishes ~/estimate x(t|t) and ~/covariance P(t|t) at each stamp (again after a
+re-run, then also ~/rerun: the re-run count and the stamp [s] it restarted from),
 ~/estimate_now and ~/covariance_now at ``publish_rate`` on the node's clock (sim time
-respected), and /diagnostics: one status for the node and one per sensor.
+respected), and /diagnostics: one status for the node and one per sensor. The observer
+(a Luenberger gain per sensor set) has no covariance: it publishes no ~/covariance and no
+~/covariance_now.
 """
 from __future__ import annotations
 
@@ -27,8 +29,11 @@ from estimation_nodes.params import (
     check_overrides,
     declare_all,
     KALMAN,
+    OBSERVER,
     params_files_from_args,
     sensor_specs,
+    SENSORS,
+    Spec,
 )
 from estimation_nodes.qos import IncompatibleQosLog, INPUT_QOS, overriding
 from estimation_nodes.throttle import Throttle
@@ -40,10 +45,9 @@ from sysid.estimators.fusion import (
     FusionSession,
     session_from_params,
 )
-from sysid.io.config import model_from_params
 from sysid.timebase import to_seconds
 
-__all__ = ['FusionNode', 'MESSAGE_TYPES', 'TIMEOUT_CHECK_S']
+__all__ = ['FusionNode', 'MESSAGE_TYPES', 'NODE_SPECS', 'TIMEOUT_CHECK_S']
 
 #: The message type of each sensors.NAME.type, and its value field (JointState: by name).
 MESSAGE_TYPES: dict[str, tuple[Any, str | None]] = {
@@ -57,13 +61,29 @@ _SENSOR_PROBLEMS = (('late', 'late'), ('rejected', 'rejected'),
                     ('duplicates', 'duplicate stamps'), ('gated', 'gated'))
 
 
-class FusionNode(Node):
-    """The kalman node fusing the sensors of ``sensors``."""
+#: The parameters of each fusing node (the observer's own and the sensors').
+NODE_SPECS: dict[str, tuple[Spec, ...]] = {'kalman': KALMAN, 'observer': OBSERVER + SENSORS}
 
-    def __init__(self, argv: Sequence[str] = ()) -> None:
-        super().__init__('kalman')
+
+class FusionNode(Node):
+    """
+    The kalman (or observer) node fusing the sensors of ``sensors``.
+
+    Parameters
+    ----------
+    argv : sequence of str
+        The node's command line (params files are read from it).
+    node : str
+        'kalman' (modes time_varying, steady_state, ekf, ukf) or 'observer'.
+
+    """
+
+    def __init__(self, argv: Sequence[str] = (), node: str = 'kalman') -> None:
+        super().__init__(node)
+        self.observer = node == 'observer'
+        node_specs = NODE_SPECS[node]
         files = params_files_from_args(argv, self.get_fully_qualified_name())
-        self.params = declare_all(self, KALMAN)
+        self.params = declare_all(self, node_specs)
         # No sensors named (a sensor-only estimator or publish_rate on the one topic): the
         # one sensor 'measurement' on plant/measurement with every output.
         names = check_sensor_names(self.params.get('sensors') or ()) or ['measurement']
@@ -73,16 +93,18 @@ class FusionNode(Node):
         if self.params.get('lifecycle'):
             raise ConfigError('lifecycle: true is not available with sensors yet; set '
                               'lifecycle: false (the node configures and activates itself)')
-        self.model = model_from_params(self.params)
-        self.session: FusionSession = session_from_params(self.params, self)
+        self.session: FusionSession = session_from_params(self.params, self,
+                                                          observer=self.observer)
+        self.model = self.session.model
         self.throttle = Throttle(WARN_EVERY_S, self.get_logger())
         self.qos_log = IncompatibleQosLog(self.get_logger().warning)
         self.callback_errors = 0
         self.finished = False
         self.labels = covariance_names(self.model.state_names)
         rate = float(self.params.get('publish_rate') or 0.0)
-        keys = ('estimate', 'covariance', 'rerun') + \
-            (('estimate_now', 'covariance_now') if rate > 0.0 else ())
+        keys = ('estimate', 'rerun') + (('estimate_now',) if rate > 0.0 else ())
+        if not self.observer:  # the observer has no covariance to publish
+            keys += ('covariance',) + (('covariance_now',) if rate > 0.0 else ())
         self.out = Outputs(self, keys, self.qos_log,
                            lambda: str(self.params.get('frame_id') or ''))
         for name, sensor in self.session.sensors.items():
@@ -98,15 +120,16 @@ class FusionNode(Node):
         input_topic = str(self.params.get('input_topic') or '')
         if input_topic and self.model.m:
             self._subscribe(input_topic, self._input_taker(list(self.model.input_names)))
-        check_overrides(self, KALMAN + specs, files)
+        check_overrides(self, node_specs + specs, files)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(TIMEOUT_CHECK_S, self._check_timeouts)
         if rate > 0.0:
             self.create_timer(1.0 / rate, self._publish_now, clock=self.get_clock())
+        what = 'Luenberger observer' if self.observer else f'{self.session.mode} Kalman filter'
         self.get_logger().info(
-            f'{self.session.mode} Kalman filter fusing {len(names)} sensors '
+            f'{what} fusing {len(names)} sensors '
             f'({", ".join(names)}) on {self.model.n} states, Ts = {self.model.dt} s, '
             f'history {self.params.get("history_length")} s')
 
@@ -185,7 +208,8 @@ class FusionNode(Node):
     def fused(self, step: FusedStep) -> None:
         """Publish the estimate of one stamp (and, after a re-run, its mark)."""
         self.out.send('estimate', self.model.state_names, step.x_post, step.stamp_ns)
-        self.out.send('covariance', self.labels, step.P_post.reshape(-1), step.stamp_ns)
+        if not self.observer:
+            self.out.send('covariance', self.labels, step.P_post.reshape(-1), step.stamp_ns)
         if step.restart_ns is not None:
             self.out.send('rerun', ('reruns', 'restart_stamp'),
                           np.array([step.reruns, to_seconds(step.restart_ns)]), step.stamp_ns)
@@ -207,7 +231,8 @@ class FusionNode(Node):
                                 f'to now: {type(err).__name__}: {err}')
             return
         self.out.send('estimate_now', self.model.state_names, x, stamp)
-        self.out.send('covariance_now', self.labels, P.reshape(-1), stamp)
+        if not self.observer:
+            self.out.send('covariance_now', self.labels, P.reshape(-1), stamp)
 
     def _check_timeouts(self) -> None:
         """Warn of the sensors newly silent beyond their timeout (counted by the session)."""
@@ -217,7 +242,7 @@ class FusionNode(Node):
                                                      f'than its timeout {timeout:g} s')
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        self.session = session_from_params(self.params, self)
+        self.session = session_from_params(self.params, self, observer=self.observer)
         response.success = True
         response.message = 'estimator back to x0 (and P0); history and counters cleared'
         self.get_logger().info(response.message)

@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 
     AnyFilter = KalmanFilter | ExtendedKalmanFilter | UnscentedKalmanFilter
 
-__all__ = ['KalmanNode', 'main']
+__all__ = ['KalmanNode', 'fusion_requested', 'main', 'make_kalman']
 
 
 # Any: the contract's Estimator.model is a LinearModel, the EKF's and UKF's a NonlinearModel.
@@ -93,25 +93,34 @@ class KalmanNode(EstimatorNode):
         return {} if self.nis is None else self.nis.summary()
 
 
-def make_kalman(argv: Sequence[str]) -> Node:
+def fusion_requested(name: str) -> bool:
     """
-    Build the kalman node: fusing sensors, or on the one topic of today.
-
-    The fusion node (estimation_nodes.fusion_node) runs for ``sensors``, ``input_topic: ''``
-    (no input) or ``publish_rate`` > 0; else the node of plant/input and plant/measurement.
+    Whether the node ``name`` fuses: ``sensors``, ``input_topic: ''`` or ``publish_rate`` > 0.
 
     The parameter overrides (params files, ``-p``) are those of the node's name and
     namespace, remaps included: a node of the same name made and destroyed first reads them.
 
     """
-    probe = Node('kalman', start_parameter_services=False, enable_rosout=False)
-    given = {name: param.value for name, param in probe._parameter_overrides.items()  # noqa: SLF001
-             if name in ('sensors', 'input_topic', 'publish_rate')}
+    probe = Node(name, start_parameter_services=False, enable_rosout=False)
+    given = {key: param.value for key, param in probe._parameter_overrides.items()  # noqa: SLF001
+             if key in ('sensors', 'input_topic', 'publish_rate')}
     probe.destroy_node()
     rate = given.get('publish_rate')
     sensors = given.get('sensors')  # 'null' (of a ros2 param dump) is unset
-    if (isinstance(sensors, (list, tuple)) and sensors) or given.get('input_topic') == '' or \
-            (isinstance(rate, (int, float)) and rate > 0):
+    return (isinstance(sensors, (list, tuple)) and len(sensors) > 0) or \
+        given.get('input_topic') == '' or (isinstance(rate, (int, float)) and rate > 0)
+
+
+def make_kalman(argv: Sequence[str]) -> Node:
+    """
+    Build the kalman node: fusing sensors, or on the one topic of today.
+
+    The fusion node (estimation_nodes.fusion_node, modes time_varying, steady_state, ekf and
+    ukf) runs for ``sensors``, ``input_topic: ''`` (no input) or ``publish_rate`` > 0
+    (:func:`fusion_requested`); else the node of plant/input and plant/measurement.
+
+    """
+    if fusion_requested('kalman'):
         from estimation_nodes.fusion_node import FusionNode
         return FusionNode(argv)
     return KalmanNode(argv)

@@ -277,7 +277,7 @@ def sensor_specs(name: str) -> tuple[Spec, ...]:
              '| temperature | range (sensor_msgs; the last three carry one output)'),
         Spec(prefix + 'use_message_variance', False, 'R from each message: the variance '
              'field of fluid_pressure and temperature, effort (one variance per name) of '
-             'joint_state; range has none (refused); time_varying mode only'),
+             'joint_state; range has none (refused); modes time_varying, ekf and ukf only'),
     )
 
 

@@ -782,7 +782,7 @@ def session_from_params(params: Mapping[str, Any], sink: FusionSink, *,
         poles_from_params,
     )
     mode = 'observer' if observer else str(params.get('mode') or 'time_varying')
-    if mode not in FUSION_MODES[:4]:
+    if not observer and mode not in FUSION_MODES[:4]:
         raise ConfigError(f'mode must be one of {", ".join(FUSION_MODES[:4])} with sensors; '
                           f'got {mode!r}')
     if mode in ('ekf', 'ukf'):

@@ -2,7 +2,8 @@
 The kalman node with sensors (issue 23), through real processes over DDS: two and three
 sensors at 20, 2 and 7 Hz, one 0.3 s late and the rest shuffled, equal the offline fused run
 and the numpy sequential filter of tests/fusion_reference.py to 1e-9; publish_rate 50 Hz on
-~/estimate_now within 2 %; per-sensor diagnostics.
+~/estimate_now within 2 %; per-sensor diagnostics; modes ekf and ukf on the nonlinear tank,
+and the observer node with sensors, equal their offline runs to 1e-9.
 """
 from __future__ import annotations
 
@@ -202,7 +203,7 @@ def test_publish_rate_gives_the_estimate_predicted_to_now_at_50_hz(ros_domain, t
     ("sensors.ultrasonic.outputs:=['nope']", "sensors.ultrasonic.outputs: 'nope' is no model"),
     ('sensors.ultrasonic.R:=[1.0, 2.0]', 'sensors.ultrasonic.R must hold 1 variances'),
     ('sensors.ultrasonic.R:=[-1.0]', 'sensors.ultrasonic.R must be a positive definite'),
-    ('mode:=ekf', 'mode must be one of time_varying, steady_state with sensors'),
+    ('mode:=nope', 'mode must be one of time_varying, steady_state, ekf, ukf with sensors'),
     ("sensors:=['a/b']", 'sensors must be distinct names'),
     ("sensors:=['pressure', 'pressure']", 'sensors must be distinct names'),
     ('sensors.flow.topic:=x', "unknown parameter 'sensors.flow.topic'"),
@@ -418,3 +419,162 @@ def test_a_rerun_is_marked_and_a_measurement_beyond_the_history_is_counted(ros_d
     assert reruns.stamps == [kept_stamp] + after
     np.testing.assert_allclose(reruns.values()[:, 1], kept_stamp / 1e9, rtol=0, atol=1e-9)
     assert kept_stamp in estimates.stamps and late_stamp not in estimates.stamps
+
+
+def _write_section(folder: Path, node: str, section: dict, sensors: dict) -> Path:
+    """A params file of one node section, the sensors.NAME.* keys written flat."""
+    text = yaml.safe_dump({node: {'ros__parameters': section}})
+    for name, values in sensors.items():
+        for key, value in values.items():
+            text += f'    sensors.{name}.{key}: {json.dumps(value)}\n'
+    path = folder / f'{node}.yaml'
+    path.write_text(text)
+    return path
+
+
+def _publish_shuffled(graph: Graph, pubs: dict, events, inputs, input_name: str,
+                      outputs: dict[str, str], seed: int) -> None:
+    """Publish inputs at their stamps and measurements late: 0.3 s for the pressure, and
+    up to 0.4 s more at random (within the 1 s history)."""
+    rng = np.random.default_rng(seed)
+    delays = [DELAY_MS.get(name, 0) + int(rng.integers(0, 400)) for _, name, _ in events]
+    timeline = [(stamp + delays[i] * MS, 1, i) for i, (stamp, _, _) in enumerate(events)]
+    timeline += [(stamp, 0, i) for i, (stamp, _) in enumerate(inputs)]
+    for _, kind, i in sorted(timeline):
+        if kind == 0:
+            stamp, u = inputs[i]
+            pubs['input'].publish(joint_state([input_name], np.array([u]), BASE_NS + stamp))
+        else:
+            stamp, name, y = events[i]
+            pubs[name].publish(joint_state([outputs[name]], y, BASE_NS + stamp))
+        graph.spin(0.002)  # paced: the subscriptions are best-effort
+
+
+def _run_live(ros_domain, tmp_path, node: str, path: Path, names, events, inputs,
+              input_name: str, outputs: dict[str, str], seed: int):
+    """Run the node on shuffled data; return the latest estimate of every stamp and the
+    topics the node publishes."""
+    graph = Graph(ros_domain, tmp_path)
+    try:
+        graph.collector.subscribe([f'{node}/estimate'])
+        graph.start(node, node, '--params-file', str(path))
+        pubs = {name: graph.node.create_publisher(JointState, f'sensors/{name}', DATA_QOS)
+                for name in names}
+        pubs['input'] = graph.node.create_publisher(JointState, 'plant/input', DATA_QOS)
+        graph.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()),
+                         'the node subscribes to every sensor')
+        graph.collector.wait_matched([f'{node}/estimate'], timeout=30.0)
+        graph.spin_until(lambda: graph.status(f'/{node}') is not None, 'first diagnostics')
+        _publish_shuffled(graph, pubs, events, inputs, input_name, outputs, seed)
+        series = graph.collector.series[f'{node}/estimate']
+        stamps = {BASE_NS + stamp for stamp, _, _ in events}
+        sent = {name: sum(n == name for _, n, _ in events) for name in names}
+        # every sample taken (the diagnostics count it), then every estimate of every
+        # re-run received (a reliable writer: none lost), not only a first one per stamp
+        graph.spin_until(lambda: all(graph.value(f'/{node}: {name}', 'samples') == str(count)
+                                     for name, count in sent.items()), 'every sample taken')
+        updates = int(graph.value(f'/{node}', 'updates') or 0)
+        graph.spin_until(lambda: len(series.stamps) >= updates > 0, 'every estimate')
+        assert stamps <= set(series.stamps)
+        topics = {name for name, _ in graph.node.get_topic_names_and_types()}
+    finally:
+        graph.close()
+    latest = dict(zip(series.stamps, series.values()))
+    return np.array([latest[s] for s in sorted(stamps)]), topics
+
+
+TANK_OUTPUTS = {'ultrasonic': 'level', 'pressure': 'level'}
+
+
+def _tank_events(seconds: float, seed: int):
+    """Two level sensors of one tank (20 Hz noisy, 2 Hz precise) and the pump at 10 Hz."""
+    rng = np.random.default_rng(seed)
+    events, inputs = simulate(seconds, ('ultrasonic', 'pressure'), seed=seed)
+    noise = {'ultrasonic': 0.03, 'pressure': 0.003}
+    level = [(stamp, name, np.array([0.3 + 0.05 * np.sin(stamp / 1e9)
+                                     + rng.normal(0.0, noise[name])]))
+             for stamp, name, _ in events]
+    # the pump about its equilibrium at 0.3 m (k_pump u = k_valve sqrt(h): u = 1.1)
+    return level, [(stamp, 1.1 + 0.2 * u) for stamp, u in inputs]
+
+
+@pytest.mark.parametrize('mode', ['ekf', 'ukf'])
+def test_kalman_ekf_and_ukf_with_sensors_equal_offline(ros_domain, tmp_path, figures, mode):
+    """The nonlinear tank (RK4 over each interval), a level sensor at 20 Hz and one at 2 Hz
+    arriving 0.3 s late, the rest shuffled: the node equals session_from_params offline."""
+    names = ('ultrasonic', 'pressure')
+    events, inputs = _tank_events(4.0, seed=41)
+    section = {'Ts': 0.1, 'mode': mode, 'x0': [0.25], 'P0': [0.01],
+               'model': {'type': 'tank', 'substeps': 4,
+                         'parameter_names': ['area', 'k_pump', 'k_valve', 'height'],
+                         'parameter_values': [1.0, 0.01, 0.02, 1.0]},
+               'noise': {'Q': [1e-6], 'R': [1e-3]}, 'gating': {'false_alarm': 0.0},
+               'history_length': 1.0, 'sensors': list(names)}
+    sensors = {'ultrasonic': {'topic': 'sensors/ultrasonic', 'outputs': ['level'],
+                              'R': [9e-4]},
+               'pressure': {'topic': 'sensors/pressure', 'outputs': ['level'], 'R': [9e-6]}}
+    path = _write_section(tmp_path, 'kalman', section, sensors)
+    live, _ = _run_live(ros_domain, tmp_path, 'kalman', path, names, events, inputs, 'pump',
+                        TANK_OUTPUTS, seed=6)
+    shifted_events, shifted_inputs = shifted(events, inputs)
+    expected = offline(path, shifted_events, shifted_inputs)
+    assert len(expected.stamp_ns) == len(live)
+    err = float(np.max(np.abs(live - expected.x_post)))
+    figures.append(f'kalman {mode}, tank, 2 sensors, {len(live)} stamps: max |node - '
+                   f'offline| = {err:.3g}')
+    assert err <= 1e-9, f'max |node - offline| = {err:.3g}'
+    assert float(np.ptp(expected.x_post)) > 0.03  # the level moved: not a trivial run
+    assert float(np.max(np.abs(expected.x_post[20:, 0] - 0.3))) < 0.1  # and it tracks
+
+
+def _observer_file(folder: Path, names: tuple[str, ...], model: dict, outputs: dict) -> Path:
+    section = {'Ts': TS, 'model': model, 'x0': X0.tolist(), 'design': 'butterworth',
+               'Tr': 1.0, 'history_length': 1.0, 'sensors': list(names)}
+    sensors = {name: {'topic': f'sensors/{name}', 'outputs': [outputs[name]]}
+               for name in names}
+    return _write_section(folder, 'observer', section, sensors)
+
+
+RIG_MODEL = {'type': 'state_space', 'continuous': True, 'A': A_C.ravel().tolist(),
+             'B': B_C.ravel().tolist(), 'C': C_ALL.ravel().tolist(), 'D': [0.0] * 3,
+             'state_names': ['position', 'velocity'], 'input_names': ['force'],
+             'output_names': list(OUTPUTS.values())}
+
+
+def test_observer_with_two_sensors_equals_offline(ros_domain, tmp_path, figures):
+    """The observer node with sensors: a Luenberger gain per sensor set, real intervals,
+    the late pressure re-run; equal to session_from_params(observer=True) offline."""
+    names = ('ultrasonic', 'pressure')
+    events, inputs = simulate(5.0, names, seed=23)
+    path = _observer_file(tmp_path, names, RIG_MODEL, OUTPUTS)
+    live, topics = _run_live(ros_domain, tmp_path, 'observer', path, names, events, inputs,
+                             'force', OUTPUTS, seed=9)
+    sink = FusedSteps()
+    session = session_from_params(load_params(path, 'observer'), sink, observer=True)
+    timeline = sorted([(BASE_NS + s, 0, i) for i, (s, _) in enumerate(inputs)] +
+                      [(BASE_NS + s, 1, i) for i, (s, _, _) in enumerate(events)])
+    for stamp, kind, i in timeline:
+        if kind == 0:
+            session.add_input(stamp, [inputs[i][1]])
+        else:
+            session.add_measurement(events[i][1], stamp, events[i][2])
+    expected = sink.run(session.diagnostics())
+    err = float(np.max(np.abs(live - expected.x_post)))
+    figures.append(f'observer, 2 sensors, {len(live)} stamps: max |node - offline| = '
+                   f'{err:.3g}')
+    assert err <= 1e-9, f'max |node - offline| = {err:.3g}'
+    assert '/observer/estimate' in topics and '/observer/covariance' not in topics
+
+
+def test_observer_refuses_an_unobservable_sensor_set_in_one_line(ros_domain, tmp_path):
+    """The tank's outflow meter alone sees the disturbance, not the level: refused."""
+    config = load_params(config_file('tank_fusion.yaml'), 'kalman')
+    model = {key[len('model.'):]: value for key, value in config.items()
+             if key.startswith('model.')}
+    outputs = {'ultrasonic': 'level_ultrasonic', 'flow': 'outflow'}
+    path = _observer_file(tmp_path, ('ultrasonic', 'flow'), model, outputs)
+    result = run_node('observer', '--params-file', str(path), timeout=60)
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and 'Traceback' not in result.stderr, result.stderr
+    assert len(lines) == 1 and lines[0].startswith('observer: error: sensors flow: the '
+                                                   'observer cannot place its poles'), lines
