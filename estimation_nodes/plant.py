@@ -150,9 +150,13 @@ class PlantNode(Node):
         return SetParametersResult(successful=True)
 
     def _subscribers_ready(self) -> bool:
+        # With sensors, their topics are the measurements an estimator fuses (it need not
+        # hear plant/measurement); one that matched plant/input may not have matched every
+        # sensor topic yet, and would miss its first samples.
+        measured = [sensor.pub for sensor in self.sensors] or [self.measurement_pub]
         return self.state_pub.get_subscription_count() >= self.wait_for_state and \
             all(pub.get_subscription_count() >= self.wait_for
-                for pub in (self.input_pub, self.measurement_pub))
+                for pub in (self.input_pub, *measured))
 
     def _tick(self) -> None:
         if self.started_at is None:
