@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,7 +32,7 @@ from sysid.estimators.guard import DEFAULT_GATE_FALSE_ALARM
 from sysid.models.nonlinear import NonlinearModel
 from sysid.models.statespace import LinearModel
 
-__all__ = ['FUSE_ORDERS', 'FusedBag', 'fuse_bag', 'fusion_node_params']
+__all__ = ['FUSE_ORDERS', 'FusedBag', 'fuse_bag', 'fusion_node_params', 'predicted_at']
 
 Array = NDArray[np.float64]
 
@@ -195,6 +195,51 @@ def fuse_bag(path: str | Path, params: Mapping[str, Any], order: str = 'stamp',
     return FusedBag(sink.run(session.diagnostics()), streams, inputs, truth, model,
                     {name: sensor.outputs for name, sensor in session.sensors.items()},
                     problems)
+
+
+def predicted_at(params: Mapping[str, Any], streams: Mapping[str, tuple[Sequence[int], Any]],
+                 inputs: tuple[Sequence[int], Any] | None, at_ns: Sequence[int]) -> Array:
+    """
+    Return the fused estimate as a controller sampling at ``at_ns`` gets it, in stamp order.
+
+    At a stamp with a measurement x(t|t), else the last estimate predicted to t (inputs
+    held): :meth:`sysid.estimators.fusion.FusionSession.predict_to` after every event up to
+    t. So sensors that update at other rates than the controller samples are compared on
+    one time line.
+
+    Parameters
+    ----------
+    params : mapping
+        A kalman node's flat parameters; ``sensors`` names the sensors of ``streams``.
+    streams : mapping of str to (stamps_ns, values)
+        Each sensor's stamps [ns] and values (N, q).
+    inputs : (stamps_ns, values) or None
+        The input stream (None: u = 0).
+    at_ns : sequence of int
+        The stamps [ns] to return the estimate at.
+
+    Returns
+    -------
+    (len(at_ns), n) ndarray
+        In the order of ``at_ns`` (the prior before the first measurement).
+
+    """
+    session = session_from_params(fusion_node_params(params), FusedSteps())
+    events: list[tuple[int, int, str, Any]] = []
+    if inputs is not None:
+        events += [(int(t), 0, '', u) for t, u in zip(*inputs)]
+    for name, (stamps, values) in streams.items():
+        events += [(int(t), 1, name, y) for t, y in zip(stamps, values)]
+    events += [(int(t), 2, '', k) for k, t in enumerate(at_ns)]
+    out = np.zeros((len(at_ns), session.model.n))
+    for stamp, kind, name, value in sorted(events, key=lambda event: event[:2]):
+        if kind == 0:
+            session.add_input(stamp, value)
+        elif kind == 1:
+            session.add_measurement(name, stamp, value)
+        else:
+            out[value] = session.predict_to(stamp)[1]
+    return out
 
 
 def _is_joint_state(params: Mapping[str, Any], name: str) -> bool:

@@ -26,13 +26,14 @@ from fusion_reference import (
     simulate,
     TS,
     X0,
+    zoh,
 )
 from sysid.bag.streams import read_stamped_streams, StreamRequest
 from sysid.bag.writing import BagWriter
 from sysid.cli import main
 from sysid.errors import BagError, ConfigError
 from sysid.estimators.fusion import FusedSteps, session_from_params
-from sysid.estimators.fusion_bag import fuse_bag, fusion_node_params
+from sysid.estimators.fusion_bag import fuse_bag, fusion_node_params, predicted_at
 
 OUTPUTS = {'ultrasonic': 'y_level', 'pressure': 'y_rate', 'flow': 'y_sum'}
 BASE_NS = 1_700_000_000_123_456_789  # wall-clock stamps: a float second keeps only us
@@ -280,3 +281,34 @@ def test_sysid_fuse_prints_the_table_and_writes_the_csv(tmp_path, capsys):
     assert summary['rmse']['position'] == pytest.approx(float(fused.rmse()[0]), rel=1e-12)
     assert main(['fuse', str(bag), '--params', str(params_file), '--skip', '-1']) == 1
     assert "--skip must be a finite number >= 0; got -1.0" in capsys.readouterr().err
+
+
+def test_predicted_at_is_the_posterior_at_a_measurement_and_its_prediction_between():
+    names = ('ultrasonic', 'pressure')
+    events, inputs = simulate(3.0, names, seed=12)
+    section = params(names)
+    streams = {name: ([BASE_NS + s for s, n, _ in events if n == name],
+                      [y for _, n, y in events if n == name]) for name in names}
+    u = ([BASE_NS + s for s, _ in inputs], [[v] for _, v in inputs])
+    at = [BASE_NS + k * 25 * MS for k in range(1, 110)]  # a 40 Hz controller
+    got = predicted_at(section, streams, u, at)
+    run = by_hand(section, events, inputs)
+    reference = sequential_filter(events, inputs, tuple(s for s in SENSORS if s.name in names))
+    checked = 0
+    for row, stamp in zip(got, at):
+        before = [s for s in run.stamp_ns if s <= stamp]
+        if not before:
+            np.testing.assert_array_equal(row, X0)  # the prior
+            continue
+        last = int(before[-1])
+        x = reference[last - BASE_NS]
+        # predicted from the last update over the inputs held in between (numpy ZOH)
+        points = sorted({last, stamp} | {BASE_NS + s for s, _ in inputs if last < BASE_NS + s
+                                         < stamp})
+        for a, b in zip(points[:-1], points[1:]):
+            held = [v for s, v in inputs if BASE_NS + s <= a]
+            Ad, Bd = zoh((b - a) / 1e9)
+            x = Ad @ x + Bd @ np.array([held[-1] if held else 0.0])
+        assert np.max(np.abs(row - x)) <= 1e-9, (stamp, row, x)
+        checked += 1
+    assert checked > 100
