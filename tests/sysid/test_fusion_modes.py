@@ -344,3 +344,49 @@ def test_observer_takes_no_gate_and_no_message_variance():
     with pytest.raises(ConfigError, match='use_message_variance needs mode time_varying'):
         FusionSession(discrete, Q, (replace(SENSORS[0], use_message_variance=True),),
                       FusedSteps(), mode='observer', poles=butterworth_z(1.0))
+
+
+@pytest.mark.parametrize('mode', ['ekf', 'ukf'])
+def test_gate_and_message_variance_work_in_the_nonlinear_modes(mode):
+    """An outlier beyond its sensor's gate is left out and counted; a message's R is used."""
+    names = ('ultrasonic', 'pressure')
+    events, inputs = measurements(names, seconds=3.0)
+    sensors = NL_SENSORS[:2]
+    outlier = next(i for i, (s, n, _) in enumerate(events) if n == 'pressure' and s > 10**9)
+    spoiled = list(events)
+    spoiled[outlier] = (events[outlier][0], 'pressure', events[outlier][2] + 5.0)
+    gated = run_fused(pendulum(), Q, sensors, streams_of(spoiled), input_stream(inputs),
+                      x0=X0, P0=P0, mode=mode, gate_false_alarm=1e-6)
+    without = [e for i, e in enumerate(events) if i != outlier]
+    clean = run_fused(pendulum(), Q, sensors, streams_of(without), input_stream(inputs),
+                      x0=X0, P0=P0, mode=mode, gate_false_alarm=1e-6)
+    assert gated.diagnostics['pressure']['gated'] == 1
+    assert gated.sensors[list(gated.stamp_ns).index(events[outlier][0])] == ('ultrasonic',)
+    np.testing.assert_allclose(gated.x_post, clean.x_post, rtol=0, atol=1e-9)
+    # R from each message: the same as a sensor with that R, different from the fixed one
+    varying = (sensors[0], replace(sensors[1], use_message_variance=True))
+    sink = FusedSteps()
+    session = FusionSession(pendulum(), Q, varying, sink, x0=X0, P0=P0, mode=mode)
+    timeline = sorted([(s, 0, i) for i, (s, _) in enumerate(inputs)] +
+                      [(s, 1, i) for i, (s, _, _) in enumerate(events)])
+    for _, kind, i in timeline:
+        if kind == 0:
+            session.add_input(inputs[i][0], [inputs[i][1]])
+        else:
+            stamp, name, y = events[i]
+            session.add_measurement(name, stamp, y, R=0.01 if name == 'pressure' else None)
+    from_messages = sink.run({})
+    larger = run_fused(pendulum(), Q, (sensors[0], replace(sensors[1], R=np.array([[0.01]]))),
+                       streams_of(events), input_stream(inputs), x0=X0, P0=P0, mode=mode)
+    np.testing.assert_allclose(from_messages.x_post, larger.x_post, rtol=0, atol=1e-12)
+    fixed = run_fused(pendulum(), Q, sensors, streams_of(events), input_stream(inputs),
+                      x0=X0, P0=P0, mode=mode)
+    assert float(np.max(np.abs(from_messages.x_post - fixed.x_post))) > 1e-4
+
+
+def test_observer_takes_at_most_eight_sensors():
+    discrete, _ = linear_rig()
+    nine = [Sensor(f's{k}', (0,), np.array([[0.01]])) for k in range(9)]
+    with pytest.raises(ConfigError, match='the observer takes at most 8 sensors'):
+        FusionSession(discrete, Q, nine, FusedSteps(), mode='observer',
+                      poles=butterworth_z(1.0))
