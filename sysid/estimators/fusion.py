@@ -785,9 +785,13 @@ def session_from_params(params: Mapping[str, Any], sink: FusionSink, *,
     if not observer and mode not in FUSION_MODES[:4]:
         raise ConfigError(f'mode must be one of {", ".join(FUSION_MODES[:4])} with sensors; '
                           f'got {mode!r}')
+    from sysid.io.nonlinear import is_nonlinear, plant_model_from_params
     if mode in ('ekf', 'ukf'):
-        from sysid.io.nonlinear import plant_model_from_params
         model: LinearModel | NonlinearModel = plant_model_from_params(params)
+    elif is_nonlinear(params):
+        raise ConfigError(f'{"the observer" if observer else "mode " + mode} needs a linear '
+                          f'model; use the kalman node with mode ekf or ukf for model.type '
+                          f'{params.get("model.type")}')
     else:
         model = model_from_params(params)
     linear = isinstance(model, LinearModel)

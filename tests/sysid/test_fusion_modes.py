@@ -15,7 +15,13 @@ from scipy.signal import place_poles
 from fusion_reference import A_C, B_C, C_ALL, MS, P0, Q, SENSORS, simulate, TS, X0, zoh
 from sysid.errors import ConfigError
 from sysid.estimators.ekf import ExtendedKalmanFilter
-from sysid.estimators.fusion import FusedSteps, FusionSession, run_fused, Sensor
+from sysid.estimators.fusion import (
+    FusedSteps,
+    FusionSession,
+    run_fused,
+    Sensor,
+    session_from_params,
+)
 from sysid.estimators.ukf import UnscentedKalmanFilter
 from sysid.models.nonlinear import NonlinearModel
 from sysid.models.statespace import LinearModel
@@ -390,3 +396,23 @@ def test_observer_takes_at_most_eight_sensors():
     with pytest.raises(ConfigError, match='the observer takes at most 8 sensors'):
         FusionSession(discrete, Q, nine, FusedSteps(), mode='observer',
                       poles=butterworth_z(1.0))
+
+
+TANK_PARAMS = {'Ts': 0.1, 'model.type': 'tank', 'model.parameter_names': ['k_pump', 'k_valve'],
+               'model.parameter_values': [0.01, 0.02], 'noise.Q': [1e-6], 'noise.R': [1e-3],
+               'sensors': ['level'], 'sensors.level.outputs': ['level']}
+
+
+def test_session_from_params_builds_the_nonlinear_modes_and_refuses_linear_ones_on_a_tank():
+    for mode in ('ekf', 'ukf'):
+        session = session_from_params({**TANK_PARAMS, 'mode': mode, 'ukf.alpha': 0.5},
+                                      FusedSteps())
+        assert session.mode == mode and isinstance(session.model, NonlinearModel)
+    for mode in ('steady_state', 'time_varying'):
+        with pytest.raises(ConfigError, match=f'^mode {mode} needs a linear model; use the '
+                                              'kalman node with mode ekf or ukf'):
+            session_from_params({**TANK_PARAMS, 'mode': mode}, FusedSteps())
+    with pytest.raises(ConfigError, match='^the observer needs a linear model'):
+        session_from_params(TANK_PARAMS, FusedSteps(), observer=True)
+    with pytest.raises(ConfigError, match='ukf.alpha must be in'):
+        session_from_params({**TANK_PARAMS, 'mode': 'ukf', 'ukf.alpha': 2.0}, FusedSteps())
