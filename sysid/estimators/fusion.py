@@ -799,6 +799,11 @@ def session_from_params(params: Mapping[str, Any], sink: FusionSink, *,
     continuous = continuous_model_from_params({**params, 'mode': 'time_varying'}) \
         if linear else None
     if observer:
+        given = [name for name in check_sensor_names(params.get('sensors') or ())
+                 if len(params.get(f'sensors.{name}.R') or ()) > 0]
+        if given:
+            raise ConfigError(f'sensors.{given[0]}.R: the observer weighs no noise (its gains '
+                              'come from its poles); remove it, or use the kalman node')
         Q, R = np.zeros((model.G.shape[1],) * 2), np.eye(model.p)  # the observer uses neither
         P0 = None
     else:

@@ -416,3 +416,16 @@ def test_session_from_params_builds_the_nonlinear_modes_and_refuses_linear_ones_
         session_from_params(TANK_PARAMS, FusedSteps(), observer=True)
     with pytest.raises(ConfigError, match='ukf.alpha must be in'):
         session_from_params({**TANK_PARAMS, 'mode': 'ukf', 'ukf.alpha': 2.0}, FusedSteps())
+
+
+def test_observer_params_refuse_a_sensor_r_it_would_ignore():
+    params = {'Ts': TS, 'model.type': 'state_space', 'model.continuous': True,
+              'model.A': A_C.ravel().tolist(), 'model.B': B_C.ravel().tolist(),
+              'model.C': C_ALL.ravel().tolist(), 'model.D': [0.0] * 3, 'Tr': 1.0,
+              'sensors': ['ultrasonic', 'pressure'], 'sensors.ultrasonic.outputs': ['y0'],
+              'sensors.pressure.outputs': ['y1']}
+    session = session_from_params(params, FusedSteps(), observer=True)
+    assert session.mode == 'observer'
+    with pytest.raises(ConfigError, match=r'^sensors.pressure.R: the observer weighs no noise'):
+        session_from_params({**params, 'sensors.pressure.R': [0.1]}, FusedSteps(),
+                            observer=True)
