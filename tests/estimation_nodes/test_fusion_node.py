@@ -578,3 +578,46 @@ def test_observer_refuses_an_unobservable_sensor_set_in_one_line(ros_domain, tmp
     assert result.returncode == 2 and 'Traceback' not in result.stderr, result.stderr
     assert len(lines) == 1 and lines[0].startswith('observer: error: sensors flow: the '
                                                    'observer cannot place its poles'), lines
+
+
+def test_observer_publish_rate_predicts_without_a_covariance(ros_domain, tmp_path):
+    """The observer, sensor-only (input_topic ''), at publish_rate 50: ~/estimate_now is the
+    prediction of an estimate to its stamp (u = 0), and no covariance topic exists."""
+    path = _observer_file(tmp_path, ('ultrasonic',), RIG_MODEL, OUTPUTS)
+    graph = Graph(ros_domain, tmp_path)
+    try:
+        graph.collector.subscribe(['observer/estimate', 'observer/estimate_now'])
+        graph.start('observer', 'observer', '--params-file', str(path), '-p',
+                    'publish_rate:=50.0', '-p', "input_topic:=''")
+        pub = graph.node.create_publisher(JointState, 'sensors/ultrasonic', DATA_QOS)
+        graph.spin_until(lambda: pub.get_subscription_count() > 0, 'the node subscribes')
+        graph.collector.wait_matched(['observer/estimate', 'observer/estimate_now'],
+                                     timeout=30.0)
+        graph.spin_until(lambda: graph.status('/observer') is not None, 'first diagnostics')
+        clock = graph.node.get_clock()
+        now = graph.collector.series['observer/estimate_now']
+        rng = np.random.default_rng(4)
+        due = time.monotonic()
+        while len(now.stamps) < 60:  # 20 Hz measurements until 60 predictions came
+            if time.monotonic() >= due:
+                pub.publish(joint_state(['y_level'], rng.normal(0, 0.1, 1),
+                                        clock.now().nanoseconds))
+                due += 0.05
+            graph.spin(0.002)
+            assert time.monotonic() < due + 30.0, 'timed out: 60 estimates now'
+        topics = {name for name, _ in graph.node.get_topic_names_and_types()}
+    finally:
+        graph.close()
+    estimates = graph.collector.series['observer/estimate']
+    fused = sorted(zip(estimates.stamps, map(tuple, estimates.values())))
+    fused_stamps = [s for s, _ in fused]
+    checked = 0
+    for stamp, x_now in zip(now.stamps[5:], now.values()[5:]):
+        at = int(np.searchsorted(fused_stamps, stamp, side='right'))
+        errors = [float(np.max(np.abs(zoh((stamp - s) / 1e9)[0] @ np.array(x) - x_now)))
+                  for s, x in fused[max(0, at - 4):at]]
+        assert errors and min(errors) <= 1e-9, (stamp, errors)
+        checked += 1
+    assert checked >= 50
+    assert '/observer/estimate_now' in topics
+    assert not {'/observer/covariance', '/observer/covariance_now'} & topics
