@@ -316,6 +316,13 @@ def counter_growth(before: dict[str, Any] | None,
     return growth
 
 
+def _grown(growth: dict[str, int] | None) -> str:
+    """Return the counters other than samples and updates that grew, as JSON."""
+    return json.dumps(growth if growth is None else {
+        key: value for key, value in growth.items()
+        if value and not key.endswith(('samples', 'updates'))})
+
+
 def load_verdict(phase: Phase, tail_p50_ms: float | None, growth: dict[str, int] | None,
                  fusion: bool) -> bool:
     """
@@ -342,22 +349,24 @@ def measure(name: str, rep: int) -> dict[str, Any]:
     try:
         out: dict[str, Any] = {'startup_s': node.startup_s, 'qos': node.qos}
         node.driver.run(LATENCY_RATE, WARMUP_SECONDS)
+        fusion = name.startswith('fusion')
+
+        def counters() -> dict[str, Any] | None:
+            return node.driver.diagnostics_after(time.time_ns()) if fusion else None
+        start = counters()
         cpu = rd.cpu_s(node.proc.pid)
         phase = node.driver.run(LATENCY_RATE, LATENCY_SECONDS)
         cpu = rd.cpu_s(node.proc.pid) - cpu
         lat = phase.latency_ms()
+        before = counters()
         out['latency'] = {**rd.describe(lat), 'sent': len(phase.sent),
                           'received': phase.returned(), 'refused': phase.refused,
-                          'cpu_us': cpu / max(1, len(phase.sent)) * 1e6}
-        time.sleep(0.5)
-        before = node.driver.diagnostics_after(time.time_ns()) if name.startswith('fusion') \
-            else None
+                          'cpu_us': cpu / max(1, len(phase.sent)) * 1e6,
+                          'counters': counter_growth(start, before)}
         cpu = rd.cpu_s(node.proc.pid)
         phase = node.driver.run(LOAD_RATE, LOAD_SECONDS)
         cpu = rd.cpu_s(node.proc.pid) - cpu
-        after = node.driver.diagnostics_after(time.time_ns()) if name.startswith('fusion') \
-            else None
-        growth = counter_growth(before, after)
+        growth = counter_growth(before, counters())
         lat = phase.latency_ms()
         tail = lat[-max(1, lat.size // 10):] if lat.size else lat
         tail_p50 = float(np.median(tail)) if tail.size else None
@@ -368,14 +377,15 @@ def measure(name: str, rep: int) -> dict[str, Any]:
                        'tail_p50_ms': tail_p50,
                        'cpu_us': cpu / max(1, len(phase.sent)) * 1e6,
                        'counters': growth,
-                       'ok': load_verdict(phase, tail_p50, growth, name.startswith('fusion'))}
+                       'ok': load_verdict(phase, tail_p50, growth, fusion)}
         out['load_average'] = os.getloadavg()[0]
         print(f'{name} rep {rep}: start-up {node.startup_s:.2f} s; 100 Hz each: p50 '
               f'{out["latency"]["p50"]:.3f} ms, p99 {out["latency"]["p99"]:.3f} ms, '
               f'{out["latency"]["received"]}/{out["latency"]["sent"]}; 1 kHz: '
               f'{out["load"]["received"]}/{out["load"]["sent"]} received, '
               f'p50 {out["load"]["p50"]:.3f} ms, p99 {out["load"]["p99"]:.3f} ms, '
-              f'ok {out["load"]["ok"]}, counters {json.dumps(growth)}; load average '
+              f'ok {out["load"]["ok"]}; counters that grew, 100 Hz '
+              f'{_grown(out["latency"]["counters"])}, 1 kHz {_grown(growth)}; load average '
               f'{out["load_average"]:.2f}; QoS {node.qos}', file=sys.stderr, flush=True)
         return out
     finally:
@@ -441,6 +451,7 @@ def summarize(runs: list[dict[str, Any]]) -> dict[str, Any]:
     out['load_ok'] = [r['load']['ok'] for r in runs]
     out['qos'] = runs[0]['qos']
     out['load_runs'] = [r['load'] for r in runs]
+    out['latency_runs'] = [r['latency'] for r in runs]
     return out
 
 

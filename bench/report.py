@@ -153,6 +153,12 @@ def fusion_rows(fusion: dict[str, Any]) -> list[str]:
                     if phase == 'latency' and key.startswith('fusion') else '- (measured)'
                 lines.append(f'| latency publish -> output, {what}, {q}, {label} | {fmt(ref)} '
                              f'| {fmt(fig)} | {r:.2f}x | {gtext} |')
+    for key, label in names:
+        counts = [(run.get('counters') or {}).get('reruns') for run in
+                  fusion[key].get('latency_runs', [])]
+        if any(count is not None for count in counts):
+            lines.append(f'| re-runs during the 100 Hz latency runs, {label} | - | '
+                         f'{", ".join(str(c) for c in counts)} | - | - (measured) |')
     for key, label in [('relay', 'the relay of the three topics')] + names:
         runs = fusion[key].get('load_runs', [])
         if not runs:
