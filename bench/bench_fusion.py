@@ -41,6 +41,7 @@ from typing import Any, Iterator
 
 from common import BENCH_DIR, figure, OUT_DIR, ROOT, ros_env, save_results
 from diagnostic_msgs.msg import DiagnosticArray
+from fusion_verdict import counter_growth, kept_up
 import numpy as np
 from rclpy.node import Node
 import ros_driver as rd
@@ -57,15 +58,11 @@ WARMUP_SECONDS = 1.0
 #: The sensors of config/tank_fusion.yaml: name (its topic plant/NAME), output, noise std.
 SENSORS = (('ultrasonic', 'level_ultrasonic', 0.1), ('pressure', 'level_pressure', 0.01),
            ('flow', 'outflow', 0.05))
+SENSOR_NAMES = tuple(name for name, _, _ in SENSORS)
 #: The tank at rest: level 1, no outflow disturbance, pump 0 (an equilibrium of the model).
 TRUE_OUTPUT = {'level_ultrasonic': 1.0, 'level_pressure': 1.0, 'outflow': 0.0}
 #: Stamps start here [ns]; each phase goes on from where the last one ended.
 FIRST_STAMP_NS = 1_000_000_000
-#: A run whose last tenth has a median latency beyond this [ms] was queueing (not kept up).
-BACKLOG_MS = 20.0
-#: Counters of the fusion node's diagnostics that must not grow during a run.
-MUST_STAY = ('late', 'rejected', 'duplicates', 'gated')
-MUST_STAY_TOTAL = ('late_inputs', 'rejected_inputs', 'off_grid', 'callback_errors')
 
 
 #: What the bench's params file (written at run time) sets for every fusion node, after
@@ -296,51 +293,11 @@ class NodeUnderTest:
         self.driver.close()
 
 
-def _diag_int(statuses: dict[str, dict[str, str]], status: str, key: str) -> int:
-    return int(statuses.get(status, {}).get(key, 0))
-
-
-def counter_growth(before: dict[str, Any] | None,
-                   after: dict[str, Any] | None) -> dict[str, int] | None:
-    """How much each counter of the fusion node's diagnostics grew over a run."""
-    if before is None or after is None:
-        return None
-    growth = {}
-    for name, _, _ in SENSORS:
-        status = f'/kalman: {name}'
-        for key in ('samples', *MUST_STAY, 'timeouts'):
-            growth[f'{name}.{key}'] = _diag_int(after, status, key) - \
-                _diag_int(before, status, key)
-    for key in ('updates', 'reruns', *MUST_STAY_TOTAL):
-        growth[key] = _diag_int(after, '/kalman', key) - _diag_int(before, '/kalman', key)
-    return growth
-
-
 def _grown(growth: dict[str, int] | None) -> str:
     """Return the counters other than samples and updates that grew, as JSON."""
     return json.dumps(growth if growth is None else {
         key: value for key, value in growth.items()
         if value and not key.endswith(('samples', 'updates'))})
-
-
-def load_verdict(phase: Phase, tail_p50_ms: float | None, growth: dict[str, int] | None,
-                 fusion: bool) -> bool:
-    """
-    Return whether nothing was lost and the node kept up.
-
-    Every message came back, none queued at the end (the median latency of the last tenth
-    under BACKLOG_MS), and (fusion) the node counted each one. A reliable keep-all reader
-    that falls behind loses nothing, but its latency grows without bound (bench_nodes.py's
-    sustained rate checks the same).
-    """
-    ok = not phase.refused and phase.returned() == len(phase.sent) and \
-        tail_p50_ms is not None and tail_p50_ms < BACKLOG_MS
-    if fusion:
-        ok = ok and growth is not None and all(
-            growth[f'{name}.samples'] == phase.sent_per_sensor[name] and
-            not any(growth[f'{name}.{key}'] for key in MUST_STAY) for name, _, _ in SENSORS) \
-            and not any(growth[key] for key in MUST_STAY_TOTAL)
-    return ok
 
 
 def measure(name: str, rep: int) -> dict[str, Any]:
@@ -362,11 +319,11 @@ def measure(name: str, rep: int) -> dict[str, Any]:
         out['latency'] = {**rd.describe(lat), 'sent': len(phase.sent),
                           'received': phase.returned(), 'refused': phase.refused,
                           'cpu_us': cpu / max(1, len(phase.sent)) * 1e6,
-                          'counters': counter_growth(start, before)}
+                          'counters': counter_growth(SENSOR_NAMES, start, before)}
         cpu = rd.cpu_s(node.proc.pid)
         phase = node.driver.run(LOAD_RATE, LOAD_SECONDS)
         cpu = rd.cpu_s(node.proc.pid) - cpu
-        growth = counter_growth(before, counters())
+        growth = counter_growth(SENSOR_NAMES, before, counters())
         lat = phase.latency_ms()
         tail = lat[-max(1, lat.size // 10):] if lat.size else lat
         tail_p50 = float(np.median(tail)) if tail.size else None
@@ -377,7 +334,10 @@ def measure(name: str, rep: int) -> dict[str, Any]:
                        'tail_p50_ms': tail_p50,
                        'cpu_us': cpu / max(1, len(phase.sent)) * 1e6,
                        'counters': growth,
-                       'ok': load_verdict(phase, tail_p50, growth, fusion)}
+                       'ok': kept_up(sent=len(phase.sent), returned=phase.returned(),
+                                     refused=phase.refused, tail_p50_ms=tail_p50,
+                                     sent_per_sensor=phase.sent_per_sensor if fusion else None,
+                                     growth=growth)}
         out['load_average'] = os.getloadavg()[0]
         print(f'{name} rep {rep}: start-up {node.startup_s:.2f} s; 100 Hz each: p50 '
               f'{out["latency"]["p50"]:.3f} ms, p99 {out["latency"]["p99"]:.3f} ms, '
