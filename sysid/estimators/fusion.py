@@ -7,8 +7,8 @@ as they come (stamps in ns) and keeps one estimate:
 
 - the filter predicts over the real interval between two events (a continuous model: exact
   ZOH at the interval, process noise scaled by interval / Ts as in
-  :class:`~sysid.estimators.stamped.StampedEstimator`; a discrete model: whole Ts steps),
-  the input held from its stamp on;
+  :class:`~sysid.estimators.stamped.StampedEstimator`; a continuous nonlinear model: its
+  RK4 over the interval; a discrete model: whole Ts steps), the input held from its stamp;
 - the measurements of one stamp are one update with their rows of C and their R stacked;
 - a history of ``history_length`` seconds (posterior states and covariances, inputs and
   measurements) is kept: a measurement or input older than the newest measurement used is
@@ -280,7 +280,7 @@ class FusionSession:
         self._history = _History()
         self._stacks: dict[tuple[str, ...], Stack] = {}
         # h of a nonlinear model may depend on u: an input at the newest stamp re-runs it
-        self._feedthrough = nonlinear or bool(np.any(getattr(model, 'D', 0.0)))
+        self._feedthrough = not isinstance(model, LinearModel) or bool(np.any(model.D))
         self._limit = value_limit(model)  # larger values are refused (as the guard does)
         self.counts = {name: SensorCounts(gate_nis=gate_threshold(gate_false_alarm,
                                                                   len(sensor.outputs)))
