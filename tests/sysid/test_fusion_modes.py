@@ -235,7 +235,9 @@ def test_on_a_linear_model_ekf_and_ukf_equal_the_linear_fused_filter(mode, alpha
     other = run_fused(discrete, Q, SENSORS, streams_of(events), input_stream(inputs),
                       mode=mode, ukf=None if alpha is None else (alpha, 2.0, 0.0), **common)
     np.testing.assert_array_equal(other.stamp_ns, linear.stamp_ns)
-    # off the grid (stamps 7 ms + k 50, 500 and 143 ms): real intervals in both
+    # off the grid (stamps 7 ms + k 50, 500 and 143 ms): real intervals in both. With alpha
+    # 1e-3 the UKF sums sigma points with weights of size 1e6: its round-off reaches 1.6e-10
+    # here (alpha 1: 2e-16), inside 1e-9 for these fixed data
     np.testing.assert_allclose(other.x_post, linear.x_post, rtol=0, atol=1e-9)
     np.testing.assert_allclose(other.P_post, linear.P_post, rtol=0, atol=1e-9)
 
