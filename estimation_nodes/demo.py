@@ -4,9 +4,13 @@ demo: the main job, end to end, faster than real time.
 1. The water tank: plant, Kalman filter (time-varying and steady-state) and Luenberger
    observer as separate node processes over DDS; prints the RMSE of each estimate against
    the true state and plots them.
-2. The FOPDT plant (T = 5 s, K = 2, tau = 3 s) under PRBS, recorded to an MCAP bag;
+2. The tank with three sensors (config/tank_fusion.yaml: ultrasonic 20 Hz, pressure 2 Hz
+   0.3 s late, outflow 6.7 Hz), each on its own topic, fused by a kalman node; prints the
+   level RMSE of the fused estimate against each sensor alone and the one-topic filter of
+   config/tank.yaml, writes the table and a plot.
+3. The FOPDT plant (T = 5 s, K = 2, tau = 3 s) under PRBS, recorded to an MCAP bag;
    identifies T, K, tau from the bag; prints identified against true.
-3. A fresh FOPDT run with one Kalman filter on the true model and one on the identified
+4. A fresh FOPDT run with one Kalman filter on the true model and one on the identified
    model; prints both RMSEs.
 
 DDS stays on this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on a domain id of its
@@ -28,12 +32,23 @@ from estimation_nodes.pipeline import config_path, NodeSpec, params_file_for, ru
 from sysid.bag.signals import read_signal
 from sysid.errors import SysidError
 from sysid.estimators.evaluation import align_by_stamp, rmse
+from sysid.estimators.fusion_bag import measured_states, predicted_at
+from sysid.estimators.session import run_stamped
 from sysid.ident.data import align_io
 from sysid.ident.fopdt.fit import fit_fopdt
-from sysid.io.config import load_params
+from sysid.io.config import (
+    continuous_model_from_params,
+    guard_settings_from_params,
+    kalman_from_params,
+    load_params,
+    model_from_params,
+    operating_point,
+    timing_from_params,
+)
 from sysid.io.paramfile import write_fopdt_params
 from sysid.plots.estimates import plot_estimates
 from sysid.plots.fopdt import plot_fopdt_fit
+from sysid.plots.fusion import plot_fused
 
 __all__ = ['main']
 
@@ -85,7 +100,7 @@ def tank(out: Path, domain: int, duration: float, rate: float) -> dict[str, np.n
     """Stage 1: run the tank with both Kalman modes and the observer; table and plot."""
     dt = float(load_params(config_path('tank.yaml'), 'plant')['Ts'])
     samples = int(round(duration / dt))
-    _say(f'[1/3] water tank: plant, kalman (time-varying, steady-state), observer; '
+    _say(f'[1/4] water tank: plant, kalman (time-varying, steady-state), observer; '
          f'{duration:g} s simulated at {rate:g}x real time')
     series = run_pipeline(domain, NodeSpec('plant', [config_path('tank.yaml')],
                                            {'real_time_factor': str(rate)}),
@@ -114,6 +129,100 @@ def tank(out: Path, domain: int, duration: float, rate: float) -> dict[str, np.n
     return _rmse_table(truth.values(), measured, estimates, 0)
 
 
+#: The sensor of the rig that config/tank.yaml's one-topic filter stands for: its level
+#: sensor has the ultrasonic one's noise (std 0.1) and its Q per second is the rig's.
+SINGLE_SENSOR = 'ultrasonic'
+FUSION_SKIP_S = 5.0
+FUSION_HISTORY_S = 5.0
+
+
+def fusion(out: Path, domain: int, duration: float, rate: float) -> dict[str, np.ndarray]:
+    """Stage 2: the tank's three sensors fused by a kalman node; RMSE table and plot."""
+    config = config_path('tank_fusion.yaml')
+    section = load_params(config, 'kalman')
+    dt = float(section['Ts'])
+    samples = int(round(duration / dt))
+    plant = load_params(config, 'plant')
+    names = [str(name) for name in section['sensors']]
+    topics = {name: str(section.get(f'sensors.{name}.topic') or f'plant/{name}')
+              for name in names}
+    every = {name: int(plant.get(f'sensors.{name}.every') or 1) for name in names}
+    _say(f'\n[2/4] water tank with three sensors on their own topics ({", ".join(names)}), '
+         f'fused by a kalman node; {duration:g} s simulated at {rate:g}x real time')
+    # A longer history than the file's 1 s: faster than real time on a busy machine, the
+    # node's executor may take the 20 Hz sensor's backlog after the other sensors', more
+    # than 1 s of stamps late, and drop it; 5 s re-runs it instead (the same estimates).
+    section['history_length'] = FUSION_HISTORY_S
+    fused = params_file_for(out, config, 'kalman', history_length=FUSION_HISTORY_S)
+    kalman = NodeSpec('kalman', [fused], outputs=['kalman/estimate'],
+                      inputs=('plant/input', *topics.values()))
+    series = run_pipeline(domain, NodeSpec('plant', [config], {'real_time_factor': str(rate)}),
+                          [kalman], samples, out / 'logs' / 'fusion', plant_subscribers=2,
+                          progress=_progress('fusion'),
+                          source_topics=('plant/input', *topics.values(), 'plant/state'),
+                          expected={topics[name]: -(-samples // every[name])
+                                    for name in names})
+    truth = series['plant/state']
+    at = truth.stamps
+    streams = {name: (series[topics[name]].stamps, series[topics[name]].values())
+               for name in names}
+    inputs = (series['plant/input'].stamps, series['plant/input'].values())
+    estimate = series['kalman/estimate']  # re-published after a re-run: the last one counts
+    live = align_by_stamp(at, estimate.stamps, estimate.values())
+    agreement = float(np.nanmax(np.abs(live - predicted_at(section, streams, inputs, at))))
+    estimates = {'fused (kalman node)': live}
+    for name in names:
+        estimates[f'{name} alone'] = predicted_at({**section, 'sensors': [name]},
+                                                  {name: streams[name]}, inputs, at)
+    single = _one_topic_filter(series['plant/input'], series[topics[SINGLE_SENSOR]], at)
+    estimates[f'one topic ({SINGLE_SENSOR})'] = single
+    skip = min(int(round(FUSION_SKIP_S / dt)), samples // 2)
+    values = truth.values()
+    table = {label: np.array([rmse(values[:, :1], est[:, :1])[0],
+                              rmse(values[:, :1], est[:, :1], skip)[0]])
+             for label, est in estimates.items()}
+    lines = [f'Level RMSE against the true level at every plant sample ({1 / dt:g} Hz, '
+             f'{samples} samples): the estimate a controller sampling there gets (x(t|t) at '
+             'a measurement, else predicted), final values after the re-runs of the late '
+             'pressure. "fused" is the live kalman node\'s ~/estimate on '
+             f'config/tank_fusion.yaml (history_length {FUSION_HISTORY_S:g} s); each sensor '
+             'alone (offline, '
+             'sysid.estimators.fusion_bag.predicted_at) and the one-topic filter of '
+             f'config/tank.yaml on the {SINGLE_SENSOR} topic (offline, sysid.run_stamped) ran '
+             'on the same recorded streams. The level is not observable from the outflow '
+             f'alone. Live node against the offline fused run: max |diff| = {agreement:.3g}; '
+             f'estimates at {int(np.count_nonzero(~np.isnan(live[:, 0])))} of {samples} '
+             'samples.',
+             f'  {"estimate":<24}{"all samples":>14}{f"after {skip * dt:g} s":>14}']
+    lines += [f'  {label:<24}{row[0]:>14.5f}{row[1]:>14.5f}' for label, row in table.items()]
+    _say('\n'.join(lines))
+    (out / 'fusion_rmse.txt').write_text('\n'.join(lines) + '\n')
+    model = model_from_params(section)
+    rows = {name: tuple(model.output_names.index(output) for output in
+                        section.get(f'sensors.{name}.outputs') or model.output_names)
+            for name in names}
+    measured = measured_states(model, {name: (*streams[name], rows[name]) for name in names})
+    plot = plot_fused(out / 'fusion_estimates.png', truth.names,
+                      {'fused (kalman node)': (truth.times(), live),
+                       f'one topic ({SINGLE_SENSOR})': (truth.times(), single)},
+                      (truth.times(), values), measured,
+                      title='Water tank, three sensors: true, measured, fused and one-topic '
+                            'estimates')
+    _say(f'  table: {out / "fusion_rmse.txt"}\n  plot: {plot}')
+    return table
+
+
+def _one_topic_filter(u: Series, y: Series, at: list[int]) -> np.ndarray:
+    """config/tank.yaml's kalman on one sensor's stream, as the one-topic node runs it."""
+    single = load_params(config_path('tank.yaml'), 'kalman')
+    model = model_from_params(single)
+    u0, y0 = operating_point(single, model)
+    run = run_stamped(lambda: kalman_from_params(single), timing_from_params(single, model),
+                      continuous_model_from_params(single), u.stamps, u.values(), y.stamps,
+                      y.values(), guard_settings_from_params(single), u0, y0)
+    return align_by_stamp(at, list(run.stamp_ns), run.fields['x_post'])
+
+
 def identify(out: Path, domain: int, samples: int, rate: float) -> Path:
     """Stage 2: record the FOPDT plant under PRBS and fit T, K, tau from the bag."""
     bag = out / 'fopdt_bag'
@@ -121,7 +230,7 @@ def identify(out: Path, domain: int, samples: int, rate: float) -> Path:
         shutil.rmtree(bag)  # the previous demo run's bag; record refuses to overwrite
     plant = load_params(config_path('plant_fopdt.yaml'), 'plant')
     truth = {key: float(plant[f'model.{key}']) for key in ('T', 'K', 'tau')}
-    _say(f'\n[2/3] FOPDT plant T={truth["T"]:g} s, K={truth["K"]:g}, tau={truth["tau"]:g} s '
+    _say(f'\n[3/4] FOPDT plant T={truth["T"]:g} s, K={truth["K"]:g}, tau={truth["tau"]:g} s '
          f'under PRBS, recorded to {bag} '
          f'({samples} samples)')
     record = NodeSpec('record', params={'output': str(bag), 'max_messages': str(3 * samples)},
@@ -150,7 +259,7 @@ def identify(out: Path, domain: int, samples: int, rate: float) -> Path:
 def compare(out: Path, domain: int, model_file: Path, samples: int,
             rate: float) -> tuple[float, float]:
     """Stage 3: Kalman filters with the true and the identified model on a fresh run."""
-    _say(f'\n[3/3] new FOPDT run ({samples} samples, other noise and PRBS seeds): Kalman '
+    _say(f'\n[4/4] new FOPDT run ({samples} samples, other noise and PRBS seeds): Kalman '
          'filter with the true model beside one with the identified model')
     identified = params_file_for(out, model_file, 'kalman', 'kalman_identified')
     nodes = [NodeSpec('kalman', [config_path('kalman_fopdt.yaml')],
@@ -188,8 +297,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='real-time factor of the simulations (default 50)')
     parser.add_argument('--fopdt-samples', type=int, default=3000,
                         help='samples of each FOPDT run (default 3000)')
+    parser.add_argument('--fusion-duration', type=float, default=12.0,
+                        help='simulated seconds of the three-sensor tank run (default 12)')
+    parser.add_argument('--fusion-rate', type=float, default=4.0,
+                        help='real-time factor of the three-sensor run (default 4: the fusing '
+                             'node takes about 200 messages per second then and must keep up)')
     parser.add_argument('--tank-only', action='store_true',
-                        help='run stage 1 only (no recording or identification)')
+                        help='run stage 1 only (no fusion, recording or identification)')
     args = parser.parse_args(argv)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)  # the venv of a pip install
@@ -199,6 +313,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         tank(args.out, domain, args.duration, args.rate)
         if not args.tank_only:
+            fusion(args.out, domain, args.fusion_duration, args.fusion_rate)
             model_file = identify(args.out, domain, args.fopdt_samples, args.rate)
             compare(args.out, domain, model_file, args.fopdt_samples, args.rate)
     except (SysidError, RuntimeError) as err:

@@ -16,7 +16,7 @@ import signal
 import subprocess
 import sys
 import time
-from typing import Callable, Iterable, Sequence
+from typing import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,19 +33,26 @@ from estimation_nodes.qos import DATA_QOS
 from sysid.io.config import load_params
 from sysid.timebase import to_seconds
 
-__all__ = ['Collector', 'LOSSLESS_INPUTS', 'NodeSpec', 'Series', 'config_path', 'executable',
-           'package_prefix', 'params_file_for', 'run_pipeline']
+__all__ = ['Collector', 'ESTIMATOR_INPUTS', 'LOSSLESS_INPUTS', 'NodeSpec', 'Series',
+           'config_path', 'executable', 'lossless', 'package_prefix', 'params_file_for',
+           'run_pipeline']
 
 Array = NDArray[np.float64]
 PLANT_TOPICS = ('plant/input', 'plant/measurement', 'plant/state')
 ESTIMATORS = ('kalman', 'observer', 'rls')
 
+
+def lossless(topics: Sequence[str]) -> dict[str, str]:
+    """Return the QoS overrides that make an estimator's subscriptions of ``topics`` lossless."""
+    return {f'qos_overrides./{topic}.subscription.{policy}': value for topic in topics
+            for policy, value in (('reliability', 'reliable'), ('history', 'keep_all'))}
+
+
 #: The estimators' subscriptions default to best-effort (to hear sensor drivers); a run
 #: faster than real time that must not lose a sample asks for reliable, keep-all delivery
 #: through the standard QoS override parameters.
-LOSSLESS_INPUTS = {f'qos_overrides./{topic}.subscription.{policy}': value
-                   for topic in ('plant/input', 'plant/measurement')
-                   for policy, value in (('reliability', 'reliable'), ('history', 'keep_all'))}
+ESTIMATOR_INPUTS = ('plant/input', 'plant/measurement')
+LOSSLESS_INPUTS = lossless(ESTIMATOR_INPUTS)
 
 #: With nothing lost in delivery, a measurement of such a run waits out a paused machine (a
 #: busy host, a stopped VM) for its input, rather than take the held input after the
@@ -93,7 +100,12 @@ def params_file_for(directory: Path, source: Path, node: str, new_node: str | No
 
 @dataclass(frozen=True)
 class NodeSpec:
-    """One node process: executable, params files, single parameters and remappings."""
+    """
+    One node process: executable, params files, single parameters and remappings.
+
+    ``inputs``: the topics an estimator subscribes (a kalman with sensors: plant/input and
+    its sensor topics), made lossless by the QoS overrides of :func:`lossless`.
+    """
 
     executable: str
     params_files: Sequence[Path] = ()
@@ -101,6 +113,7 @@ class NodeSpec:
     remaps: dict[str, str] = field(default_factory=dict)
     outputs: Sequence[str] = ()
     stops_by_itself: bool = False
+    inputs: Sequence[str] = ESTIMATOR_INPUTS
 
     def command(self) -> list[str]:
         """Return the command line, as ``ros2 run estimation_nodes EXE --ros-args ...`` has it."""
@@ -109,7 +122,7 @@ class NodeSpec:
             cmd += ['--params-file', str(path)]
         params = self.params
         if self.executable in ESTIMATORS:
-            params = {**LOSSLESS_INPUTS, **PATIENT_INPUTS, **params}
+            params = {**lossless(self.inputs), **PATIENT_INPUTS, **params}
         for name, value in params.items():
             cmd += ['-p', f'{name}:={value}']
         for old, new in self.remaps.items():
@@ -211,12 +224,15 @@ def _stop(processes: Sequence[subprocess.Popen[bytes]], timeout: float = 10.0) -
 def run_pipeline(domain_id: int, plant: NodeSpec, nodes: Sequence[NodeSpec], samples: int,
                  log_dir: Path, timeout: float = 120.0, plant_subscribers: int | None = None,
                  progress: Callable[[int, int], None] | None = None,
-                 source_topics: Sequence[str] = PLANT_TOPICS) -> dict[str, Series]:
+                 source_topics: Sequence[str] = PLANT_TOPICS,
+                 expected: Mapping[str, int] | None = None) -> dict[str, Series]:
     """
     Start ``nodes``, then ``plant`` for ``samples`` samples; return every collected topic.
 
     ``plant`` may also be a ``replay`` node, which publishes ``source_topics`` (the plant's
-    three topics by default) and waits for its subscribers the same way.
+    three topics by default) and waits for its subscribers the same way. ``expected``
+    gives the messages of a source topic that carries fewer than ``samples`` (a sensor of
+    the plant publishing every few samples).
 
     Each node's ``outputs`` are collected, and so are the plant's three topics. The plant
     starts when plant/input and plant/measurement have ``plant_subscribers`` subscribers
@@ -252,7 +268,7 @@ def run_pipeline(domain_id: int, plant: NodeSpec, nodes: Sequence[NodeSpec], sam
         plant_proc = start(_source_spec(plant, nodes, samples, count), plant.executable)
 
         def outputs_done() -> bool:
-            return all(len(collector.series[t].stamps) >= samples
+            return all(len(collector.series[t].stamps) >= (expected or {}).get(t, samples)
                        for t in (*source_topics, *outputs))
 
         deadline = time.monotonic() + timeout

@@ -32,7 +32,8 @@ from sysid.estimators.guard import DEFAULT_GATE_FALSE_ALARM
 from sysid.models.nonlinear import NonlinearModel
 from sysid.models.statespace import LinearModel
 
-__all__ = ['FUSE_ORDERS', 'FusedBag', 'fuse_bag', 'fusion_node_params', 'predicted_at']
+__all__ = ['FUSE_ORDERS', 'FusedBag', 'fuse_bag', 'fusion_node_params', 'measured_states',
+           'predicted_at']
 
 Array = NDArray[np.float64]
 
@@ -91,30 +92,39 @@ class FusedBag:
                               [int(s) for s in self.truth.stamp_ns], self.truth.values)
 
     def measured_states(self) -> dict[str, tuple[Array, Array, int]]:
-        """
-        Each sensor output that measures one state (y = gain x_i), as (t [s], y / gain, i).
-
-        For plots beside the estimate; a nonlinear model's outputs are no rows of C: none.
-        """
-        model = self.model
-        if not isinstance(model, LinearModel):
-            return {}
-        points = {}
-        for name, stream in self.streams.items():
-            for column, row in enumerate(self.sensor_rows[name]):
-                nonzero = np.flatnonzero(model.C[row])
-                if nonzero.size == 1:
-                    state = int(nonzero[0])
-                    label = name if len(stream.names) == 1 else \
-                        f'{name}: {model.output_names[row]}'
-                    points[label] = (stream.stamp_ns / 1e9,
-                                     stream.values[:, column] / model.C[row, state], state)
-        return points
+        """Return :func:`measured_states` of this run's sensors."""
+        return measured_states(self.model, {
+            name: (stream.stamp_ns, stream.values, self.sensor_rows[name])
+            for name, stream in self.streams.items()})
 
     def rmse(self, skip: int = 0) -> Array | None:
         """RMSE per state of the fused estimate against the truth, from stamp ``skip`` on."""
         truth = self.truth_at_stamps()
         return None if truth is None else rmse(truth, self.run.x_post, skip)
+
+
+def measured_states(model: LinearModel | NonlinearModel,
+                    streams: Mapping[str, tuple[Any, Any, Sequence[int]]]
+                    ) -> dict[str, tuple[Array, Array, int]]:
+    """
+    Return each sensor output that measures one state (y = c x_i) as (t [s], y / c, i).
+
+    For plots beside the estimate. ``streams``: per sensor its stamps [ns], values (N, q)
+    and rows of C. A nonlinear model's outputs are no rows of C: none is returned.
+    """
+    if not isinstance(model, LinearModel):
+        return {}
+    points = {}
+    for name, (stamps, values, rows) in streams.items():
+        t = np.asarray(stamps, dtype=np.int64) / 1e9
+        ys = np.asarray(values, dtype=float).reshape(len(t), len(rows))
+        for column, row in enumerate(rows):
+            nonzero = np.flatnonzero(model.C[row])
+            if nonzero.size == 1:
+                state = int(nonzero[0])
+                label = name if len(rows) == 1 else f'{name}: {model.output_names[row]}'
+                points[label] = (t, ys[:, column] / model.C[row, state], state)
+    return points
 
 
 def fusion_node_params(params: Mapping[str, Any]) -> dict[str, Any]:

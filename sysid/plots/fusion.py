@@ -46,18 +46,30 @@ def plot_fused(path: str | Path, state_names: Sequence[str],
     fig = Figure(figsize=(10, 2.8 * n + 0.6))
     FigureCanvasAgg(fig)
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)
+    points = dict(measurements or {})
+    # one colour per label in every panel; times from the first sample on
+    colours = {label: f'C{k % 10}' for k, label in enumerate([*points, *estimates])}
+    times = [np.asarray(t, dtype=float) for t, _, _ in points.values()]
+    times += [np.asarray(t, dtype=float) for t, _ in estimates.values()]
+    times += [] if truth is None else [np.asarray(truth[0], dtype=float)]
+    t0 = min((float(t[0]) for t in times if t.size), default=0.0)
     for i, ax in enumerate(axes[:, 0]):
-        for label, (t, values, state) in (measurements or {}).items():
+        for k, (label, (t, values, state)) in enumerate(points.items()):
             if state == i:
-                ax.plot(t, values, '.', markersize=2.5, alpha=0.6, label=label)
+                sparse = len(values) < 100  # a slow sensor: larger, on top
+                ax.plot(np.asarray(t) - t0, values, 'osD^'[k % 4], markersize=5 if sparse else 3,
+                        alpha=0.9 if sparse else 0.5, zorder=3 if sparse else 1,
+                        color=colours[label], label=label)
         if truth is not None:
-            ax.plot(truth[0], np.asarray(truth[1])[:, i], 'k-', linewidth=1.6, label='true')
+            ax.plot(np.asarray(truth[0]) - t0, np.asarray(truth[1])[:, i], 'k-',
+                    linewidth=1.6, label='true')
         for label, (t, x) in estimates.items():
-            ax.plot(t, np.asarray(x)[:, i], linewidth=1.0, label=label)
+            ax.plot(np.asarray(t) - t0, np.asarray(x)[:, i], linewidth=1.0,
+                    color=colours[label], label=label)
         ax.set_ylabel(state_names[i])
         ax.grid(alpha=0.3)
         ax.legend(loc='best', fontsize=8, ncol=3)
-    axes[-1, 0].set_xlabel('time [s]')
+    axes[-1, 0].set_xlabel('time since the first sample [s]')
     if title:
         fig.suptitle(title)
     fig.tight_layout()

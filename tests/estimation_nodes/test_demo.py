@@ -19,7 +19,16 @@ def test_demo_runs_end_to_end(ros_domain: int, tmp_path: Path) -> None:
     for label in ('raw measurement', 'Kalman time-varying', 'Kalman steady-state',
                   'Luenberger observer'):
         assert re.search(rf'^\s*{label}\s+\d+\.\d+', text, re.M), text
-    for png in ('tank_estimates.png', 'fopdt_fit.png'):
+    # the three sensors fused by the live node beat the filter of either level sensor alone
+    # (the plant's noise is seeded and the stamps are whole samples: the numbers repeat)
+    fusion = {label: float(re.search(rf'^\s*{re.escape(label)}\s+(\d+\.\d+)\s+\d+\.\d+',
+                                     text, re.M).group(1))
+              for label in ('fused (kalman node)', 'ultrasonic alone', 'pressure alone',
+                            'flow alone', 'one topic (ultrasonic)')}
+    assert fusion['fused (kalman node)'] < min(fusion['ultrasonic alone'],
+                                               fusion['pressure alone']), fusion
+    assert (out / 'fusion_rmse.txt').read_text().count('\n') == 7
+    for png in ('tank_estimates.png', 'fusion_estimates.png', 'fopdt_fit.png'):
         assert (out / png).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     fitted = {key: float(re.search(rf'^\s*{key}\s+(\S+)', text, re.M).group(1))
               for key in ('T', 'K', 'tau')}

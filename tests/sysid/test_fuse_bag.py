@@ -312,3 +312,15 @@ def test_predicted_at_is_the_posterior_at_a_measurement_and_its_prediction_betwe
         assert np.max(np.abs(row - x)) <= 1e-9, (stamp, row, x)
         checked += 1
     assert checked > 100
+
+
+def test_measured_states_are_the_outputs_that_measure_one_state(tmp_path):
+    names = ('ultrasonic', 'pressure', 'flow')
+    events, inputs = simulate(1.0, names, seed=6)
+    fused = fuse_bag(write_rig_bag(tmp_path / 'bag', events, inputs), params(names))
+    points = fused.measured_states()
+    assert set(points) == {'ultrasonic', 'pressure'}  # flow measures x1 + x2: no one state
+    t, values, state = points['pressure']
+    assert state == 1 and np.array_equal(values, fused.streams['pressure'].values[:, 0])
+    np.testing.assert_array_equal(t, fused.streams['pressure'].stamp_ns / 1e9)
+    assert points['ultrasonic'][2] == 0
