@@ -101,20 +101,40 @@ def _fusion_cmd(name: str, **extra: Any) -> list[str]:
             '--params-file', str(params_file(name, extra))]
 
 
+@dataclass(frozen=True)
+class NodeSpec:
+    """How to start one node under test and drive it."""
+
+    cmd: list[str]
+    topic: str                       # its output: one message per sensor message
+    outputs: dict[str, str] = field(default_factory=dict)  # sensor: output, else SENSORS'
+    # Periods by which each input is sent ahead of the sensors of its stamp: 1 makes an
+    # input's stamp newer than every measurement sent with it, so the fusion node never
+    # re-runs for it, whatever order it serves its topics in (it serves the sensors first).
+    input_lead: int = 0
+
+
 RELAY = [sys.executable, str(BENCH_DIR / 'fusion_relay.py')]
-#: name: command, output topic, the output each sensor's messages carry (default SENSORS').
-NODES: dict[str, tuple[list[str], str, dict[str, str]]] = {
-    'relay': (RELAY, 'relay/estimate', {}),
-    'relay_cached': ([*RELAY, '--cached'], 'relay/estimate', {}),
-    'fusion_tv': (_fusion_cmd('fusion_tv'), 'kalman/estimate', {}),
-    'fusion_ss': (_fusion_cmd('fusion_ss', mode='steady_state', **{
-        f'sensors.{sensor}.outputs': [output] for sensor, output in STEADY_OUTPUTS.items()}),
-        'kalman/estimate', STEADY_OUTPUTS),
+STEADY = {'mode': 'steady_state', **{f'sensors.{sensor}.outputs': [output]
+                                     for sensor, output in STEADY_OUTPUTS.items()}}
+NODES: dict[str, NodeSpec] = {
+    'relay': NodeSpec(RELAY, 'relay/estimate'),
+    'relay_cached': NodeSpec([*RELAY, '--cached'], 'relay/estimate'),
+    'fusion_tv': NodeSpec(_fusion_cmd('fusion_tv'), 'kalman/estimate'),
+    'fusion_ss': NodeSpec(_fusion_cmd('fusion_ss', **STEADY), 'kalman/estimate',
+                          STEADY_OUTPUTS),
+    # The same nodes with each input sent one period ahead: no re-run for an input, the
+    # same work otherwise (what the re-runs cost under load).
+    'fusion_tv_ahead': NodeSpec(_fusion_cmd('fusion_tv'), 'kalman/estimate', input_lead=1),
+    'fusion_ss_ahead': NodeSpec(_fusion_cmd('fusion_ss', **STEADY), 'kalman/estimate',
+                                STEADY_OUTPUTS, input_lead=1),
 }
 LABELS = {'relay': 'the relay of the three topics',
           'relay_cached': 'the relay on the nodes\' executor',
           'fusion_tv': 'kalman, three sensors, time-varying',
-          'fusion_ss': 'kalman, three sensors, steady-state (the flow topic carrying a level)'}
+          'fusion_ss': 'kalman, three sensors, steady-state (the flow topic carrying a level)',
+          'fusion_tv_ahead': 'kalman time-varying, each input sent one period ahead',
+          'fusion_ss_ahead': 'kalman steady-state, each input sent one period ahead'}
 
 
 @dataclass
@@ -149,8 +169,10 @@ def _message(names: list[str], value: float, stamp_ns: int) -> JointState:
 class FusionDriver:
     """Publishes plant/input and the three sensor topics; listens to the node's output."""
 
-    def __init__(self, output_topic: str, outputs: dict[str, str], seed: int = 0) -> None:
+    def __init__(self, output_topic: str, outputs: dict[str, str], input_lead: int = 0,
+                 seed: int = 0) -> None:
         self.node = Node('bench_fusion_driver')
+        self.input_lead = input_lead
         self.outputs = {name: outputs.get(name, output) for name, output, _ in SENSORS}
         self.u_pub = self.node.create_publisher(JointState, 'plant/input', rd.QOS)
         self.pubs = {name: self.node.create_publisher(JointState, f'plant/{name}', rd.QOS)
@@ -193,8 +215,8 @@ class FusionDriver:
         events = []
         for k in range(samples):
             base = start + k * period_ns
-            events.append((k * period_ns * 1e-9, self.u_pub, _message(['pump'], 0.0, base),
-                           None))
+            sent_at = max(0, k - self.input_lead) * period_ns * 1e-9
+            events.append((sent_at, self.u_pub, _message(['pump'], 0.0, base), None))
             for i, (name, _, std) in enumerate(SENSORS):
                 output = self.outputs[name]
                 offset = i * period_ns // len(SENSORS)
@@ -202,7 +224,7 @@ class FusionDriver:
                 events.append(((k * period_ns + offset) * 1e-9, self.pubs[name],
                                _message([output], value, base + offset), name))
         self.next_stamp_ns = start + samples * period_ns
-        return events
+        return sorted(events, key=lambda event: event[0])  # stable: an input first
 
     def run(self, rate_hz: float, seconds: float, grace_s: float = 5.0) -> Phase:
         """Send each sensor at ``rate_hz`` for ``seconds``; wait for the outputs."""
@@ -249,8 +271,9 @@ class NodeUnderTest:
     """The node in its own process, answering (start-up: exec to the first output)."""
 
     def __init__(self, name: str, timeout_s: float = 30.0) -> None:
-        cmd, topic, outputs = NODES[name]
-        self.driver = FusionDriver(topic, outputs)
+        spec = NODES[name]
+        cmd, topic = spec.cmd, spec.topic
+        self.driver = FusionDriver(topic, spec.outputs, spec.input_lead)
         rd._wait_for_no_publisher(self.driver.node, topic, timeout_s)  # noqa: SLF001
         t0 = time.perf_counter()
         self.proc = subprocess.Popen(cmd, env=ros_env(), stdout=subprocess.DEVNULL,

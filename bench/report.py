@@ -136,13 +136,21 @@ def fusion_rows(fusion: dict[str, Any]) -> list[str]:
              f'The runs are interleaved ({setup.get("reps", "?")} repetitions of each); each '
              'figure is the median (min-max) of the repetitions. The steady-state row\'s '
              'third sensor is a second level sensor on the flow topic: the flow meter alone '
-             'does not observe the level, and no steady gain exists for it.', '',
+             'does not observe the level, and no steady gain exists for it. The node serves '
+             'the sensor topics before the input: an input taken after a newer measurement '
+             're-runs the filter from its stamp (re-runs below). In the rows "each input sent '
+             'one period ahead" the driver sends each input a period before the sensors of '
+             'its stamp, so none is older than the newest measurement when it is taken: the '
+             'same work without those re-runs.', '',
              '| what | relay of the three topics | this package | ratio | goal |',
              '|---|---|---|---|---|']
     names = [(key, label) for key, label in (
         ('fusion_tv', 'kalman, three sensors, time-varying'),
         ('fusion_ss', 'kalman, three sensors, steady-state'),
+        ('fusion_tv_ahead', 'kalman time-varying, each input sent one period ahead'),
+        ('fusion_ss_ahead', 'kalman steady-state, each input sent one period ahead'),
         ('relay_cached', 'the relay on the nodes\' executor')) if key in fusion]
+    goals = ('fusion_tv', 'fusion_ss')  # the rows "ahead" tell what the input re-runs cost
     for phase, what in (('latency', 'three sensors at 100 Hz each'),
                         ('load', '1 kHz in total (333 Hz each)')):
         for key, label in names:
@@ -150,7 +158,7 @@ def fusion_rows(fusion: dict[str, Any]) -> list[str]:
                 fig, ref = fusion[key].get(f'{phase}_{q}'), relay.get(f'{phase}_{q}')
                 r = ratio(fig, ref)
                 gtext = f'<= {goal}x: {verdict(r, goal, False)}' \
-                    if phase == 'latency' and key.startswith('fusion') else '- (measured)'
+                    if phase == 'latency' and key in goals else '- (measured)'
                 lines.append(f'| latency publish -> output, {what}, {q}, {label} | {fmt(ref)} '
                              f'| {fmt(fig)} | {r:.2f}x | {gtext} |')
     for key, label in names:

@@ -14,7 +14,7 @@ SCRIPTS = (('bench_offline.py', 600), ('bench_fopdt.py', 600), ('bench_greybox.p
            ('bench_bags.py', 900),
            ('bench_batch.py', 600), ('bench_subspace.py', 1500), ('bench_imports.py', 300),
            ('bench_executors.py', 120),
-           ('bench_nodes.py', 2400), ('bench_fusion.py', 900))
+           ('bench_nodes.py', 2400), ('bench_fusion.py', 1200))
 
 
 def cpu_jiffies() -> tuple[int, int]:
