@@ -6,12 +6,10 @@ UNIT_VENV ?= .venv-unit
 OUT ?= out/demo
 PY := $(VENV)/bin/python
 PREFIX := $(abspath $(VENV))
-# pytest-xdist workers of make test's node and slow tests (each test holds a ROS domain id of
-# its own, tests/conftest.py); 0 (the default): one after another in one process. Two
-# workers take 5 instead of 9 minutes here, but on two cores the nodes of two tests at once
-# made timing-bound tests fail now and then (a late reader, a SIGINT racing a teardown), and
-# a flaky test blocks every landing: make test TEST_WORKERS=2 to try it.
-TEST_WORKERS ?= 0
+# pytest-xdist workers of make test's unit, node and slow tests (each test holds a ROS domain
+# id of its own, tests/conftest.py); make test TEST_WORKERS=0 runs them one after another in
+# one process.
+TEST_WORKERS ?= 2
 
 # Keep DDS on loopback; a domain id of this run's own (override: make test ROS_DOMAIN_ID=7).
 export AMENT_PREFIX_PATH := $(PREFIX)
@@ -19,13 +17,19 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 ROS_DOMAIN_ID ?= $(shell $(PYTHON) -c 'import os; print(os.getpid() % 90 + 5)')
 export ROS_DOMAIN_ID
 
-.PHONY: setup install lint docs test test-unit fuzz demo bags clean bench test-browser
+.PHONY: setup install lint docs test test-unit soak fuzz demo bags clean bench test-browser
 
 setup: $(VENV)/.deps-installed
 
+# The pinned requirements go in with uv (pinned here, bootstrapped with pip): it fetches and
+# unpacks wheels in parallel, 10 s instead of pip's 2 to 3 minutes for the two venvs here.
+UV_VERSION := 0.13.15
+UV_INSTALL = $(1)/bin/python -m pip install --quiet uv==$(UV_VERSION) && \
+	$(1)/bin/uv pip install --quiet --python $(1)/bin/python $(2) -c constraints.txt
+
 $(VENV)/.deps-installed: requirements.txt constraints.txt
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet -r requirements.txt -c constraints.txt
+	$(call UV_INSTALL,$(VENV),-r requirements.txt)
 	touch $@
 
 # The install colcon does for an ament_python package: executables in lib/estimation_nodes,
@@ -42,13 +46,14 @@ lint: setup
 # The ROS-free tests, in a venv without rclpy: sysid must not need ROS.
 $(UNIT_VENV)/.deps-installed: requirements-unit.txt constraints.txt
 	$(PYTHON) -m venv $(UNIT_VENV)
-	$(UNIT_VENV)/bin/python -m pip install --quiet -r requirements-unit.txt -c constraints.txt
+	$(call UV_INSTALL,$(UNIT_VENV),-r requirements-unit.txt)
 	touch $@
 
 test-unit: $(UNIT_VENV)/.deps-installed
 	$(UNIT_VENV)/bin/python -c 'import importlib.util as u, sys; \
 	    sys.exit("rclpy is installed in $(UNIT_VENV)" if u.find_spec("rclpy") else 0)'
-	$(UNIT_VENV)/bin/python -m pytest tests/sysid -m 'not slow and not browser' -q
+	$(UNIT_VENV)/bin/python -m pytest tests/sysid -m 'not slow and not browser and not soak' -q \
+	    -n $(TEST_WORKERS)
 
 # The fuzz suite with 2000 new cases per reader each run (make test runs the same 200 each
 # time, in test-unit: tests/conftest.py's hypothesis profile 'fixed').
@@ -65,7 +70,11 @@ docs: setup
 # what test-unit leaves out (node tests over DDS, and the slow tests) with ROS; the manual
 # builds first (make docs).
 test: lint docs test-unit install
-	$(PY) -m pytest tests -m 'ros or slow' -n $(TEST_WORKERS)
+	$(PY) -m pytest tests -m '(ros or slow) and not soak' -n $(TEST_WORKERS)
+
+# The long runs at load (a 60 s flood of the kalman node): CI runs them after make test.
+soak: install
+	$(PY) -m pytest tests -m soak -q
 
 # sysid report in a real browser (not part of `make test`): installs Debian's chromium with
 # apt-get (root), opens the report of bags/fopdt_prbs headless, checks the console and the
@@ -99,7 +108,7 @@ bags: install
 # two cores, every DDS run on loopback in domain BENCH_DOMAIN; writes BENCHMARKS.md.
 BENCH_DOMAIN ?= 71
 $(VENV)/.bench-installed: requirements-bench.txt constraints.txt
-	$(PY) -m pip install --quiet -r requirements-bench.txt -c constraints.txt
+	$(call UV_INSTALL,$(VENV),-r requirements-bench.txt)
 	touch $@
 
 bench: install $(VENV)/.bench-installed

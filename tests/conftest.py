@@ -39,6 +39,9 @@ settings.load_profile(os.environ.get('SYSID_FUZZ_PROFILE', 'fixed'))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 os.environ.setdefault('MPLBACKEND', 'Agg')
+# Discovery announcements every 0.5 s instead of 3 s (tests/fastdds_discovery.xml says why).
+os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
+                      str(Path(__file__).with_name('fastdds_discovery.xml')))
 
 # Domain ids 1..100 (valid for every RMW, and below the ports of Linux's ephemeral range).
 # Each test takes the next one, starting from ROS_DOMAIN_ID when it is set (make test sets

@@ -52,7 +52,7 @@ def test_kalman_node_runs_the_identified_model(ros_domain: int, tmp_path: Path, 
                          timeout=120, env=dict(os.environ))
     assert fit.returncode == 0, fit.stderr
     kalman = NodeSpec('kalman', [params], outputs=ESTIMATE)
-    replay = NodeSpec('replay', params={'bag': str(bag), 'rate': '4.0',
+    replay = NodeSpec('replay', params={'bag': str(bag), 'rate': '20.0',
                                         'topics': '[/plant/input, /plant/measurement]'})
     series = run_pipeline(ros_domain, replay, [kalman], SAMPLES, tmp_path / 'run',
                           source_topics=('plant/input', 'plant/measurement'))

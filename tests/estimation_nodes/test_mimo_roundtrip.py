@@ -58,7 +58,7 @@ def test_kalman_node_runs_a_two_by_two_identified_model(ros_domain: int,
                          text=True, timeout=120, env=dict(os.environ))
     assert fit.returncode == 0, fit.stderr
     kalman = NodeSpec('kalman', [params], outputs=['kalman/estimate'])
-    replay = NodeSpec('replay', params={'bag': str(bag), 'rate': '4.0',
+    replay = NodeSpec('replay', params={'bag': str(bag), 'rate': '20.0',
                                         'topics': '[/plant/input, /plant/measurement]'})
     series = run_pipeline(ros_domain, replay, [kalman], SAMPLES, tmp_path / 'run',
                           source_topics=('plant/input', 'plant/measurement'))

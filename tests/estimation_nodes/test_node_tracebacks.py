@@ -184,7 +184,7 @@ def test_record_on_a_full_disk_stops_in_one_line_and_keeps_what_was_flushed(
         subprocess.run(['umount', str(small)], check=False)
 
 
-@pytest.mark.slow
+@pytest.mark.soak
 def test_a_flood_at_10x_the_nominal_rate_for_60_s(ros_domain: int, tmp_path: Path,
                                                   figures: list[str]) -> None:
     """6000 tank samples in 60 s (100 Hz for Ts = 0.1 s) through a time-varying kalman."""

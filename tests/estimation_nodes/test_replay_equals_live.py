@@ -34,7 +34,7 @@ def test_estimates_from_replayed_bag_equal_live_estimates(
     assert {t.name: t.count for t in info.topics} == \
         {'/plant/input': SAMPLES, '/plant/measurement': SAMPLES, '/plant/state': SAMPLES}
 
-    replay = NodeSpec('replay', params={'bag': str(bag), 'rate': '4.0',
+    replay = NodeSpec('replay', params={'bag': str(bag), 'rate': '20.0',
                                         'topics': '[/plant/input, /plant/measurement]'})
     replayed = run_pipeline(extra_ros_domain, replay, [kalman], SAMPLES, tmp_path / 'replay',
                             source_topics=('plant/input', 'plant/measurement'))
