@@ -32,7 +32,7 @@ STREAM_TYPES: Mapping[str, tuple[str, str | None]] = {
     JOINT_STATE: ('position', 'effort'),
     'sensor_msgs/msg/FluidPressure': ('fluid_pressure', 'variance'),
     'sensor_msgs/msg/Temperature': ('temperature', 'variance'),
-    'sensor_msgs/msg/Range': ('range', None),
+    'sensor_msgs/msg/Range': ('range', 'variance'),  # since ROS 2 Jazzy
 }
 
 
@@ -220,8 +220,12 @@ def _decode(scan: Scan, message: RawMessage, msgtype: str, value_field: str,
         return (stamp, tuple(str(name) for name in msg.name),
                 np.asarray(msg.position, dtype=float).reshape(-1),
                 np.asarray(msg.effort, dtype=float).reshape(-1))
-    variance = None if variance_field is None else \
-        np.array([float(getattr(msg, variance_field))])
+    variance = None
+    if variance_field is not None:
+        if not hasattr(msg, variance_field):  # an older definition (Range before Jazzy)
+            raise BagError(f'a {msgtype} message of topic {message.topic} has no '
+                           f'{variance_field} field in the bag\'s definition')
+        variance = np.array([float(getattr(msg, variance_field))])
     return stamp, (), np.array([float(getattr(msg, value_field))]), variance
 
 

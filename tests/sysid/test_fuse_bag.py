@@ -29,11 +29,23 @@ from fusion_reference import (
     zoh,
 )
 from sysid.bag.streams import read_stamped_streams, StreamRequest
-from sysid.bag.writing import BagWriter
+from sysid.bag.writing import BagWriter, write_joint_state_bag
 from sysid.cli import main
 from sysid.errors import BagError, ConfigError
 from sysid.estimators.fusion import FusedSteps, session_from_params
 from sysid.estimators.fusion_bag import fuse_bag, fusion_node_params, predicted_at
+from sysid.estimators.session import run_stamped
+from sysid.io.config import (
+    continuous_model_from_params,
+    guard_settings_from_params,
+    kalman_from_params,
+    load_params,
+    model_from_params,
+    operating_point,
+    timing_from_params,
+)
+
+from support import REPO
 
 OUTPUTS = {'ultrasonic': 'y_level', 'pressure': 'y_rate', 'flow': 'y_sum'}
 BASE_NS = 1_700_000_000_123_456_789  # wall-clock stamps: a float second keeps only us
@@ -324,3 +336,78 @@ def test_measured_states_are_the_outputs_that_measure_one_state(tmp_path):
     assert state == 1 and np.array_equal(values, fused.streams['pressure'].values[:, 0])
     np.testing.assert_array_equal(t, fused.streams['pressure'].stamp_ns / 1e9)
     assert points['ultrasonic'][2] == 0
+
+
+def test_a_params_file_without_sensors_fuses_its_one_topic_as_the_one_topic_filter(tmp_path):
+    # config/tank.yaml: one sensor 'measurement' on plant/measurement, as the node takes it;
+    # equal to the one-topic estimator's offline run (run_stamped, what that node runs)
+    rng = np.random.default_rng(1)
+    t = 1000.0 + np.arange(300) * 0.1
+    u = np.where((np.arange(300) // 100) % 2, 5.0, -5.0)[:, None]
+    y = 1.0 + rng.normal(0.0, 0.1, (300, 1))
+    bag = write_joint_state_bag(tmp_path / 'bag', {'/plant/input': (t, ['pump'], u),
+                                                   '/plant/measurement': (t, ['level'], y)})
+    section = load_params(REPO / 'config' / 'tank.yaml', 'kalman')
+    fused = fuse_bag(bag, section)
+    model = model_from_params(section)
+    u0, y0 = operating_point(section, model)
+    streams = read_stamped_streams(bag, {'u': StreamRequest('plant/input', ('pump',)),
+                                         'y': StreamRequest('plant/measurement', ('level',))})
+    one_topic = run_stamped(lambda: kalman_from_params(section),
+                            timing_from_params(section, model),
+                            continuous_model_from_params(section),
+                            streams['u'].stamp_ns.tolist(), streams['u'].values,
+                            streams['y'].stamp_ns.tolist(), streams['y'].values,
+                            guard_settings_from_params(section), u0, y0)
+    assert list(fused.run.stamp_ns) == list(one_topic.stamp_ns)
+    assert np.max(np.abs(fused.run.x_post - one_topic.fields['x_post'])) <= 1e-12
+    assert list(fused.run.diagnostics) == ['measurement', '']
+
+
+def _typed(writer: BagWriter, kind: str, ns: int, value: float, variance: float) -> bytes:
+    cls = writer.typestore.types[f'sensor_msgs/msg/{kind}']
+    field = {'Temperature': 'temperature', 'Range': 'range'}[kind]
+    extra = {'variance': variance} if kind == 'Temperature' else {
+        'radiation_type': 0, 'field_of_view': 0.1, 'min_range': 0.0, 'max_range': 10.0,
+        'variance': variance}  # (Jazzy's Range has one; the fusion node does not take it)
+    msg = cls(header=_stamp(writer, ns), **{field: value}, **extra)
+    return bytes(writer.typestore.serialize_cdr(msg, f'sensor_msgs/msg/{kind}'))
+
+
+@pytest.mark.parametrize('kind', ['Temperature', 'Range', 'JointState'])
+def test_temperature_range_and_joint_state_effort_streams(tmp_path, kind):
+    names = ('ultrasonic', 'pressure')
+    events, inputs = simulate(2.0, names, seed=9)
+    rng = np.random.default_rng(3)
+    variances = [float(rng.uniform(1e-4, 1e-3)) if name == 'pressure' else None
+                 for _, name, _ in events]
+    writer = BagWriter(tmp_path / 'bag')
+    writer.add_topic('/sensors/ultrasonic', 'sensor_msgs/msg/JointState')
+    writer.add_topic('/sensors/pressure', f'sensor_msgs/msg/{kind}')
+    writer.add_topic('/plant/input', 'sensor_msgs/msg/JointState')
+    rows = [(BASE_NS + s, '/plant/input', _joint_state(writer, BASE_NS + s, ['force'], [v]))
+            for s, v in inputs]
+    for i, (stamp, name, y) in enumerate(events):
+        ns = BASE_NS + stamp
+        if name == 'ultrasonic':
+            data = _joint_state(writer, ns, ['y_level'], y)
+        elif kind == 'JointState':  # effort as the variance, an extra name beside
+            data = _joint_state(writer, ns, ['other', 'y_rate'], [9.0, y[0]], [1.0, variances[i]])
+        else:
+            data = _typed(writer, kind, ns, float(y[0]), variances[i])
+        rows.append((ns + DELAY_MS[name] * MS, f'/sensors/{name}', data))
+    for log_ns, topic, data in sorted(rows, key=lambda row: row[0]):
+        writer.write(topic, log_ns, data)
+    writer.close()
+    variance = kind != 'Range'
+    type_name = {'Temperature': 'temperature', 'Range': 'range', 'JointState': 'joint_state'}
+    section = params(names, **{'sensors.pressure.type': type_name[kind],
+                               'sensors.pressure.use_message_variance': variance})
+    fused = fuse_bag(tmp_path / 'bag', section)
+    if kind == 'Range':  # its range is a float32
+        events = [(s, n, y.astype(np.float32).astype(float) if n == 'pressure' else y)
+                  for s, n, y in events]
+    expected = by_hand(section, events, inputs, variances if variance else None)
+    assert np.max(np.abs(fused.run.x_post - expected.x_post)) <= 1e-12
+    assert fused.run.diagnostics['pressure']['samples'] == \
+        sum(name == 'pressure' for _, name, _ in events)
