@@ -140,59 +140,28 @@ def fusion(out: Path, domain: int, duration: float, rate: float) -> dict[str, np
     """Stage 2: the tank's three sensors fused by a kalman node; RMSE table and plot."""
     config = config_path('tank_fusion.yaml')
     section = load_params(config, 'kalman')
-    dt = float(section['Ts'])
-    samples = int(round(duration / dt))
-    plant = load_params(config, 'plant')
-    names = [str(name) for name in section['sensors']]
-    topics = {name: str(section.get(f'sensors.{name}.topic') or f'plant/{name}')
-              for name in names}
-    every = {name: int(plant.get(f'sensors.{name}.every') or 1) for name in names}
-    _say(f'\n[2/4] water tank with three sensors on their own topics ({", ".join(names)}), '
-         f'fused by a kalman node; {duration:g} s simulated at {rate:g}x real time')
     # A longer history than the file's 1 s: faster than real time on a busy machine, the
     # node's executor may take the 20 Hz sensor's backlog after the other sensors', more
     # than 1 s of stamps late, and drop it; 5 s re-runs it instead (the same estimates).
     section['history_length'] = FUSION_HISTORY_S
-    fused = params_file_for(out, config, 'kalman', history_length=FUSION_HISTORY_S)
-    kalman = NodeSpec('kalman', [fused], outputs=['kalman/estimate'],
-                      inputs=('plant/input', *topics.values()))
-    series = run_pipeline(domain, NodeSpec('plant', [config], {'real_time_factor': str(rate)}),
-                          [kalman], samples, out / 'logs' / 'fusion', plant_subscribers=2,
-                          progress=_progress('fusion'),
-                          source_topics=('plant/input', *topics.values(), 'plant/state'),
-                          expected={topics[name]: -(-samples // every[name])
-                                    for name in names})
+    names = [str(name) for name in section['sensors']]
+    topics = {name: str(section.get(f'sensors.{name}.topic') or f'plant/{name}')
+              for name in names}
+    _say(f'\n[2/4] water tank with three sensors on their own topics ({", ".join(names)}), '
+         f'fused by a kalman node; {duration:g} s simulated at {rate:g}x real time')
+    series = _fusion_run(out, domain, config, topics, duration, rate)
     truth = series['plant/state']
-    at = truth.stamps
     streams = {name: (series[topics[name]].stamps, series[topics[name]].values())
                for name in names}
-    inputs = (series['plant/input'].stamps, series['plant/input'].values())
-    estimate = series['kalman/estimate']  # re-published after a re-run: the last one counts
-    live = align_by_stamp(at, estimate.stamps, estimate.values())
-    agreement = float(np.nanmax(np.abs(live - predicted_at(section, streams, inputs, at))))
-    estimates = {'fused (kalman node)': live}
-    for name in names:
-        estimates[f'{name} alone'] = predicted_at({**section, 'sensors': [name]},
-                                                  {name: streams[name]}, inputs, at)
-    single = _one_topic_filter(series['plant/input'], series[topics[SINGLE_SENSOR]], at)
-    estimates[f'one topic ({SINGLE_SENSOR})'] = single
-    skip = min(int(round(FUSION_SKIP_S / dt)), samples // 2)
-    values = truth.values()
-    table = {label: np.array([rmse(values[:, :1], est[:, :1])[0],
-                              rmse(values[:, :1], est[:, :1], skip)[0]])
+    estimates, agreement = _fusion_estimates(section, series, streams, truth.stamps)
+    dt = float(section['Ts'])
+    skip = min(int(round(FUSION_SKIP_S / dt)), len(truth.stamps) // 2)
+    table = {label: np.array([rmse(truth.values()[:, :1], est[:, :1])[0],
+                              rmse(truth.values()[:, :1], est[:, :1], skip)[0]])
              for label, est in estimates.items()}
-    lines = [f'Level RMSE against the true level at every plant sample ({1 / dt:g} Hz, '
-             f'{samples} samples): the estimate a controller sampling there gets (x(t|t) at '
-             'a measurement, else predicted), final values after the re-runs of the late '
-             'pressure. "fused" is the live kalman node\'s ~/estimate on '
-             f'config/tank_fusion.yaml (history_length {FUSION_HISTORY_S:g} s); each sensor '
-             'alone (offline, '
-             'sysid.estimators.fusion_bag.predicted_at) and the one-topic filter of '
-             f'config/tank.yaml on the {SINGLE_SENSOR} topic (offline, sysid.run_stamped) ran '
-             'on the same recorded streams. The level is not observable from the outflow '
-             f'alone. Live node against the offline fused run: max |diff| = {agreement:.3g}; '
-             f'estimates at {int(np.count_nonzero(~np.isnan(live[:, 0])))} of {samples} '
-             'samples.',
+    live = estimates['fused (kalman node)']
+    lines = [_fusion_caption(dt, len(truth.stamps), agreement,
+                             int(np.count_nonzero(~np.isnan(live[:, 0])))),
              f'  {"estimate":<24}{"all samples":>14}{f"after {skip * dt:g} s":>14}']
     lines += [f'  {label:<24}{row[0]:>14.5f}{row[1]:>14.5f}' for label, row in table.items()]
     _say('\n'.join(lines))
@@ -201,15 +170,65 @@ def fusion(out: Path, domain: int, duration: float, rate: float) -> dict[str, np
     rows = {name: tuple(model.output_names.index(output) for output in
                         section.get(f'sensors.{name}.outputs') or model.output_names)
             for name in names}
-    measured = measured_states(model, {name: (*streams[name], rows[name]) for name in names})
+    single = f'one topic ({SINGLE_SENSOR})'
     plot = plot_fused(out / 'fusion_estimates.png', truth.names,
-                      {'fused (kalman node)': (truth.times(), live),
-                       f'one topic ({SINGLE_SENSOR})': (truth.times(), single)},
-                      (truth.times(), values), measured,
+                      {label: (truth.times(), estimates[label])
+                       for label in ('fused (kalman node)', single)},
+                      (truth.times(), truth.values()),
+                      measured_states(model, {name: (*streams[name], rows[name])
+                                              for name in names}),
                       title='Water tank, three sensors: true, measured, fused and one-topic '
                             'estimates')
     _say(f'  table: {out / "fusion_rmse.txt"}\n  plot: {plot}')
     return table
+
+
+def _fusion_run(out: Path, domain: int, config: Path, topics: dict[str, str], duration: float,
+                rate: float) -> dict[str, Series]:
+    """Run the plant and the fusing kalman node (history FUSION_HISTORY_S); collect all."""
+    plant = load_params(config, 'plant')
+    samples = int(round(duration / float(plant['Ts'])))
+    fused = params_file_for(out, config, 'kalman', history_length=FUSION_HISTORY_S)
+    kalman = NodeSpec('kalman', [fused], outputs=['kalman/estimate'],
+                      inputs=('plant/input', *topics.values()))
+    expected = {topic: -(-samples // int(plant.get(f'sensors.{name}.every') or 1))
+                for name, topic in topics.items()}
+    return run_pipeline(domain, NodeSpec('plant', [config], {'real_time_factor': str(rate)}),
+                        [kalman], samples, out / 'logs' / 'fusion', plant_subscribers=2,
+                        progress=_progress('fusion'),
+                        source_topics=('plant/input', *topics.values(), 'plant/state'),
+                        expected=expected)
+
+
+def _fusion_estimates(section: dict[str, object], series: dict[str, Series],
+                      streams: dict[str, tuple[list[int], np.ndarray]],
+                      at: list[int]) -> tuple[dict[str, np.ndarray], float]:
+    """Return the live fused estimate, each sensor alone and the one-topic filter at ``at``."""
+    inputs = (series['plant/input'].stamps, series['plant/input'].values())
+    estimate = series['kalman/estimate']  # re-published after a re-run: the last one counts
+    live = align_by_stamp(at, estimate.stamps, estimate.values())
+    agreement = float(np.nanmax(np.abs(live - predicted_at(section, streams, inputs, at))))
+    estimates = {'fused (kalman node)': live}
+    for name, stream in streams.items():
+        estimates[f'{name} alone'] = predicted_at({**section, 'sensors': [name]},
+                                                  {name: stream}, inputs, at)
+    sensor = str(section.get(f'sensors.{SINGLE_SENSOR}.topic') or f'plant/{SINGLE_SENSOR}')
+    estimates[f'one topic ({SINGLE_SENSOR})'] = _one_topic_filter(series['plant/input'],
+                                                                  series[sensor], at)
+    return estimates, agreement
+
+
+def _fusion_caption(dt: float, samples: int, agreement: float, estimated: int) -> str:
+    return (f'Level RMSE against the true level at every plant sample ({1 / dt:g} Hz, '
+            f'{samples} samples): the estimate a controller sampling there gets (x(t|t) at a '
+            'measurement, else predicted), final values after the re-runs of the late '
+            'pressure. "fused" is the live kalman node\'s ~/estimate on '
+            f'config/tank_fusion.yaml (history_length {FUSION_HISTORY_S:g} s); each sensor '
+            'alone (offline, sysid.estimators.fusion_bag.predicted_at) and the one-topic '
+            f'filter of config/tank.yaml on the {SINGLE_SENSOR} topic (offline, '
+            'sysid.run_stamped) ran on the same recorded streams. The level is not observable '
+            'from the outflow alone. Live node against the offline fused run: max |diff| = '
+            f'{agreement:.3g}; estimates at {estimated} of {samples} samples.')
 
 
 def _one_topic_filter(u: Series, y: Series, at: list[int]) -> np.ndarray:
