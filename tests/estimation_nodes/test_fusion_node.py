@@ -177,9 +177,16 @@ def test_publish_rate_gives_the_estimate_predicted_to_now_at_50_hz(ros_domain, t
         graph.close()
     now = graph.collector.series['kalman/estimate_now']
     stamps = np.array(now.stamps[10:-5], dtype=np.int64)  # past the start-up
-    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9)
-    figures.append(f'~/estimate_now: {rate:.3f} Hz over {len(stamps)} messages')
+    periods = np.diff(stamps) / 1e9
+    rate = 1.0 / float(np.median(periods))
+    # A timer starved of the CPU for more than a period skips it (rcl does not burst to
+    # catch up): on two cores shared with the other tests a few may go; the timer's own
+    # rate is the median period's, and at least 95 % of the periods must be there.
+    present = len(periods) / (float(np.sum(periods)) * 50.0)
+    figures.append(f'~/estimate_now: {rate:.3f} Hz (median period) over {len(stamps)} '
+                   f'messages, {100 * present:.1f} % of the periods published')
     assert abs(rate - 50.0) <= 1.0, f'{rate:.3f} Hz'
+    assert present >= 0.95, f'{100 * present:.1f} % of the 50 Hz periods published'
     # each one the prediction to its stamp of one of the estimates before it (u = 0)
     estimates = graph.collector.series['kalman/estimate']
     fused = sorted(zip(estimates.stamps, map(tuple, estimates.values())))
