@@ -284,7 +284,10 @@ def run_pipeline(domain_id: int, plant: NodeSpec, nodes: Sequence[NodeSpec], sam
             if time.monotonic() > deadline:
                 have = {t: len(s.stamps) for t, s in collector.series.items()}
                 raise RuntimeError(f'run not complete after {timeout:g} s: {have}')
-        plant_proc.wait(timeout=30)
+        # Still collecting while the plant finishes: an estimator's last estimates (after
+        # a sensor's delayed last sample) come after the plant's last sample.
+        collector.spin_until(lambda: plant_proc.poll() is not None, timeout=30.0)
+        plant_proc.wait(timeout=1)
         for spec, proc, log in zip(nodes, processes, logs):
             if spec.stops_by_itself and proc.wait(timeout=60) != 0:
                 raise RuntimeError(f'{log.stem} exited with code {proc.returncode}; see {log}')
