@@ -1,16 +1,17 @@
 """
-Fuse the sensors of a bag offline, as the kalman node with ``sensors`` does.
+Fuse the sensors of a bag offline, as the kalman (or observer) node with ``sensors`` does.
 
 Reads each sensor's topic (sensors.NAME.topic; JointState by the sensor's outputs, or
 FluidPressure, Temperature, Range, with the message's variance as R where
 sensors.NAME.use_message_variance is set) and the input topic of the --node section of
---params, and runs the node's fused Kalman filter on them: the same numbers the node
-publishes on ~/estimate for the same messages (to round-off). Where the params leave a
-parameter out, the node's default applies (history_length 1 s, gating.false_alarm 1e-6,
-input_topic plant/input, sensors.NAME.topic plant/NAME; no sensors: one on
-plant/measurement). Printed per sensor: samples, rate, late, rejected, gated and the
-mean NIS (about the number of the sensor's outputs for a consistent filter); and, when the
-bag has the plant's state topic, the RMSE of the fused estimate against the true state.
+--params, and runs the node's fusion on them (its mode: time_varying, steady_state, ekf or
+ukf; --observer: the observer node's gains): the numbers the node publishes on ~/estimate
+for the same messages. Where the params leave a parameter out, the node's default applies
+(history_length 1 s, gating.false_alarm 1e-6, input_topic plant/input,
+sensors.NAME.topic plant/NAME; no sensors: one on plant/measurement with every output).
+Printed per sensor: samples, rate, late, rejected, gated and the mean NIS (about the
+number of the sensor's outputs for a consistent filter); and, when the bag has the
+plant's state topic, the RMSE of the fused estimate against the true state.
 
 Events go in stamp order (--order stamp: nothing is late) or in the order the recorder
 received them (--order arrival: a measurement older than history_length before the newest
@@ -41,9 +42,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('bag', metavar='BAG', help='rosbag2 folder, .mcap or .db3 file')
     parser.add_argument('--params', required=True, metavar='PARAMS.yaml',
                         help='params file of the kalman node (e.g. config/tank_fusion.yaml)')
-    parser.add_argument('--node', default='kalman', metavar='NAME',
+    parser.add_argument('--observer', action='store_true',
+                        help="the observer node's fusion (a Luenberger gain per sensor set, "
+                             'no covariance) instead of the kalman node\'s')
+    parser.add_argument('--node', metavar='NAME',
                         help='node whose section of --params applies, /** merged in '
-                             '(default: %(default)s)')
+                             '(default: kalman, or observer with --observer)')
     parser.add_argument('--order', choices=FUSE_ORDERS, default='stamp',
                         help='events in stamp order or in the order the bag received them '
                              '(default: %(default)s)')
@@ -63,8 +67,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Read the bag, fuse, print the table (and write the CSV and the plot)."""
+    args.node = args.node or ('observer' if args.observer else 'kalman')
     params = load_params(args.params, args.node)
-    fused = fuse_bag(args.bag, params, args.order, args.state_topic or None)
+    fused = fuse_bag(args.bag, params, args.order, args.state_topic or None, args.observer)
     stamps = fused.run.stamp_ns
     since_first = (stamps - stamps[:1]) / 1e9  # seconds, float: any --skip compares
     skip = int(np.searchsorted(since_first, args.skip))
@@ -137,15 +142,16 @@ def _cell(value: Any, form: str) -> str:
 def _write_csv(path: Path, fused: FusedBag) -> None:
     run = fused.run
     names = fused.state_names
+    covariance = run.P_post.shape[1] > 0  # the observer has none
     with open(path, 'w', newline='') as out:
         writer = csv.writer(out)
-        writer.writerow(['stamp_ns', 't', *names, *(f'var({name})' for name in names),
-                         'sensors'])
+        writer.writerow(['stamp_ns', 't', *names,
+                         *(f'var({name})' for name in names if covariance), 'sensors'])
         for k, stamp in enumerate(run.stamp_ns):
+            variances = np.diag(run.P_post[k]) if covariance else ()
             writer.writerow([int(stamp), f'{stamp / 1e9:.9f}',
                              *(repr(float(v)) for v in run.x_post[k]),
-                             *(repr(float(v)) for v in np.diag(run.P_post[k])),
-                             '+'.join(run.sensors[k])])
+                             *(repr(float(v)) for v in variances), '+'.join(run.sensors[k])])
 
 
 def _plot(path: Path, fused: FusedBag) -> None:

@@ -140,7 +140,7 @@ def fusion_node_params(params: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def fuse_bag(path: str | Path, params: Mapping[str, Any], order: str = 'stamp',
-             state_topic: str | None = 'plant/state') -> FusedBag:
+             state_topic: str | None = 'plant/state', observer: bool = False) -> FusedBag:
     """
     Run the fused Kalman estimate of a kalman node's params on the topics of a bag.
 
@@ -155,6 +155,9 @@ def fuse_bag(path: str | Path, params: Mapping[str, Any], order: str = 'stamp',
         Events in stamp order, or in the recorder's log-time order (see the module).
     state_topic : str or None
         The true state's topic, read when the bag has it (for :meth:`FusedBag.rmse`).
+    observer : bool
+        The observer node's fusion (a Luenberger gain per sensor set; no covariance)
+        instead of the kalman node's.
 
     Returns
     -------
@@ -173,7 +176,7 @@ def fuse_bag(path: str | Path, params: Mapping[str, Any], order: str = 'stamp',
         raise ConfigError(f'order must be one of {", ".join(FUSE_ORDERS)}; got {order!r}')
     params = fusion_node_params(params)
     sink = FusedSteps()
-    session = session_from_params(params, sink)
+    session = session_from_params(params, sink, observer=observer)
     model = session.model
     requests = {name: StreamRequest(str(params[f'sensors.{name}.topic']),
                                     tuple(model.output_names[row] for row in sensor.outputs)

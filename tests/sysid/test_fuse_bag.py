@@ -411,3 +411,26 @@ def test_temperature_range_and_joint_state_effort_streams(tmp_path, kind):
     assert np.max(np.abs(fused.run.x_post - expected.x_post)) <= 1e-12
     assert fused.run.diagnostics['pressure']['samples'] == \
         sum(name == 'pressure' for _, name, _ in events)
+
+
+def test_sysid_fuse_runs_the_ekf_and_the_observer(tmp_path, capsys):
+    names = ('ultrasonic', 'pressure', 'flow')
+    events, inputs = simulate(3.0, names, seed=21)
+    bag = write_rig_bag(tmp_path / 'bag', events, inputs)
+    linear = fuse_bag(bag, params(names))
+    ekf = fuse_bag(bag, params(names, mode='ekf'))  # on a linear model: the same filter
+    np.testing.assert_allclose(ekf.run.x_post, linear.run.x_post, rtol=0, atol=1e-9)
+    section = {key: value for key, value in params(names).items()
+               if not key.endswith('.R') and key not in ('noise.Q', 'noise.R', 'P0')}
+    section.update({'design': 'butterworth', 'Tr': 2.0})
+    path = tmp_path / 'observer.yaml'
+    path.write_text(json.dumps({'observer': {'ros__parameters': section}}))
+    out = tmp_path / 'observer.csv'
+    assert main(['fuse', str(bag), '--params', str(path), '--observer', '--out', str(out)]) == 0
+    text = capsys.readouterr().out
+    assert '(observer)' in text and 'inputs: 30 on /plant/input' in text, text
+    header = out.read_text().splitlines()[0]
+    assert header == 'stamp_ns,t,position,velocity,sensors'  # no covariance
+    observer = fuse_bag(bag, section, observer=True)
+    assert observer.run.P_post.shape == (observer.run.stamp_ns.size, 0, 0)
+    assert float(np.max(np.abs(observer.run.x_post - linear.run.x_post))) > 1e-3
