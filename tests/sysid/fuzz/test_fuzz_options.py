@@ -171,14 +171,17 @@ def test_convert_options(files: dict[str, Path], specs: list[tuple[str, str]],
 @FUZZ
 @given(skip=st.one_of(st.none(), VALUES), order=st.sampled_from(['stamp', 'arrival', 'x', '']),
        state_topic=st.one_of(st.none(), TOPICS),
-       node=st.sampled_from(['kalman', 'plant', 'nope', '', '/**']), outputs=st.booleans())
+       node=st.sampled_from(['kalman', 'plant', 'nope', '', '/**']), outputs=st.booleans(),
+       observer=st.booleans())
 def test_fuse_options(files: dict[str, Path], skip: str | None, order: str,
-                      state_topic: str | None, node: str, outputs: bool) -> None:
+                      state_topic: str | None, node: str, outputs: bool,
+                      observer: bool) -> None:
     with tempfile.TemporaryDirectory() as out:
         argv = ['fuse', str(files['fusion_bag']), '--params',
                 str(REPO / 'config' / 'tank_fusion.yaml'), f'--node={node}', f'--order={order}']
         argv += [] if skip is None else [f'--skip={skip}']
         argv += [] if state_topic is None else [f'--state-topic={state_topic}']
+        argv += ['--observer'] if observer else []
         if outputs:  # (the plot takes no option: drawn in tests/sysid/test_fuse_bag.py)
             argv += ['--out', str(Path(out) / 'f.csv')]
         assert_clean(argv)
