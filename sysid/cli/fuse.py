@@ -1,5 +1,5 @@
 """
-Fuse the sensors of a bag offline, as the kalman (or observer) node with ``sensors`` does.
+Fuse the sensors of a bag offline, as the kalman (or observer) node with sensors does.
 
 Reads each sensor's topic (sensors.NAME.topic; JointState by the sensor's outputs, or
 FluidPressure, Temperature, Range, with the message's variance as R where
