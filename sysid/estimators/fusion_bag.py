@@ -44,7 +44,7 @@ NODE_DEFAULTS: Mapping[str, Any] = {'history_length': 1.0,
                                     'gating.false_alarm': DEFAULT_GATE_FALSE_ALARM,
                                     'input_topic': 'plant/input'}
 #: Labels of the input and true-state streams (no sensor name has a space).
-_INPUT, _TRUTH = 'input topic', 'state topic'
+_INPUT, _TRUTH = "input_topic, '' for none", 'the true state'
 
 
 @dataclass(frozen=True)

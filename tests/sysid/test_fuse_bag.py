@@ -241,6 +241,9 @@ def test_a_missing_topic_names_the_topics_of_the_bag(tmp_path):
         fuse_bag(bag, params(('ultrasonic',), **{'sensors.ultrasonic.type': 'range',
                                                  'sensors.ultrasonic.use_message_variance':
                                                      True}))
+    with pytest.raises(BagError, match=r"no topic plant/u \(for input_topic, '' for none\)"):
+        fuse_bag(bag, params(('ultrasonic',), input_topic='plant/u'))
+    assert fuse_bag(bag, params(('ultrasonic',), input_topic='')).inputs is None
     with pytest.raises(ConfigError, match='order must be one of stamp, arrival'):
         fuse_bag(bag, params(('ultrasonic',)), order='random')
 
