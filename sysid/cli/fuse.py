@@ -105,7 +105,8 @@ def _summary(fused: FusedBag, errors: Any) -> dict[str, Any]:
 def _print_table(args: argparse.Namespace, fused: FusedBag, errors: Any, skip: int) -> None:
     diagnostics = dict(fused.run.diagnostics)
     totals = diagnostics.pop('')
-    print(f'bag {args.bag}, params {args.params} ({args.node}): {len(diagnostics)} sensors, '
+    sensors = f'{len(diagnostics)} sensor{"s" if len(diagnostics) != 1 else ""}'
+    print(f'bag {args.bag}, params {args.params} ({args.node}): {sensors}, '
           f'{fused.run.stamp_ns.size} stamps fused, events in {args.order} order')
     for problem in fused.problems:
         print(f'  note: {problem}')
