@@ -32,7 +32,8 @@ from sysid.estimators.guard import DEFAULT_GATE_FALSE_ALARM
 from sysid.models.nonlinear import NonlinearModel
 from sysid.models.statespace import LinearModel
 
-__all__ = ['FUSE_ORDERS', 'FusedBag', 'fuse_bag', 'fusion_node_params', 'measured_states',
+__all__ = ['FUSE_ORDERS', 'FusedBag', 'NODE_DEFAULTS', 'fuse_bag', 'fusion_node_params',
+           'measured_states',
            'predicted_at']
 
 Array = NDArray[np.float64]

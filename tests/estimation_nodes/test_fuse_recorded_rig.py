@@ -87,3 +87,12 @@ def test_sysid_fuse_on_the_recorded_rig_gives_the_kalman_nodes_estimates(ros_dom
                    f'over {len(latest)} stamps ({len(fused)} fused)')
     assert err <= 1e-9
     assert late == '0'
+
+
+def test_the_offline_defaults_are_the_nodes():
+    # sysid fuse fills in what a params file leaves out as the node's parameter table does
+    from estimation_nodes.params import KALMAN, sensor_specs
+    from sysid.estimators.fusion_bag import NODE_DEFAULTS
+    table = {spec.name: spec.default for spec in (*KALMAN, *sensor_specs('a'))}
+    assert {name: table[name] for name in NODE_DEFAULTS} == dict(NODE_DEFAULTS)
+    assert table['sensors.a.topic'] == 'plant/a'
