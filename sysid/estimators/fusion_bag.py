@@ -33,8 +33,7 @@ from sysid.models.nonlinear import NonlinearModel
 from sysid.models.statespace import LinearModel
 
 __all__ = ['FUSE_ORDERS', 'FusedBag', 'NODE_DEFAULTS', 'fuse_bag', 'fusion_node_params',
-           'measured_states',
-           'predicted_at']
+           'measured_states', 'predicted_at']
 
 Array = NDArray[np.float64]
 
