@@ -214,7 +214,8 @@ PLANT = _runtime_model(MODEL) + NOISE + EXCITATION + PLANT_SENSORS + (
     Spec('real_time_factor', 1.0, 'simulated seconds per wall-clock second, > 0', low=0.0),
     Spec('samples', 0, 'stop after this many samples (0: run until stopped)', low=0),
     Spec('wait_for_subscribers', 0, 'start only when plant/input and plant/measurement '
-         'have at least this many subscribers each', low=0),
+         '(with sensors: plant/input and each sensor topic) have at least this many '
+         'subscribers each', low=0),
     Spec('wait_for_state_subscribers', 0, 'start only when plant/state has at least this '
          'many subscribers (a recorder, an evaluation)', low=0),
     Spec('frame_id', '', 'header.frame_id of the published messages'),
@@ -276,8 +277,8 @@ def sensor_specs(name: str) -> tuple[Spec, ...]:
         Spec(prefix + 'type', 'joint_state', 'its message type: joint_state | fluid_pressure '
              '| temperature | range (sensor_msgs; the last three carry one output)'),
         Spec(prefix + 'use_message_variance', False, 'R from each message: the variance '
-             'field of fluid_pressure and temperature, effort (one variance per name) of '
-             'joint_state; range has none (refused); modes time_varying, ekf and ukf only'),
+             'field of fluid_pressure, temperature and range, effort (one variance per name) of '
+             'joint_state; modes time_varying, ekf and ukf only'),
     )
 
 

@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from sysid.design.kalman_gains import solve_small
 from sysid.errors import ConfigError
 from sysid.estimators.fusion_math import fusion_math, FUSION_MODES, IntervalZoh, Stack
-from sysid.estimators.guard import gate_threshold, value_limit
+from sysid.estimators.guard import DEFAULT_GATE_FALSE_ALARM, gate_threshold, value_limit
 from sysid.models.nonlinear import NonlinearModel
 from sysid.models.statespace import LinearModel
 from sysid.timebase import to_seconds
@@ -52,9 +52,10 @@ Array = NDArray[np.float64]
 #: Most stamps kept for re-runs, whatever history_length says: a late measurement re-runs at
 #: most this many updates (a few tens of ms), so a long history at a high rate cannot stall.
 MAX_HISTORY = 2000
-#: Message types a sensor may publish, with the field that carries its variance (None: none).
+#: Message types a sensor may publish, with the field that carries its variance (Jazzy's
+#: sensor_msgs/Range has one too).
 SENSOR_TYPES = {'joint_state': 'effort', 'fluid_pressure': 'variance',
-                'temperature': 'variance', 'range': None}
+                'temperature': 'variance', 'range': 'variance'}
 #: A sensor's name: one token of a parameter name.
 _NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
 
@@ -747,11 +748,7 @@ def _message_variance(params: Mapping[str, Any], name: str, outputs: int) -> boo
     if kind != 'joint_state' and outputs != 1:
         raise ConfigError(f'sensors.{name}.outputs must name one output for type {kind} (its '
                           f'message carries one value); got {outputs}')
-    use = bool(params.get(f'sensors.{name}.use_message_variance'))
-    if use and SENSOR_TYPES[kind] is None:
-        raise ConfigError(f'sensors.{name}.use_message_variance: a {kind} message carries no '
-                          f'variance; set it false and give sensors.{name}.R')
-    return use
+    return bool(params.get(f'sensors.{name}.use_message_variance'))
 
 
 def session_from_params(params: Mapping[str, Any], sink: FusionSink, *,
@@ -813,7 +810,7 @@ def session_from_params(params: Mapping[str, Any], sink: FusionSink, *,
             as_matrix('P0', params['P0'], rows=model.n, cols=model.n)
     u0, y0 = operating_point(params, model)
     history = params.get('history_length')
-    gate = None if observer else params.get('gating.false_alarm')
+    gate = None if observer else params.get('gating.false_alarm', DEFAULT_GATE_FALSE_ALARM)
     ukf = None
     if mode == 'ukf':
         from sysid.estimators.ukf import UKF_DEFAULTS

@@ -15,7 +15,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 import pytest
-from sensor_msgs.msg import FluidPressure, JointState, Temperature
+from sensor_msgs.msg import FluidPressure, JointState, Range, Temperature
 import yaml
 
 from estimation_nodes.conversions import joint_state
@@ -216,7 +216,6 @@ def test_publish_rate_gives_the_estimate_predicted_to_now_at_50_hz(ros_domain, t
     ('sensors.flow.topic:=x', "unknown parameter 'sensors.flow.topic'"),
     ('lifecycle:=true', 'lifecycle: true is not available with sensors'),
     ('history_length:=-1.0', 'history_length'),
-    ("sensors.pressure.type:=range", 'sensors.pressure.use_message_variance: a range message'),
     ("sensors.pressure.type:=sonar", 'sensors.pressure.type must be one of joint_state'),
     ("sensors.pressure.outputs:=['y_rate', 'y_sum']", 'must name one output for type'),
 ])
@@ -232,28 +231,35 @@ def test_a_bad_sensor_parameter_stops_the_node_in_one_line(ros_domain, tmp_path,
 
 
 def _variance_message(kind: str, value: float, variance: float, stamp: int) -> Any:
-    """A FluidPressure, Temperature or JointState (effort: the variance) message."""
+    """A FluidPressure, Temperature, Range or JointState (effort: the variance) message."""
     if kind == 'joint_state':
         msg = joint_state(['y_rate'], np.array([value]), stamp)
         msg.effort = [variance]
         return msg
-    msg = FluidPressure(fluid_pressure=value, variance=variance) if kind == 'fluid_pressure' \
-        else Temperature(temperature=value, variance=variance)
+    if kind == 'range':
+        msg = Range(range=value, variance=variance)
+    else:
+        msg = FluidPressure(fluid_pressure=value, variance=variance) \
+            if kind == 'fluid_pressure' else Temperature(temperature=value, variance=variance)
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
     return msg
 
 
-@pytest.mark.parametrize('kind', ['fluid_pressure', 'temperature', 'joint_state'])
+@pytest.mark.parametrize('kind', ['fluid_pressure', 'temperature', 'range', 'joint_state'])
 def test_the_variance_a_message_carries_is_its_r(ros_domain, tmp_path, figures, kind):
     names = ('ultrasonic', 'pressure')
     events, inputs = simulate(4.0, names, seed=31)
     rng = np.random.default_rng(8)
     variances = [float(rng.uniform(1e-4, 1e-3)) if name == 'pressure' else None
                  for _, name, _ in events]
+    if kind == 'range':  # its range and variance are float32: the offline run gets those
+        events = [(s, n, y.astype(np.float32).astype(float) if n == 'pressure' else y)
+                  for s, n, y in events]
+        variances = [None if v is None else float(np.float32(v)) for v in variances]
     path = params_file(tmp_path, names, {'pressure': {'type': kind,
                                                       'use_message_variance': True}})
     message_type = {'fluid_pressure': FluidPressure, 'temperature': Temperature,
-                    'joint_state': JointState}[kind]
+                    'range': Range, 'joint_state': JointState}[kind]
     graph = Graph(ros_domain, tmp_path)
     try:
         graph.collector.subscribe(['kalman/estimate'])

@@ -237,10 +237,6 @@ def test_a_missing_topic_names_the_topics_of_the_bag(tmp_path):
         fuse_bag(bag, params(('ultrasonic', 'flow')))
     assert 'no topic sensors/flow (for flow)' in str(err.value)
     assert '/sensors/ultrasonic' in str(err.value) and '/plant/input' in str(err.value)
-    with pytest.raises(ConfigError, match='sensors.ultrasonic.use_message_variance'):
-        fuse_bag(bag, params(('ultrasonic',), **{'sensors.ultrasonic.type': 'range',
-                                                 'sensors.ultrasonic.use_message_variance':
-                                                     True}))
     with pytest.raises(BagError, match=r"no topic plant/u \(for input_topic, '' for none\)"):
         fuse_bag(bag, params(('ultrasonic',), input_topic='plant/u'))
     assert fuse_bag(bag, params(('ultrasonic',), input_topic='')).inputs is None
