@@ -21,7 +21,8 @@ the input's stamp is never behind the newest measurement (no re-run).
 Every run is bounded in messages and time; the script holds the lock of its domain id in
 the tests' lock directory (tests/conftest.py), so a test run started meanwhile takes
 another domain. ``FUSION_BENCH_PROFILE=DIR`` runs the fusion nodes under cProfile
-(bench/profiled_node.py) and writes DIR/kalman-PID.prof.
+(bench/profiled_node.py) and writes DIR/kalman-PID.prof; ``FUSION_BENCH_TIMING=DIR`` times
+each of their message callbacks (DIR/kalman-PID.json: seconds per message, by topic).
 """
 from __future__ import annotations
 
@@ -94,7 +95,7 @@ def params_file(name: str, extra: dict[str, Any]) -> Path:
 
 
 def _fusion_cmd(name: str, **extra: Any) -> list[str]:
-    profile = os.environ.get('FUSION_BENCH_PROFILE')
+    profile = os.environ.get('FUSION_BENCH_PROFILE') or os.environ.get('FUSION_BENCH_TIMING')
     program = [sys.executable, str(BENCH_DIR / 'profiled_node.py')] if profile else \
         [str(rd.LIB / 'kalman')]
     return [*program, '--ros-args', '--params-file', str(ROOT / 'config/tank_fusion.yaml'),
