@@ -66,9 +66,9 @@ TRUE_OUTPUT = {'level_ultrasonic': 1.0, 'level_pressure': 1.0, 'outflow': 0.0}
 FIRST_STAMP_NS = 1_000_000_000
 
 
-#: What the bench's params file (written at run time) sets for every fusion node, after
-#: config/tank_fusion.yaml: its kalman section would win over a ``-p`` (rcl gives a node's
-#: own section precedence over the command line's ``/**`` values).
+#: What the bench's params file (written at run time) sets for every fusion node, read
+#: after config/tank_fusion.yaml: a ``-p`` does not override that file's kalman section
+#: (seen here: ``-p mode:=steady_state`` left the node time-varying, and publish_rate 50).
 FUSION_PARAMS: dict[str, Any] = {
     # The path of a sensor message alone (~/estimate_now is a timer of its own).
     'publish_rate': 0.0,
