@@ -137,11 +137,12 @@ def fusion_rows(fusion: dict[str, Any]) -> list[str]:
              'figure is the median (min-max) of the repetitions. The steady-state row\'s '
              'third sensor is a second level sensor on the flow topic: the flow meter alone '
              'does not observe the level, and no steady gain exists for it. The node serves '
-             'the sensor topics before the input: an input taken after a newer measurement '
-             're-runs the filter from its stamp (re-runs below). In the rows "each input sent '
-             'one period ahead" the driver sends each input a period before the sensors of '
-             'its stamp, so none is older than the newest measurement when it is taken: the '
-             'same work without those re-runs.', '',
+             'the topics that have a message waiting in the order it subscribed them (the '
+             'sensors, then the input): once it lags, an input or measurement taken after a '
+             'newer measurement re-runs the filter from its stamp (re-runs below). In the rows '
+             '"each input sent one period ahead" the driver sends each input a period before '
+             'the sensors of its stamp, so no input is older than the newest measurement when '
+             'it is taken: the same work without the inputs\' re-runs.', '',
              '| what | relay of the three topics | this package | ratio | goal |',
              '|---|---|---|---|---|']
     names = [(key, label) for key, label in (
@@ -174,7 +175,7 @@ def fusion_rows(fusion: dict[str, Any]) -> list[str]:
         got = ', '.join(f'{run["received"]}/{run["sent"]}' for run in runs)
         counters = [run.get('counters') or {} for run in runs]
         reruns = ', '.join(str(c.get('reruns', '-')) for c in counters)
-        extra = f'; re-runs (an input served after a newer measurement) {reruns}' \
+        extra = f'; re-runs (an input or measurement taken after a newer measurement) {reruns}' \
             if key.startswith('fusion') else ''
         tails = ', '.join(f'{run["tail_p50_ms"]:.2f}' for run in runs)
         ok = all(run['ok'] for run in runs)
