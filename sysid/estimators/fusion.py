@@ -36,7 +36,13 @@ from numpy.typing import NDArray
 
 from sysid.design.kalman_gains import solve_small
 from sysid.errors import ConfigError
-from sysid.estimators.fusion_math import fusion_math, FUSION_MODES, IntervalZoh, Stack
+from sysid.estimators.fusion_math import (
+    _block_diagonal,
+    fusion_math,
+    FUSION_MODES,
+    IntervalZoh,
+    Stack,
+)
 from sysid.estimators.guard import DEFAULT_GATE_FALSE_ALARM, gate_threshold, value_limit
 from sysid.models.nonlinear import NonlinearModel
 from sysid.models.statespace import LinearModel
@@ -192,6 +198,18 @@ class _History:
     nis: dict[tuple[int, str], float] = field(default_factory=dict)  # of each sensor used
 
 
+@dataclass
+class _Run:
+    """What one run over the history computes, kept only when all of it succeeded."""
+
+    reruns: int
+    restart_ns: int | None
+    states: list[_Posterior] = field(default_factory=list)
+    steps: list[FusedStep] = field(default_factory=list)
+    nis: dict[tuple[int, str], float | None] = field(default_factory=dict)  # None: gated
+    gated: set[tuple[int, str]] = field(default_factory=set)
+
+
 class FusionSession:
     """
     One estimate from several sensors' stamped measurements (see the module).
@@ -265,7 +283,8 @@ class FusionSession:
         self.Q = np.asarray(Q, dtype=float)
         self._math = fusion_math(mode, model, self.Q, continuous,
                                  {name: s.outputs for name, s in self.sensors.items()},
-                                 poles=poles, ukf=ukf)
+                                 poles=poles, ukf=ukf,
+                                 noise={name: s.R for name, s in self.sensors.items()})
         self._dt_ns = int(round(float(model.dt or 0.0) * 1e9))
         self._real_intervals = continuous is not None or \
             (isinstance(model, NonlinearModel) and model.continuous)
@@ -280,6 +299,8 @@ class FusionSession:
         self._base = _Posterior(None, x0, P0, prior=True)
         self._history = _History()
         self._stacks: dict[tuple[str, ...], Stack] = {}
+        self._y0_rows = {name: self._y0[list(sensor.outputs)]
+                         for name, sensor in self.sensors.items()}
         # h of a nonlinear model may depend on u: an input at the newest stamp re-runs it
         self._feedthrough = not isinstance(model, LinearModel) or bool(np.any(model.D))
         self._limit = value_limit(model)  # larger values are refused (as the guard does)
@@ -333,24 +354,35 @@ class FusionSession:
         if group is not None and sensor in group:
             counts.duplicates += 1
             return
+        newest = self.newest_ns
+        if noise is not None:
+            history.noise[(stamp_ns, sensor)] = noise.reshape(q, q)
+        if group is None:
+            history.groups[stamp_ns] = {sensor: y - self._y0_rows[sensor]}
+            bisect.insort(history.stamps, stamp_ns)
+        else:
+            group[sensor] = y - self._y0_rows[sensor]
+        try:
+            self._run_from(stamp_ns, rerun=newest is not None and stamp_ns <= newest)
+        except BaseException:  # the session stays as it was before this measurement
+            self._forget(stamp_ns, sensor)
+            raise
         counts.samples += 1
         if counts.first_stamp_ns is None or stamp_ns < counts.first_stamp_ns:
             counts.first_stamp_ns = stamp_ns
         if counts.last_stamp_ns is None or stamp_ns > counts.last_stamp_ns:
             counts.last_stamp_ns = stamp_ns
-        newest = self.newest_ns
-        if noise is not None:
-            history.noise[(stamp_ns, sensor)] = noise.reshape(q, q)
-        if group is None:
-            history.groups[stamp_ns] = {sensor: y - self._y0[list(self.sensors[sensor].outputs)]}
-            bisect.insort(history.stamps, stamp_ns)
-        else:
-            group[sensor] = y - self._y0[list(self.sensors[sensor].outputs)]
-        if newest is None or stamp_ns > newest:
-            self._run_from(stamp_ns, rerun=False)
-        else:
-            self._run_from(stamp_ns, rerun=True)
         self._prune()
+
+    def _forget(self, stamp_ns: int, sensor: str) -> None:
+        """Take back a measurement whose update failed."""
+        history = self._history
+        history.noise.pop((stamp_ns, sensor), None)
+        group = history.groups[stamp_ns]
+        del group[sensor]
+        if not group:
+            del history.groups[stamp_ns]
+            del history.stamps[bisect.bisect_left(history.stamps, stamp_ns)]
 
     def add_input(self, stamp_ns: int, values: Any) -> None:
         """Take an input stamped ``stamp_ns``; it holds from its stamp until the next one."""
@@ -364,17 +396,31 @@ class FusionSession:
             return
         history = self._history
         at = bisect.bisect_right(history.input_stamps, stamp_ns)
+        u = u - self._u0
+        # the prediction does not split at an input equal to the one held (_predict): such
+        # an input changes no estimate, and needs no re-run
+        unchanged = bool(at) and np.array_equal(history.inputs[at - 1], u)
         if at and history.input_stamps[at - 1] == stamp_ns:
-            history.inputs[at - 1] = u - self._u0  # a re-sent input replaces the one before
+            before = history.inputs[at - 1]
+            history.inputs[at - 1] = u  # a re-sent input replaces the one before
         else:
+            before = None
             history.input_stamps.insert(at, stamp_ns)
-            history.inputs.insert(at, u - self._u0)
+            history.inputs.insert(at, u)
         newest = self.newest_ns
-        if newest is not None and (stamp_ns < newest or
-                                   (stamp_ns == newest and self._feedthrough)):
+        if not unchanged and newest is not None and \
+                (stamp_ns < newest or (stamp_ns == newest and self._feedthrough)):
             # the input changes the predictions after its stamp (and y at it with D)
             first = stamp_ns if self._feedthrough else stamp_ns + 1
-            self._run_from(first, rerun=True)
+            try:
+                self._run_from(first, rerun=True)
+            except BaseException:  # the session stays as it was before this input
+                if before is None:
+                    del history.input_stamps[at]
+                    del history.inputs[at]
+                else:
+                    history.inputs[at - 1] = before
+                raise
 
     def check_timeouts(self, now_ns: int) -> list[str]:
         """Count the sensors silent longer than their timeout; return those newly silent."""
@@ -427,61 +473,92 @@ class FusionSession:
         return self._base
 
     def _run_from(self, first_ns: int, rerun: bool) -> None:
-        """Process every kept stamp at or after ``first_ns`` from the estimate before it."""
+        """
+        Process every kept stamp at or after ``first_ns`` from the estimate before it.
+
+        All is computed first and then kept: an update that raises leaves the session as it
+        was (its history, estimates and counters), and the sink gets nothing of it.
+
+        """
         history = self._history
         at = bisect.bisect_left(history.stamps, first_ns)
-        for stamp in history.stamps[at:]:
-            history.posteriors.pop(stamp, None)
-        if rerun:
-            self.totals['reruns'] += 1
-            self.restart_ns = first_ns
+        reruns = self.totals['reruns'] + int(rerun)
+        restart_ns = first_ns if rerun else None
         state = self._base if at == 0 else history.posteriors[history.stamps[at - 1]]
+        run = _Run(reruns, restart_ns)
         for stamp in history.stamps[at:]:
-            state = self._update(state, stamp, first_ns if rerun else None)
-            history.posteriors[stamp] = state
+            state = self._update(state, stamp, run)
+            run.states.append(state)
+        if rerun:
+            self.totals['reruns'] = reruns
+            self.restart_ns = first_ns
+        for state in run.states:
+            history.posteriors[int(state.stamp_ns or 0)] = state
+        for key, nis in run.nis.items():
+            if nis is None:
+                history.nis.pop(key, None)
+            else:
+                history.nis[key] = nis
+        for key in run.gated - self._gated:
+            self.counts[key[1]].gated += 1
+        self._gated |= run.gated
+        self.totals['updates'] += len(run.steps)
+        for step in run.steps:
+            self.sink.fused(step)
 
-    def _update(self, before: _Posterior, stamp: int, restart_ns: int | None) -> _Posterior:
+    def _update(self, before: _Posterior, stamp: int, run: _Run) -> _Posterior:
         if before.prior or before.stamp_ns is None:
             x, P = before.x, before.P
         else:
             x, P = self._predict(before.x, before.P, before.stamp_ns, stamp)
         group = self._history.groups[stamp]
         u = self._input_at(stamp)
-        used = tuple(name for name in self.sensors if name in group and
-                     not self._gate(stamp, name, group[name], x, P, u))
+        used_names = []
+        gate: tuple[Array, Array, float] | None = None
+        for name in self.sensors:
+            if name in group:
+                passed, gate = self._gate(stamp, name, group[name], x, P, u, run)
+                if passed:
+                    used_names.append(name)
+        used = tuple(used_names)
         stack = self._stacked(used)
         R = stack[3]
         if self._history.noise:  # some message brought its own R
             R = _block_diagonal([self._noise(stamp, name) for name in used])
-        if used:
+        if len(used) == 1 and len(group) == 1 and gate is not None:
+            # one sensor: the gate's predicted output, S and NIS are the update's
+            y_hat, S, nis = gate
+            x_post, P_post, e, S = self._math.correct(x, P, u, used, stack, group[used[0]], R,
+                                                      prior=(y_hat, S))
+        elif used:
             y = np.concatenate([group[name] for name in used])
             x_post, P_post, e, S = self._math.correct(x, P, u, used, stack, y, R)
-            nis = float(e @ solve_small(S, e)) if self._math.covariance else float('nan')
+            nis = _nis(e, S) if self._math.covariance else float('nan')
         else:
             x_post, P_post, e, S, nis = x, P, np.zeros(0), np.zeros((0, 0)), 0.0
-        self.totals['updates'] += 1
-        self.sink.fused(FusedStep(stamp, used, x_post, P_post, e, S, nis,
-                                  self.totals['reruns'], restart_ns))
+        run.steps.append(FusedStep(stamp, used, x_post, P_post, e, S, nis, run.reruns,
+                                   run.restart_ns))
         return _Posterior(stamp, x_post, P_post)
 
-    def _gate(self, stamp: int, name: str, y: Array, x: Array, P: Array, u: Array) -> bool:
-        """Whether this sensor's measurement lies beyond its NIS gate (counted once)."""
+    def _gate(self, stamp: int, name: str, y: Array, x: Array, P: Array, u: Array,
+              run: _Run) -> tuple[bool, tuple[Array, Array, float] | None]:
+        """
+        Whether this sensor's measurement passes its NIS gate, and its (y_hat, S, NIS).
+
+        The NIS and a gating go to ``run`` (kept, and counted once, when the run is).
+
+        """
         if not self._math.covariance:  # the observer: no S, no NIS, no gate
-            return False
-        counts = self.counts[name]
+            return True, None
         y_hat, S = self._math.predicted(x, P, u, self._stacked((name,)),
                                         self._noise(stamp, name))
-        e = y - y_hat
-        nis = float(e @ solve_small(S, e))
-        first_time = (stamp, name) not in self._gated
-        if nis > counts.gate_nis:
-            if first_time:
-                counts.gated += 1
-                self._gated.add((stamp, name))
-            self._history.nis.pop((stamp, name), None)
-            return True
-        self._history.nis[(stamp, name)] = nis  # a re-run replaces it: the in-order value
-        return False
+        nis = _nis(y - y_hat, S)
+        if nis > self.counts[name].gate_nis:
+            run.gated.add((stamp, name))
+            run.nis[(stamp, name)] = None
+            return False, None
+        run.nis[(stamp, name)] = nis  # a re-run replaces it: the in-order value
+        return True, (y_hat, S, nis)
 
     def _stacked(self, used: tuple[str, ...]) -> Stack:
         """Return the rows, C, D and R of a set of sensors together (cached by the set)."""
@@ -501,20 +578,24 @@ class FusionSession:
         return self.sensors[name].R if noise is None else noise
 
     def _predict(self, x: Array, P: Array, start_ns: int, end_ns: int) -> tuple[Array, Array]:
-        """Predict from ``start_ns`` to ``end_ns``, each input held from its stamp."""
-        history = self._history
-        at = bisect.bisect_right(history.input_stamps, start_ns)
+        """
+        Predict from ``start_ns`` to ``end_ns``, each input held from its stamp.
+
+        An input equal to the one held does not split the interval: whether it is in the
+        history or not, the prediction is the same, bit for bit.
+
+        """
+        stamps, inputs = self._history.input_stamps, self._history.inputs
+        at = bisect.bisect_right(stamps, start_ns)
+        u = inputs[at - 1] if at else np.zeros(self.model.m)
         t = start_ns
-        u = self._input_at(start_ns)
-        while t < end_ns:
-            change = history.input_stamps[at] if at < len(history.input_stamps) else end_ns
-            until = min(change, end_ns)
-            if until > t:
-                x, P = self._math.predict(x, P, u, until - t)
-                t = until
-            if t == change and at < len(history.input_stamps):
-                u = history.inputs[at]
-                at += 1
+        while at < len(stamps) and stamps[at] < end_ns:
+            if not np.array_equal(inputs[at], u):
+                x, P = self._math.predict(x, P, u, stamps[at] - t)
+                t, u = stamps[at], inputs[at]
+            at += 1
+        if end_ns > t:
+            x, P = self._math.predict(x, P, u, end_ns - t)
         return x, P
 
     def _input_at(self, stamp: int) -> Array:
@@ -586,15 +667,11 @@ def _positive_definite(values: Array, q: int) -> bool:
     return bool(np.allclose(matrix, matrix.T) and np.linalg.eigvalsh(matrix).min() > 0.0)
 
 
-def _block_diagonal(blocks: Sequence[Array]) -> Array:
-    size = sum(block.shape[0] for block in blocks)
-    out = np.zeros((size, size))
-    at = 0
-    for block in blocks:
-        q = block.shape[0]
-        out[at:at + q, at:at + q] = block
-        at += q
-    return out
+def _nis(e: Array, S: Array) -> float:
+    """e^T S^-1 e (one output: e (e / S), the arithmetic of solve_small, without its call)."""
+    if S.shape == (1, 1):
+        return float(e[0] * (e[0] / S[0, 0]))
+    return float(e @ solve_small(S, e))
 
 
 @dataclass(frozen=True)

@@ -129,18 +129,30 @@ class LinearTransition:
 
     """
 
+    CACHE = 4096  # intervals whose matrices are kept (sensors' periods recur, jitter aside)
+
     def __init__(self, model: LinearModel, Q: Array, continuous: LinearModel | None) -> None:
         self.model = model
         self.noise = model.G @ Q @ model.G.T
         self._dt_ns = _dt_ns(model.dt)
         self._zoh = None if continuous is None else IntervalZoh(continuous)
+        self._matrices: dict[int, tuple[int, Array, Array, Array]] = {}
 
     def matrices(self, interval_ns: int) -> tuple[int, Array, Array, Array]:
-        """Return (repeats, A, B, noise per repeat) over ``interval_ns``."""
+        """Return (repeats, A, B, noise per repeat) over ``interval_ns`` (cached by it)."""
+        cached = self._matrices.get(interval_ns)
+        if cached is not None:
+            return cached
         if self._zoh is None:
-            return int(round(interval_ns / self._dt_ns)), self.model.A, self.model.B, self.noise
-        A, B = self._zoh.at(interval_ns)
-        return 1, A, B, (interval_ns / self._dt_ns) * self.noise
+            cached = (int(round(interval_ns / self._dt_ns)), self.model.A, self.model.B,
+                      self.noise)
+        else:
+            A, B = self._zoh.at(interval_ns)
+            cached = (1, A, B, (interval_ns / self._dt_ns) * self.noise)
+        if len(self._matrices) >= self.CACHE:  # jittered stamps: start afresh, stay bounded
+            self._matrices.clear()
+        self._matrices[interval_ns] = cached
+        return cached
 
     def over(self, interval_ns: int) -> tuple[int, StepMap, Array]:
         """Return (repeats, map, noise per repeat) over ``interval_ns``."""
@@ -210,8 +222,15 @@ class FusionMath(Protocol):
         """Return the predicted output of the stack's rows and its covariance S."""
 
     def correct(self, x: Array, P: Array, u: Array, used: tuple[str, ...], stack: Stack,
-                y: Array, R: Array) -> tuple[Array, Array, Array, Array]:
-        """Return x(t|t), P(t|t), the innovation and S after the update with y."""
+                y: Array, R: Array,
+                prior: tuple[Array, Array] | None = None) -> tuple[Array, Array, Array, Array]:
+        """
+        Return x(t|t), P(t|t), the innovation and S after the update with y.
+
+        ``prior``: :meth:`predicted` of this stack at x, P and R if the caller has it (a
+        mode may use it instead of computing it again).
+
+        """
 
 
 class LinearKalman:
@@ -219,16 +238,25 @@ class LinearKalman:
     The linear Kalman filter's prediction and update (``time_varying``, ``steady_state``).
 
     ``steady_state`` uses the steady filter gain and P(t|t) of each sensor set
-    (:func:`sysid.design.kalman_gains.filter_gain` of its rows of C and its R), computed once.
+    (:func:`sysid.design.kalman_gains.filter_gain` of its rows of C and its R), computed at
+    construction for every non-empty set (at most :data:`MAX_OBSERVER_SENSORS` sensors), as
+    the gate may leave any set; a set without a stabilizing steady gain (not observable
+    alone) is refused then, not at its first update. The update of one output is written
+    with a scalar S (the same arithmetic as :func:`~sysid.design.kalman_gains.joseph_update`
+    without a solve and the wrappers, a third of an update's cost in a node).
 
     """
 
     covariance = True
 
     def __init__(self, model: LinearModel, Q: Array, transition: LinearTransition,
-                 steady: bool) -> None:
+                 steady: bool, sensors: Mapping[str, Sequence[int]] | None = None,
+                 noise: Mapping[str, Array] | None = None) -> None:
         self.model, self.Q, self.transition, self.steady = model, Q, transition, steady
+        self._eye = np.eye(model.n)
         self._gains: dict[tuple[str, ...], tuple[Array, Array, Array]] = {}
+        if steady:
+            self._gains = _steady_gains(model, Q, sensors or {}, noise or {})
 
     def predict(self, x: Array, P: Array, u: Array, interval_ns: int) -> tuple[Array, Array]:
         """Predict (x, P) over ``interval_ns`` with u held."""
@@ -246,25 +274,65 @@ class LinearKalman:
         return C @ x + D @ u, C @ P @ C.T + R
 
     def correct(self, x: Array, P: Array, u: Array, used: tuple[str, ...], stack: Stack,
-                y: Array, R: Array) -> tuple[Array, Array, Array, Array]:
-        """Return x(t|t), P(t|t) (Joseph form, or the steady one), e and S."""
+                y: Array, R: Array,
+                prior: tuple[Array, Array] | None = None) -> tuple[Array, Array, Array, Array]:
+        """
+        Return x(t|t), P(t|t) (Joseph form, or the steady one), e and S.
+
+        ``prior``: the (y_hat, S) :meth:`predicted` gave for this stack, x, P and R (the
+        gate's), reused instead of computed again.
+
+        """
         rows, C, D, _ = stack
         assert C is not None and D is not None
-        e = y - C @ x - D @ u
-        S = C @ P @ C.T + R
+        if prior is None:
+            prior = (C @ x + D @ u, C @ P @ C.T + R)
+        y_hat, S = prior
+        e = y - y_hat
         if self.steady:
-            M, _, P_post = self._steady_gain(used, rows, R)
-        else:
-            M = solve_small(S, C @ P.T).T
-            P_post = joseph_update(P, M, C, R)
-        return x + M @ e, P_post, e, S
+            M, _, P_post = self._gains[used]
+            return x + M @ e, P_post, e, S
+        if S.shape == (1, 1):
+            M = (C @ P.T).T / S[0, 0]
+            Imc = self._eye - M @ C
+            out = Imc @ P @ Imc.T + (M * R[0, 0]) @ M.T
+            return x + M @ e, 0.5 * (out + out.T), e, S
+        M = solve_small(S, C @ P.T).T
+        return x + M @ e, joseph_update(P, M, C, R), e, S
 
-    def _steady_gain(self, used: tuple[str, ...], rows: list[int],
-                     R: Array) -> tuple[Array, Array, Array]:
-        gain = self._gains.get(used)
-        if gain is None:
-            gain = self._gains[used] = filter_gain(_rows_model(self.model, rows), self.Q, R)
-        return gain
+
+def _steady_gains(model: LinearModel, Q: Array, sensors: Mapping[str, Sequence[int]],
+                  noise: Mapping[str, Array]) -> dict[tuple[str, ...],
+                                                       tuple[Array, Array, Array]]:
+    """Return the steady (M, P_prior, P_post) of every non-empty sensor set."""
+    if len(sensors) > MAX_OBSERVER_SENSORS:
+        raise ConfigError(f'sensors: mode steady_state takes at most {MAX_OBSERVER_SENSORS} '
+                          f'sensors (a gain for each of their 2^k - 1 sets); got '
+                          f'{len(sensors)}: use mode time_varying for more')
+    gains = {}
+    for used, rows in sensor_sets(sensors):
+        R = _block_diagonal([np.atleast_2d(noise[name]) for name in used])
+        try:
+            gains[used] = filter_gain(_rows_model(model, rows), Q, R)
+        except (ConfigError, np.linalg.LinAlgError, ValueError) as err:
+            why = str(err).splitlines()[0] if str(err) else type(err).__name__
+            raise ConfigError(
+                f'sensors {" + ".join(used)}: mode steady_state has no stabilizing steady '
+                f'gain with this set of sensors alone ({why}); use mode time_varying, which '
+                f'updates with any set, or give each set that can occur outputs that observe '
+                f'every state') from err
+    return gains
+
+
+def _block_diagonal(blocks: Sequence[Array]) -> Array:
+    size = sum(block.shape[0] for block in blocks)
+    out = np.zeros((size, size))
+    at = 0
+    for block in blocks:
+        q = block.shape[0]
+        out[at:at + q, at:at + q] = block
+        at += q
+    return out
 
 
 class ExtendedKalman:
@@ -301,7 +369,8 @@ class ExtendedKalman:
         return self.model.output(x, u)[rows], 0.5 * (S + S.T)
 
     def correct(self, x: Array, P: Array, u: Array, used: tuple[str, ...], stack: Stack,
-                y: Array, R: Array) -> tuple[Array, Array, Array, Array]:
+                y: Array, R: Array,
+                prior: tuple[Array, Array] | None = None) -> tuple[Array, Array, Array, Array]:
         """Return x(t|t), P(t|t) (Joseph form), e and S."""
         rows = stack[0]
         H = self.model.output_jacobian(x, u)[rows]
@@ -358,7 +427,8 @@ class UnscentedKalman:
         return y_mean, 0.5 * (S + S.T)
 
     def correct(self, x: Array, P: Array, u: Array, used: tuple[str, ...], stack: Stack,
-                y: Array, R: Array) -> tuple[Array, Array, Array, Array]:
+                y: Array, R: Array,
+                prior: tuple[Array, Array] | None = None) -> tuple[Array, Array, Array, Array]:
         """Return x(t|t), P(t|t) = P - K S K^T, e and S."""
         wc = self._wc
         X, Y, y_mean = self._outputs(x, P, u, stack[0])
@@ -410,7 +480,8 @@ class LuenbergerFusion:
         return C @ x + D @ u, np.zeros((0, 0))
 
     def correct(self, x: Array, P: Array, u: Array, used: tuple[str, ...], stack: Stack,
-                y: Array, R: Array) -> tuple[Array, Array, Array, Array]:
+                y: Array, R: Array,
+                prior: tuple[Array, Array] | None = None) -> tuple[Array, Array, Array, Array]:
         """Return x(t|t) = x + M_S e, P unchanged (empty), e and an empty S."""
         _, C, D, _ = stack
         assert C is not None and D is not None
@@ -447,7 +518,8 @@ def _observer_gain(model: LinearModel, poles: Any, used: tuple[str, ...],
 
 def fusion_math(mode: str, model: LinearModel | NonlinearModel, Q: Array,
                 continuous: LinearModel | None, sensors: Mapping[str, Sequence[int]],
-                poles: Any = None, ukf: tuple[float, float, float] | None = None) -> FusionMath:
+                poles: Any = None, ukf: tuple[float, float, float] | None = None,
+                noise: Mapping[str, Array] | None = None) -> FusionMath:
     """
     Build the numbers of one fusion mode.
 
@@ -467,6 +539,8 @@ def fusion_math(mode: str, model: LinearModel | NonlinearModel, Q: Array,
         Discrete observer poles (observer).
     ukf : (alpha, beta, kappa), optional
         Sigma-point scaling (ukf; default :data:`sysid.estimators.ukf.UKF_DEFAULTS`).
+    noise : mapping of sensor name to its R, optional
+        The sensors' noise covariances (steady_state: its gain per set is computed here).
 
     Returns
     -------
@@ -486,7 +560,7 @@ def fusion_math(mode: str, model: LinearModel | NonlinearModel, Q: Array,
     else:
         linear = LinearTransition(model, Q, continuous)
         if mode in ('time_varying', 'steady_state'):
-            return LinearKalman(model, Q, linear, mode == 'steady_state')
+            return LinearKalman(model, Q, linear, mode == 'steady_state', sensors, noise)
         if mode == 'observer':
             if len(sensors) > MAX_OBSERVER_SENSORS:
                 raise ConfigError(f'sensors: the observer takes at most {MAX_OBSERVER_SENSORS} '
