@@ -55,7 +55,7 @@ test-unit: $(UNIT_VENV)/.deps-installed
 	$(UNIT_VENV)/bin/python -m pytest tests/sysid -m 'not slow and not browser and not soak' -q \
 	    -n $(TEST_WORKERS)
 
-# The fuzz suite with 2000 new cases per reader each run (make test runs the same 200 each
+# The fuzz suite with 2000 new cases per reader each run (make test runs the same 100 each
 # time, in test-unit: tests/conftest.py's hypothesis profile 'fixed').
 fuzz: $(UNIT_VENV)/.deps-installed
 	SYSID_FUZZ_EXAMPLES=2000 SYSID_FUZZ_PROFILE=explore $(UNIT_VENV)/bin/python -m pytest tests/sysid/fuzz -q

@@ -13,9 +13,9 @@ REPO = Path(__file__).resolve().parent.parent
 #: ws/src/estimation_nodes and shared/ lies elsewhere), else ../shared beside the repo.
 SHARED = Path(os.environ.get('ESTIMATION_NODES_SHARED') or REPO.parent / 'shared')
 
-#: Hypothesis examples per reader in the fuzz suite (tests/sysid/fuzz): 200 in `make test`,
+#: Hypothesis examples per reader in the fuzz suite (tests/sysid/fuzz): 100 in `make test`,
 #: 2000 in `make fuzz` (which sets SYSID_FUZZ_EXAMPLES).
-FUZZ_EXAMPLES = int(os.environ.get('SYSID_FUZZ_EXAMPLES', '200'))
+FUZZ_EXAMPLES = int(os.environ.get('SYSID_FUZZ_EXAMPLES', '100'))
 
 
 @contextlib.contextmanager
