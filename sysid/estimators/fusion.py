@@ -332,7 +332,7 @@ class FusionSession:
         y = np.asarray(values, dtype=float).reshape(-1)
         q = len(self.sensors[sensor].outputs)
         noise = None if R is None else np.asarray(R, dtype=float).reshape(-1)
-        if y.shape != (q,) or not np.all(np.abs(y) <= self._limit) or \
+        if y.shape != (q,) or not (np.abs(y) <= self._limit).all() or \
                 (noise is not None and not _positive_definite(noise, q)):
             counts.rejected += 1
             return
@@ -387,7 +387,7 @@ class FusionSession:
     def add_input(self, stamp_ns: int, values: Any) -> None:
         """Take an input stamped ``stamp_ns``; it holds from its stamp until the next one."""
         u = np.asarray(values, dtype=float).reshape(-1)
-        if u.shape != (self.model.m,) or not np.all(np.abs(u) <= self._limit):
+        if u.shape != (self.model.m,) or not (np.abs(u) <= self._limit).all():
             self.totals['rejected_inputs'] += 1
             return
         if self._too_old(stamp_ns) or (not self._base.prior and
@@ -630,14 +630,17 @@ class FusionSession:
         self._base = history.posteriors[history.stamps[keep - 1]]
         for stamp in history.stamps[:keep]:
             for name in history.groups.pop(stamp):
-                history.noise.pop((stamp, name), None)
+                if history.noise:
+                    history.noise.pop((stamp, name), None)
                 nis = history.nis.pop((stamp, name), None)
                 if nis is not None:  # final now: into the sensor's NIS sum
                     self.counts[name].nis_sum += nis
                     self.counts[name].nis_count += 1
             history.posteriors.pop(stamp, None)
         del history.stamps[:keep]
-        self._gated = {item for item in self._gated if item[0] > int(self._base.stamp_ns or 0)}
+        if self._gated:
+            self._gated = {item for item in self._gated
+                           if item[0] > int(self._base.stamp_ns or 0)}
         held = bisect.bisect_right(history.input_stamps, int(self._base.stamp_ns or 0)) - 1
         if held > 0:  # the input held at the base stays; older ones are not needed
             del history.input_stamps[:held]

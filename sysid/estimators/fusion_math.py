@@ -242,8 +242,10 @@ class LinearKalman:
     construction for every non-empty set (at most :data:`MAX_OBSERVER_SENSORS` sensors), as
     the gate may leave any set; a set without a stabilizing steady gain (not observable
     alone) is refused then, not at its first update. The update of one output is written
-    with a scalar S (the same arithmetic as :func:`~sysid.design.kalman_gains.joseph_update`
-    without a solve and the wrappers, a third of an update's cost in a node).
+    with a scalar S (the arithmetic of :func:`~sysid.design.kalman_gains.joseph_update`
+    without a solve and the wrappers), and the products with ``ndarray.dot``, not ``@``:
+    for the few-state matrices here matmul's dispatch costs twice the product, and these
+    steps run once per message in a node.
 
     """
 
@@ -262,8 +264,8 @@ class LinearKalman:
         """Predict (x, P) over ``interval_ns`` with u held."""
         repeats, A, B, noise = self.transition.matrices(interval_ns)
         for _ in range(repeats):
-            x = A @ x + B @ u
-            P = A @ P @ A.T + noise
+            x = A.dot(x) + B.dot(u)
+            P = A.dot(P).dot(A.T) + noise
         return x, 0.5 * (P + P.T)
 
     def predicted(self, x: Array, P: Array, u: Array, stack: Stack,
@@ -271,7 +273,7 @@ class LinearKalman:
         """Return C x + D u of the stack's rows and S = C P C^T + R."""
         _, C, D, _ = stack
         assert C is not None and D is not None
-        return C @ x + D @ u, C @ P @ C.T + R
+        return C.dot(x) + D.dot(u), C.dot(P).dot(C.T) + R
 
     def correct(self, x: Array, P: Array, u: Array, used: tuple[str, ...], stack: Stack,
                 y: Array, R: Array,
@@ -285,18 +287,16 @@ class LinearKalman:
         """
         rows, C, D, _ = stack
         assert C is not None and D is not None
-        if prior is None:
-            prior = (C @ x + D @ u, C @ P @ C.T + R)
-        y_hat, S = prior
+        y_hat, S = self.predicted(x, P, u, stack, R) if prior is None else prior
         e = y - y_hat
         if self.steady:
             M, _, P_post = self._gains[used]
-            return x + M @ e, P_post, e, S
+            return x + M.dot(e), P_post, e, S
         if S.shape == (1, 1):
-            M = (C @ P.T).T / S[0, 0]
-            Imc = self._eye - M @ C
-            out = Imc @ P @ Imc.T + (M * R[0, 0]) @ M.T
-            return x + M @ e, 0.5 * (out + out.T), e, S
+            M = C.dot(P.T).T / S[0, 0]
+            Imc = self._eye - M.dot(C)
+            out = Imc.dot(P).dot(Imc.T) + (M * R[0, 0]).dot(M.T)
+            return x + M.dot(e), 0.5 * (out + out.T), e, S
         M = solve_small(S, C @ P.T).T
         return x + M @ e, joseph_update(P, M, C, R), e, S
 
