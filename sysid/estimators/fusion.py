@@ -58,6 +58,9 @@ Array = NDArray[np.float64]
 #: Most stamps kept for re-runs, whatever history_length says: a late measurement re-runs at
 #: most this many updates (a few tens of ms), so a long history at a high rate cannot stall.
 MAX_HISTORY = 2000
+#: Stamps beyond the history are forgotten in batches of this many (the check per message
+#: is a bisection; forgetting one stamp per message cost a tenth of an update).
+PRUNE_BATCH = 64
 #: Message types a sensor may publish, with the field that carries its variance (Jazzy's
 #: sensor_msgs/Range has one too).
 SENSOR_TYPES = {'joint_state': 'effort', 'fluid_pressure': 'variance',
@@ -390,8 +393,8 @@ class FusionSession:
         if u.shape != (self.model.m,) or not (np.abs(u) <= self._limit).all():
             self.totals['rejected_inputs'] += 1
             return
-        if self._too_old(stamp_ns) or (not self._base.prior and
-                                       stamp_ns <= int(self._base.stamp_ns or 0)):
+        start = self._start_ns()
+        if self._too_old(stamp_ns) or (start is not None and stamp_ns <= start):
             self.totals['late_inputs'] += 1
             return
         history = self._history
@@ -460,7 +463,7 @@ class FusionSession:
             values[name] = replace(counts, nis_sum=counts.nis_sum + sum(kept),
                                    nis_count=counts.nis_count + len(kept)).values()
         values[''] = {**self.totals, 'restart_ns': self.restart_ns,
-                      'history_stamps': len(self._history.stamps)}
+                      'history_stamps': len(self._history.stamps) - self._beyond()}
         return values
 
     # -- filter --------------------------------------------------------------------------
@@ -499,9 +502,10 @@ class FusionSession:
                 history.nis.pop(key, None)
             else:
                 history.nis[key] = nis
-        for key in run.gated - self._gated:
-            self.counts[key[1]].gated += 1
-        self._gated |= run.gated
+        if run.gated:
+            for key in run.gated - self._gated:
+                self.counts[key[1]].gated += 1
+            self._gated |= run.gated
         self.totals['updates'] += len(run.steps)
         for step in run.steps:
             self.sink.fused(step)
@@ -604,12 +608,27 @@ class FusionSession:
         return history.inputs[at - 1] if at else np.zeros(self.model.m)
 
     # -- history -------------------------------------------------------------------------
+    def _beyond(self) -> int:
+        """How many of the oldest stamps kept lie beyond the history (forgotten in batches)."""
+        stamps = self._history.stamps
+        if not stamps:
+            return 0
+        return max(bisect.bisect_left(stamps, stamps[-1] - self._history_ns),
+                   len(stamps) - MAX_HISTORY)
+
+    def _start_ns(self) -> int | None:
+        """Return the stamp the history starts after (None: it holds every stamp so far)."""
+        beyond = self._beyond()
+        if beyond:
+            return self._history.stamps[beyond - 1]
+        return None if self._base.prior else self._base.stamp_ns
+
     def _too_old(self, stamp_ns: int) -> bool:
         newest = self.newest_ns
         if newest is None:
             return False
-        if not self._base.prior and self._base.stamp_ns is not None and \
-                stamp_ns <= self._base.stamp_ns:
+        start = self._start_ns()
+        if start is not None and stamp_ns <= start:
             return True
         return stamp_ns < newest - self._history_ns
 
@@ -620,12 +639,17 @@ class FusionSession:
         return min(offset, self._dt_ns - offset) <= max(1000, self._dt_ns // 1000)
 
     def _prune(self) -> None:
-        """Forget what lies more than history_length (or MAX_HISTORY stamps) back."""
+        """
+        Forget what lies more than history_length (or MAX_HISTORY stamps) back.
+
+        In batches of PRUNE_BATCH stamps: until then the stamps beyond are kept but never
+        used (:meth:`_start_ns` starts the history after them, as if they were gone), so
+        the results are those of forgetting each at once.
+
+        """
         history = self._history
-        newest = history.stamps[-1]
-        keep = max(bisect.bisect_left(history.stamps, newest - self._history_ns),
-                   len(history.stamps) - MAX_HISTORY)
-        if keep == 0:
+        keep = self._beyond()
+        if keep < PRUNE_BATCH:
             return
         self._base = history.posteriors[history.stamps[keep - 1]]
         for stamp in history.stamps[:keep]:

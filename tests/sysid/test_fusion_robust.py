@@ -129,3 +129,33 @@ def test_a_long_gated_stream_equals_the_sequential_filter():
     assert len(run.stamp_ns) > 800
     np.testing.assert_allclose(run.x_post, [reference[s] for s in run.stamp_ns],
                                rtol=0, atol=1e-9)
+
+
+def test_forgetting_in_batches_drops_and_keeps_what_forgetting_each_stamp_does(monkeypatch):
+    import sysid.estimators.fusion as fusion
+    names = ('ultrasonic', 'pressure', 'flow')
+    events, inputs = simulate(8.0, names, seed=12)
+    rng = np.random.default_rng(13)
+    delays = rng.integers(0, 1400, len(events))  # a history of 1 s: some beyond it
+    timeline = sorted([(stamp, 0, i) for i, (stamp, _) in enumerate(inputs)] +
+                      [(stamp + int(delays[i]) * MS, 1, i)
+                       for i, (stamp, _, _) in enumerate(events)])
+    runs = []
+    for batch in (1, fusion.PRUNE_BATCH):
+        monkeypatch.setattr(fusion, 'PRUNE_BATCH', batch)
+        sink = FusedSteps()
+        fused = session(sink, history_length=1.0)
+        for _, kind, i in timeline:
+            if kind == 0:
+                fused.add_input(inputs[i][0], [inputs[i][1]])
+            else:
+                fused.add_measurement(events[i][1], events[i][0], events[i][2])
+        runs.append((sink.run(fused.diagnostics()), fused.diagnostics()))
+    (each, each_values), (batched, batched_values) = runs
+    assert sum(each_values[name]['late'] for name in names) > 10  # type: ignore[misc]
+    for name in names:
+        for key in ('samples', 'late', 'gated'):
+            assert each_values[name][key] == batched_values[name][key]
+    assert each_values['']['history_stamps'] == batched_values['']['history_stamps']
+    np.testing.assert_array_equal(each.stamp_ns, batched.stamp_ns)
+    np.testing.assert_array_equal(each.x_post, batched.x_post)
