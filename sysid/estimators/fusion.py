@@ -393,8 +393,7 @@ class FusionSession:
         if u.shape != (self.model.m,) or not (np.abs(u) <= self._limit).all():
             self.totals['rejected_inputs'] += 1
             return
-        start = self._start_ns()
-        if self._too_old(stamp_ns) or (start is not None and stamp_ns <= start):
+        if self._too_old(stamp_ns):
             self.totals['late_inputs'] += 1
             return
         history = self._history
@@ -625,7 +624,7 @@ class FusionSession:
 
     def _too_old(self, stamp_ns: int) -> bool:
         newest = self.newest_ns
-        if newest is None:
+        if newest is None or stamp_ns > newest:  # the history starts at or before newest
             return False
         start = self._start_ns()
         if start is not None and stamp_ns <= start:
