@@ -66,10 +66,14 @@ docs: setup
 	$(PY) -m sphinx -b html -E -W --keep-going -q docs docs/_build/html
 	$(PY) docs/check_links.py docs/_build/html
 
-# Everything, each test once: the checks, the ROS-free tests without ROS (test-unit), then
-# what test-unit leaves out (node tests over DDS, and the slow tests) with ROS; the manual
-# builds first (make docs).
-test: lint docs test-unit install
+# Everything, each test once: the checks and the manual (make docs), the ROS-free tests without
+# ROS (test-unit), then what test-unit leaves out (node tests over DDS, and the slow tests)
+# with ROS. The first three run two at a time (the two venvs, then lint and the manual beside
+# the unit tests), each one's output printed whole when it ends; the install comes after
+# them (the manual imports the package while it builds).
+test:
+	$(MAKE) --no-print-directory -j2 --output-sync=target lint docs test-unit
+	$(MAKE) --no-print-directory install
 	$(PY) -m pytest tests -m '(ros or slow) and not soak' -n $(TEST_WORKERS)
 
 # The long runs at load (a 60 s flood of the kalman node): CI runs them after make test.
