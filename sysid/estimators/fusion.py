@@ -401,7 +401,8 @@ class FusionSession:
         u = u - self._u0
         # the prediction does not split at an input equal to the one held (_predict): such
         # an input changes no estimate, and needs no re-run
-        unchanged = bool(at) and np.array_equal(history.inputs[at - 1], u)
+        held = history.inputs[at - 1] if at else np.zeros(self.model.m)  # zero before any
+        unchanged = np.array_equal(held, u)
         if at and history.input_stamps[at - 1] == stamp_ns:
             before = history.inputs[at - 1]
             history.inputs[at - 1] = u  # a re-sent input replaces the one before

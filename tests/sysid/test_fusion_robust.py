@@ -159,3 +159,16 @@ def test_forgetting_in_batches_drops_and_keeps_what_forgetting_each_stamp_does(m
     assert each_values['']['history_stamps'] == batched_values['']['history_stamps']
     np.testing.assert_array_equal(each.stamp_ns, batched.stamp_ns)
     np.testing.assert_array_equal(each.x_post, batched.x_post)
+
+
+def test_a_first_input_of_zero_is_the_zero_held_before_it():
+    events, _ = simulate(0.5, ('ultrasonic',), seed=3)
+    sink = FusedSteps()
+    fused = session(sink, sensors=SENSORS[:1])
+    feed(fused, events, [])
+    before = sink.run({}).x_post
+    fused.add_input(100 * MS, [0.0])  # late, but u = 0 held from the start: nothing changes
+    assert fused.totals['reruns'] == 0
+    np.testing.assert_array_equal(sink.run({}).x_post, before)
+    fused.add_input(200 * MS, [1.0])
+    assert fused.totals['reruns'] == 1
