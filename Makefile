@@ -6,10 +6,13 @@ UNIT_VENV ?= .venv-unit
 OUT ?= out/demo
 PY := $(VENV)/bin/python
 PREFIX := $(abspath $(VENV))
-# pytest-xdist workers of make test's unit, node and slow tests (each test holds a ROS domain
-# id of its own, tests/conftest.py); make test TEST_WORKERS=0 runs them one after another in
-# one process.
+# pytest-xdist workers of make test's unit tests (CPU-bound: one per core) and of its node and
+# slow tests (each holds a ROS domain id of its own, tests/conftest.py; their nodes wait for
+# discovery and for their plants' real-time pace, so a third worker fills those waits:
+# 5 instead of 6 minutes here). make test TEST_WORKERS=0 NODE_TEST_WORKERS=0 runs everything
+# one after another in one process.
 TEST_WORKERS ?= 2
+NODE_TEST_WORKERS ?= 3
 
 # Keep DDS on loopback; a domain id of this run's own (override: make test ROS_DOMAIN_ID=7).
 export AMENT_PREFIX_PATH := $(PREFIX)
@@ -74,7 +77,7 @@ docs: setup
 test:
 	$(MAKE) --no-print-directory -j2 --output-sync=target lint docs test-unit
 	$(MAKE) --no-print-directory install
-	$(PY) -m pytest tests -m '(ros or slow) and not soak' -n $(TEST_WORKERS)
+	$(PY) -m pytest tests -m '(ros or slow) and not soak' -n $(NODE_TEST_WORKERS)
 
 # The long runs at load (a 60 s flood of the kalman node): CI runs them after make test.
 soak: install
@@ -108,7 +111,7 @@ bags: install
 	    -p excitation.level:=0.0 -p excitation.amplitude:=10.0 -p excitation.step_time:=5.0 \
 	    && wait
 
-# Benchmarks against their baselines (bench/; not part of `make test`): about 20 to 25 minutes on
+# Benchmarks against their baselines (bench/; not part of `make test`): about 30 to 35 minutes on
 # two cores, every DDS run on loopback in domain BENCH_DOMAIN; writes BENCHMARKS.md.
 BENCH_DOMAIN ?= 71
 $(VENV)/.bench-installed: requirements-bench.txt constraints.txt
