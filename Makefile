@@ -20,7 +20,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 ROS_DOMAIN_ID ?= $(shell $(PYTHON) -c 'import os; print(os.getpid() % 90 + 5)')
 export ROS_DOMAIN_ID
 
-.PHONY: setup install lint docs test test-unit soak fuzz demo bags clean bench test-browser
+.PHONY: setup install lint docs test test-unit checks-and-install soak fuzz demo bags clean bench test-browser
 
 setup: $(VENV)/.deps-installed
 
@@ -71,13 +71,14 @@ docs: setup
 
 # Everything, each test once: the checks and the manual (make docs), the ROS-free tests without
 # ROS (test-unit), then what test-unit leaves out (node tests over DDS, and the slow tests)
-# with ROS. The first three run two at a time (the two venvs, then lint and the manual beside
-# the unit tests), each one's output printed whole when it ends; the install comes after
-# them (the manual imports the package while it builds).
+# with ROS. The unit tests run beside lint, the manual and the install (one after another:
+# the manual imports the package), each side's output printed whole when it ends.
 test:
-	$(MAKE) --no-print-directory -j2 --output-sync=target lint docs test-unit
-	$(MAKE) --no-print-directory install
+	$(MAKE) --no-print-directory -j2 --output-sync=target test-unit checks-and-install
 	$(PY) -m pytest tests -m '(ros or slow) and not soak' -n $(NODE_TEST_WORKERS)
+
+checks-and-install:
+	$(MAKE) --no-print-directory -j1 lint docs install
 
 # The long runs at load (a 60 s flood of the kalman node): CI runs them after make test.
 soak: install
