@@ -70,13 +70,19 @@ def _start_kalman_and_live(graph: Graph, port: int) -> None:
     graph.collector.wait_matched(['kalman/estimate', 'kalman/covariance'], WAIT_S)
     graph.spin_until(lambda: graph.y_pub.get_subscription_count() >= 2,  # type: ignore
                      'kalman and live to subscribe to plant/measurement')
+    graph.spin_until(lambda: graph.u_pub.get_subscription_count() >= 1,  # type: ignore
+                     'kalman to subscribe to plant/input')
 
 
 def _assert_same_as_ros(client: FoxgloveClient, graph: Graph, topic: str) -> int:
-    """Every message on the client equals the ROS message of its stamp; return the count."""
+    """Each message on the client equals the ROS message of its stamp; return the count.
+
+    Of the first samples the test's collector may have missed some (see the test); those
+    stamps are left out.
+    """
     series = graph.collector.series[topic]
     by_stamp = dict(zip(series.stamps, series.rows))
-    got = client.received(f'/{topic}')
+    got = [m for m in client.received(f'/{topic}') if _stamp(m) in by_stamp]
     for message in got:
         expected = by_stamp[_stamp(message)]
         values = [message['values'][n] for n in series.names]
@@ -112,8 +118,13 @@ def test_clients_get_the_kalman_estimate_and_covariance_of_the_ros_topics(
         _publish_samples(graph, 5, 80)
         _misbehave(url, port)
         _publish_samples(graph, 85, 40)
-        graph.spin_until(lambda: len(graph.collector.series['kalman/estimate'].stamps) >= 125,
-                         '125 estimates on the ROS topic')
+        # The collector's reader matched the kalman's writer before the first sample, but the
+        # writer may match the reader a little later (three workers on two cores): the
+        # samples from the sixth on, sent once both clients saw the kalman's channels, all
+        # have their estimate on the ROS topic.
+        estimates = graph.collector.series['kalman/estimate']
+        graph.spin_until(lambda: sum(s >= START + to_ns(5 * TS) for s in estimates.stamps)
+                         >= 120, 'the estimates of samples 5 to 124 on the ROS topic')
         _wait(lambda: all(len(c.received('/kalman/covariance')) >= 110 for c in clients),
               'the clients to receive the covariances')
         for client in clients:
