@@ -10,7 +10,8 @@ PREFIX := $(abspath $(VENV))
 # slow tests (each holds a ROS domain id of its own, tests/conftest.py; their nodes wait for
 # discovery and for their plants' real-time pace, so a third worker fills those waits:
 # 5 instead of 6 minutes here). make test TEST_WORKERS=0 NODE_TEST_WORKERS=0 runs everything
-# one after another in one process.
+# one after another in one process. Idle workers take tests queued for the others (--dist
+# worksteal), so a long test at the end does not hold the rest behind a busy worker.
 TEST_WORKERS ?= 2
 NODE_TEST_WORKERS ?= 3
 
@@ -56,7 +57,7 @@ test-unit: $(UNIT_VENV)/.deps-installed
 	$(UNIT_VENV)/bin/python -c 'import importlib.util as u, sys; \
 	    sys.exit("rclpy is installed in $(UNIT_VENV)" if u.find_spec("rclpy") else 0)'
 	$(UNIT_VENV)/bin/python -m pytest tests/sysid -m 'not slow and not browser and not soak' -q \
-	    -n $(TEST_WORKERS)
+	    -n $(TEST_WORKERS) --dist worksteal
 
 # The fuzz suite with 2000 new cases per reader each run (make test runs the same 100 each
 # time, in test-unit: tests/conftest.py's hypothesis profile 'fixed').
@@ -75,7 +76,8 @@ docs: setup
 # the manual imports the package), each side's output printed whole when it ends.
 test:
 	$(MAKE) --no-print-directory -j2 --output-sync=target test-unit checks-and-install
-	$(PY) -m pytest tests -m '(ros or slow) and not soak' -n $(NODE_TEST_WORKERS)
+	$(PY) -m pytest tests -m '(ros or slow) and not soak' -n $(NODE_TEST_WORKERS) \
+	    --dist worksteal
 
 checks-and-install:
 	$(MAKE) --no-print-directory -j1 lint docs install
