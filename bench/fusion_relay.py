@@ -14,9 +14,8 @@ from __future__ import annotations
 import sys
 
 import rclpy
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from relay_node import QOS
+from relay_node import QOS, spin
 from sensor_msgs.msg import JointState
 
 SENSOR_TOPICS = ('plant/ultrasonic', 'plant/pressure', 'plant/flow')
@@ -35,21 +34,7 @@ def main() -> int:
         last_input: list[bytes] = [b'']
         node.create_subscription(JointState, 'plant/input',
                                  lambda data: last_input.__setitem__(0, data), QOS, raw=True)
-    executor: Executor
-    if '--cached' in flags:
-        from estimation_nodes.executor import CachedExecutor
-        executor = CachedExecutor()
-    else:
-        executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin(node, 'cached' if '--cached' in flags else None)
 
 
 if __name__ == '__main__':

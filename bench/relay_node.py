@@ -36,10 +36,15 @@ def main() -> int:
     # (bench_executors.py); --cached (or RELAY_EXECUTOR=cached) the executor of this
     # package's nodes (estimation_nodes.executor), to tell what the executor saves from
     # what the estimators cost.
-    choice = 'cached' if '--cached' in sys.argv else os.environ.get('RELAY_EXECUTOR')
+    return spin(node, 'cached' if '--cached' in sys.argv else os.environ.get('RELAY_EXECUTOR'))
+
+
+def spin(node: Node, choice: str | None) -> int:
+    """Spin ``node`` until SIGINT on rclpy's SingleThreadedExecutor, or the one chosen."""
+    executor: Executor
     if choice == 'events':
         from rclpy.experimental import EventsExecutor
-        executor: Executor = EventsExecutor()
+        executor = EventsExecutor()
     elif choice == 'cached':
         from estimation_nodes.executor import CachedExecutor
         executor = CachedExecutor()
