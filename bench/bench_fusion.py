@@ -32,7 +32,6 @@ import fcntl
 import json
 import os
 from pathlib import Path
-import signal
 import subprocess
 import sys
 import tempfile
@@ -305,15 +304,7 @@ class NodeUnderTest:
         return found
 
     def stop(self) -> None:
-        # The node runs in a session of its own (the ROS wheels may re-exec it): signal
-        # that process group, which this script started, and nothing else.
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGINT)
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(5)
+        rd.stop_group(self.proc, 10.0)
         self.driver.close()
 
 

@@ -164,16 +164,23 @@ class NodeUnderTest:
             raise RuntimeError(f'another process publishes {topic} in this domain')
 
     def stop(self) -> None:
-        # The node runs in a session of its own (the ROS wheels may re-exec it): signal
-        # that process group, which this driver started, and nothing else.
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGINT)
-            try:
-                self.proc.wait(5)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(5)
+        stop_group(self.proc, 5.0)
         self.driver.close()
+
+
+def stop_group(proc: subprocess.Popen[bytes], timeout: float) -> None:
+    """SIGINT a node's process group (then SIGKILL after ``timeout`` s).
+
+    The node runs in a session of its own (the ROS wheels may re-exec it): that process
+    group, which the bench started, and nothing else.
+    """
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(5)
 
 
 def _wait_for_no_publisher(node: Node, topic: str, timeout_s: float) -> None:
